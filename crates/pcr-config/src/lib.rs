@@ -1,0 +1,73 @@
+//! Robot and session configuration: one TOML file describes a robot (and, as the
+//! project grows, the bench session around it). Files are validated on load: unknown
+//! keys, missing keys, values of the wrong type and non-physical values are all errors
+//! that name the file, the line and the dotted key, and a rejected file changes nothing.
+//!
+//! ```no_run
+//! let config = pcr_config::load("config/gripper-pcr.toml")?;
+//! println!("{} has {} legs", config.robot.name, config.robot.params.legs.len());
+//! # Ok::<(), pcr_config::ConfigError>(())
+//! ```
+//!
+//! Files use the units in their key names (`_mm`, `_deg`, `_gpa`); everything this crate
+//! returns is SI.
+
+pub mod error;
+pub mod robot;
+pub mod source;
+
+use std::path::Path;
+
+use pcr_model::params::RobotParams;
+use serde::Deserialize;
+
+pub use error::{ConfigError, KeyError, Location};
+
+/// A loaded and validated configuration file.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The robot the file describes.
+    pub robot: Robot,
+}
+
+/// A robot: its name and its model parameters in SI units.
+#[derive(Debug, Clone)]
+pub struct Robot {
+    /// Short name, e.g. `gripper-pcr`.
+    pub name: String,
+    /// Where the numbers come from.
+    pub description: String,
+    /// Model parameters, validated.
+    pub params: RobotParams,
+}
+
+/// The file as written, before conversion.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    robot: robot::RobotSection,
+}
+
+/// Reads and validates the configuration file at `path`.
+pub fn load(path: impl AsRef<Path>) -> Result<Config, ConfigError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: path.to_owned(),
+        source,
+    })?;
+    parse(path, &text)
+}
+
+/// Validates configuration `text`; `path` is only used to name the file in errors.
+pub fn parse(path: &Path, text: &str) -> Result<Config, ConfigError> {
+    let file: ConfigFile = toml::from_str(text).map_err(|e| error::from_toml(path, text, &e))?;
+    let located = |e| error::locate(path, text, e);
+    let params = file.robot.to_params().map_err(located)?;
+    Ok(Config {
+        robot: Robot {
+            name: file.robot.name,
+            description: file.robot.description,
+            params,
+        },
+    })
+}

@@ -1,0 +1,1 @@
+//! The actuator-board wire protocol (COBS frames with CRC, sans-IO codec) and its serial transport.
