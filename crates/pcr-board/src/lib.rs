@@ -1,0 +1,49 @@
+//! The emulated actuator board of pcr-teleop.
+//!
+//! The firmware's own C++ logic (firmware/core, compiled natively by build.rs)
+//! runs against emulated Mega peripherals (UART with Arduino-sized buffers at
+//! the line rate, three Motor Shield PCA9685 models on I2C, ADC, EEPROM) and a
+//! simulated plant of Firgelli L12 actuators (firmware/plant, C, shared with the
+//! simavr host). Indistinguishable on the wire from the real board.
+//!
+//! * [`EmulatedBoard`]: the board as a sans-IO value (bytes in, bytes out,
+//!   `step()` in fixed board-time steps): in-process tests, free-running.
+//! * [`run`] / [`Emulator`]: the board behind a pseudo-terminal (path printed
+//!   or symlinked), paced to wall time ([`Pacing::WallClock`]) or free-running;
+//!   opening the port resets the board like the Mega's DTR; [`Command`]s and
+//!   [`FaultOptions`] inject faults (bytes dropped / corrupted / delayed,
+//!   unplug, reset, stuck or slow actuator, muted telemetry).
+//! * [`SimavrBoard`]: the real Mega ELF in simavr (firmware/simavr) with the
+//!   same plant.
+//! * [`LoadCells`]: hook mapping actuator positions to load-cell forces; forces
+//!   reach TELEMETRY and load the plant. [`KinetostaticLoadCells`] computes
+//!   them with the kinetostatics model for an applied tip wrench.
+//!
+//! The `pcr emulate` CLI maps its flags and the config's `[plant]` section
+//! ([`PlantConfig`], shape of plant-l12.toml) onto [`EmulatorOptions`] or
+//! [`SimavrOptions`]; examples/emulate.rs shows the whole of it.
+
+mod board;
+mod faults;
+mod ffi;
+mod firmware;
+mod hardware;
+mod load_cells;
+mod plant;
+mod pty;
+mod run;
+mod simavr;
+mod uart;
+
+pub use board::{
+    BoardError, BoardOptions, EmulatedBoard, LoadCells, FIRST_SHIELD_ADDRESS, SHIELD_COUNT,
+};
+pub use faults::{FaultOptions, FaultyLine, LineFaults, LineStats, SlowActuator};
+pub use firmware::{reset_cause, BoardState, FirmwareError};
+pub use load_cells::KinetostaticLoadCells;
+pub use plant::{
+    ActuatorModel, ActuatorWiring, JawConfig, Plant, PlantConfig, PlantError, PlantParams,
+    MAX_ACTUATORS, MAX_JAWS, SHIPPED_PLANT_TOML,
+};
+pub use run::{run, Command, Emulator, EmulatorOptions, Pacing, RunError, RunReport};
+pub use simavr::{SimavrBoard, SimavrError, SimavrOptions, ELF_IN_FIRMWARE, HOST_IN_FIRMWARE};

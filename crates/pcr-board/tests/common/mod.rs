@@ -1,0 +1,456 @@
+//! A host-side test client of the actuator board, speaking pcr-link's codec
+//! over a transport: a pseudo-terminal (native emulator or simavr, wall time)
+//! or the in-process emulated board (board time, free-running).
+
+#![allow(dead_code)]
+
+pub mod scenarios;
+
+use std::collections::VecDeque;
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Write};
+use std::os::fd::AsFd;
+use std::os::unix::fs::OpenOptionsExt;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+use pcr_board::{BoardOptions, EmulatedBoard, FaultOptions, PlantConfig};
+use pcr_link::message::{
+    ActuatorConfig, BoardConfig, BoardState, Faults, Ready, Setpoints, Telemetry,
+};
+use pcr_link::{encode, Decoder, Frame, Message};
+
+/// Bytes to and from a board, with a clock.
+pub trait Transport {
+    /// Send bytes to the board.
+    fn write(&mut self, bytes: &[u8]);
+    /// Wait up to `wait` for bytes from the board.
+    fn read(&mut self, wait: Duration) -> Vec<u8>;
+    /// Time since the transport was opened.
+    fn now(&self) -> Duration;
+}
+
+/// A pseudo-terminal opened like /dev/ttyACM0 (wall time).
+pub struct PtyTransport {
+    port: File,
+    opened: Instant,
+}
+
+impl PtyTransport {
+    /// Open the port at `path` (retrying briefly while it appears).
+    pub fn open(path: &Path) -> Self {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            match OpenOptions::new()
+                .read(true)
+                .write(true)
+                .custom_flags(open_flags())
+                .open(path)
+            {
+                Ok(port) => {
+                    make_raw(&port);
+                    return Self {
+                        port,
+                        opened: Instant::now(),
+                    };
+                }
+                Err(_) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                Err(e) => panic!("cannot open {}: {e}", path.display()),
+            }
+        }
+    }
+}
+
+/// Raw mode, as any host must set on a serial port (no echo, no CR/LF games).
+fn make_raw(port: &File) {
+    use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+    let mut termios = tcgetattr(port).unwrap();
+    cfmakeraw(&mut termios);
+    tcsetattr(port, SetArg::TCSANOW, &termios).unwrap();
+}
+
+fn open_flags() -> i32 {
+    (nix::fcntl::OFlag::O_NOCTTY | nix::fcntl::OFlag::O_NONBLOCK).bits()
+}
+
+impl PtyTransport {
+    /// True once the other end has closed the pty (unplug).
+    pub fn hung_up(&self) -> bool {
+        let mut fds = [PollFd::new(self.port.as_fd(), PollFlags::POLLIN)];
+        let _ = poll(&mut fds, PollTimeout::ZERO);
+        fds[0]
+            .revents()
+            .is_some_and(|r| r.intersects(PollFlags::POLLHUP | PollFlags::POLLERR))
+    }
+}
+
+impl Transport for PtyTransport {
+    fn write(&mut self, bytes: &[u8]) {
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            match self.port.write(rest) {
+                Ok(n) => rest = &rest[n..],
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_micros(200))
+                }
+                Err(e) => panic!("write to the board failed: {e}"),
+            }
+        }
+    }
+
+    fn read(&mut self, wait: Duration) -> Vec<u8> {
+        let timeout =
+            PollTimeout::try_from(wait.as_millis().min(60_000) as i32).unwrap_or(PollTimeout::ZERO);
+        let mut fds = [PollFd::new(self.port.as_fd(), PollFlags::POLLIN)];
+        if poll(&mut fds, timeout).unwrap_or(0) == 0 {
+            return Vec::new();
+        }
+        let mut buffer = [0u8; 4096];
+        match self.port.read(&mut buffer) {
+            Ok(n) => buffer[..n].to_vec(),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Vec::new(),
+            Err(e) => panic!("read from the board failed: {e}"),
+        }
+    }
+
+    fn now(&self) -> Duration {
+        self.opened.elapsed()
+    }
+}
+
+/// The emulated board in this process: time is board time, as fast as the CPU allows.
+pub struct InProcess {
+    pub board: EmulatedBoard,
+}
+
+impl InProcess {
+    pub fn new(options: &BoardOptions) -> Self {
+        Self {
+            board: EmulatedBoard::new(options, None).unwrap(),
+        }
+    }
+}
+
+impl Transport for InProcess {
+    fn write(&mut self, bytes: &[u8]) {
+        self.board.host_write(bytes);
+    }
+
+    fn read(&mut self, wait: Duration) -> Vec<u8> {
+        let deadline = self.board.time_s() + wait.as_secs_f64();
+        loop {
+            let bytes = self.board.host_read();
+            if !bytes.is_empty() || self.board.time_s() >= deadline {
+                return bytes;
+            }
+            self.board.step().unwrap();
+        }
+    }
+
+    fn now(&self) -> Duration {
+        Duration::from_secs_f64(self.board.time_s())
+    }
+}
+
+/// The shipped plant and default board options (115200 baud, no faults).
+pub fn board_options() -> BoardOptions {
+    BoardOptions {
+        plant: PlantConfig::shipped().unwrap(),
+        baud: 115_200,
+        faults: FaultOptions::default(),
+        load_cell_period_s: 0.01,
+    }
+}
+
+/// Accuracy the seed asks for (Sec. 3.8.1): legs 0.1 mm, jaw cables 0.2 mm.
+pub fn tolerance_um(index: usize) -> i32 {
+    if index < 6 {
+        100
+    } else {
+        200
+    }
+}
+
+/// Position in um that a given ADC reading stands for on the plant's pot,
+/// taking the centre of the count (what a bench calibration finds).
+fn um_at_counts(plant: &PlantConfig, index: usize, counts: u16) -> i32 {
+    let model = &plant.models[&plant.actuators[index].model];
+    let mv = (f64::from(counts) + 0.5) * plant.adc_reference_mv / 1024.0;
+    let fraction = (mv - model.pot_low_mv) / (model.pot_high_mv - model.pot_low_mv);
+    (fraction * model.stroke_mm * 1000.0).round() as i32
+}
+
+/// CONFIG_ACTUATOR for actuator `index` of `plant`: two-point calibration of its
+/// pot, stroke limits, and the firmware's default PI and fault settings.
+pub fn actuator_config(plant: &PlantConfig, index: usize) -> ActuatorConfig {
+    let wiring = &plant.actuators[index];
+    let stroke_um = (plant.models[&wiring.model].stroke_mm * 1000.0).round() as i32;
+    let leg = index < 6;
+    let (adc_a, adc_b) = (100, 900);
+    ActuatorConfig {
+        index: index as u8,
+        flags: ActuatorConfig::FLAG_ENABLED,
+        adc_a,
+        um_a: um_at_counts(plant, index, adc_a),
+        adc_b,
+        um_b: um_at_counts(plant, index, adc_b),
+        stroke_min_um: 0,
+        stroke_max_um: stroke_um,
+        kp_per_mm: 1.0,
+        ki_per_mm_s: 0.5,
+        integral_limit: 0.25,
+        max_duty: 4095,
+        min_duty: 800,
+        deadband_um: if leg { 30 } else { 80 },
+        tracking_limit_um: if leg { 2000 } else { 5000 },
+        tracking_time_ms: 1500,
+        stall_duty: 2000,
+        stall_um: 50,
+        stall_time_ms: 500,
+        adc_channel: index as u8,
+        motor: wiring.shield * 4 + (wiring.motor - 1),
+        pot_margin_counts: 0,
+    }
+}
+
+/// The protocol's defaults: watchdog 200 ms, PI at 250 Hz, idle telemetry 100 ms.
+pub const BOARD_CONFIG: BoardConfig = BoardConfig {
+    watchdog_ms: 200,
+    loop_rate_hz: 250,
+    idle_telemetry_ms: 100,
+};
+
+/// A host talking to one board.
+pub struct Client<T: Transport> {
+    pub transport: T,
+    decoder: Decoder,
+    seq: u16,
+    inbox: VecDeque<(Duration, Frame)>,
+    /// Every READY received (time, body).
+    pub readies: Vec<(Duration, Ready)>,
+    drops_before_ready: u64,
+}
+
+impl<T: Transport> Client<T> {
+    pub fn new(transport: T) -> Self {
+        Self {
+            transport,
+            decoder: Decoder::new(),
+            seq: 0,
+            inbox: VecDeque::new(),
+            readies: Vec::new(),
+            drops_before_ready: 0,
+        }
+    }
+
+    /// Frames this client's decoder dropped since the first READY (the board
+    /// must never send a bad one; bytes before READY may be stale, Sec. 2).
+    pub fn dropped(&self) -> u64 {
+        self.decoder.drops().total() - self.drops_before_ready
+    }
+
+    /// Send a message; returns its seq.
+    pub fn send(&mut self, message: &Message) -> u16 {
+        let seq = self.seq;
+        self.seq = self.seq.wrapping_add(1);
+        let bytes = encode(seq, message).unwrap();
+        self.transport.write(&bytes);
+        seq
+    }
+
+    /// Send raw bytes (corrupted frames, garbage).
+    pub fn send_raw(&mut self, bytes: &[u8]) {
+        self.transport.write(bytes);
+    }
+
+    /// Encode a message with the next seq without sending it.
+    pub fn encode_next(&mut self, message: &Message) -> Vec<u8> {
+        let seq = self.seq;
+        self.seq = self.seq.wrapping_add(1);
+        encode(seq, message).unwrap()
+    }
+
+    fn pump(&mut self, wait: Duration) {
+        let bytes = self.transport.read(wait);
+        let now = self.transport.now();
+        for byte in bytes {
+            let Some(Ok(frame)) = self.decoder.push(byte) else {
+                continue;
+            };
+            if let Message::Ready(ready) = &frame.message {
+                if self.readies.is_empty() {
+                    self.drops_before_ready = self.decoder.drops().total();
+                }
+                self.readies.push((now, *ready));
+            }
+            self.inbox.push_back((now, frame));
+        }
+    }
+
+    /// Next frame within `timeout`, with its arrival time.
+    pub fn recv(&mut self, timeout: Duration) -> Option<(Duration, Frame)> {
+        let deadline = self.transport.now() + timeout;
+        loop {
+            if let Some(frame) = self.inbox.pop_front() {
+                return Some(frame);
+            }
+            let now = self.transport.now();
+            if now >= deadline {
+                return None;
+            }
+            self.pump((deadline - now).min(Duration::from_millis(5)));
+        }
+    }
+
+    /// Wait for the first frame `pick` accepts, discarding others.
+    pub fn expect<R>(
+        &mut self,
+        timeout: Duration,
+        mut pick: impl FnMut(&Message) -> Option<R>,
+    ) -> Option<(Duration, R)> {
+        let deadline = self.transport.now() + timeout;
+        loop {
+            let left = deadline.checked_sub(self.transport.now())?;
+            let (at, frame) = self.recv(left)?;
+            if let Some(r) = pick(&frame.message) {
+                return Some((at, r));
+            }
+        }
+    }
+
+    /// HELLO every 250 ms until READY (protocol Sec. 2, step 1).
+    pub fn connect(&mut self) -> Ready {
+        for _ in 0..40 {
+            self.send(&Message::Hello);
+            if let Some((_, ready)) = self.expect(Duration::from_millis(250), |m| match m {
+                Message::Ready(r) => Some(*r),
+                _ => None,
+            }) {
+                return ready;
+            }
+        }
+        panic!("no READY within 10 s");
+    }
+
+    /// Send `message` until it is ACKed (a damaged line may eat a try);
+    /// an ERROR reply fails the test.
+    fn send_acked(&mut self, message: &Message) {
+        for _ in 0..5 {
+            let seq = self.send(message);
+            let reply = self.expect(Duration::from_millis(500), |m| match m {
+                Message::Ack(a) if a.acked_seq == seq => Some(Ok(())),
+                Message::Error(e) if e.rejected_seq == seq => Some(Err(*e)),
+                _ => None,
+            });
+            match reply {
+                Some((_, Ok(()))) => return,
+                Some((_, Err(e))) => panic!("{message:?} rejected: {e:?}"),
+                None => continue,
+            }
+        }
+        panic!("{message:?} never acknowledged");
+    }
+
+    /// Send CONFIG_BOARD and one CONFIG_ACTUATOR per actuator, each ACKed.
+    pub fn configure(&mut self, plant: &PlantConfig, board: BoardConfig) {
+        self.send_acked(&Message::ConfigBoard(board));
+        for index in 0..plant.actuators.len() {
+            self.send_acked(&Message::ConfigActuator(actuator_config(plant, index)));
+        }
+    }
+
+    /// Connect and configure: the full handshake.
+    pub fn handshake(&mut self, plant: &PlantConfig) -> Ready {
+        let ready = self.connect();
+        self.configure(plant, BOARD_CONFIG);
+        ready
+    }
+
+    /// Send SETPOINTS at `rate_hz` for at most `duration`, collecting the
+    /// TELEMETRY that comes back; stops early once `done` says so.
+    /// Returns (send times with seqs, telemetry with arrival times).
+    pub fn stream(
+        &mut self,
+        targets_um: &[i32],
+        rate_hz: f64,
+        duration: Duration,
+        mut done: impl FnMut(&Telemetry) -> bool,
+    ) -> Stream {
+        let period = Duration::from_secs_f64(1.0 / rate_hz);
+        let start = self.transport.now();
+        let mut next = start;
+        let mut stream = Stream::default();
+        while self.transport.now() < start + duration {
+            let now = self.transport.now();
+            if now >= next {
+                let seq = self.send(&Message::Setpoints(Setpoints {
+                    target_um: targets_um.to_vec(),
+                }));
+                stream.sent.push((now, seq));
+                next += period;
+            }
+            let wait = next.saturating_sub(self.transport.now());
+            let mut finished = false;
+            while let Some((at, frame)) = self.recv(wait) {
+                let frame_seq = frame.seq;
+                match frame.message {
+                    Message::Telemetry(t) => {
+                        finished = done(&t);
+                        stream.telemetry.push((at, t));
+                    }
+                    Message::Fault(f) => stream.faults.push((at, f.faults)),
+                    other => stream.other.push((at, frame_seq, other)),
+                }
+                if finished || self.transport.now() >= next {
+                    break;
+                }
+            }
+            if finished {
+                break;
+            }
+        }
+        stream
+    }
+}
+
+/// What one setpoint stream saw.
+#[derive(Default)]
+pub struct Stream {
+    pub sent: Vec<(Duration, u16)>,
+    pub telemetry: Vec<(Duration, Telemetry)>,
+    pub faults: Vec<(Duration, Faults)>,
+    pub other: Vec<(Duration, u16, Message)>,
+}
+
+/// Targets inside every stroke, different per actuator and away from the start.
+pub fn targets_um() -> Vec<i32> {
+    vec![
+        3000, 7000, 4200, 6300, 2500, 8000, 20000, 31000, 14000, 37500,
+    ]
+}
+
+/// True if every actuator is within the L12 accuracy of its target.
+pub fn within_accuracy(t: &Telemetry, targets_um: &[i32]) -> bool {
+    t.actuators.len() == targets_um.len()
+        && t.actuators
+            .iter()
+            .zip(targets_um)
+            .enumerate()
+            .all(|(i, (a, &target))| (a.position_um - target).abs() <= tolerance_um(i))
+}
+
+/// True if the telemetry says the board is running, all settled, no faults.
+pub fn settled(t: &Telemetry, targets_um: &[i32]) -> bool {
+    t.state == BoardState::Running
+        && t.faults.is_empty()
+        && t.settled_mask == (1u16 << targets_um.len()) - 1
+        && within_accuracy(t, targets_um)
+}
+
+/// Seconds in a Duration, for messages.
+pub fn secs(d: Duration) -> f64 {
+    d.as_secs_f64()
+}

@@ -1,0 +1,308 @@
+//! The behaviour every board must show on the wire (issue 3, "What must be
+//! shown"), written once and run against the in-process emulator, the native
+//! emulator over a pty and the real firmware in simavr.
+
+use std::time::Duration;
+
+use pcr_board::PlantConfig;
+use pcr_link::message::{BoardState, FaultAck, Faults, Setpoints, Telemetry};
+use pcr_link::{Frame, Message};
+
+use super::{secs, settled, targets_um, within_accuracy, Client, Stream, Transport, BOARD_CONFIG};
+
+/// Consecutive settled telemetry frames that count as "settled".
+const SETTLED_FRAMES: usize = 10;
+
+/// Stream `targets` at `rate_hz` until SETTLED_FRAMES consecutive TELEMETRY
+/// frames report every actuator settled within the L12 accuracy.
+pub fn drive_until_settled<T: Transport>(
+    client: &mut Client<T>,
+    targets: &[i32],
+    rate_hz: f64,
+) -> Stream {
+    let mut run = 0;
+    let stream = client.stream(targets, rate_hz, Duration::from_secs(8), |t| {
+        run = if settled(t, targets) { run + 1 } else { 0 };
+        run >= SETTLED_FRAMES
+    });
+    let last = stream.telemetry.last().map(|(_, t)| t.clone());
+    assert!(
+        run >= SETTLED_FRAMES,
+        "did not settle at {rate_hz} Hz; last telemetry {last:?}"
+    );
+    assert!(
+        stream.faults.is_empty(),
+        "faults while driving: {:?}",
+        stream.faults
+    );
+    stream
+}
+
+/// Handshake, then 25 Hz setpoints: all ten actuators settle and telemetry says so.
+pub fn handshake_and_settle_at_25_hz<T: Transport>(
+    client: &mut Client<T>,
+    plant: &PlantConfig,
+) -> Stream {
+    let ready = client.handshake(plant);
+    assert_eq!(ready.protocol_version, 1);
+    assert_eq!(usize::from(ready.actuator_count), plant.actuators.len());
+    let targets = targets_um();
+    let stream = drive_until_settled(client, &targets, 25.0);
+    // Every TELEMETRY echoes a SETPOINTS seq that was sent, in order.
+    let sent: Vec<u16> = stream.sent.iter().map(|&(_, seq)| seq).collect();
+    let echoed: Vec<u16> = stream
+        .telemetry
+        .iter()
+        .map(|(_, t)| t.setpoint_seq)
+        .collect();
+    assert!(
+        echoed.iter().all(|s| sent.contains(s)),
+        "echoed {echoed:?}, sent {sent:?}"
+    );
+    assert!(echoed.windows(2).all(|w| w[0] <= w[1]));
+    assert_eq!(
+        client.dropped(),
+        0,
+        "the board sent a frame the host could not decode"
+    );
+    stream
+}
+
+/// After setpoints stop, the watchdog brakes within its timeout, reports it,
+/// and motion resumes only on fresh setpoints after FAULT_ACK.
+pub fn watchdog_brakes_and_recovers<T: Transport>(
+    client: &mut Client<T>,
+    last_setpoint_at: Duration,
+) {
+    let watchdog = Duration::from_millis(u64::from(BOARD_CONFIG.watchdog_ms));
+    let (fault_at, faults) = client
+        .expect(Duration::from_secs(2), |m| match m {
+            Message::Fault(f) => Some(f.faults),
+            _ => None,
+        })
+        .expect("no FAULT after setpoints stopped");
+    assert!(faults.contains(Faults::WATCHDOG), "{faults:?}");
+    let latency = fault_at.saturating_sub(last_setpoint_at);
+    // The board starts timing when the frame arrives (after our send), so the
+    // fault cannot come early; late by at most a PI tick plus transport slack.
+    assert!(
+        latency >= watchdog - Duration::from_millis(5),
+        "watchdog fired early: {}",
+        secs(latency)
+    );
+    assert!(
+        latency <= watchdog + Duration::from_millis(120),
+        "watchdog late: {} s",
+        secs(latency)
+    );
+    let braked = next_telemetry(client);
+    assert_eq!(braked.state, BoardState::Faulted);
+    assert!(
+        braked.actuators.iter().all(|a| a.output == 0),
+        "motors not braked: {braked:?}"
+    );
+    // Setpoints while faulted are answered but not obeyed.
+    let held: Vec<i32> = braked.actuators.iter().map(|a| a.position_um).collect();
+    let away: Vec<i32> = held.iter().map(|&p| p + 1000).collect();
+    client.send(&Message::Setpoints(Setpoints {
+        target_um: away.clone(),
+    }));
+    let still = next_telemetry(client);
+    assert_eq!(still.state, BoardState::Faulted);
+    assert!(still.actuators.iter().all(|a| a.output == 0));
+    // FAULT_ACK, then fresh setpoints move the board again.
+    let seq = client.send(&Message::FaultAck(FaultAck {
+        clear_mask: Faults::ALL,
+    }));
+    client
+        .expect(Duration::from_secs(1), |m| {
+            matches!(m, Message::Ack(a) if a.acked_seq == seq).then_some(())
+        })
+        .expect("FAULT_ACK not acknowledged");
+    drive_until_settled(client, &away, 25.0);
+}
+
+/// The next TELEMETRY frame.
+pub fn next_telemetry<T: Transport>(client: &mut Client<T>) -> Telemetry {
+    client
+        .expect(Duration::from_secs(1), |m| match m {
+            Message::Telemetry(t) => Some(t.clone()),
+            _ => None,
+        })
+        .expect("no TELEMETRY")
+        .1
+}
+
+/// A board reset (triggered by `reset`) is seen by the host: an unsolicited
+/// READY, and board time going backwards.
+pub fn reset_is_detected<T: Transport>(
+    client: &mut Client<T>,
+    plant: &PlantConfig,
+    reset: impl FnOnce(),
+) {
+    let targets = targets_um();
+    let before = client.stream(&targets, 25.0, Duration::from_millis(400), |_| false);
+    let time_before = before
+        .telemetry
+        .last()
+        .expect("telemetry before the reset")
+        .1
+        .board_time_ms;
+    assert!(time_before > 500, "the board had been running");
+    let readies = client.readies.len();
+    reset();
+    let ready = client
+        .expect(Duration::from_secs(3), |m| match m {
+            Message::Ready(r) => Some(*r),
+            _ => None,
+        })
+        .expect("no READY after the reset")
+        .1;
+    assert_eq!(client.readies.len(), readies + 1);
+    assert_eq!(ready.state, BoardState::Idle, "state is lost");
+    let after = next_telemetry(client);
+    assert!(after.board_time_ms < time_before, "board time went back");
+    // The host repeats the configuration (protocol Sec. 2, step 5) and drives on.
+    client.configure(plant, BOARD_CONFIG);
+    drive_until_settled(client, &targets, 25.0);
+}
+
+/// Frames damaged on the line are counted in rx_dropped and never obeyed.
+pub fn corruption_is_counted_not_obeyed<T: Transport>(client: &mut Client<T>, targets: &[i32]) {
+    let first = next_telemetry(client);
+    assert!(within_accuracy(&first, targets));
+    let dropped_before = first.rx_dropped;
+    let away: Vec<i32> = targets.iter().map(|&t| t + 1500).collect();
+    let mut bad_frames = 0;
+    for variant in 0..12 {
+        let mut frame = client.encode_next(&Message::Setpoints(Setpoints {
+            target_um: away.clone(),
+        }));
+        let last = frame.len() - 1; // keep the delimiter
+        match variant % 4 {
+            0 => flip(&mut frame[3 + variant], 0x10), // one bit flipped in the body
+            1 => flip(&mut frame[last - 1], 0xFF),    // CRC byte destroyed
+            2 => frame.drain(10..14).for_each(drop),  // truncated
+            _ => frame[5..9].copy_from_slice(&[0x55; 4]), // a burst of garbage
+        }
+        client.send_raw(&frame);
+        bad_frames += 1;
+        // Keep the watchdog fed with valid setpoints to the old targets.
+        let stream = client.stream(targets, 25.0, Duration::from_millis(80), |_| false);
+        for (_, t) in &stream.telemetry {
+            assert!(
+                within_accuracy(t, targets),
+                "a damaged frame was obeyed: {t:?}"
+            );
+        }
+    }
+    let stream = client.stream(targets, 25.0, Duration::from_millis(300), |_| false);
+    let last = &stream.telemetry.last().expect("telemetry").1;
+    assert!(within_accuracy(last, targets));
+    assert_eq!(last.faults, Faults(0));
+    assert_eq!(
+        u32::from(last.rx_dropped) - u32::from(dropped_before),
+        bad_frames,
+        "every damaged frame counted exactly once"
+    );
+}
+
+/// 100 Hz setpoints: the board accepts them (the last one is echoed), settles
+/// and holds without faults, answers at least `min_answered` of them (scaled
+/// down by the board's time rate when it runs slower than real time: the
+/// setpoints then arrive faster than 100 Hz of its own time) with
+/// their TELEMETRY and drops at most `max_dropped` of the frames it receives.
+pub fn hundred_hz_works<T: Transport>(client: &mut Client<T>, min_answered: f64, max_dropped: f64) {
+    let targets: Vec<i32> = targets_um().iter().map(|&t| t - 500).collect();
+    let stream = drive_until_settled(client, &targets, 100.0);
+    let dropped_before = stream.telemetry.last().map_or(0, |(_, t)| t.rx_dropped);
+    let mut fixed = client.stream(&targets, 100.0, Duration::from_secs(2), |_| false);
+    // Collect the replies still on the way, up to the one echoing the last
+    // setpoints (a skipped reply is made good by the next idle TELEMETRY).
+    let last_sent = fixed.sent.last().expect("setpoints sent").1;
+    let deadline = client.transport.now() + Duration::from_secs(1);
+    while fixed
+        .telemetry
+        .last()
+        .is_none_or(|(_, t)| t.setpoint_seq != last_sent)
+    {
+        let Some(left) = deadline.checked_sub(client.transport.now()) else {
+            break;
+        };
+        if let Some((
+            at,
+            Frame {
+                message: Message::Telemetry(t),
+                ..
+            },
+        )) = client.recv(left)
+        {
+            fixed.telemetry.push((at, t));
+        }
+    }
+    let sent = fixed.sent.len();
+    let answered = fixed
+        .sent
+        .iter()
+        .filter(|(_, seq)| fixed.telemetry.iter().any(|(_, t)| t.setpoint_seq == *seq))
+        .count();
+    let last = &fixed.telemetry.last().expect("telemetry at 100 Hz").1;
+    let dropped = last.rx_dropped - dropped_before;
+    let report = format!(
+        "{answered}/{sent} answered, {dropped} dropped, board/wall time {:.3}, loop_us_max {:?}, overruns {}",
+        board_time_rate(&fixed),
+        fixed.telemetry.iter().map(|(_, t)| t.loop_us_max).max(),
+        last.loop_overruns,
+    );
+    eprintln!("100 Hz: {report}");
+    assert!(sent >= 190, "only {sent} setpoints went out in 2 s");
+    assert_eq!(
+        last.setpoint_seq, last_sent,
+        "the last setpoints were accepted: {report}"
+    );
+    let rate = board_time_rate(&fixed);
+    let required = min_answered * if rate.is_finite() { rate.min(1.0) } else { 1.0 };
+    assert!(answered as f64 >= required * sent as f64, "{report}");
+    assert!(f64::from(dropped) <= max_dropped * sent as f64, "{report}");
+    for (_, t) in &fixed.telemetry {
+        assert!(
+            t.state == BoardState::Running && t.faults.is_empty(),
+            "{t:?}"
+        );
+        assert!(
+            within_accuracy(t, &targets),
+            "left the L12 accuracy while holding: {t:?}"
+        );
+    }
+    assert_eq!(client.dropped(), 0);
+}
+
+/// Board time per wall time while the board took in a stream's setpoints
+/// (1 = in step; below 1 the board runs slower than real time, as simavr does
+/// on a loaded machine). Board side: the board times of the first and last
+/// answered setpoints; wall side: when those setpoints were sent.
+fn board_time_rate(stream: &Stream) -> f64 {
+    let sent_at = |seq: u16| {
+        stream
+            .sent
+            .iter()
+            .find(|(_, s)| *s == seq)
+            .map(|(at, _)| *at)
+    };
+    let answered: Vec<(Duration, u32)> = stream
+        .telemetry
+        .iter()
+        .filter_map(|(_, t)| sent_at(t.setpoint_seq).map(|at| (at, t.board_time_ms)))
+        .collect();
+    match (answered.first(), answered.last()) {
+        (Some(&(w0, b0)), Some(&(w1, b1))) if w1 > w0 => {
+            f64::from(b1.saturating_sub(b0)) * 1e-3 / (w1 - w0).as_secs_f64()
+        }
+        _ => f64::NAN,
+    }
+}
+
+/// Damage a byte without creating a 0x00 (which would split it into two frames).
+fn flip(byte: &mut u8, mask: u8) {
+    *byte ^= if *byte == mask { mask >> 1 } else { mask };
+}

@@ -1,0 +1,96 @@
+//! The real firmware (the Mega 2560 ELF from `make -C firmware`) in simavr,
+//! driven by the same test client and scenarios as the native emulator.
+//! Without the ELF or the simavr host the tests skip with a notice, except
+//! under CI=true, where they fail loudly.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
+mod common;
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use common::scenarios::{
+    corruption_is_counted_not_obeyed, handshake_and_settle_at_25_hz, hundred_hz_works,
+    reset_is_detected, watchdog_brakes_and_recovers,
+};
+use common::{board_options, targets_um, Client, PtyTransport};
+use pcr_board::{SimavrBoard, SimavrError, SimavrOptions};
+
+/// One simulated AVR at a time: each takes a good part of a core.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn firmware_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../firmware")
+}
+
+/// Start simavr, or None (skip) when the tools are missing outside CI.
+fn start(name: &str) -> Option<(SimavrBoard, Client<PtyTransport>)> {
+    let link = std::env::temp_dir().join(format!("pcr-simavr-{name}-{}", std::process::id()));
+    let options =
+        SimavrOptions::in_firmware_dir(&firmware_dir(), board_options().plant, Some(link));
+    match SimavrBoard::start(&options) {
+        Ok(board) => {
+            let client = Client::new(PtyTransport::open(board.link_path()));
+            Some((board, client))
+        }
+        Err(e @ SimavrError::Missing { .. }) if std::env::var("CI").as_deref() != Ok("true") => {
+            eprintln!("SKIPPED (not in CI): {e}");
+            None
+        }
+        Err(e) => panic!("cannot run the firmware in simavr: {e}"),
+    }
+}
+
+#[test]
+fn simavr_handshake_settle_and_watchdog() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some((board, mut client)) = start("watchdog") else {
+        return;
+    };
+    let stream = handshake_and_settle_at_25_hz(&mut client, &board_options().plant);
+    watchdog_brakes_and_recovers(&mut client, stream.sent.last().unwrap().0);
+    board.stop().unwrap();
+}
+
+#[test]
+fn simavr_board_reset_is_detected() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some((board, mut client)) = start("reset") else {
+        return;
+    };
+    handshake_and_settle_at_25_hz(&mut client, &board_options().plant);
+    reset_is_detected(&mut client, &board_options().plant, || {
+        board.reset().unwrap()
+    });
+    board.stop().unwrap();
+}
+
+#[test]
+fn simavr_corrupted_frames_are_counted_not_obeyed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some((board, mut client)) = start("corrupt") else {
+        return;
+    };
+    handshake_and_settle_at_25_hz(&mut client, &board_options().plant);
+    corruption_is_counted_not_obeyed(&mut client, &targets_um());
+    board.stop().unwrap();
+}
+
+#[test]
+fn simavr_100_hz_works() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some((board, mut client)) = start("100hz") else {
+        return;
+    };
+    client.handshake(&board_options().plant);
+    // At 115200 baud TELEMETRY fills 79 % of the uplink, and the simulated
+    // AVR's PI tick (ten analogRead plus blocking I2C) takes ~2.4-3.1 ms of
+    // its 4 ms period. When the simulation lags wall time (a loaded machine),
+    // replies back up and the firmware drops those that no longer fit its
+    // 512-byte TX queue. Measured here (see the "100 Hz:" line printed):
+    // 200/200 answered at board/wall time 0.93, 150/200 at 0.70 (load 8.6 on
+    // two cores); every setpoint is still accepted and obeyed.
+    hundred_hz_works(&mut client, 0.8, 0.01);
+    board.stop().unwrap();
+}

@@ -1,0 +1,200 @@
+//! `pcr solve`: arguments, batch lines, and the problem they describe (knowns in SI).
+
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+use serde::Deserialize;
+
+use crate::report::{print_human, Report};
+use crate::session::Session;
+use crate::{CliError, Outcome};
+
+const MM: f64 = 1e-3;
+
+/// Arguments of `pcr solve`. Which knowns are given picks the formulation (Table 3.3):
+/// `--q-mm` forward F_qw; `--pose` inverse F_gw; `--q-mm --tau-n` actuation-based wrench
+/// sensing F_qtau; `--pose --q-mm` F_gq; `--pose --tau-n` F_gtau; `--tau-n` F_tauw.
+#[derive(Debug, clap::Args)]
+pub struct SolveArgs {
+    /// Robot configuration file (config/*.toml).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Actuator displacements from home, one per leg, mm.
+    #[arg(
+        long = "q-mm",
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        num_args = 1
+    )]
+    pub q_mm: Option<Vec<f64>>,
+    /// End-effector pose `x,y,z,rx,ry,rz`: position in mm, rotation vector in deg.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    pub pose: Option<Vec<f64>>,
+    /// Applied tip wrench `Fx,Fy,Fz,Mx,My,Mz` in N and N*m, global frame, at the
+    /// end-effector centroid. Zero when absent (for formulations where it is known).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    pub wrench: Option<Vec<f64>>,
+    /// Actuator forces `tau_i = -n_iz(0)`, one per leg, N (positive: tension).
+    #[arg(
+        long = "tau-n",
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        num_args = 1
+    )]
+    pub tau_n: Option<Vec<f64>>,
+    /// Solve every JSON line of FILE (`{"q_mm": [...]}` or `{"pose": [...]}`, optional
+    /// `"wrench"`, `"tau_n"`), warm-starting along the file; print one JSON object per line.
+    #[arg(long, conflicts_with_all = ["q_mm", "pose", "wrench", "tau_n"])]
+    pub batch: Option<PathBuf>,
+    /// Print one JSON object (SI units) instead of a human-readable report.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The knowns of one problem, in SI units; absent means unknown (the wrench defaults to
+/// zero where the formulation needs it known).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Request {
+    /// Actuator displacements, m.
+    pub q_m: Option<Vec<f64>>,
+    /// End-effector pose.
+    pub pose: Option<Isometry3<f64>>,
+    /// Applied wrench `[F; M]`, N and N*m.
+    pub wrench: Option<Vector6<f64>>,
+    /// Actuator forces, N.
+    pub tau_n: Option<Vec<f64>>,
+}
+
+/// One line of a `--batch` file; the same units as the flags.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BatchLine {
+    q_mm: Option<Vec<f64>>,
+    pose: Option<Vec<f64>>,
+    wrench: Option<Vec<f64>>,
+    tau_n: Option<Vec<f64>>,
+}
+
+impl Request {
+    /// Builds a request from values in the units of the command line.
+    fn from_edge_units(
+        q_mm: Option<&[f64]>,
+        pose: Option<&[f64]>,
+        wrench: Option<&[f64]>,
+        tau_n: Option<&[f64]>,
+    ) -> Result<Self, String> {
+        let pose = pose.map(pose_from_mm_deg).transpose()?;
+        let wrench = wrench
+            .map(|w| fixed::<6>("wrench", w).map(Vector6::from))
+            .transpose()?;
+        let finite = |name: &str, values: &[f64]| -> Result<Vec<f64>, String> {
+            match values.iter().all(|v| v.is_finite()) {
+                true => Ok(values.to_vec()),
+                false => Err(format!("{name}: every value must be a finite number")),
+            }
+        };
+        Ok(Self {
+            q_m: q_mm
+                .map(|q| finite("q_mm", q))
+                .transpose()?
+                .map(|q| q.iter().map(|v| v * MM).collect()),
+            pose,
+            wrench,
+            tau_n: tau_n.map(|t| finite("tau_n", t)).transpose()?,
+        })
+    }
+}
+
+/// `x,y,z` mm and a rotation vector in deg to a pose.
+fn pose_from_mm_deg(values: &[f64]) -> Result<Isometry3<f64>, String> {
+    let v = fixed::<6>("pose", values)?;
+    let rotation = Vector3::new(v[3], v[4], v[5]).map(f64::to_radians);
+    Ok(Isometry3::from_parts(
+        Translation3::new(v[0] * MM, v[1] * MM, v[2] * MM),
+        UnitQuaternion::from_scaled_axis(rotation),
+    ))
+}
+
+fn fixed<const N: usize>(name: &str, values: &[f64]) -> Result<[f64; N], String> {
+    let array: [f64; N] = values.try_into().map_err(|_| {
+        format!(
+            "{name}: expected {N} comma-separated numbers, got {}",
+            values.len()
+        )
+    })?;
+    match array.iter().all(|v| v.is_finite()) {
+        true => Ok(array),
+        false => Err(format!("{name}: every value must be a finite number")),
+    }
+}
+
+/// Runs `pcr solve`.
+pub fn run_solve(args: &SolveArgs) -> Result<Outcome, CliError> {
+    let config = pcr_config::load(&args.config)?;
+    let mut session = Session::new(config.robot.params)?;
+    match &args.batch {
+        Some(path) => run_batch(&mut session, path),
+        None => {
+            let request = Request::from_edge_units(
+                args.q_mm.as_deref(),
+                args.pose.as_deref(),
+                args.wrench.as_deref(),
+                args.tau_n.as_deref(),
+            )
+            .map_err(CliError::Usage)?;
+            let report = session.solve(&request).map_err(CliError::Usage)?;
+            let mut out = std::io::stdout().lock();
+            match args.json {
+                true => writeln!(out, "{}", report.to_json())?,
+                false => print_human(&mut out, &config.robot.name, &report)?,
+            }
+            Ok(outcome_of(&report))
+        }
+    }
+}
+
+fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, CliError> {
+    let name = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|source| CliError::Read {
+        path: name.clone(),
+        source,
+    })?;
+    let mut out = std::io::stdout().lock();
+    let mut outcome = Outcome::Success;
+    for (index, line) in std::io::BufReader::new(file).lines().enumerate() {
+        let line = line.map_err(|source| CliError::Read {
+            path: name.clone(),
+            source,
+        })?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad_line = |message: String| CliError::BatchLine {
+            path: name.clone(),
+            line: index + 1,
+            message,
+        };
+        let parsed: BatchLine = serde_json::from_str(&line).map_err(|e| bad_line(e.to_string()))?;
+        let request = Request::from_edge_units(
+            parsed.q_mm.as_deref(),
+            parsed.pose.as_deref(),
+            parsed.wrench.as_deref(),
+            parsed.tau_n.as_deref(),
+        )
+        .map_err(bad_line)?;
+        let report = session.solve(&request).map_err(bad_line)?;
+        writeln!(out, "{}", report.to_json())?;
+        if outcome_of(&report) == Outcome::SolveFailed {
+            outcome = Outcome::SolveFailed;
+        }
+    }
+    Ok(outcome)
+}
+
+fn outcome_of(report: &Report) -> Outcome {
+    match report.converged {
+        true => Outcome::Success,
+        false => Outcome::SolveFailed,
+    }
+}

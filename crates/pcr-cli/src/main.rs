@@ -1,0 +1,106 @@
+//! `pcr`: the command line of pcr-teleop for lab users and scripts.
+//!
+//! - `pcr solve` solves one kinetostatic problem (forward, inverse, wrench sensing, ...)
+//!   of a configured robot and prints the solution with its J, C, K, W matrices;
+//!   `--batch FILE` solves JSON lines warm-started along the file.
+//! - `pcr bench` measures the solver on the published benchmark and a teleoperation step.
+//! - `pcr calibrate-jaws` fits the jaws' pulley diameters from measured jaw angles.
+//!
+//! Exit codes: 0 success; 1 a solve did not converge (the JSON says why); 2 bad usage,
+//! bad configuration or unreadable input.
+
+mod args;
+mod bench;
+mod calibrate;
+mod report;
+mod session;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Exit code for a solve that did not converge.
+const EXIT_SOLVE_FAILED: u8 = 1;
+/// Exit code for bad usage, configuration or input.
+const EXIT_BAD_INPUT: u8 = 2;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "pcr",
+    version,
+    about = "Kinetostatics, benchmarks and tools for parallel continuum robots"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Solve one problem (or a batch) for a configured robot.
+    Solve(args::SolveArgs),
+    /// Benchmark the solver: the published inverse benchmark and a teleoperation step.
+    Bench(bench::BenchArgs),
+    /// Fit the jaws' pulley diameters from measured jaw angles (seed Sec. 3.8.2).
+    CalibrateJaws(calibrate::CalibrateArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Command::Solve(args) => args::run_solve(&args),
+        Command::Bench(args) => bench::run(&args),
+        Command::CalibrateJaws(args) => calibrate::run(&args),
+    };
+    match outcome {
+        Ok(Outcome::Success) => ExitCode::SUCCESS,
+        Ok(Outcome::SolveFailed) => ExitCode::from(EXIT_SOLVE_FAILED),
+        Err(error) => {
+            eprintln!("pcr: {error}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+    }
+}
+
+/// How a command ended when it did not hit an input error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Everything converged.
+    Success,
+    /// At least one solve failed; its status was printed.
+    SolveFailed,
+}
+
+/// An error that stops a command before or while it runs: bad configuration, bad
+/// arguments, unreadable or malformed input.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The configuration file is unreadable or invalid.
+    #[error(transparent)]
+    Config(#[from] pcr_config::ConfigError),
+    /// The arguments do not describe a problem.
+    #[error("{0}")]
+    Usage(String),
+    /// A batch file could not be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// What the OS said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A batch line is not a valid request.
+    #[error("{path}:{line}: {message}")]
+    BatchLine {
+        /// The file.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing the output failed.
+    #[error("cannot write output: {0}")]
+    Write(#[from] std::io::Error),
+}

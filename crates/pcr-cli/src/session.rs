@@ -1,0 +1,216 @@
+//! A solving session: one robot, one solver per formulation, and the state carried from
+//! one solve to the next (the warm start of `--batch`).
+
+use std::collections::HashMap;
+
+use nalgebra::{Isometry3, Vector6};
+use pcr_model::{
+    FailureKind, Formulation, MatrixWorkspace, Robot, RobotParams, RobotState, SolveStats, Solver,
+    SolverOptions,
+};
+
+use crate::args::Request;
+use crate::report::{MatricesReport, PoseReport, Report};
+use crate::CliError;
+
+/// Solvers and warm-start state for one robot.
+pub struct Session {
+    robot: Robot,
+    solvers: HashMap<Formulation, Solver>,
+    matrices: MatrixWorkspace,
+    /// The last converged state, the starting point of the next solve.
+    state: Option<RobotState>,
+}
+
+impl Session {
+    /// A session for a robot whose parameters were validated by the configuration loader.
+    pub fn new(params: RobotParams) -> Result<Self, CliError> {
+        let robot = Robot::new(params).map_err(|e| CliError::Usage(e.to_string()))?;
+        Ok(Self {
+            matrices: MatrixWorkspace::new(robot.clone()),
+            robot,
+            solvers: HashMap::new(),
+            state: None,
+        })
+    }
+
+    /// Solves one request, warm-started from the previous converged solution. `Err` means
+    /// the request itself is malformed (wrong number of values, an impossible combination
+    /// of knowns); a solve that does not converge is an `Ok` report with `converged: false`.
+    pub fn solve(&mut self, request: &Request) -> Result<Report, String> {
+        let formulation = formulation_of(request)?;
+        let mut state = self.starting_state(request)?;
+        apply_knowns(&mut state, request, formulation);
+        let solver = self.solvers.entry(formulation).or_insert_with(|| {
+            Solver::new(self.robot.clone(), formulation, SolverOptions::default())
+        });
+        Ok(match solver.solve(&mut state) {
+            Ok(stats) => {
+                let report = self.converged_report(formulation, &stats, &state);
+                self.state = Some(state);
+                report
+            }
+            Err(error) => failed_report(formulation, error.kind, &error.stats),
+        })
+    }
+
+    /// The previous solution, or a straight-rod guess at the requested pose (home if none).
+    fn starting_state(&self, request: &Request) -> Result<RobotState, String> {
+        let n = self.robot.leg_count();
+        for (name, values) in [("q_mm", &request.q_m), ("tau_n", &request.tau_n)] {
+            if let Some(values) = values.as_ref().filter(|v| v.len() != n) {
+                return Err(format!(
+                    "{name}: expected {n} values (one per leg), got {}",
+                    values.len()
+                ));
+            }
+        }
+        if let Some(state) = &self.state {
+            return Ok(state.clone());
+        }
+        let home = Isometry3::translation(0.0, 0.0, self.robot.params().nominal_length_m);
+        let pose = request.pose.unwrap_or(home);
+        let q: Vec<f64> = match &request.q_m {
+            Some(q) => q.clone(),
+            None => (0..n)
+                .map(|i| self.robot.straight_leg_actuation(&pose, i))
+                .collect(),
+        };
+        Ok(self.robot.straight_guess(pose, &q))
+    }
+
+    fn converged_report(
+        &mut self,
+        formulation: Formulation,
+        stats: &SolveStats,
+        state: &RobotState,
+    ) -> Report {
+        let strain = self.robot.strains(state);
+        let max_strain = strain.iter().copied().fold(0.0, f64::max);
+        let w = state.wrench;
+        Report {
+            formulation: formulation_name(formulation),
+            converged: true,
+            status: "converged",
+            iterations: stats.iterations,
+            residual_norm: stats.residual_norm,
+            pose: Some(PoseReport::from(&state.pose)),
+            q_m: Some(state.legs.iter().map(|l| l.q_m).collect()),
+            tau_n: Some(state.legs.iter().map(|l| l.tau_n).collect()),
+            wrench: Some([w[0], w[1], w[2], w[3], w[4], w[5]]),
+            strain: Some(strain),
+            max_strain: Some(max_strain),
+            within_stroke: Some(self.within_stroke(state)),
+            matrices: self
+                .matrices
+                .compute(state)
+                .as_ref()
+                .map(MatricesReport::from),
+        }
+    }
+}
+
+impl Session {
+    fn within_stroke(&self, state: &RobotState) -> bool {
+        let mut legs = self.robot.params().legs.iter().zip(&state.legs);
+        legs.all(|(geometry, leg)| geometry.stroke.contains(leg.q_m))
+    }
+}
+
+fn failed_report(formulation: Formulation, kind: FailureKind, stats: &SolveStats) -> Report {
+    Report {
+        formulation: formulation_name(formulation),
+        converged: false,
+        status: match kind {
+            FailureKind::MaxIterations => "max_iterations",
+            FailureKind::Diverged => "diverged",
+            FailureKind::Stalled => "stalled",
+            FailureKind::Singular => "singular",
+            FailureKind::InvalidInput => "invalid_input",
+        },
+        iterations: stats.iterations,
+        residual_norm: stats.residual_norm,
+        pose: None,
+        q_m: None,
+        tau_n: None,
+        wrench: None,
+        strain: None,
+        max_strain: None,
+        within_stroke: None,
+        matrices: None,
+    }
+}
+
+/// Which formulation the given knowns call for (Table 3.3).
+fn formulation_of(request: &Request) -> Result<Formulation, String> {
+    let known = (
+        request.pose.is_some(),
+        request.q_m.is_some(),
+        request.tau_n.is_some(),
+    );
+    let formulation = match known {
+        (false, true, false) => Formulation::ForwardQW,
+        (true, false, false) => Formulation::InverseGW,
+        (false, true, true) => Formulation::SensingQTau,
+        (true, true, false) => Formulation::DeflectionGQ,
+        (true, false, true) => Formulation::DeflectionGTau,
+        (false, false, true) => Formulation::ForceTauW,
+        (false, false, false) => {
+            return Err("give --q-mm, --pose or --tau-n (or two of them)".into())
+        }
+        (true, true, true) => {
+            return Err("pose, q and tau together over-determine the problem".into())
+        }
+    };
+    if wrench_is_output(formulation) && request.wrench.is_some() {
+        return Err(format!(
+            "the wrench is an output of {}: do not give it",
+            formulation_name(formulation)
+        ));
+    }
+    Ok(formulation)
+}
+
+/// Whether a formulation solves for the wrench (the wrench-sensing ones).
+fn wrench_is_output(formulation: Formulation) -> bool {
+    matches!(
+        formulation,
+        Formulation::SensingQTau | Formulation::DeflectionGQ | Formulation::DeflectionGTau
+    )
+}
+
+/// Writes the knowns of `request` into `state`; a known wrench defaults to zero.
+fn apply_knowns(state: &mut RobotState, request: &Request, formulation: Formulation) {
+    if let Some(pose) = request.pose {
+        state.pose = pose;
+    }
+    if let Some(q) = &request.q_m {
+        state
+            .legs
+            .iter_mut()
+            .zip(q)
+            .for_each(|(leg, q)| leg.q_m = *q);
+    }
+    if let Some(tau) = &request.tau_n {
+        state
+            .legs
+            .iter_mut()
+            .zip(tau)
+            .for_each(|(leg, tau)| leg.tau_n = *tau);
+    }
+    if !wrench_is_output(formulation) {
+        state.wrench = request.wrench.unwrap_or_else(Vector6::zeros);
+    }
+}
+
+/// The seed's name of a formulation.
+pub fn formulation_name(formulation: Formulation) -> &'static str {
+    match formulation {
+        Formulation::ForwardQW => "F_qw",
+        Formulation::InverseGW => "F_gw",
+        Formulation::SensingQTau => "F_qtau",
+        Formulation::DeflectionGQ => "F_gq",
+        Formulation::DeflectionGTau => "F_gtau",
+        Formulation::ForceTauW => "F_tauw",
+    }
+}

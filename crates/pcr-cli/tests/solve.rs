@@ -1,0 +1,359 @@
+//! `pcr solve` and `pcr bench` as a lab script calls them: the binary, its JSON and its
+//! exit codes.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn pcr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pcr"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .expect("pcr runs")
+}
+
+fn json_of(output: &Output) -> Value {
+    let text = String::from_utf8_lossy(&output.stdout);
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("not JSON ({e}): {text}"))
+}
+
+fn numbers(value: &Value) -> Vec<f64> {
+    value
+        .as_array()
+        .expect("array")
+        .iter()
+        .map(|v| v.as_f64().expect("number"))
+        .collect()
+}
+
+#[test]
+fn forward_solve_of_the_prototype_at_home_prints_the_documented_json() {
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/prototype-406.toml",
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = json_of(&out);
+    assert_eq!(json["converged"], true);
+    assert_eq!(json["formulation"], "F_qw");
+    let position = numbers(&json["pose"]["position_m"]);
+    assert!(
+        position[0].abs() < 1e-9 && position[1].abs() < 1e-9,
+        "{position:?}"
+    );
+    assert!(
+        (position[2] - 0.400).abs() < 0.002,
+        "height {}",
+        position[2]
+    );
+    let rotation = &json["pose"]["rotation"];
+    for i in 0..3 {
+        for j in 0..3 {
+            let expected = if i == j { 1.0 } else { 0.0 };
+            assert!((rotation[i][j].as_f64().unwrap() - expected).abs() < 1e-9);
+        }
+    }
+    assert_eq!(numbers(&json["q_m"]).len(), 6);
+    assert_eq!(json["within_stroke"], true);
+    assert_eq!(numbers(&json["tau_n"]).len(), 6);
+    assert_eq!(numbers(&json["wrench"]).len(), 6);
+    let strain = numbers(&json["strain"]);
+    let max = json["max_strain"].as_f64().unwrap();
+    assert!(strain.iter().all(|s| *s > 0.0 && *s <= max));
+    let j = &json["matrices"]["J"];
+    assert_eq!(j.as_array().unwrap().len(), 6);
+    assert_eq!(j[0].as_array().unwrap().len(), 6);
+    // Seed Sec. 3.7.2: J[0][0] = -1.62 (mm/mm), J[5][0] = -0.65 deg/mm.
+    assert!((j[0][0].as_f64().unwrap() + 1.62).abs() < 0.05 * 1.62);
+    let deg_per_mm = j[5][0].as_f64().unwrap().to_degrees() / 1000.0;
+    assert!((deg_per_mm + 0.65).abs() < 0.05 * 0.65, "{deg_per_mm}");
+    for key in ["C", "K", "W"] {
+        assert!(json["matrices"][key].as_array().is_some(), "{key}");
+    }
+}
+
+#[test]
+fn inverse_then_forward_returns_the_pose() {
+    let inverse = json_of(&pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--pose",
+        "1,0,42,0,5,0",
+        "--json",
+    ]));
+    assert_eq!(inverse["converged"], true, "{inverse}");
+    assert_eq!(inverse["formulation"], "F_gw");
+    assert_eq!(inverse["within_stroke"], true);
+    let q_mm: Vec<String> = numbers(&inverse["q_m"])
+        .iter()
+        .map(|q| format!("{}", q * 1e3))
+        .collect();
+    let forward = json_of(&pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        &q_mm.join(","),
+        "--json",
+    ]));
+    assert_eq!(forward["converged"], true, "{forward}");
+    let p = numbers(&forward["pose"]["position_m"]);
+    for (got, want) in p.iter().zip([1e-3, 0.0, 42e-3]) {
+        assert!((got - want).abs() < 1e-8, "{p:?}");
+    }
+    let r = &forward["pose"]["rotation"];
+    // 5 deg about y: R[0][2] = sin 5 deg.
+    assert!((r[0][2].as_f64().unwrap() - 5f64.to_radians().sin()).abs() < 1e-8);
+}
+
+#[test]
+fn actuation_based_sensing_recovers_an_applied_wrench() {
+    let wrench = "0.3,-0.2,-1.0,0,0,0";
+    let loaded = json_of(&pcr(&[
+        "solve",
+        "--config",
+        "config/sensing-145.toml",
+        "--q-mm",
+        "1,0,-1,2,0,0",
+        "--wrench",
+        wrench,
+        "--json",
+    ]));
+    assert_eq!(loaded["converged"], true, "{loaded}");
+    let tau: Vec<String> = numbers(&loaded["tau_n"])
+        .iter()
+        .map(|t| format!("{t}"))
+        .collect();
+    let sensed = json_of(&pcr(&[
+        "solve",
+        "--config",
+        "config/sensing-145.toml",
+        "--q-mm",
+        "1,0,-1,2,0,0",
+        "--tau-n",
+        &tau.join(","),
+        "--json",
+    ]));
+    assert_eq!(sensed["formulation"], "F_qtau");
+    assert_eq!(sensed["converged"], true, "{sensed}");
+    for (got, want) in numbers(&sensed["wrench"])
+        .iter()
+        .zip([0.3, -0.2, -1.0, 0.0, 0.0, 0.0])
+    {
+        assert!((got - want).abs() < 1e-6, "{sensed}");
+    }
+}
+
+#[test]
+fn a_pose_beyond_the_stroke_is_solved_but_flagged() {
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--pose",
+        "0,0,60,0,0,0",
+        "--json",
+    ]);
+    let json = json_of(&out);
+    assert_eq!(json["converged"], true, "{json}");
+    assert_eq!(json["within_stroke"], false);
+}
+
+#[test]
+fn the_human_report_is_in_mm_and_deg() {
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/prototype-406.toml",
+        "--q-mm",
+        "0,0,0,0,0,0",
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("F_qw converged"), "{text}");
+    assert!(
+        text.contains("mm") && text.contains("deg") && text.contains("strain [%]"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_pose_below_the_base_plate_fails_with_exit_1_and_a_status() {
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--pose",
+        "0,0,-10,0,0,0",
+        "--json",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let json = json_of(&out);
+    assert_eq!(json["converged"], false);
+    assert_ne!(json["status"], "converged");
+    assert!(json["pose"].is_null() && json["q_m"].is_null());
+}
+
+#[test]
+fn a_bad_config_exits_2_naming_file_line_and_key() {
+    let dir = std::env::temp_dir().join(format!("pcr-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    let text = std::fs::read_to_string(repo().join("config/gripper-pcr.toml"))
+        .unwrap()
+        .replace("inner_diameter_mm = 0.495", "inner_diameter_mm = 0.7");
+    std::fs::write(&bad, &text).unwrap();
+    let out = pcr(&[
+        "solve",
+        "--config",
+        bad.to_str().unwrap(),
+        "--q-mm",
+        "0,0,0,0,0,0",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let line = text[..text.find("inner_diameter_mm = 0.7").unwrap()]
+        .matches('\n')
+        .count()
+        + 1;
+    assert!(stderr.contains(&format!("bad.toml:{line}:")), "{stderr}");
+    assert!(stderr.contains("robot.rod.inner_diameter_mm"), "{stderr}");
+}
+
+#[test]
+fn malformed_arguments_exit_2() {
+    let wrong_count = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        "0,0,0",
+    ]);
+    assert_eq!(wrong_count.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&wrong_count.stderr).contains("expected 6 values"));
+    let nothing = pcr(&["solve", "--config", "config/gripper-pcr.toml"]);
+    assert_eq!(nothing.status.code(), Some(2));
+    let wrench_as_output = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--tau-n",
+        "0,0,0,0,0,0",
+        "--wrench",
+        "0,0,0,0,0,0",
+    ]);
+    assert_eq!(wrench_as_output.status.code(), Some(2));
+    let not_a_number = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        "0,0,0,0,0,x",
+    ]);
+    assert_eq!(not_a_number.status.code(), Some(2));
+}
+
+#[test]
+fn batch_solves_every_line_warm_started_in_order() {
+    let dir = std::env::temp_dir().join(format!("pcr-cli-batch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let batch = dir.join("sweep.jsonl");
+    let lines: Vec<String> = (0..5)
+        .map(|k| format!("{{\"pose\": [{}, 0, 42, 0, 0, 0]}}", 0.2 * k as f64))
+        .chain(std::iter::once(
+            "{\"q_mm\": [0, 0, 0, 0, 0, 0], \"wrench\": [0, 0, -0.1, 0, 0, 0]}".to_owned(),
+        ))
+        .collect();
+    std::fs::write(&batch, lines.join("\n") + "\n").unwrap();
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--batch",
+        batch.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let results: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(results.len(), 6);
+    for (k, result) in results.iter().take(5).enumerate() {
+        assert_eq!(result["converged"], true);
+        let x = numbers(&result["pose"]["position_m"])[0];
+        assert!((x - 0.2e-3 * k as f64).abs() < 1e-9, "line {k}: x = {x}");
+    }
+    assert_eq!(results[5]["formulation"], "F_qw");
+    // A downward load lowers the platform below its unloaded home height.
+    assert!(
+        numbers(&results[5]["pose"]["position_m"])[2]
+            < numbers(&results[0]["pose"]["position_m"])[2]
+    );
+}
+
+#[test]
+fn a_malformed_batch_line_is_named() {
+    let dir = std::env::temp_dir().join(format!("pcr-cli-badbatch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let batch = dir.join("bad.jsonl");
+    std::fs::write(
+        &batch,
+        "{\"pose\": [0, 0, 42, 0, 0, 0]}\n{\"pos\": [0, 0, 42, 0, 0, 0]}\n",
+    )
+    .unwrap();
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--batch",
+        batch.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bad.jsonl:2:"));
+}
+
+#[test]
+fn bench_json_has_the_documented_keys() {
+    let out = pcr(&["bench", "--solves", "50", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = json_of(&out);
+    for scenario in ["published_ik", "teleop_step"] {
+        let s = &json[scenario];
+        assert_eq!(s["solves"], 50, "{json}");
+        assert!(s["solves_per_second"].as_f64().unwrap() > 0.0);
+        assert!(s["worst_tip_error_m"].as_f64().unwrap() <= 1e-6);
+        assert!(s["worst_force_balance_n"].as_f64().unwrap() <= 1e-6);
+    }
+}

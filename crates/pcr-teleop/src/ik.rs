@@ -1,0 +1,48 @@
+//! The core's view of inverse kinetostatics: what it asks and what it gets back.
+//!
+//! The daemon implements [`InverseKinetostatics`] with the Cosserat-rod solver on its
+//! dedicated thread; tests implement it with analytic fakes. The core never calls a
+//! solver directly from the tick: see [`crate::search`].
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+/// Number of legs (NiTi tubes) of the platform.
+pub const LEGS: usize = 6;
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IkStatus {
+    /// The residual met the solver's tolerance.
+    Converged,
+    /// The iteration budget ran out before convergence.
+    NotConverged,
+    /// The solve broke down (singular Jacobian, non-finite state).
+    Failed,
+}
+
+/// The result of one inverse solve for one target pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IkOutcome {
+    /// How the solve ended.
+    pub status: IkStatus,
+    /// Leg actuator displacements from home, m (the `q` of `pcr solve --q-mm`).
+    pub q_m: [f64; LEGS],
+    /// Axial actuator force at each leg base, N.
+    pub tau_n: [f64; LEGS],
+    /// Largest bending strain along each tube, `ε = u_max · r` (seed Sec. 3.8.3).
+    pub max_strain: [f64; LEGS],
+    /// Solver iterations used.
+    pub iterations: u32,
+}
+
+/// Something that solves the inverse kinetostatics of the robot.
+///
+/// Implementations keep their own warm-start state; they are called a few times per
+/// tick on nearby targets (a full step and a few bisection points).
+pub trait InverseKinetostatics {
+    /// Solves for the leg displacements that put the end effector at `target`
+    /// (base frame).
+    fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome;
+}

@@ -1,0 +1,303 @@
+//! The step search that runs beside the solver: solve the proposed step, gate it, and
+//! when it fails find the largest fraction of it that passes by bisection.
+//!
+//! This is the part of a tick that belongs on the IK thread: it owns no state, takes
+//! an [`IkJob`] built by the tick ([`crate::teleop::Teleop::plan`]) and a solver, and
+//! returns a [`StepResult`] for [`crate::teleop::Teleop::complete`]. Fraction 0 (the
+//! last accepted pose with its setpoints) is always valid, so a step either advances
+//! or holds; it never jumps and the rejected part is forgotten (no wind-up).
+//!
+//! Bisection alone would stick to a limit: once the pose sits on it, every fraction of
+//! an outward step fails. So after bisecting, what is left of the step is tried one
+//! base-frame axis at a time (x, y, z, rx, ry, rz) and every axis whose remainder
+//! passes is kept: the blocked direction stops while the others carry on, and the
+//! operator slides along the limit. A full search costs at most
+//! `1 + max_bisections + 6` solves.
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+use crate::board::CABLES;
+use crate::gate::{check_solution, Limits, Rejection};
+use crate::gripper::CableMap;
+use crate::ik::{IkOutcome, InverseKinetostatics, LEGS};
+use crate::motion::interpolate;
+
+/// One step to search, handed from the tick to the IK thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkJob {
+    /// Identifies the job; the result must carry it back.
+    pub id: u64,
+    /// The last accepted pose (fraction 0).
+    pub from: Isometry3<f64>,
+    /// The proposed pose (fraction 1).
+    pub to: Isometry3<f64>,
+    /// The leg setpoints last sent, m.
+    pub previous_legs_m: [f64; LEGS],
+    /// The cable setpoints last sent, m.
+    pub previous_cables_m: [f64; CABLES],
+    /// The jaw angles this tick commands, rad (they set the cables with the legs).
+    pub jaw_rad: [f64; 2],
+    /// The gate's limits.
+    pub limits: Limits,
+    /// Leg and jaw to cable map.
+    pub cable_map: CableMap,
+    /// Solves allowed after a failed full step.
+    pub max_bisections: u32,
+}
+
+/// The search's answer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    /// The job this answers.
+    pub job_id: u64,
+    /// The solve of the full step.
+    pub full_outcome: IkOutcome,
+    /// Why the full step was rejected, if it was.
+    pub full_rejection: Option<Rejection>,
+    /// The accepted (fraction of the) step, if any fraction above 0 passed.
+    pub accepted: Option<AcceptedStep>,
+    /// Solves performed, the full step included.
+    pub solves: u32,
+}
+
+/// A step, or a fraction of one, that passed the gate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AcceptedStep {
+    /// Fraction of the straight-line step accepted before sliding, in [0, 1].
+    pub fraction: f64,
+    /// Base-frame axes (of x, y, z, rx, ry, rz) whose remainder was then accepted.
+    pub slid_axes: u8,
+    /// The pose reached.
+    pub pose: Isometry3<f64>,
+    /// Its solve.
+    pub outcome: IkOutcome,
+    /// Its cable setpoints, m.
+    pub cables_m: [f64; CABLES],
+}
+
+/// Solves and gates `job` with `solver`, bisecting when the full step fails.
+pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob) -> StepResult {
+    let full = try_fraction(solver, job, 1.0);
+    let mut result = StepResult {
+        job_id: job.id,
+        full_outcome: full.outcome,
+        full_rejection: full.verdict.err(),
+        accepted: full.verdict.ok(),
+        solves: 1,
+    };
+    if result.accepted.is_some() {
+        return result;
+    }
+    bisect(solver, job, &mut result);
+    slide(solver, job, &mut result);
+    result
+}
+
+/// Halves the interval between the last passing and the first failing fraction.
+fn bisect<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob, result: &mut StepResult) {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..job.max_bisections {
+        let mid = 0.5 * (lo + hi);
+        let attempt = try_fraction(solver, job, mid);
+        result.solves += 1;
+        match attempt.verdict {
+            Ok(step) => {
+                lo = mid;
+                result.accepted = Some(step);
+            }
+            Err(_) => hi = mid,
+        }
+    }
+}
+
+/// Remainders smaller than this (m or rad) are not worth a solve.
+const SLIDE_EPSILON: f64 = 1e-9;
+
+/// Tries what is left of the step one base-frame axis at a time from the pose reached,
+/// keeping each axis whose remainder passes: the blocked direction stays put while the
+/// others carry on along the limit.
+fn slide<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob, result: &mut StepResult) {
+    let start = result
+        .accepted
+        .map_or((job.from, 0.0, 0), |a| (a.pose, a.fraction, a.slid_axes));
+    let (mut current, fraction, mut slid_axes) = start;
+    let translation_left = job.to.translation.vector - current.translation.vector;
+    let rotation_left = (job.to.rotation * current.rotation.inverse()).scaled_axis();
+    for axis in 0..6 {
+        let amount = if axis < 3 {
+            translation_left[axis]
+        } else {
+            rotation_left[axis - 3]
+        };
+        if amount.abs() < SLIDE_EPSILON {
+            continue;
+        }
+        let mut candidate = current;
+        if axis < 3 {
+            candidate.translation.vector[axis] += amount;
+        } else {
+            let mut w = Vector3::zeros();
+            w[axis - 3] = amount;
+            candidate.rotation = UnitQuaternion::from_scaled_axis(w) * current.rotation;
+        }
+        let attempt = try_pose(solver, job, candidate, fraction);
+        result.solves += 1;
+        if let Ok(step) = attempt.verdict {
+            current = candidate;
+            slid_axes += 1;
+            result.accepted = Some(AcceptedStep { slid_axes, ..step });
+        }
+    }
+}
+
+struct Attempt {
+    outcome: IkOutcome,
+    verdict: Result<AcceptedStep, Rejection>,
+}
+
+fn try_fraction<S: InverseKinetostatics + ?Sized>(
+    solver: &mut S,
+    job: &IkJob,
+    fraction: f64,
+) -> Attempt {
+    try_pose(
+        solver,
+        job,
+        interpolate(&job.from, &job.to, fraction),
+        fraction,
+    )
+}
+
+fn try_pose<S: InverseKinetostatics + ?Sized>(
+    solver: &mut S,
+    job: &IkJob,
+    pose: Isometry3<f64>,
+    fraction: f64,
+) -> Attempt {
+    let outcome = solver.solve(&pose);
+    let cables_m = job.cable_map.cables(&outcome.q_m, &job.jaw_rad);
+    let verdict = check_solution(
+        &job.limits,
+        &outcome,
+        &cables_m,
+        &job.previous_legs_m,
+        &job.previous_cables_m,
+    )
+    .map(|()| AcceptedStep {
+        fraction,
+        slid_axes: 0,
+        pose,
+        outcome,
+        cables_m,
+    });
+    Attempt { outcome, verdict }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::board::ActuatorSettings;
+    use crate::gate::GateSettings;
+    use crate::ik::IkStatus;
+    use nalgebra::Vector3;
+
+    /// Every leg follows x one to one; strain grows with |x| and reaches 0.025 at
+    /// x = 2.5 mm.
+    struct Linear {
+        calls: u32,
+    }
+
+    impl InverseKinetostatics for Linear {
+        fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
+            self.calls += 1;
+            let x = target.translation.x;
+            IkOutcome {
+                status: IkStatus::Converged,
+                q_m: [x; LEGS],
+                tau_n: [0.0; LEGS],
+                max_strain: [10.0 * x.abs(); LEGS],
+                iterations: 1,
+            }
+        }
+    }
+
+    fn job(from_x: f64, to_x: f64) -> IkJob {
+        IkJob {
+            id: 7,
+            from: Isometry3::translation(from_x, 0.0, 0.0),
+            to: Isometry3::translation(to_x, 0.0, 0.0),
+            previous_legs_m: [from_x; LEGS],
+            previous_cables_m: [from_x; CABLES],
+            jaw_rad: [0.0; 2],
+            limits: Limits::new(&GateSettings::default(), &ActuatorSettings::default(), 25.0),
+            cable_map: CableMap {
+                pulley_diameter_m: [0.004; 2],
+                cable_legs: [0, 1, 2, 3],
+                jaw_home_rad: [0.0; 2],
+            },
+            max_bisections: 4,
+        }
+    }
+
+    #[test]
+    fn a_passing_step_costs_one_solve() {
+        let mut solver = Linear { calls: 0 };
+        let r = search_step(&mut solver, &job(0.0, 0.0001));
+        assert_eq!((r.job_id, r.solves, solver.calls), (7, 1, 1));
+        assert_eq!(r.full_rejection, None);
+        assert_eq!(r.accepted.map(|a| a.fraction), Some(1.0));
+    }
+
+    #[test]
+    fn a_step_into_the_strain_limit_advances_as_far_as_bisection_allows() {
+        let mut solver = Linear { calls: 0 };
+        // From 2.4 mm a 0.17 mm step would reach strain 0.0257.
+        let r = search_step(&mut solver, &job(0.0024, 0.00257));
+        assert!(matches!(
+            r.full_rejection,
+            Some(Rejection::StrainLimit { .. })
+        ));
+        let accepted = r.accepted.unwrap();
+        // The limit is at 0.1 mm = fraction 0.588 of the step; 4 bisections find 0.5625.
+        assert_eq!(accepted.fraction, 0.5625);
+        let x = 0.0024 + 0.5625 * 0.00017;
+        assert!((accepted.pose.translation.vector - Vector3::new(x, 0.0, 0.0)).norm() < 1e-12);
+        // Four bisections, then the x remainder alone (which fails).
+        assert_eq!((r.solves, accepted.slid_axes), (6, 0));
+    }
+
+    #[test]
+    fn a_step_faster_than_the_actuator_is_cut_to_its_speed() {
+        let mut solver = Linear { calls: 0 };
+        let r = search_step(&mut solver, &job(0.0, 0.0007));
+        assert!(matches!(r.full_rejection, Some(Rejection::LegStep { .. })));
+        assert_eq!(r.accepted.unwrap().fraction, 0.25);
+    }
+
+    #[test]
+    fn a_step_with_no_passing_fraction_holds() {
+        let mut solver = Linear { calls: 0 };
+        let r = search_step(&mut solver, &job(0.0025, 0.003));
+        assert_eq!(r.accepted, None);
+        assert_eq!(r.solves, 6);
+    }
+
+    #[test]
+    fn a_diagonal_push_into_a_limit_slides_along_it() {
+        let mut solver = Linear { calls: 0 };
+        let mut j = job(0.0025 - 1e-9, 0.0026);
+        j.to.translation.y = 0.0001;
+        let r = search_step(&mut solver, &j);
+        let accepted = r.accepted.unwrap();
+        assert_eq!(accepted.slid_axes, 1);
+        assert!(
+            (accepted.pose.translation.y - 0.0001).abs() < 1e-15,
+            "y carries on"
+        );
+        assert!(
+            accepted.pose.translation.x <= 0.0025,
+            "x stays at the limit"
+        );
+        assert_eq!(r.solves, 1 + 4 + 2);
+    }
+}

@@ -1,0 +1,42 @@
+//! The error every settings section returns from `validate()`.
+
+use thiserror::Error;
+
+/// A settings value that deserialized but makes no sense.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("`{key}`: {problem}")]
+pub struct SettingsError {
+    /// The offending key, as written in the TOML section.
+    pub key: &'static str,
+    /// What is wrong, with the value found.
+    pub problem: String,
+}
+
+/// Checks `lo <= value <= hi` (and finiteness) for the key `key`.
+pub(crate) fn check_range(
+    key: &'static str,
+    value: f64,
+    lo: f64,
+    hi: f64,
+    expected: &str,
+) -> Result<(), SettingsError> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        Err(SettingsError {
+            key,
+            problem: format!("{value} is not {expected}"),
+        })
+    }
+}
+
+/// Checks `value > 0` and finite for the key `key`.
+pub(crate) fn check_positive(key: &'static str, value: f64) -> Result<(), SettingsError> {
+    check_range(
+        key,
+        value,
+        f64::MIN_POSITIVE,
+        f64::MAX,
+        "a finite number > 0",
+    )
+}

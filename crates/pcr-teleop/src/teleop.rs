@@ -1,0 +1,718 @@
+//! The tick: state machine, target integration, jaw commands and the final gate.
+//!
+//! Each tick is two calls around the IK thread:
+//! [`Teleop::plan`] takes the operator command, the link status and any new telemetry,
+//! runs the state machine and returns an [`IkJob`] when the engaged operator asks for a
+//! new pose; [`Teleop::complete`] takes the job's [`StepResult`] (or `None` when it
+//! missed its deadline), re-gates it and emits the setpoints. [`Teleop::step`] does
+//! both with a solver in the same thread.
+//!
+//! States: `Disconnected → Handshaking → Idle ⇄ Engaged`, and `Fault` latched by link
+//! loss, stale telemetry, tracking error, a firmware fault or repeated IK failure. A
+//! fault clears only on the operator's request with the deadman released and the cause
+//! gone; moving again takes a fresh deadman press, as after every reconnect.
+
+use std::time::Duration;
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+use crate::board::{ActuatorSettings, LinkStatus, Setpoints, Telemetry, CABLES};
+use crate::gate::{check_cables, check_solution, GateSettings, Limits, Rejection};
+use crate::gripper::{next_jaw_angles, CableMap, GripperSettings, JawLimit, JawLimits};
+use crate::ik::{IkStatus, InverseKinetostatics, LEGS};
+use crate::input::pose_stream::{Clutch, ClutchSettings};
+use crate::input::{Motion, OperatorCommand};
+use crate::motion::{integrate, TwistFrame};
+use crate::search::{search_step, AcceptedStep, IkJob, StepResult};
+use crate::settings_error::{check_range, SettingsError};
+use crate::workspace::{clamp, WorkspaceSettings};
+
+/// Settings of the teleoperation core; one section of the daemon's config file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeleopSettings {
+    /// Tick (setpoint) rate, Hz. Default 25 (seed Sec. 3.8.2).
+    #[serde(default = "default_tick_hz")]
+    pub tick_hz: f64,
+    /// Frame the commanded twist is expressed in. Default `body`.
+    #[serde(default)]
+    pub twist_frame: TwistFrame,
+    /// Telemetry older than this is a fault, ms. Default 120 (three ticks at 25 Hz).
+    #[serde(default = "default_telemetry_timeout_ms")]
+    pub telemetry_timeout_ms: u64,
+    /// Leg tracking error (measured − commanded) that counts as a strike, mm.
+    /// Default 1.0 (five ticks of travel at full speed).
+    #[serde(default = "default_leg_tracking_limit_mm")]
+    pub leg_tracking_limit_mm: f64,
+    /// Cable tracking error that counts as a strike, mm. Default 2.0 (the cables'
+    /// accuracy is 0.2 mm against the legs' 0.1 mm).
+    #[serde(default = "default_cable_tracking_limit_mm")]
+    pub cable_tracking_limit_mm: f64,
+    /// Consecutive telemetry samples with a strike that make a tracking fault.
+    /// Default 3.
+    #[serde(default = "default_tracking_strikes")]
+    pub tracking_strikes: u32,
+    /// Consecutive ticks whose solve failed (or missed its deadline) with nothing
+    /// accepted that make a fault. Default 5.
+    #[serde(default = "default_max_ik_failures")]
+    pub max_ik_failures: u32,
+    /// Bisection solves after a rejected step. Default 4 (step resolution 1/16).
+    #[serde(default = "default_max_bisections")]
+    pub max_bisections: u32,
+    /// Box and cone around home.
+    #[serde(default)]
+    pub workspace: WorkspaceSettings,
+    /// Motion scaling of absolute pose devices.
+    #[serde(default)]
+    pub clutch: ClutchSettings,
+    /// Strain limit.
+    #[serde(default)]
+    pub gate: GateSettings,
+    /// Actuator strokes and speeds.
+    #[serde(default)]
+    pub actuators: ActuatorSettings,
+    /// Gripper calibration and limits (no default: it is the robot's).
+    pub gripper: GripperSettings,
+}
+
+fn default_tick_hz() -> f64 {
+    25.0
+}
+fn default_telemetry_timeout_ms() -> u64 {
+    120
+}
+fn default_leg_tracking_limit_mm() -> f64 {
+    1.0
+}
+fn default_cable_tracking_limit_mm() -> f64 {
+    2.0
+}
+fn default_tracking_strikes() -> u32 {
+    3
+}
+fn default_max_ik_failures() -> u32 {
+    5
+}
+fn default_max_bisections() -> u32 {
+    4
+}
+
+impl TeleopSettings {
+    /// Settings with every default and the given gripper.
+    pub fn with_gripper(gripper: GripperSettings) -> Self {
+        Self {
+            tick_hz: default_tick_hz(),
+            twist_frame: TwistFrame::default(),
+            telemetry_timeout_ms: default_telemetry_timeout_ms(),
+            leg_tracking_limit_mm: default_leg_tracking_limit_mm(),
+            cable_tracking_limit_mm: default_cable_tracking_limit_mm(),
+            tracking_strikes: default_tracking_strikes(),
+            max_ik_failures: default_max_ik_failures(),
+            max_bisections: default_max_bisections(),
+            workspace: WorkspaceSettings::default(),
+            clutch: ClutchSettings::default(),
+            gate: GateSettings::default(),
+            actuators: ActuatorSettings::default(),
+            gripper,
+        }
+    }
+
+    /// Checks every value, this section's and its subsections'.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        check_range(
+            "tick_hz",
+            self.tick_hz,
+            1.0,
+            1000.0,
+            "a rate in [1, 1000] Hz",
+        )?;
+        check_range(
+            "leg_tracking_limit_mm",
+            self.leg_tracking_limit_mm,
+            1e-3,
+            10.0,
+            "in (0, 10] mm",
+        )?;
+        check_range(
+            "cable_tracking_limit_mm",
+            self.cable_tracking_limit_mm,
+            1e-3,
+            50.0,
+            "in (0, 50] mm",
+        )?;
+        let w = &self.workspace;
+        for h in w.half_extent_mm {
+            check_range("workspace.half_extent_mm", h, 0.0, 100.0, "in [0, 100] mm")?;
+        }
+        check_range(
+            "workspace.max_tilt_deg",
+            w.max_tilt_deg,
+            0.0,
+            180.0,
+            "in [0, 180] deg",
+        )?;
+        check_range(
+            "workspace.max_twist_deg",
+            w.max_twist_deg,
+            0.0,
+            180.0,
+            "in [0, 180] deg",
+        )?;
+        self.clutch.validate()?;
+        self.gate.validate()?;
+        self.actuators.validate()?;
+        self.gripper.validate()
+    }
+}
+
+/// The state of the core, as recorded on `/pcr/state`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TeleopState {
+    /// No link to the board.
+    Disconnected,
+    /// Link open, handshake in progress.
+    Handshaking,
+    /// Connected, holding the last accepted setpoints.
+    Idle,
+    /// The operator holds the deadman: the target follows the input.
+    Engaged,
+    /// A fault is latched: holding until the operator clears it.
+    Fault(FaultReason),
+}
+
+/// An actuator, by kind and index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Actuator {
+    /// Leg actuator 0..6.
+    Leg(usize),
+    /// Cable actuator 0..4.
+    Cable(usize),
+}
+
+/// Why the core latched a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultReason {
+    /// The link went down (or back to handshaking) while connected.
+    LinkLost,
+    /// No telemetry within `telemetry_timeout_ms`.
+    TelemetryStale,
+    /// An actuator did not follow its setpoint.
+    TrackingError {
+        /// The worst actuator.
+        actuator: Actuator,
+        /// Measured minus commanded, m.
+        error_m: f64,
+    },
+    /// The firmware reported fault flags.
+    FirmwareFault {
+        /// The flags.
+        flags: u32,
+    },
+    /// The solver failed this many ticks in a row.
+    IkFailures {
+        /// Consecutive failures.
+        consecutive: u32,
+    },
+}
+
+/// Every decision of a tick, for the record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Event {
+    /// The state changed.
+    StateChanged {
+        /// Before.
+        from: TeleopState,
+        /// After.
+        to: TeleopState,
+    },
+    /// A fault was latched.
+    FaultLatched(FaultReason),
+    /// The operator cleared this fault.
+    FaultCleared(FaultReason),
+    /// A clear request was refused because this condition persists.
+    ClearRefused(FaultReason),
+    /// The proposed target was moved into the configured workspace.
+    TargetClamped,
+    /// The step (or a fraction of it) passed the gate and was commanded.
+    StepAccepted {
+        /// Fraction of the straight-line step, [0, 1].
+        fraction: f64,
+        /// Axes whose remainder was accepted after bisecting (sliding along a limit).
+        slid_axes: u8,
+        /// Solves used.
+        solves: u32,
+    },
+    /// The full proposed step failed the gate (a fraction may still be accepted).
+    StepRejected(Rejection),
+    /// A jaw command was cut by a virtual limit.
+    JawLimited {
+        /// Jaw index, 0 or 1.
+        jaw: usize,
+        /// The limit.
+        limit: JawLimit,
+    },
+    /// The jaw move was refused (its cables would leave stroke or move too fast).
+    JawRejected(Rejection),
+}
+
+/// What a tick needs from the outside world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickInput {
+    /// The operator's command (after arbitration between sources).
+    pub command: OperatorCommand,
+    /// The link's status now.
+    pub link: LinkStatus,
+    /// The newest telemetry received since the last tick, if any.
+    pub telemetry: Option<Telemetry>,
+}
+
+/// The first half of a tick: a job for the IK thread (if any) and the tick's state.
+#[derive(Debug)]
+pub struct Plan {
+    /// The step to search on the IK thread, when there is one.
+    pub job: Option<IkJob>,
+    /// Hand back to [`Teleop::complete`].
+    pub pending: PendingTick,
+}
+
+/// A tick between [`Teleop::plan`] and [`Teleop::complete`].
+#[derive(Debug)]
+pub struct PendingTick {
+    events: Vec<Event>,
+    job_id: Option<u64>,
+}
+
+/// What a tick produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutput {
+    /// The state after the tick.
+    pub state: TeleopState,
+    /// The accepted end-effector target after the tick.
+    pub target: Isometry3<f64>,
+    /// The setpoints to send (whenever the link is up, holding when not engaged).
+    pub setpoints: Option<Setpoints>,
+    /// This tick's IK search (full solve, accepted step) when there was one and it
+    /// answered in time, for the record's `/pcr/ik`.
+    pub search: Option<StepResult>,
+    /// Every decision taken, in order.
+    pub events: Vec<Event>,
+}
+
+/// The teleoperation core.
+#[derive(Debug, Clone)]
+pub struct Teleop {
+    settings: TeleopSettings,
+    limits: Limits,
+    cable_map: CableMap,
+    jaw_limits: JawLimits,
+    home: Isometry3<f64>,
+    link: LinkStatus,
+    link_up_at: Option<Duration>,
+    fault: Option<FaultReason>,
+    engaged: bool,
+    armed: bool,
+    clear_was_held: bool,
+    reported: TeleopState,
+    accepted: Isometry3<f64>,
+    legs_m: [f64; LEGS],
+    cables_m: [f64; CABLES],
+    jaw_rad: [f64; 2],
+    clutch: Clutch,
+    telemetry: Option<Telemetry>,
+    tracking_strikes: u32,
+    ik_failures: u32,
+    seq: u64,
+    next_job: u64,
+}
+
+impl Teleop {
+    /// A disconnected core holding `home` (the end-effector pose at q = 0) with legs at
+    /// home and the jaws at their calibrated home angles.
+    pub fn new(settings: TeleopSettings, home: Isometry3<f64>) -> Result<Self, SettingsError> {
+        settings.validate()?;
+        let cable_map = settings.gripper.cable_map();
+        let jaw_rad = cable_map.jaw_home_rad;
+        Ok(Self {
+            limits: Limits::new(&settings.gate, &settings.actuators, settings.tick_hz),
+            cable_map,
+            jaw_limits: settings.gripper.jaw_limits(),
+            clutch: Clutch::new(settings.clutch),
+            settings,
+            home,
+            link: LinkStatus::Down,
+            link_up_at: None,
+            fault: None,
+            engaged: false,
+            armed: false,
+            clear_was_held: false,
+            reported: TeleopState::Disconnected,
+            accepted: home,
+            legs_m: [0.0; LEGS],
+            cables_m: cable_map.cables(&[0.0; LEGS], &jaw_rad),
+            jaw_rad,
+            telemetry: None,
+            tracking_strikes: 0,
+            ik_failures: 0,
+            seq: 0,
+            next_job: 0,
+        })
+    }
+
+    /// The current state.
+    pub fn state(&self) -> TeleopState {
+        match (self.link, self.fault) {
+            (LinkStatus::Down, _) => TeleopState::Disconnected,
+            (LinkStatus::Handshaking, _) => TeleopState::Handshaking,
+            (LinkStatus::Up, Some(reason)) => TeleopState::Fault(reason),
+            (LinkStatus::Up, None) if self.engaged => TeleopState::Engaged,
+            (LinkStatus::Up, None) => TeleopState::Idle,
+        }
+    }
+
+    /// The last accepted end-effector target.
+    pub fn target(&self) -> Isometry3<f64> {
+        self.accepted
+    }
+
+    /// The commanded jaw angles, rad.
+    pub fn jaw_angles(&self) -> [f64; 2] {
+        self.jaw_rad
+    }
+
+    /// The gate's limits in force.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// One whole tick with `solver` on the caller's thread.
+    pub fn step<S: InverseKinetostatics + ?Sized>(
+        &mut self,
+        now: Duration,
+        input: &TickInput,
+        solver: &mut S,
+    ) -> TickOutput {
+        let plan = self.plan(now, input);
+        let result = plan.job.map(|job| search_step(solver, &job));
+        self.complete(plan.pending, result)
+    }
+
+    /// First half of a tick at `now`: state machine, target and jaws.
+    pub fn plan(&mut self, now: Duration, input: &TickInput) -> Plan {
+        let mut events = Vec::new();
+        self.observe_link(now, input.link, &mut events);
+        if let Some(telemetry) = input.telemetry {
+            self.observe_telemetry(telemetry, &mut events);
+        }
+        self.check_telemetry_fresh(now, &mut events);
+        self.handle_clear(now, &input.command, &mut events);
+        self.update_engagement(&input.command);
+        let job = if self.engaged {
+            self.command_jaws(&input.command, &mut events);
+            self.propose(&input.command, &mut events)
+        } else {
+            self.clutch.release();
+            None
+        };
+        self.sync_state(&mut events);
+        Plan {
+            pending: PendingTick {
+                events,
+                job_id: job.map(|j| j.id),
+            },
+            job,
+        }
+    }
+
+    /// Second half of a tick: the search's answer (None when it missed the deadline)
+    /// is re-gated and the setpoints are emitted.
+    pub fn complete(&mut self, pending: PendingTick, result: Option<StepResult>) -> TickOutput {
+        let mut events = pending.events;
+        let search = pending
+            .job_id
+            .and_then(|id| result.filter(|r| r.job_id == id));
+        if pending.job_id.is_some() {
+            self.apply_result(search, &mut events);
+        }
+        let setpoints = (self.link == LinkStatus::Up).then(|| {
+            self.cables_m = self.cable_map.cables(&self.legs_m, &self.jaw_rad);
+            self.seq += 1;
+            Setpoints {
+                seq: self.seq,
+                legs_m: self.legs_m,
+                cables_m: self.cables_m,
+                jaw_rad: self.jaw_rad,
+            }
+        });
+        self.sync_state(&mut events);
+        TickOutput {
+            state: self.state(),
+            target: self.accepted,
+            setpoints,
+            search,
+            events,
+        }
+    }
+
+    fn latch(&mut self, reason: FaultReason, events: &mut Vec<Event>) {
+        self.engaged = false;
+        if self.fault.is_none() {
+            self.fault = Some(reason);
+            events.push(Event::FaultLatched(reason));
+        }
+    }
+
+    fn sync_state(&mut self, events: &mut Vec<Event>) {
+        let now = self.state();
+        if now != self.reported {
+            events.push(Event::StateChanged {
+                from: self.reported,
+                to: now,
+            });
+            self.reported = now;
+        }
+    }
+
+    fn observe_link(&mut self, now: Duration, link: LinkStatus, events: &mut Vec<Event>) {
+        if self.link == LinkStatus::Up && link != LinkStatus::Up {
+            self.latch(FaultReason::LinkLost, events);
+        }
+        if link == LinkStatus::Up && self.link != LinkStatus::Up {
+            self.link_up_at = Some(now);
+            self.telemetry = None;
+            self.tracking_strikes = 0;
+        }
+        self.link = link;
+    }
+
+    fn observe_telemetry(&mut self, telemetry: Telemetry, events: &mut Vec<Event>) {
+        if self.link != LinkStatus::Up {
+            return;
+        }
+        self.telemetry = Some(telemetry);
+        if telemetry.fault_flags != 0 {
+            self.latch(
+                FaultReason::FirmwareFault {
+                    flags: telemetry.fault_flags,
+                },
+                events,
+            );
+        }
+        match self.worst_tracking_error(&telemetry) {
+            Some(fault) => {
+                self.tracking_strikes += 1;
+                if self.tracking_strikes >= self.settings.tracking_strikes {
+                    self.latch(fault, events);
+                }
+            }
+            None => self.tracking_strikes = 0,
+        }
+    }
+
+    /// The largest tracking error beyond its limit, as a fault, if any.
+    fn worst_tracking_error(&self, telemetry: &Telemetry) -> Option<FaultReason> {
+        let leg_limit = self.settings.leg_tracking_limit_mm * 1e-3;
+        let cable_limit = self.settings.cable_tracking_limit_mm * 1e-3;
+        let legs = (0..LEGS).map(|i| {
+            (
+                Actuator::Leg(i),
+                telemetry.legs_m[i] - self.legs_m[i],
+                leg_limit,
+            )
+        });
+        let cables = (0..CABLES).map(|i| {
+            (
+                Actuator::Cable(i),
+                telemetry.cables_m[i] - self.cables_m[i],
+                cable_limit,
+            )
+        });
+        legs.chain(cables)
+            .filter(|(_, error, limit)| error.is_nan() || error.abs() > *limit)
+            .max_by(|a, b| (a.1.abs() / a.2).total_cmp(&(b.1.abs() / b.2)))
+            .map(|(actuator, error_m, _)| FaultReason::TrackingError { actuator, error_m })
+    }
+
+    fn telemetry_is_fresh(&self, now: Duration) -> bool {
+        let last = self.telemetry.map(|t| t.received_at).max(self.link_up_at);
+        let timeout = Duration::from_millis(self.settings.telemetry_timeout_ms);
+        last.is_some_and(|t| now.saturating_sub(t) <= timeout)
+    }
+
+    fn check_telemetry_fresh(&mut self, now: Duration, events: &mut Vec<Event>) {
+        if self.link == LinkStatus::Up && !self.telemetry_is_fresh(now) {
+            self.latch(FaultReason::TelemetryStale, events);
+        }
+    }
+
+    /// Clears the latched fault on a rising edge of the clear request, deadman up.
+    fn handle_clear(&mut self, now: Duration, command: &OperatorCommand, events: &mut Vec<Event>) {
+        let pressed = command.clear_fault && !self.clear_was_held;
+        self.clear_was_held = command.clear_fault;
+        let Some(fault) = self
+            .fault
+            .filter(|_| pressed && !command.enabled && self.link == LinkStatus::Up)
+        else {
+            return;
+        };
+        if let Some(persisting) = self.persisting_cause(now) {
+            events.push(Event::ClearRefused(persisting));
+            return;
+        }
+        self.fault = None;
+        self.tracking_strikes = 0;
+        self.ik_failures = 0;
+        events.push(Event::FaultCleared(fault));
+    }
+
+    fn persisting_cause(&self, now: Duration) -> Option<FaultReason> {
+        if !self.telemetry_is_fresh(now) {
+            return Some(FaultReason::TelemetryStale);
+        }
+        let telemetry = self.telemetry?;
+        if telemetry.fault_flags != 0 {
+            return Some(FaultReason::FirmwareFault {
+                flags: telemetry.fault_flags,
+            });
+        }
+        self.worst_tracking_error(&telemetry)
+    }
+
+    /// Engages on a deadman press that follows a release seen while idle; disengages
+    /// on release.
+    fn update_engagement(&mut self, command: &OperatorCommand) {
+        if self.link != LinkStatus::Up || self.fault.is_some() {
+            self.engaged = false;
+            self.armed = false;
+            return;
+        }
+        if !command.enabled {
+            self.engaged = false;
+            self.armed = true;
+        } else if !self.engaged && self.armed {
+            self.engaged = true;
+            self.armed = false;
+            self.clutch.release();
+        }
+    }
+
+    fn dt_s(&self) -> f64 {
+        1.0 / self.settings.tick_hz
+    }
+
+    fn command_jaws(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) {
+        let (next, cuts) =
+            next_jaw_angles(&self.jaw_limits, self.jaw_rad, command.jaws, self.dt_s());
+        for (jaw, cut) in cuts.iter().enumerate() {
+            if let Some(limit) = *cut {
+                events.push(Event::JawLimited { jaw, limit });
+            }
+        }
+        if next == self.jaw_rad {
+            return;
+        }
+        let cables = self.cable_map.cables(&self.legs_m, &next);
+        match check_cables(&self.limits, &cables, &self.cables_m) {
+            Ok(()) => self.jaw_rad = next,
+            Err(rejection) => events.push(Event::JawRejected(rejection)),
+        }
+    }
+
+    fn propose(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) -> Option<IkJob> {
+        let proposed = match command.motion {
+            Motion::Velocity(twist) if twist.is_finite() && !twist.is_zero() => integrate(
+                &self.accepted,
+                &twist,
+                self.dt_s(),
+                self.settings.twist_frame,
+            ),
+            Motion::Velocity(_) => return None,
+            Motion::DevicePose(device) => self.clutch.map(&device, &self.accepted),
+        };
+        let finite = proposed
+            .translation
+            .vector
+            .iter()
+            .chain(proposed.rotation.coords.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            return None;
+        }
+        let clamped = clamp(&self.settings.workspace, &self.home, &proposed);
+        if clamped.was_clamped {
+            events.push(Event::TargetClamped);
+        }
+        if clamped.pose == self.accepted {
+            return None;
+        }
+        self.next_job += 1;
+        Some(IkJob {
+            id: self.next_job,
+            from: self.accepted,
+            to: clamped.pose,
+            previous_legs_m: self.legs_m,
+            previous_cables_m: self.cables_m,
+            jaw_rad: self.jaw_rad,
+            limits: self.limits,
+            cable_map: self.cable_map,
+            max_bisections: self.settings.max_bisections,
+        })
+    }
+
+    fn apply_result(&mut self, result: Option<StepResult>, events: &mut Vec<Event>) {
+        let Some(result) = result else {
+            events.push(Event::StepRejected(Rejection::DeadlineMissed));
+            self.count_ik_failure(events);
+            return;
+        };
+        if let Some(rejection) = result.full_rejection {
+            events.push(Event::StepRejected(rejection));
+        }
+        match result.accepted.map(|step| (step, self.regate(&step))) {
+            Some((step, Ok(()))) => {
+                self.accepted = step.pose;
+                self.legs_m = step.outcome.q_m;
+                self.ik_failures = 0;
+                events.push(Event::StepAccepted {
+                    fraction: step.fraction,
+                    slid_axes: step.slid_axes,
+                    solves: result.solves,
+                });
+            }
+            Some((_, Err(rejection))) => events.push(Event::StepRejected(rejection)),
+            None if result.full_outcome.status != IkStatus::Converged => {
+                self.count_ik_failure(events)
+            }
+            None => self.ik_failures = 0,
+        }
+    }
+
+    /// Checks an accepted step again here, with cables recomputed: nothing is sent
+    /// that this core did not gate itself, whatever ran the search.
+    fn regate(&self, step: &AcceptedStep) -> Result<(), Rejection> {
+        let cables = self.cable_map.cables(&step.outcome.q_m, &self.jaw_rad);
+        check_solution(
+            &self.limits,
+            &step.outcome,
+            &cables,
+            &self.legs_m,
+            &self.cables_m,
+        )
+    }
+
+    fn count_ik_failure(&mut self, events: &mut Vec<Event>) {
+        self.ik_failures += 1;
+        if self.ik_failures >= self.settings.max_ik_failures {
+            self.latch(
+                FaultReason::IkFailures {
+                    consecutive: self.ik_failures,
+                },
+                events,
+            );
+        }
+    }
+}

@@ -1,0 +1,494 @@
+//! Whole sessions of the core against the Stewart-Gough fake and a perfect plant.
+
+mod common;
+
+use approx::assert_relative_eq;
+use common::{clear, drive, home, jaws, Bench, NeverConverges, StewartGough, TICK};
+use nalgebra::{Isometry3, Vector3};
+use pcr_teleop::board::LinkStatus;
+use pcr_teleop::gate::Rejection;
+use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
+use pcr_teleop::teleop::{Actuator, Event, FaultReason, TeleopState, TickInput};
+
+#[test]
+fn connecting_goes_through_handshake_to_idle_and_engaging_needs_a_deadman_press() {
+    let mut bench = Bench::new(StewartGough::new());
+    assert_eq!(bench.tick(drive([0.0; 6])).state, TeleopState::Disconnected);
+    bench.link = LinkStatus::Handshaking;
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Handshaking);
+    assert_eq!(out.setpoints, None, "nothing is sent before the handshake");
+    bench.link = LinkStatus::Up;
+    // The deadman was already held when the link came up: that is not a press.
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Idle);
+    assert_eq!(out.setpoints.map(|s| s.legs_m), Some([0.0; 6]));
+    bench.tick(OperatorCommand::stop());
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Engaged);
+    assert!(out.events.contains(&Event::StateChanged {
+        from: TeleopState::Idle,
+        to: TeleopState::Engaged
+    }));
+}
+
+#[test]
+fn a_held_twist_moves_the_target_and_the_legs_follow_the_solver() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    for _ in 0..25 {
+        bench.tick(drive([0.002, 0.0, 0.001, 0.0, 0.0, 0.0]));
+    }
+    let target = bench.core.target();
+    // One second at 2 mm/s along x and 1 mm/s along z.
+    assert_relative_eq!(
+        target.translation.vector,
+        Vector3::new(0.002, 0.0, 0.043),
+        epsilon = 1e-12
+    );
+    let sent = bench.last.unwrap();
+    assert_eq!(sent.legs_m, StewartGough::new().q(&target));
+    let last = bench.tick(OperatorCommand::stop());
+    assert_eq!(last.search, None, "no search without motion");
+    let moved = bench.tick(drive([0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(
+        moved.search, None,
+        "re-engaging with zero twist solves nothing"
+    );
+    let moved = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    let search = moved.search.unwrap();
+    assert_eq!(
+        search.accepted.map(|a| a.outcome.q_m),
+        moved.setpoints.map(|s| s.legs_m)
+    );
+    assert_eq!(sent.seq, 26, "one setpoint per tick since the link came up");
+    assert_eq!(bench.last.unwrap().seq, 29);
+}
+
+#[test]
+fn releasing_the_deadman_holds_on_the_next_tick() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    for _ in 0..5 {
+        bench.tick(drive([0.0, 0.002, 0.0, 0.0, 0.0, 0.1]));
+    }
+    let moving = bench.last.unwrap();
+    let out = bench.tick(OperatorCommand::stop());
+    assert_eq!(out.state, TeleopState::Idle);
+    let held = out.setpoints.unwrap();
+    assert_eq!(
+        (held.legs_m, held.cables_m),
+        (moving.legs_m, moving.cables_m)
+    );
+}
+
+/// Pushes hard in `direction` for `ticks`, checking every setpoint on the way.
+#[allow(clippy::unwrap_used)] // a test helper: a missing setpoint fails the test
+fn push_and_check(bench: &mut Bench<StewartGough>, direction: [f64; 6], ticks: usize) {
+    let limits = *bench.core.limits();
+    let referee = StewartGough::new();
+    for _ in 0..ticks {
+        let before = bench.last.unwrap();
+        let out = bench.tick(drive(direction));
+        let sent = out.setpoints.unwrap();
+        let strain = referee.strain(&out.target);
+        assert!(
+            strain.iter().all(|e| *e <= limits.strain_limit),
+            "strain {strain:?}"
+        );
+        assert_eq!(
+            sent.legs_m,
+            referee.q(&out.target),
+            "setpoints belong to the accepted target"
+        );
+        for i in 0..6 {
+            assert!(limits.leg_range.contains(sent.legs_m[i]));
+            assert!((sent.legs_m[i] - before.legs_m[i]).abs() <= limits.leg_step_m);
+        }
+        for k in 0..4 {
+            assert!(limits.cable_range.contains(sent.cables_m[k]));
+            assert!((sent.cables_m[k] - before.cables_m[k]).abs() <= limits.cable_step_m);
+        }
+    }
+}
+
+#[test]
+fn driving_far_outside_never_sends_an_overlimit_setpoint_and_coming_back_is_immediate() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    // 10 mm/s along x for 4 s would be 40 mm; the fake's strain limit is near 6 mm.
+    push_and_check(&mut bench, [0.010, 0.0, 0.0, 0.0, 0.0, 0.0], 100);
+    let at_limit = bench.core.target().translation.x;
+    assert!(
+        at_limit > 0.0055 && at_limit <= 0.006,
+        "stopped near the limit, at {at_limit}"
+    );
+    let out = bench.tick(drive([-0.002, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    let back = out.target.translation.x;
+    assert_relative_eq!(back, at_limit - 0.002 * 0.04, epsilon = 1e-12);
+    assert!(out
+        .events
+        .iter()
+        .any(|e| matches!(e, Event::StepAccepted { fraction, .. } if *fraction == 1.0)));
+}
+
+#[test]
+fn the_stroke_limit_holds_along_z() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    // Up at 4 mm/s (legs 0.16 mm per tick, inside the 0.2 mm step): stroke ends at 5 mm.
+    push_and_check(&mut bench, [0.0, 0.0, 0.004, 0.0, 0.0, 0.0], 60);
+    let legs = bench.last.unwrap().legs_m;
+    assert!(
+        legs.iter().all(|q| *q > 0.0049 && *q <= 0.005),
+        "at the stroke end: {legs:?}"
+    );
+    let z_top = bench.core.target().translation.z;
+    push_and_check(&mut bench, [0.0, 0.0, 0.004, 0.0, 0.0, 0.0], 5);
+    assert!(
+        bench.core.target().translation.z - z_top < 1e-4,
+        "no further than the stroke allows"
+    );
+}
+
+#[test]
+fn pushing_diagonally_into_the_strain_limit_slides_along_it() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    push_and_check(&mut bench, [0.010, 0.0, 0.0, 0.0, 0.0, 0.0], 100);
+    let at_limit = bench.core.target().translation;
+    // Push on into the limit and up: z carries on, x stays at the limit.
+    push_and_check(&mut bench, [0.010, 0.0, 0.002, 0.0, 0.0, 0.0], 10);
+    let slid = bench.core.target().translation;
+    assert_relative_eq!(slid.z, at_limit.z + 10.0 * 0.002 * 0.04, epsilon = 1e-9);
+    assert!(slid.x <= at_limit.x + 1e-4);
+}
+
+#[test]
+fn rejections_carry_their_reason() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let events: Vec<Event> = (0..100)
+        .flat_map(|_| bench.tick(drive([0.010, 0.0, 0.0, 0.0, 0.0, 0.0])).events)
+        .collect();
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, Event::StepRejected(Rejection::StrainLimit { .. }))));
+    assert!(events.contains(&Event::TargetClamped) || bench.core.target().translation.x < 0.012);
+}
+
+#[test]
+fn stale_telemetry_latches_a_fault_that_clears_only_when_fresh_and_needs_a_new_press() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    bench.telemetry_on = false;
+    let mut states = vec![];
+    for _ in 0..4 {
+        states.push(bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state);
+    }
+    // Telemetry last arrived at tick 0; 120 ms later (3 ticks) it is still fresh.
+    assert_eq!(states[..2], [TeleopState::Engaged, TeleopState::Engaged]);
+    assert_eq!(states[3], TeleopState::Fault(FaultReason::TelemetryStale));
+    let held = bench.last.unwrap();
+    let out = bench.tick(clear());
+    assert!(out
+        .events
+        .contains(&Event::ClearRefused(FaultReason::TelemetryStale)));
+    assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m, "a fault holds");
+    bench.telemetry_on = true;
+    bench.tick(OperatorCommand::stop());
+    let out = bench.tick(clear());
+    assert!(out
+        .events
+        .contains(&Event::FaultCleared(FaultReason::TelemetryStale)));
+    assert_eq!(out.state, TeleopState::Idle);
+    assert_eq!(
+        bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state,
+        TeleopState::Engaged
+    );
+}
+
+#[test]
+fn link_loss_faults_and_after_reconnect_nothing_moves_until_cleared_and_re_engaged() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    bench.link = LinkStatus::Down;
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Disconnected);
+    assert!(out
+        .events
+        .contains(&Event::FaultLatched(FaultReason::LinkLost)));
+    assert_eq!(out.setpoints, None);
+    let target = bench.core.target();
+    bench.link = LinkStatus::Handshaking;
+    bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    bench.link = LinkStatus::Up;
+    for _ in 0..3 {
+        let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        assert_eq!(out.state, TeleopState::Fault(FaultReason::LinkLost));
+        assert_eq!(out.target, target);
+    }
+    bench.tick(clear());
+    assert_eq!(bench.tick(OperatorCommand::stop()).state, TeleopState::Idle);
+    assert_eq!(
+        bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state,
+        TeleopState::Engaged
+    );
+    assert!(bench.core.target().translation.x > target.translation.x);
+}
+
+#[test]
+fn a_board_reset_mid_session_is_a_link_loss() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.link = LinkStatus::Handshaking;
+    let out = bench.tick(OperatorCommand::stop());
+    assert!(out
+        .events
+        .contains(&Event::FaultLatched(FaultReason::LinkLost)));
+    assert_eq!(out.state, TeleopState::Handshaking);
+}
+
+#[test]
+fn a_firmware_fault_latches_and_cannot_be_cleared_while_flagged() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.fault_flags = 0b100;
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(
+        out.state,
+        TeleopState::Fault(FaultReason::FirmwareFault { flags: 4 })
+    );
+    bench.tick(OperatorCommand::stop());
+    assert!(bench.tick(clear()).events.contains(&Event::ClearRefused(
+        FaultReason::FirmwareFault { flags: 4 }
+    )));
+    bench.fault_flags = 0;
+    bench.tick(OperatorCommand::stop());
+    assert_eq!(bench.tick(clear()).state, TeleopState::Idle);
+}
+
+#[test]
+fn an_actuator_that_does_not_follow_is_a_tracking_fault_after_three_samples() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.leg0_offset_m = 0.0011;
+    let states: Vec<TeleopState> = (0..3)
+        .map(|_| bench.tick(OperatorCommand::stop()).state)
+        .collect();
+    assert_eq!(states[1], TeleopState::Idle);
+    match states[2] {
+        TeleopState::Fault(FaultReason::TrackingError {
+            actuator: Actuator::Leg(0),
+            error_m,
+        }) => {
+            assert_relative_eq!(error_m, 0.0011, epsilon = 1e-15);
+        }
+        other => panic!("expected a tracking fault, got {other:?}"),
+    }
+}
+
+#[test]
+fn repeated_ik_failure_faults_and_nothing_moves_meanwhile() {
+    let mut bench = Bench::new(NeverConverges);
+    bench.connect();
+    let mut outs = vec![];
+    for _ in 0..5 {
+        outs.push(bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])));
+    }
+    assert!(outs[..4]
+        .iter()
+        .all(|o| o.state == TeleopState::Engaged && o.setpoints.unwrap().legs_m == [0.0; 6]));
+    assert!(outs[0]
+        .events
+        .contains(&Event::StepRejected(Rejection::NotConverged(
+            pcr_teleop::IkStatus::NotConverged
+        ))));
+    assert_eq!(
+        outs[4].state,
+        TeleopState::Fault(FaultReason::IkFailures { consecutive: 5 })
+    );
+    assert_eq!(bench.core.target(), home());
+}
+
+#[test]
+fn a_missed_deadline_holds_and_counts_as_a_failure() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let mut now = bench.now;
+    let mut fault = None;
+    for _ in 0..5 {
+        now += TICK;
+        let input = TickInput {
+            command: drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            link: LinkStatus::Up,
+            telemetry: Some(pcr_teleop::Telemetry {
+                received_at: now,
+                legs_m: [0.0; 6],
+                cables_m: [0.0; 4],
+                fault_flags: 0,
+            }),
+        };
+        let plan = bench.core.plan(now, &input);
+        assert!(plan.job.is_some());
+        let out = bench.core.complete(plan.pending, None);
+        assert!(out
+            .events
+            .contains(&Event::StepRejected(Rejection::DeadlineMissed)));
+        assert_eq!(out.setpoints.unwrap().legs_m, [0.0; 6]);
+        fault = Some(out.state);
+    }
+    assert_eq!(
+        fault,
+        Some(TeleopState::Fault(FaultReason::IkFailures {
+            consecutive: 5
+        }))
+    );
+}
+
+#[test]
+fn a_result_for_another_job_is_not_used() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let now = bench.now + TICK;
+    let input = TickInput {
+        command: drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        link: LinkStatus::Up,
+        telemetry: Some(pcr_teleop::Telemetry {
+            received_at: now,
+            legs_m: [0.0; 6],
+            cables_m: [0.0; 4],
+            fault_flags: 0,
+        }),
+    };
+    let plan = bench.core.plan(now, &input);
+    let mut job = plan.job.unwrap();
+    job.id += 1;
+    let stale = pcr_teleop::search::search_step(&mut bench.solver, &job);
+    let out = bench.core.complete(plan.pending, Some(stale));
+    assert!(out
+        .events
+        .contains(&Event::StepRejected(Rejection::DeadlineMissed)));
+    assert_eq!(out.target, home());
+}
+
+#[test]
+fn jaws_turn_by_opposite_cable_motion_and_hold_while_the_platform_moves() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    // Open jaw 1 to 30 deg and jaw 2 to 20 deg at the 90 deg/s limit: 3.6 deg per tick.
+    let target = [30f64.to_radians(), 20f64.to_radians()];
+    for _ in 0..10 {
+        bench.tick(jaws([
+            JawCommand::Angle(target[0]),
+            JawCommand::Angle(target[1]),
+        ]));
+    }
+    let opened = bench.last.unwrap();
+    assert_relative_eq!(opened.jaw_rad[0], target[0], epsilon = 1e-12);
+    let wrap = 0.002 * target[0];
+    assert_relative_eq!(opened.cables_m[0], wrap, epsilon = 1e-12);
+    assert_relative_eq!(opened.cables_m[1], -wrap, epsilon = 1e-12);
+    assert_eq!(opened.legs_m, [0.0; 6]);
+    let map = common::gripper().cable_map();
+    for _ in 0..30 {
+        let out = bench.tick(drive([0.001, -0.001, 0.0005, 0.05, 0.0, 0.2]));
+        let s = out.setpoints.unwrap();
+        let seen = map.jaw_angles(&s.legs_m, &s.cables_m);
+        assert_relative_eq!(seen[0], target[0], epsilon = 1e-12);
+        assert_relative_eq!(seen[1], target[1], epsilon = 1e-12);
+        for k in 0..4 {
+            let leg = map.cable_legs[k];
+            assert_relative_eq!(
+                s.cables_m[k] - s.legs_m[leg],
+                opened.cables_m[k] - opened.legs_m[leg],
+                epsilon = 1e-12
+            );
+        }
+    }
+    assert!(
+        bench.last.unwrap().legs_m.iter().any(|q| q.abs() > 1e-4),
+        "the platform did move"
+    );
+}
+
+#[test]
+fn jaws_stop_at_the_minimum_gap() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let events: Vec<Event> = (0..60)
+        .flat_map(|_| {
+            bench
+                .tick(jaws([JawCommand::Rate(-1.0), JawCommand::Rate(-1.0)]))
+                .events
+        })
+        .collect();
+    let j = bench.core.jaw_angles();
+    assert!(j[0] + j[1] >= -1e-12);
+    assert!(events.iter().any(|e| matches!(e, Event::JawLimited { .. })));
+}
+
+#[test]
+fn a_pose_device_engages_without_a_jump_and_moves_scaled() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let device = |x: f64| OperatorCommand {
+        enabled: true,
+        motion: Motion::DevicePose(Isometry3::translation(0.3 + x, 0.1, 0.2)),
+        jaws: [JawCommand::Hold; 2],
+        clear_fault: false,
+    };
+    let out = bench.tick(device(0.0));
+    assert_eq!(out.state, TeleopState::Engaged);
+    assert_eq!(out.target, home(), "engaging never jumps");
+    for i in 1..=10 {
+        bench.tick(device(0.0004 * f64::from(i)));
+    }
+    // 4 mm of stylus at the default 0.25 scale.
+    assert_relative_eq!(bench.core.target().translation.x, 0.001, epsilon = 1e-12);
+    // Re-clutching somewhere else continues from where the robot is.
+    bench.tick(OperatorCommand::stop());
+    let out = bench.tick(device(-0.05));
+    assert_relative_eq!(out.target.translation.x, 0.001, epsilon = 1e-12);
+}
+
+#[test]
+fn decisions_serialize_to_json_for_the_record() {
+    let rejected = Event::StepRejected(Rejection::StrainLimit {
+        tube: 4,
+        strain: 0.03,
+    });
+    assert_eq!(
+        serde_json::to_string(&rejected).unwrap(),
+        r#"{"step_rejected":{"strain_limit":{"tube":4,"strain":0.03}}}"#
+    );
+    let state = TeleopState::Fault(FaultReason::TrackingError {
+        actuator: Actuator::Cable(2),
+        error_m: 0.003,
+    });
+    assert_eq!(
+        serde_json::to_string(&state).unwrap(),
+        r#"{"fault":{"tracking_error":{"actuator":{"cable":2},"error_m":0.003}}}"#
+    );
+    assert_eq!(
+        serde_json::to_string(&TeleopState::Engaged).unwrap(),
+        r#""engaged""#
+    );
+}
+
+#[test]
+fn a_non_finite_device_pose_moves_nothing() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let device = |x: f64| OperatorCommand {
+        enabled: true,
+        motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
+        jaws: [JawCommand::Hold; 2],
+        clear_fault: false,
+    };
+    bench.tick(device(0.0));
+    let out = bench.tick(device(f64::NAN));
+    assert_eq!((out.target, out.search), (home(), None));
+}

@@ -1,0 +1,435 @@
+#include "board.h"
+
+namespace pcr {
+
+namespace {
+
+uint16_t bit(uint8_t i) { return uint16_t(1u << i); }
+
+uint16_t saturating_increment(uint16_t x) { return x == 0xFFFF ? x : uint16_t(x + 1); }
+
+int32_t abs32(int32_t x) { return x < 0 ? -x : x; }
+
+}  // namespace
+
+// ---------------------------------------------------------------- lifecycle
+
+void Board::init(const pcr_hal *hal) {
+    hal_ = hal;
+    default_config(&config_);
+    config_source_ = load_config(hal, &config_) ? kConfigFromEeprom : kConfigFromDefaults;
+    state_ = kStateIdle;
+    faults_ = 0;
+    tracking_mask_ = 0;
+    stall_mask_ = 0;
+    sensor_mask_ = 0;
+    rx_.reset();
+    tx_.reset();
+    tx_seq_ = 0;
+    rx_dropped_ = 0;
+    have_setpoint_seq_ = false;
+    last_setpoint_seq_ = 0;
+    uint32_t now = hal->micros(hal->ctx);
+    last_setpoint_us_ = now;
+    last_now_us_ = now;
+    board_ms_ = 0;
+    sub_ms_us_ = 0;
+    loop_overruns_ = 0;
+    loop_us_max_ = 0;
+    last_telemetry_us_ = now;
+    apply_loop_rate();
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        actuators_[i].target_um = 0;
+        actuators_[i].position_um = 0;
+        actuators_[i].settled = false;
+        actuators_[i].limited = false;
+    }
+    stop_all_loops();
+    shields_.reset();
+    bool shields_ok = init_shields();
+    if (!shields_ok) {
+        faults_ = kFaultDriver;
+        state_ = kStateFaulted;
+    }
+    const uint8_t delimiter = 0;  // ends any bootloader output or half frame at the host
+    tx_.push(&delimiter, 1);
+    send_ready();
+    if (!shields_ok) send_fault(kFaultDriver, 0);
+    pump_tx();
+    next_tick_us_ = hal->micros(hal->ctx);  // the first tick is not late by the shield setup time
+}
+
+void Board::poll() {
+    uint32_t now = hal_->micros(hal_->ctx);
+    advance_clock(now);
+    receive();
+    check_watchdog(now);
+    run_due_tick(now);
+    if (now - last_telemetry_us_ >= uint32_t(config_.board.idle_telemetry_ms) * 1000u) send_telemetry();
+    pump_tx();
+}
+
+void Board::apply_loop_rate() {
+    period_us_ = 1000000u / config_.board.loop_rate_hz;
+    period_s_ = 1.0f / float(config_.board.loop_rate_hz);
+    next_tick_us_ = last_now_us_;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) prepare_actuator(i);
+}
+
+void Board::prepare_actuator(uint8_t i) {
+    actuators_[i].gains = prepare_pi(config_.actuators[i], period_s_);
+    actuators_[i].calibration = prepare_calibration(config_.actuators[i]);
+}
+
+void Board::advance_clock(uint32_t now_us) {
+    uint32_t total = sub_ms_us_ + (now_us - last_now_us_);
+    last_now_us_ = now_us;
+    board_ms_ += total / 1000u;
+    sub_ms_us_ = uint16_t(total % 1000u);
+}
+
+// ---------------------------------------------------------------- control
+
+void Board::run_due_tick(uint32_t now_us) {
+    int32_t late = int32_t(now_us - next_tick_us_);
+    if (late < 0) return;
+    if (uint32_t(late) >= period_us_) {
+        loop_overruns_ = saturating_increment(loop_overruns_);
+        next_tick_us_ = now_us + period_us_;
+    } else {
+        next_tick_us_ += period_us_;
+    }
+    control_tick();
+}
+
+void Board::control_tick() {
+    uint32_t start = hal_->micros(hal_->ctx);
+    TickFaults found = measure_and_control();
+    if (found.faults & ~faults_) latch_faults(found);
+    if (!drive_motors() && !(faults_ & kFaultDriver)) {
+        TickFaults driver = {kFaultDriver, 0, 0, 0};
+        latch_faults(driver);
+        drive_motors();
+    }
+    uint32_t took = hal_->micros(hal_->ctx) - start;
+    uint16_t took16 = took > 0xFFFF ? uint16_t(0xFFFF) : uint16_t(took);
+    if (took16 > loop_us_max_) loop_us_max_ = took16;
+}
+
+Board::TickFaults Board::measure_and_control() {
+    TickFaults found = {0, 0, 0, 0};
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        Actuator &a = actuators_[i];
+        const ActuatorConfig &c = config_.actuators[i];
+        uint16_t adc = hal_->adc_read(hal_->ctx, c.adc_channel);
+        a.position_um = adc_to_um(a.calibration, adc);
+        if (pot_reading_implausible(c, adc)) {
+            found.faults |= kFaultSensor;
+            found.sensor_mask |= bit(i);
+        }
+        int32_t error_um = a.target_um - a.position_um;
+        if (state_ != kStateRunning || !(c.flags & kFlagEnabled)) {
+            a.duty = 0;
+            a.settled = abs32(error_um) <= int32_t(c.deadband_um);
+            continue;
+        }
+        PiOutput out = pi_step(a.gains, &a.pi, a.target_um, a.position_um);
+        a.settled = out.settled;
+        a.duty = (c.flags & kFlagReverseMotor) ? int16_t(-out.duty) : out.duty;
+        uint8_t watch = monitor_step(c, &a.monitor, board_ms_, error_um, a.position_um, out.duty);
+        if (watch & kMonitorTracking) {
+            found.faults |= kFaultTracking;
+            found.tracking_mask |= bit(i);
+        }
+        if (watch & kMonitorStall) {
+            found.faults |= kFaultStall;
+            found.stall_mask |= bit(i);
+        }
+    }
+    return found;
+}
+
+bool Board::drive_motors() {
+    bool ok = true;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        uint8_t slot = config_.actuators[i].motor;
+        uint8_t shield = uint8_t(slot / kMotorsPerShield);
+        if (!shields_.shield_ready(shield) && !shields_.init_shield(hal_, shield)) {
+            ok = false;
+            continue;
+        }
+        if (!shields_.drive(hal_, slot, actuators_[i].duty)) ok = false;
+    }
+    return ok;
+}
+
+void Board::check_watchdog(uint32_t now_us) {
+    if (state_ != kStateRunning) return;
+    if (now_us - last_setpoint_us_ <= uint32_t(config_.board.watchdog_ms) * 1000u) return;
+    TickFaults watchdog = {kFaultWatchdog, 0, 0, 0};
+    latch_faults(watchdog);
+    drive_motors();
+}
+
+void Board::latch_faults(const TickFaults &found) {
+    uint16_t fresh = uint16_t(found.faults & ~faults_);
+    faults_ |= found.faults;
+    tracking_mask_ |= found.tracking_mask;
+    stall_mask_ |= found.stall_mask;
+    sensor_mask_ |= found.sensor_mask;
+    state_ = kStateFaulted;
+    stop_all_loops();
+    send_fault(fresh, uint16_t(found.tracking_mask | found.stall_mask | found.sensor_mask));
+}
+
+void Board::stop_all_loops() {
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        actuators_[i].duty = 0;
+        actuators_[i].pi.integral_duty = 0.0f;
+        monitor_reset(&actuators_[i].monitor);
+    }
+}
+
+bool Board::init_shields() {
+    bool ok = true;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        uint8_t shield = uint8_t(config_.actuators[i].motor / kMotorsPerShield);
+        if (!shields_.shield_ready(shield) && !shields_.init_shield(hal_, shield)) ok = false;
+    }
+    return ok;
+}
+
+// ---------------------------------------------------------------- receiving
+
+void Board::receive() {
+    for (uint16_t n = 0; n < 2 * kMaxWire; ++n) {
+        int16_t byte = hal_->serial_read(hal_->ctx);
+        if (byte < 0) return;
+        RxFrame frame;
+        FrameError error;
+        FrameReceiver::Event event = rx_.push(uint8_t(byte), &frame, &error);
+        if (event == FrameReceiver::kFrame) handle_frame(frame);
+        if (event == FrameReceiver::kDropped) count_dropped();
+    }
+}
+
+void Board::count_dropped() { rx_dropped_ = saturating_increment(rx_dropped_); }
+
+void Board::reject(const RxFrame &frame, uint8_t code) {
+    count_dropped();
+    send_error(frame, code);
+}
+
+void Board::handle_frame(const RxFrame &frame) {
+    if (frame.version != kProtocolVersion) {
+        reject(frame, kErrBadVersion);
+        return;
+    }
+    switch (frame.type) {
+    case kMsgHello: on_hello(frame); break;
+    case kMsgConfigBoard: on_config_board(frame); break;
+    case kMsgConfigActuator: on_config_actuator(frame); break;
+    case kMsgSaveConfig: on_save_config(frame); break;
+    case kMsgSetpoints: on_setpoints(frame); break;
+    case kMsgFaultAck: on_fault_ack(frame); break;
+    default: reject(frame, kErrUnknownType); break;
+    }
+}
+
+bool Board::require_empty(const RxFrame &frame) {
+    if (frame.body_len == 0) return true;
+    reject(frame, kErrBadLength);
+    return false;
+}
+
+bool Board::require_braked(const RxFrame &frame) {
+    if (state_ != kStateRunning) return true;
+    send_error(frame, kErrBadState);
+    return false;
+}
+
+void Board::on_hello(const RxFrame &frame) {
+    if (!require_empty(frame)) return;
+    if (state_ == kStateRunning) {  // a new host session: brake until it sends setpoints
+        state_ = kStateIdle;
+        stop_all_loops();
+        drive_motors();
+    }
+    have_setpoint_seq_ = false;
+    send_ready();
+}
+
+void Board::on_config_board(const RxFrame &frame) {
+    BoardConfig c;
+    if (!decode_board_config(frame.body, frame.body_len, &c)) {
+        reject(frame, kErrBadLength);
+        return;
+    }
+    if (!require_braked(frame)) return;
+    if (!board_config_valid(c)) {
+        send_error(frame, kErrBadValue);
+        return;
+    }
+    config_.board = c;
+    apply_loop_rate();
+    send_ack(frame);
+}
+
+void Board::on_config_actuator(const RxFrame &frame) {
+    ActuatorConfig c;
+    if (!decode_actuator_config(frame.body, frame.body_len, &c)) {
+        reject(frame, kErrBadLength);
+        return;
+    }
+    if (!require_braked(frame)) return;
+    if (!actuator_config_valid(c)) {
+        send_error(frame, kErrBadValue);
+        return;
+    }
+    config_.actuators[c.index] = c;
+    prepare_actuator(c.index);
+    actuators_[c.index].duty = 0;
+    send_ack(frame);
+    if (!init_shields()) {
+        TickFaults driver = {kFaultDriver, 0, 0, 0};
+        latch_faults(driver);
+    }
+}
+
+void Board::on_save_config(const RxFrame &frame) {
+    if (!require_empty(frame) || !require_braked(frame)) return;
+    if (save_config(hal_, config_)) {
+        send_ack(frame);
+    } else {
+        send_error(frame, kErrStorage);
+    }
+}
+
+void Board::on_setpoints(const RxFrame &frame) {
+    Setpoints sp;
+    if (!decode_setpoints(frame.body, frame.body_len, &sp) || sp.count != kActuatorCount) {
+        reject(frame, kErrBadLength);
+        return;
+    }
+    if (state_ == kStateFaulted) {
+        send_error(frame, kErrFaulted);
+        send_telemetry();
+        return;
+    }
+    uint16_t ahead = uint16_t(frame.seq - last_setpoint_seq_);
+    if (have_setpoint_seq_ && (ahead == 0 || ahead >= 0x8000)) {
+        send_error(frame, kErrStale);
+        return;
+    }
+    have_setpoint_seq_ = true;
+    last_setpoint_seq_ = frame.seq;
+    last_setpoint_us_ = last_now_us_;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        actuators_[i].target_um = clamp_to_stroke(config_.actuators[i], sp.target_um[i], &actuators_[i].limited);
+    }
+    if (state_ == kStateIdle) {
+        stop_all_loops();
+        state_ = kStateRunning;
+    }
+    send_telemetry();
+}
+
+void Board::on_fault_ack(const RxFrame &frame) {
+    FaultAck ack;
+    if (!decode_fault_ack(frame.body, frame.body_len, &ack)) {
+        reject(frame, kErrBadLength);
+        return;
+    }
+    faults_ &= uint16_t(~ack.clear_mask);
+    if (!(faults_ & kFaultTracking)) tracking_mask_ = 0;
+    if (!(faults_ & kFaultStall)) stall_mask_ = 0;
+    if (!(faults_ & kFaultSensor)) sensor_mask_ = 0;
+    if (faults_ == 0 && state_ == kStateFaulted) state_ = kStateIdle;
+    have_setpoint_seq_ = false;
+    send_ack(frame);
+}
+
+// ---------------------------------------------------------------- sending
+
+void Board::send(uint8_t type, const uint8_t *body, uint16_t len) {
+    uint8_t wire[kMaxWire];
+    uint16_t n = encode_frame(type, tx_seq_, body, len, wire, sizeof wire);
+    if (n != 0 && tx_.push(wire, n)) tx_seq_ = uint16_t(tx_seq_ + 1);
+}
+
+void Board::send_ready() {
+    Ready m;
+    m.firmware_major = kFirmwareMajor;
+    m.firmware_minor = kFirmwareMinor;
+    m.firmware_patch = kFirmwarePatch;
+    m.protocol_version = kProtocolVersion;
+    m.actuator_count = kActuatorCount;
+    m.reset_cause = hal_->reset_cause;
+    m.config_source = config_source_;
+    m.state = uint8_t(state_);
+    uint8_t body[kReadyLen];
+    send(kMsgReady, body, encode_ready(m, body, sizeof body));
+}
+
+void Board::send_telemetry() {
+    Telemetry m;
+    m.setpoint_seq = last_setpoint_seq_;
+    m.board_time_ms = board_ms_;
+    m.state = uint8_t(state_);
+    m.faults = faults_;
+    m.loop_overruns = loop_overruns_;
+    m.loop_us_max = loop_us_max_;
+    m.rx_dropped = rx_dropped_;
+    m.settled_mask = 0;
+    m.limit_mask = 0;
+    m.tracking_mask = tracking_mask_;
+    m.stall_mask = stall_mask_;
+    m.count = kActuatorCount;
+    m.force_count = 0;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        if (actuators_[i].settled) m.settled_mask |= bit(i);
+        if (actuators_[i].limited) m.limit_mask |= bit(i);
+        m.actuators[i].position_um = actuators_[i].position_um;
+        m.actuators[i].output = actuators_[i].duty;
+    }
+    while (hal_->read_force_mn && m.force_count < kActuatorCount &&
+           hal_->read_force_mn(hal_->ctx, m.force_count, &m.force_mn[m.force_count])) {
+        ++m.force_count;
+    }
+    uint8_t body[kMaxBody];
+    send(kMsgTelemetry, body, encode_telemetry(m, body, sizeof body));
+    loop_us_max_ = 0;
+    last_telemetry_us_ = last_now_us_;
+}
+
+void Board::send_ack(const RxFrame &frame) {
+    Ack m = {frame.type, frame.seq};
+    uint8_t body[kAckLen];
+    send(kMsgAck, body, encode_ack(m, body, sizeof body));
+}
+
+void Board::send_error(const RxFrame &frame, uint8_t code) {
+    ErrorReply m = {frame.type, frame.seq, code};
+    uint8_t body[kErrorLen];
+    send(kMsgError, body, encode_error(m, body, sizeof body));
+}
+
+void Board::send_fault(uint16_t new_faults, uint16_t actuator_mask) {
+    FaultReport m = {faults_, new_faults, actuator_mask, board_ms_, last_setpoint_seq_};
+    uint8_t body[kFaultLen];
+    send(kMsgFault, body, encode_fault(m, body, sizeof body));
+}
+
+void Board::pump_tx() {
+    while (tx_.len() > 0) {
+        uint16_t space = hal_->serial_tx_space(hal_->ctx);
+        if (space == 0) return;
+        const uint8_t *run;
+        uint16_t n = tx_.front_run(&run);
+        if (n > space) n = space;
+        hal_->serial_write(hal_->ctx, run, n);
+        tx_.pop(n);
+    }
+}
+
+}  // namespace pcr

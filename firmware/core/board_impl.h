@@ -1,0 +1,138 @@
+// The C++ side of board.h: the Board class that ties the protocol, the PI loops, the
+// watchdog, fault handling, telemetry and the Motor Shield driver together.
+#ifndef PCR_BOARD_IMPL_H
+#define PCR_BOARD_IMPL_H
+
+#include <stdint.h>
+
+#include "config.h"
+#include "control.h"
+#include "frame.h"
+#include "hal.h"
+#include "messages.h"
+#include "motor_shield.h"
+#include "tx_queue.h"
+
+namespace pcr {
+
+/// Firmware version reported in READY.
+const uint8_t kFirmwareMajor = 0;
+const uint8_t kFirmwareMinor = 1;
+const uint8_t kFirmwarePatch = 0;
+
+/// Board states (docs/protocol.md Sec. 2.1).
+enum BoardState { kStateIdle = 0, kStateRunning = 1, kStateFaulted = 2 };
+
+/// Fault bits (docs/protocol.md Sec. 4).
+const uint16_t kFaultWatchdog = 0x0001;
+const uint16_t kFaultTracking = 0x0002;
+const uint16_t kFaultStall = 0x0004;
+const uint16_t kFaultSensor = 0x0008;
+const uint16_t kFaultDriver = 0x0010;
+
+/// READY config_source values.
+const uint8_t kConfigFromDefaults = 0;
+const uint8_t kConfigFromEeprom = 1;
+
+/// The whole board. No constructor: init() sets every member, so a Board can live in static
+/// storage or in storage handed over by a foreign host.
+class Board {
+public:
+    /// Loads the configuration, brakes every motor, queues READY. Also used as a reset.
+    void init(const pcr_hal *hal);
+    /// Reads the clock and does all pending work (see board.h).
+    void poll();
+
+    BoardState state() const { return state_; }
+    uint16_t faults() const { return faults_; }
+    const Config &config() const { return config_; }
+
+private:
+    struct Actuator {
+        int32_t target_um;
+        int32_t position_um;
+        int16_t duty;
+        bool settled;
+        bool limited;
+        PiState pi;
+        PiGains gains;
+        Calibration calibration;
+        MotionMonitor monitor;
+    };
+
+    /// Faults found by one control tick, with the actuators involved per kind.
+    struct TickFaults {
+        uint16_t faults;
+        uint16_t tracking_mask;
+        uint16_t stall_mask;
+        uint16_t sensor_mask;
+    };
+
+    void advance_clock(uint32_t now_us);
+    void run_due_tick(uint32_t now_us);
+    void control_tick();
+    TickFaults measure_and_control();
+    bool drive_motors();
+    void check_watchdog(uint32_t now_us);
+    void latch_faults(const TickFaults &found);
+    void stop_all_loops();
+
+    void receive();
+    void count_dropped();
+    void reject(const RxFrame &frame, uint8_t code);
+    void handle_frame(const RxFrame &frame);
+    void on_hello(const RxFrame &frame);
+    void on_config_board(const RxFrame &frame);
+    void on_config_actuator(const RxFrame &frame);
+    void on_save_config(const RxFrame &frame);
+    void on_setpoints(const RxFrame &frame);
+    void on_fault_ack(const RxFrame &frame);
+    bool require_braked(const RxFrame &frame);
+    bool require_empty(const RxFrame &frame);
+    bool init_shields();
+    void apply_loop_rate();
+    void prepare_actuator(uint8_t i);
+
+    void send(uint8_t type, const uint8_t *body, uint16_t len);
+    void send_ready();
+    void send_telemetry();
+    void send_ack(const RxFrame &frame);
+    void send_error(const RxFrame &frame, uint8_t code);
+    void send_fault(uint16_t new_faults, uint16_t actuator_mask);
+    void pump_tx();
+
+    const pcr_hal *hal_;
+    Config config_;
+    uint8_t config_source_;
+    Actuator actuators_[kActuatorCount];
+    MotorShields shields_;
+
+    BoardState state_;
+    uint16_t faults_;
+    uint16_t tracking_mask_;
+    uint16_t stall_mask_;
+    uint16_t sensor_mask_;
+
+    FrameReceiver rx_;
+    TxQueue tx_;
+    uint16_t tx_seq_;
+    uint16_t rx_dropped_;
+
+    bool have_setpoint_seq_;
+    uint16_t last_setpoint_seq_;
+    uint32_t last_setpoint_us_;
+
+    uint32_t last_now_us_;
+    uint32_t board_ms_;
+    uint16_t sub_ms_us_;
+    uint32_t period_us_;
+    float period_s_;
+    uint32_t next_tick_us_;
+    uint16_t loop_overruns_;
+    uint16_t loop_us_max_;
+    uint32_t last_telemetry_us_;
+};
+
+}  // namespace pcr
+
+#endif

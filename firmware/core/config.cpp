@@ -1,0 +1,121 @@
+#include "config.h"
+
+#include "frame.h"
+
+namespace pcr {
+
+namespace {
+
+const uint8_t kMagic0 = 'P';
+const uint8_t kMagic1 = 'C';
+const uint8_t kLayoutVersion = 1;
+const uint16_t kImageLen = 4 + kConfigBoardLen + uint16_t(kActuatorCount) * kConfigActuatorLen + 2;
+const int32_t kPositionLimitUm = 250000;  // 250 mm: beyond any L12 stroke, keeps adc_to_um in 32 bits
+
+bool finite(float x) { return x == x && x - x == 0.0f; }
+
+void default_actuator(uint8_t index, ActuatorConfig *a) {
+    bool leg = index < 6;
+    a->index = index;
+    a->flags = kFlagEnabled;
+    a->adc_a = 0;
+    a->um_a = 0;
+    a->adc_b = 1023;
+    a->um_b = leg ? 10000 : 50000;
+    a->stroke_min_um = 0;
+    a->stroke_max_um = a->um_b;
+    a->kp_per_mm = 1.0f;
+    a->ki_per_mm_s = 0.5f;
+    a->integral_limit = 0.25f;
+    a->max_duty = 4095;
+    a->min_duty = 800;
+    a->deadband_um = leg ? 30 : 80;
+    a->tracking_limit_um = leg ? 2000 : 5000;
+    a->tracking_time_ms = leg ? 3000 : 12000;  // a full stroke at 5 mm/s (210:1) must not trip it
+    a->stall_duty = 2000;
+    a->stall_um = 50;
+    a->stall_time_ms = 500;
+    a->adc_channel = index;
+    a->motor = index;
+    a->pot_margin_counts = 0;
+}
+
+bool in_position_range(int32_t um) { return um >= -kPositionLimitUm && um <= kPositionLimitUm; }
+
+/// Serialises the whole configuration into the EEPROM image (without the CRC).
+uint16_t write_image(const Config &c, uint8_t *img) {
+    img[0] = kMagic0;
+    img[1] = kMagic1;
+    img[2] = kLayoutVersion;
+    img[3] = kActuatorCount;
+    uint16_t n = 4;
+    n = uint16_t(n + encode_board_config(c.board, img + n, kConfigBoardLen));
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        n = uint16_t(n + encode_actuator_config(c.actuators[i], img + n, kConfigActuatorLen));
+    }
+    return n;
+}
+
+}  // namespace
+
+void default_config(Config *config) {
+    config->board.watchdog_ms = 200;
+    config->board.loop_rate_hz = 250;
+    config->board.idle_telemetry_ms = 100;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) default_actuator(i, &config->actuators[i]);
+}
+
+bool board_config_valid(const BoardConfig &c) {
+    return c.watchdog_ms >= 20 && c.watchdog_ms <= 10000 && c.loop_rate_hz >= 50 && c.loop_rate_hz <= 1000 &&
+           c.idle_telemetry_ms >= 10 && c.idle_telemetry_ms <= 10000;
+}
+
+bool actuator_config_valid(const ActuatorConfig &c) {
+    return c.index < kActuatorCount && (c.flags & ~(kFlagReverseMotor | kFlagEnabled)) == 0 && c.adc_a <= 1023 &&
+           c.adc_b <= 1023 && c.adc_a != c.adc_b && in_position_range(c.um_a) && in_position_range(c.um_b) &&
+           in_position_range(c.stroke_min_um) && in_position_range(c.stroke_max_um) &&
+           c.stroke_min_um < c.stroke_max_um && finite(c.kp_per_mm) && c.kp_per_mm >= 0.0f &&
+           finite(c.ki_per_mm_s) && c.ki_per_mm_s >= 0.0f && finite(c.integral_limit) &&
+           c.integral_limit >= 0.0f && c.integral_limit <= 1.0f && c.max_duty <= 4095 &&
+           c.min_duty <= c.max_duty && c.adc_channel < 16 && c.motor < kMaxActuators &&
+           c.pot_margin_counts < 128;
+}
+
+bool load_config(const pcr_hal *hal, Config *config) {
+    if (hal->eeprom_size < kImageLen) return false;
+    uint8_t img[kImageLen];
+    for (uint16_t i = 0; i < kImageLen; ++i) img[i] = hal->eeprom_read(hal->ctx, i);
+    uint16_t body = kImageLen - 2;
+    uint16_t stored = uint16_t(img[body] | (uint16_t(img[body + 1]) << 8));
+    if (img[0] != kMagic0 || img[1] != kMagic1 || img[2] != kLayoutVersion || img[3] != kActuatorCount ||
+        crc16_ccitt(img, body) != stored) {
+        return false;
+    }
+    Config loaded;
+    uint16_t n = 4;
+    bool ok = decode_board_config(img + n, kConfigBoardLen, &loaded.board) && board_config_valid(loaded.board);
+    n = uint16_t(n + kConfigBoardLen);
+    for (uint8_t i = 0; i < kActuatorCount && ok; ++i) {
+        ok = decode_actuator_config(img + n, kConfigActuatorLen, &loaded.actuators[i]) &&
+             loaded.actuators[i].index == i && actuator_config_valid(loaded.actuators[i]);
+        n = uint16_t(n + kConfigActuatorLen);
+    }
+    if (ok) *config = loaded;
+    return ok;
+}
+
+bool save_config(const pcr_hal *hal, const Config &config) {
+    if (hal->eeprom_size < kImageLen) return false;
+    uint8_t img[kImageLen];
+    uint16_t n = write_image(config, img);
+    uint16_t crc = crc16_ccitt(img, n);
+    img[n++] = uint8_t(crc);
+    img[n++] = uint8_t(crc >> 8);
+    for (uint16_t i = 0; i < n; ++i) hal->eeprom_write(hal->ctx, i, img[i]);
+    for (uint16_t i = 0; i < n; ++i) {
+        if (hal->eeprom_read(hal->ctx, i) != img[i]) return false;
+    }
+    return true;
+}
+
+}  // namespace pcr

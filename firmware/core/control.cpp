@@ -1,0 +1,108 @@
+#include "control.h"
+
+namespace pcr {
+
+namespace {
+
+int32_t abs32(int32_t x) { return x < 0 ? -x : x; }
+
+float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+}  // namespace
+
+Calibration prepare_calibration(const ActuatorConfig &c) {
+    Calibration cal;
+    cal.um_a = c.um_a;
+    cal.adc_a = int16_t(c.adc_a);
+    cal.um_per_count = float(c.um_b - c.um_a) / float(int32_t(c.adc_b) - int32_t(c.adc_a));
+    return cal;
+}
+
+int32_t adc_to_um(const Calibration &cal, uint16_t adc) {
+    float offset = cal.um_per_count * float(int16_t(adc) - cal.adc_a);
+    return cal.um_a + int32_t(offset < 0.0f ? offset - 0.5f : offset + 0.5f);
+}
+
+int32_t clamp_to_stroke(const ActuatorConfig &c, int32_t target_um, bool *clamped) {
+    *clamped = target_um < c.stroke_min_um || target_um > c.stroke_max_um;
+    if (target_um < c.stroke_min_um) return c.stroke_min_um;
+    if (target_um > c.stroke_max_um) return c.stroke_max_um;
+    return target_um;
+}
+
+PiGains prepare_pi(const ActuatorConfig &c, float dt_s) {
+    const float duty_per_mm = float(kFullDuty);  // gains are "fraction of full duty per mm"
+    PiGains g;
+    g.kp_duty_per_um = c.kp_per_mm * duty_per_mm * 0.001f;
+    g.ki_duty_per_um_tick = c.ki_per_mm_s * duty_per_mm * 0.001f * dt_s;
+    g.integral_limit_duty = c.integral_limit * float(kFullDuty);
+    g.max_duty = float(c.max_duty);
+    g.min_duty = int16_t(c.min_duty);
+    g.deadband_um = int32_t(c.deadband_um);
+    return g;
+}
+
+PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um) {
+    PiOutput out = {0, true};
+    int32_t error_um = target_um - position_um;
+    if (abs32(error_um) <= g.deadband_um) return out;
+    out.settled = false;
+    float e = float(error_um);
+    float p = g.kp_duty_per_um * e;
+    float u = p + state->integral_duty;
+    bool pushing_into_saturation = (u >= g.max_duty && e > 0.0f) || (u <= -g.max_duty && e < 0.0f);
+    if (!pushing_into_saturation) {
+        state->integral_duty =
+            clampf(state->integral_duty + g.ki_duty_per_um_tick * e, -g.integral_limit_duty, g.integral_limit_duty);
+        u = p + state->integral_duty;
+    }
+    u = clampf(u, -g.max_duty, g.max_duty);
+    int16_t duty = int16_t(u < 0.0f ? u - 0.5f : u + 0.5f);
+    if (duty > 0 && duty < g.min_duty) duty = g.min_duty;
+    if (duty < 0 && duty > -g.min_duty) duty = int16_t(-g.min_duty);
+    out.duty = duty;
+    return out;
+}
+
+void monitor_reset(MotionMonitor *m) {
+    m->tracking_active = false;
+    m->tracking_since_ms = 0;
+    m->stall_active = false;
+    m->stall_since_ms = 0;
+    m->stall_from_um = 0;
+}
+
+uint8_t monitor_step(const ActuatorConfig &c, MotionMonitor *m, uint32_t now_ms, int32_t error_um,
+                     int32_t position_um, int16_t duty) {
+    uint8_t result = 0;
+    if (c.tracking_time_ms != 0 && abs32(error_um) > int32_t(c.tracking_limit_um)) {
+        if (!m->tracking_active) {
+            m->tracking_active = true;
+            m->tracking_since_ms = now_ms;
+        } else if (now_ms - m->tracking_since_ms >= c.tracking_time_ms) {
+            result |= kMonitorTracking;
+        }
+    } else {
+        m->tracking_active = false;
+    }
+    int16_t magnitude = duty < 0 ? int16_t(-duty) : duty;
+    if (c.stall_time_ms != 0 && magnitude >= int16_t(c.stall_duty) && magnitude > 0) {
+        if (!m->stall_active || abs32(position_um - m->stall_from_um) >= int32_t(c.stall_um)) {
+            m->stall_active = true;
+            m->stall_since_ms = now_ms;
+            m->stall_from_um = position_um;
+        } else if (now_ms - m->stall_since_ms >= c.stall_time_ms) {
+            result |= kMonitorStall;
+        }
+    } else {
+        m->stall_active = false;
+    }
+    return result;
+}
+
+bool pot_reading_implausible(const ActuatorConfig &c, uint16_t adc) {
+    if (c.pot_margin_counts == 0) return false;
+    return adc < c.pot_margin_counts || adc > uint16_t(1023 - c.pot_margin_counts);
+}
+
+}  // namespace pcr

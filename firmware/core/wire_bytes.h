@@ -1,0 +1,68 @@
+// Little-endian byte readers and writers over caller-owned buffers (no heap).
+#ifndef PCR_WIRE_BYTES_H
+#define PCR_WIRE_BYTES_H
+
+#include <stdint.h>
+#include <string.h>
+
+namespace pcr {
+
+/// Appends little-endian values to a fixed buffer; remembers overflow instead of writing past the end.
+class ByteWriter {
+public:
+    ByteWriter(uint8_t *buf, uint16_t cap) : buf_(buf), cap_(cap), len_(0), overflow_(false) {}
+    void u8(uint8_t v) {
+        if (len_ >= cap_) { overflow_ = true; return; }
+        buf_[len_++] = v;
+    }
+    void u16(uint16_t v) { u8(uint8_t(v)); u8(uint8_t(v >> 8)); }
+    void u32(uint32_t v) { u16(uint16_t(v)); u16(uint16_t(v >> 16)); }
+    void i16(int16_t v) { u16(uint16_t(v)); }
+    void i32(int32_t v) { u32(uint32_t(v)); }
+    void f32(float v) {
+        uint32_t bits;
+        memcpy(&bits, &v, sizeof bits);
+        u32(bits);
+    }
+    uint16_t len() const { return len_; }
+    bool ok() const { return !overflow_; }
+
+private:
+    uint8_t *buf_;
+    uint16_t cap_;
+    uint16_t len_;
+    bool overflow_;
+};
+
+/// Reads little-endian values from a buffer; reading past the end yields 0 and marks the reader bad.
+class ByteReader {
+public:
+    ByteReader(const uint8_t *buf, uint16_t len) : buf_(buf), len_(len), pos_(0), bad_(false) {}
+    uint8_t u8() {
+        if (pos_ >= len_) { bad_ = true; return 0; }
+        return buf_[pos_++];
+    }
+    uint16_t u16() { uint16_t lo = u8(); return uint16_t(lo | (uint16_t(u8()) << 8)); }
+    uint32_t u32() { uint32_t lo = u16(); return lo | (uint32_t(u16()) << 16); }
+    int16_t i16() { return int16_t(u16()); }
+    int32_t i32() { return int32_t(u32()); }
+    float f32() {
+        uint32_t bits = u32();
+        float v;
+        memcpy(&v, &bits, sizeof v);
+        return v;
+    }
+    uint16_t remaining() const { return uint16_t(len_ - pos_); }
+    /// True if every read so far was in bounds.
+    bool ok() const { return !bad_; }
+
+private:
+    const uint8_t *buf_;
+    uint16_t len_;
+    uint16_t pos_;
+    bool bad_;
+};
+
+}  // namespace pcr
+
+#endif

@@ -1,0 +1,169 @@
+/*
+ * board_io.c - Motor Shields on TWI, potentiometers on the ADC and the plant
+ * on a cycle timer, around simavr's ATmega2560 (see board_io.h).
+ */
+#include "board_io.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include <simavr/avr_twi.h>
+#include <simavr/sim_cycle_timers.h>
+#include <simavr/sim_io.h>
+#include <simavr/sim_time.h>
+
+/* ---- TWI: the PCA9685s ------------------------------------------------ */
+
+static void twi_reply(board_io *io, uint8_t msg, uint8_t addr, uint8_t data) {
+    avr_raise_irq(io->twi_irq + TWI_IRQ_INPUT, avr_twi_irq_msg(msg, addr, data));
+}
+
+/*
+ * simavr's TWI master announces each phase on its output irq and expects a
+ * slave to answer at once on the input irq (no answer = NACK).
+ */
+static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+    board_io *io = (board_io *)param;
+    avr_twi_msg_irq_t v;
+    (void)irq;
+    v.u.v = value;
+    uint8_t addr = v.u.twi.addr;
+    if (v.u.twi.msg & TWI_COND_STOP) pcr_shield_bus_stop(&io->shields);
+    if (v.u.twi.msg & TWI_COND_START) {
+        if (pcr_shield_bus_start(&io->shields, addr >> 1, addr & 1)) {
+            twi_reply(io, TWI_COND_ACK, addr, 1);
+        } else {
+            io->twi_nacks += 1;
+        }
+        return;
+    }
+    if (io->shields.selected < 0) return;
+    if (v.u.twi.msg & TWI_COND_WRITE) {
+        twi_reply(io, TWI_COND_ACK, addr, 1);
+        pcr_shield_bus_write(&io->shields, v.u.twi.data);
+    }
+    if (v.u.twi.msg & TWI_COND_READ) {
+        twi_reply(io, TWI_COND_READ, addr, pcr_shield_bus_read(&io->shields));
+    }
+}
+
+static const char *twi_irq_names[2] = {"8>pca9685.in", "32<pca9685.out"};
+
+static void attach_twi(board_io *io) {
+    io->twi_irq = avr_alloc_irq(&io->avr->irq_pool, 0, 2, twi_irq_names);
+    avr_irq_register_notify(io->twi_irq + TWI_IRQ_OUTPUT, twi_hook, io);
+    avr_connect_irq(io->twi_irq + TWI_IRQ_INPUT,
+                    avr_io_getirq(io->avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT));
+    avr_connect_irq(avr_io_getirq(io->avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
+                    io->twi_irq + TWI_IRQ_OUTPUT);
+}
+
+/* ---- ADC: the potentiometers -------------------------------------------- */
+
+/*
+ * Millivolts that simavr 1.6 converts to exactly `counts`: it computes
+ * mV * 1023 / vref (integer), the AVR floor(V * 1024 / Vref); feeding the
+ * smallest voltage that lands on the plant's own 10-bit reading makes both
+ * emulators see identical ADC counts for the same plant state and noise.
+ */
+static uint16_t mv_for_counts(int counts, double vref_mv) {
+    return (uint16_t)ceil((double)counts * vref_mv / 1023.0);
+}
+
+static uint16_t pot_mv(board_io *io, int channel) {
+    return mv_for_counts(pcr_plant_adc_counts(&io->plant, channel), io->plant.params.adc_reference_mv);
+}
+
+/* ATmega2560 mux value of A8..A15: MUX5 (ADCSRB bit 3, mux bit 5) set. */
+#define MUX_HIGH_CHANNELS 0x20
+
+/*
+ * simavr 1.6 keeps only eight ADC input values (adc_values[8]): ADC_IRQ_ADC8..
+ * are ignored and a conversion of A8.. reads past that array.  Workaround:
+ * the mux entries of A8.. are rewritten to ADC_MUX_REF ("fixed reference
+ * source", value = its src field in mV), and their src is refreshed with a
+ * fresh potentiometer sample whenever any conversion starts, before simavr
+ * reads it at ADCL time.
+ */
+static void refresh_high_channels(board_io *io) {
+    for (int ch = 8; ch < io->plant.params.actuator_count && ch < 16; ++ch) {
+        io->adc->muxmode[MUX_HIGH_CHANNELS + ch - 8].src = pot_mv(io, ch);
+    }
+}
+
+static void adc_trigger_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+    board_io *io = (board_io *)param;
+    union {
+        avr_adc_mux_t mux;
+        uint32_t v;
+    } e;
+    (void)irq;
+    e.v = value;
+    if (e.mux.kind == ADC_MUX_SINGLE && e.mux.src < 8 && e.mux.src < io->plant.params.actuator_count) {
+        avr_raise_irq(avr_io_getirq(io->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0 + e.mux.src),
+                      pot_mv(io, e.mux.src));
+    }
+    if (io->high_channels_patched) refresh_high_channels(io);
+}
+
+static avr_adc_t *find_adc(avr_t *avr) {
+    for (avr_io_t *port = avr->io_port; port != NULL; port = port->next) {
+        if (port->kind != NULL && strcmp(port->kind, "adc") == 0) return (avr_adc_t *)port;
+    }
+    return NULL;
+}
+
+static int attach_adc(board_io *io) {
+    io->adc = find_adc(io->avr);
+    if (io->adc == NULL) {
+        fprintf(stderr, "pcr-simavr: this simavr core has no ADC\n");
+        return -1;
+    }
+    if (io->plant.params.actuator_count > 8) {
+        for (int ch = 8; ch < io->plant.params.actuator_count && ch < 16; ++ch) {
+            avr_adc_mux_t *m = &io->adc->muxmode[MUX_HIGH_CHANNELS + ch - 8];
+            m->kind = ADC_MUX_REF;
+            m->gain = 0;
+            m->diff = 0;
+        }
+        io->high_channels_patched = 1;
+        refresh_high_channels(io);
+    }
+    avr_irq_register_notify(avr_io_getirq(io->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER),
+                            adc_trigger_hook, io);
+    return 0;
+}
+
+/* ---- the plant ----------------------------------------------------------- */
+
+static avr_cycle_count_t plant_tick(struct avr_t *avr, avr_cycle_count_t when, void *param) {
+    board_io *io = (board_io *)param;
+    pcr_plant_drive_from_shields(&io->plant, &io->shields);
+    pcr_plant_step(&io->plant);
+    return when + avr_usec_to_cycles(avr, (uint32_t)lround(io->plant.params.step_s * 1e6));
+}
+
+int board_io_attach(board_io *io, avr_t *avr, const pcr_plant_params *params) {
+    memset(io, 0, sizeof(*io));
+    io->avr = avr;
+    int rc = pcr_plant_init(&io->plant, params);
+    if (rc != PCR_PLANT_OK) {
+        fprintf(stderr, "pcr-simavr: plant parameters rejected (code %d)\n", rc);
+        return -1;
+    }
+    pcr_shield_bus_init(&io->shields, 0x60, 3);
+    /* 5 V supply and AVcc, as on the Mega. */
+    avr->vcc = (uint32_t)params->adc_reference_mv;
+    avr->avcc = (uint32_t)params->adc_reference_mv;
+    avr->aref = (uint32_t)params->adc_reference_mv;
+    attach_twi(io);
+    if (attach_adc(io) != 0) return -1;
+    board_io_rearm(io);
+    return 0;
+}
+
+void board_io_rearm(board_io *io) {
+    uint32_t step_us = (uint32_t)lround(io->plant.params.step_s * 1e6);
+    avr_cycle_timer_register_usec(io->avr, step_us, plant_tick, io);
+}

@@ -1,0 +1,38 @@
+/*
+ * board_io.h - the actuator board's peripherals around the simulated
+ * ATmega2560: three Adafruit Motor Shield v2 (PCA9685) on the TWI bus, the
+ * ten potentiometers on the ADC, and the actuator plant stepped on a cycle
+ * timer.  The plant and shield models are the same C code the native
+ * emulator (crates/pcr-board) links (firmware/plant).
+ */
+#ifndef PCR_SIMAVR_BOARD_IO_H
+#define PCR_SIMAVR_BOARD_IO_H
+
+#include <simavr/avr_adc.h>
+#include <simavr/sim_avr.h>
+#include <simavr/sim_irq.h>
+
+#include "pcr_motor_shield.h"
+#include "pcr_plant.h"
+
+/** Everything attached to the AVR besides the UART. */
+typedef struct board_io {
+    avr_t *avr;
+    pcr_plant plant;
+    pcr_shield_bus shields;
+    avr_irq_t *twi_irq;        /**< our two TWI irqs: [TWI_IRQ_INPUT], [TWI_IRQ_OUTPUT] */
+    avr_adc_t *adc;            /**< simavr's ADC, for the ADC8+ workaround */
+    int high_channels_patched; /**< A8.. are served through rewritten mux entries */
+    uint64_t twi_nacks;        /**< addresses nobody answered */
+} board_io;
+
+/**
+ * Attach the shields, pots and plant to `avr`.  Returns 0, or -1 with a
+ * message on stderr when the simulator lacks what is needed.
+ */
+int board_io_attach(board_io *io, avr_t *avr, const pcr_plant_params *params);
+
+/** After avr_reset() (which clears every cycle timer): restart the plant's timer. */
+void board_io_rearm(board_io *io);
+
+#endif /* PCR_SIMAVR_BOARD_IO_H */

@@ -1,0 +1,402 @@
+// The whole board in simulated time: handshake, closed-loop settling of all ten actuators,
+// watchdog, fault acknowledgement, fault detection, rejected input, persistence.
+#include <cmath>
+#include <cstdlib>
+
+#include "check.h"
+#include "fake_board.h"
+#include "frame.h"
+#include "vectors.h"
+#include "wire_bytes.h"
+
+using namespace pcrtest;
+
+namespace {
+
+const int32_t kTargets[pcr::kActuatorCount] = {2500, 7500, 5000, 9000, 1234, 6000, 10000, 40000, 25000, 45000};
+
+bool all_within_accuracy(const Sim &sim, const pcr::Telemetry &t) {
+    bool ok = t.count == pcr::kActuatorCount;
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) {
+        int32_t accuracy = i < 6 ? 100 : 200;  // L12: 0.1 mm legs, 0.2 mm jaw cables
+        ok = ok && std::abs(t.actuators[i].position_um - kTargets[i]) <= accuracy;
+        ok = ok && std::fabs(sim.hw.plant[i].position_um - kTargets[i]) <= accuracy;
+    }
+    return ok;
+}
+
+uint8_t error_code_of(const SentFrame *f) { return f && f->body.size() == 4 ? f->body[3] : 0; }
+
+}  // namespace
+
+TEST(boot_brakes_every_motor_and_sends_ready) {
+    Sim sim;
+    sim.boot();
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK(!frames.empty());
+    CHECK_EQ(int(frames[0].type), pcr::kMsgReady);
+    CHECK_EQ(frames[0].body.size(), size_t(pcr::kReadyLen));
+    const std::vector<uint8_t> &r = frames[0].body;
+    CHECK_EQ(int(r[3]), 1);                       // protocol version
+    CHECK_EQ(int(r[4]), pcr::kActuatorCount);     // actuator count
+    CHECK_EQ(int(r[5]), 0x02);                    // reset cause from the HAL
+    CHECK_EQ(int(r[6]), pcr::kConfigFromDefaults);
+    CHECK_EQ(int(r[7]), pcr::kStateIdle);
+    CHECK(sim.all_braked());
+    CHECK_EQ(sim.host_drops, 0);
+}
+
+TEST(hello_is_answered_with_ready) {
+    Sim sim;
+    sim.boot();
+    sim.take_frames();
+    sim.send(pcr::kMsgHello, 0, 0);
+    sim.run_ms(2);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgReady), 1);
+}
+
+TEST(hello_from_a_new_host_session_brakes_a_running_board) {
+    Sim sim;
+    sim.boot();
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+    CHECK(!sim.all_braked());
+    sim.send(pcr::kMsgHello, 0, 0);
+    sim.run_ms(2);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    CHECK(sim.all_braked());
+    std::vector<SentFrame> frames = sim.take_frames();
+    const SentFrame *ready = first_of(frames, pcr::kMsgReady);
+    CHECK(ready != 0);
+    if (ready) CHECK_EQ(int(ready->body[7]), pcr::kStateIdle);
+    sim.host_seq = 0;  // the new session may start its seq anywhere
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+}
+
+TEST(setpoints_at_25hz_settle_all_ten_actuators_within_l12_accuracy) {
+    Sim sim;
+    sim.boot();
+    sim.stream_setpoints(kTargets, 25.0, 6000);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK(count_type(frames, pcr::kMsgTelemetry) >= 150);  // one per SETPOINTS
+    pcr::Telemetry t;
+    CHECK(last_telemetry(frames, &t));
+    CHECK_EQ(int(t.state), pcr::kStateRunning);
+    CHECK_EQ(int(t.faults), 0);
+    CHECK_EQ(int(t.settled_mask), 0x3FF);
+    CHECK(all_within_accuracy(sim, t));
+    CHECK_EQ(int(t.setpoint_seq), int(sim.host_seq - 1));
+    CHECK_EQ(int(t.rx_dropped), 0);
+    CHECK_EQ(sim.host_drops, 0);
+}
+
+TEST(setpoints_at_100hz_settle_too) {
+    Sim sim;
+    sim.boot();
+    sim.stream_setpoints(kTargets, 100.0, 6000);
+    pcr::Telemetry t;
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK(count_type(frames, pcr::kMsgTelemetry) >= 590);
+    CHECK(last_telemetry(frames, &t));
+    CHECK(all_within_accuracy(sim, t));
+    CHECK_EQ(int(t.faults), 0);
+}
+
+TEST(watchdog_brakes_within_its_timeout_and_reports) {
+    Sim sim;
+    sim.boot();
+    const int32_t far[pcr::kActuatorCount] = {9000, 9000, 9000, 9000, 9000, 9000, 45000, 45000, 45000, 45000};
+    sim.stream_setpoints(far, 25.0, 400);
+    sim.take_frames();
+    CHECK(!sim.all_braked());  // moving towards far targets
+    sim.run_ms(150);           // 40 ms after the last setpoint + 150 = 190 ms < 200
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+    sim.run_ms(15);            // 205 ms: past the timeout
+    CHECK_EQ(int(sim.board.state()), pcr::kStateFaulted);
+    CHECK(sim.all_braked());
+    std::vector<SentFrame> frames = sim.take_frames();
+    const SentFrame *fault = first_of(frames, pcr::kMsgFault);
+    CHECK(fault != 0);
+    if (fault) {
+        pcr::ByteReader r(fault->body.data(), uint16_t(fault->body.size()));
+        CHECK_EQ(int(r.u16()), pcr::kFaultWatchdog);
+        CHECK_EQ(int(r.u16()), pcr::kFaultWatchdog);
+    }
+    sim.run_ms(200);  // the velocity lag of the plant coasts out
+    double frozen = sim.hw.plant[0].position_um;
+    sim.run_ms(500);
+    CHECK(std::fabs(sim.hw.plant[0].position_um - frozen) < 1.0);
+}
+
+TEST(after_a_fault_motion_resumes_only_on_fresh_setpoints_after_the_ack) {
+    Sim sim;
+    sim.boot();
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    sim.run_ms(300);  // watchdog
+    CHECK_EQ(int(sim.board.state()), pcr::kStateFaulted);
+    sim.take_frames();
+    sim.send_setpoints(kTargets);  // not obeyed while faulted
+    sim.run_ms(100);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(error_code_of(first_of(frames, pcr::kMsgError))), pcr::kErrFaulted);
+    pcr::Telemetry t;
+    CHECK(last_telemetry(frames, &t));
+    CHECK_EQ(int(t.state), pcr::kStateFaulted);
+    CHECK(sim.all_braked());
+    sim.send_fault_ack(0xFFFF);
+    sim.run_ms(100);
+    frames = sim.take_frames();
+    CHECK_EQ(count_type(frames, pcr::kMsgAck), 1);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    CHECK(sim.all_braked());  // acknowledged, but no fresh setpoint yet
+    sim.stream_setpoints(kTargets, 25.0, 6000);
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK_EQ(int(t.state), pcr::kStateRunning);
+    CHECK(all_within_accuracy(sim, t));
+}
+
+TEST(a_stuck_actuator_latches_a_stall_fault_and_brakes_everything) {
+    Sim sim;
+    sim.boot();
+    sim.hw.plant[3].stuck = true;
+    sim.stream_setpoints(kTargets, 25.0, 1000);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(sim.board.state()), pcr::kStateFaulted);
+    CHECK(sim.board.faults() & pcr::kFaultStall);
+    CHECK(sim.all_braked());
+    const SentFrame *fault = first_of(frames, pcr::kMsgFault);
+    CHECK(fault != 0);
+    if (fault) {
+        pcr::ByteReader r(fault->body.data(), uint16_t(fault->body.size()));
+        r.u16();
+        CHECK_EQ(int(r.u16()), pcr::kFaultStall);
+        CHECK_EQ(int(r.u16()), 1 << 3);  // actuator 3
+    }
+    pcr::Telemetry t;
+    CHECK(last_telemetry(frames, &t));
+    CHECK_EQ(int(t.stall_mask), 1 << 3);
+}
+
+TEST(a_slow_actuator_latches_a_tracking_fault) {
+    Sim sim;
+    sim.boot();
+    sim.hw.plant[7].speed_um_per_s = 400.0;  // moves (no stall) but far too slowly
+    sim.stream_setpoints(kTargets, 25.0, 12500);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK(sim.board.faults() & pcr::kFaultTracking);
+    CHECK(!(sim.board.faults() & pcr::kFaultStall));
+    pcr::Telemetry t;
+    CHECK(last_telemetry(frames, &t));
+    CHECK_EQ(int(t.tracking_mask), 1 << 7);
+    CHECK(sim.all_braked());
+}
+
+TEST(an_open_pot_wire_latches_a_sensor_fault) {
+    Sim sim;
+    sim.boot();
+    pcr::ActuatorConfig c = sim.board.config().actuators[2];
+    c.pot_margin_counts = 2;
+    sim.send_config(c);
+    sim.run_ms(10);
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+    sim.hw.open_wire_channel = 2;
+    sim.stream_setpoints(kTargets, 25.0, 100);
+    CHECK(sim.board.faults() & pcr::kFaultSensor);
+    CHECK(sim.all_braked());
+}
+
+TEST(a_shield_that_does_not_answer_is_a_driver_fault_at_boot) {
+    Sim sim;
+    sim.hw.shield_acks[1] = false;
+    sim.boot();
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(frames[0].body[7]), pcr::kStateFaulted);
+    CHECK(first_of(frames, pcr::kMsgFault) != 0);
+    CHECK(sim.board.faults() & pcr::kFaultDriver);
+}
+
+TEST(garbage_and_corrupted_frames_are_counted_and_never_move_a_motor) {
+    Sim sim;
+    sim.boot();
+    sim.take_frames();
+    Lcg rng(12345);
+    for (int i = 0; i < 3000; ++i) sim.hw.rx.push_back(uint8_t(rng.next()));
+    for (int k = 0; k < 200; ++k) {
+        uint8_t wire[pcr::kMaxWire];
+        uint8_t body[1 + 4 * pcr::kActuatorCount];
+        pcr::ByteWriter w(body, sizeof body);
+        w.u8(pcr::kActuatorCount);
+        for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) w.i32(kTargets[i]);
+        uint16_t n = pcr::encode_frame(pcr::kMsgSetpoints, uint16_t(k), body, w.len(), wire, sizeof wire);
+        uint32_t bit = rng.next() % ((n - 1) * 8u);  // one flipped bit anywhere but the delimiter
+        wire[bit / 8] ^= uint8_t(1u << (bit % 8));
+        sim.hw.rx.push_back(0);
+        sim.hw.rx.insert(sim.hw.rx.end(), wire, wire + n);
+        sim.run_ms(1);
+        CHECK(sim.all_braked());
+    }
+    sim.run_ms(200);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    CHECK(sim.all_braked());
+    pcr::Telemetry t;
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK(t.rx_dropped >= 200);  // every corrupted SETPOINTS, plus whatever the garbage formed
+}
+
+TEST(rejected_frames_of_the_vector_file_get_the_right_error_reply) {
+    VectorFile file = load_vectors();
+    int board_level = 0;
+    for (size_t i = 0; i < file.blocks.size(); ++i) {
+        const Block &b = file.blocks[i];
+        if (b.kind != "reject") continue;
+        Sim sim;
+        sim.boot();
+        sim.take_frames();
+        sim.hw.rx.insert(sim.hw.rx.end(), b.wire.begin(), b.wire.end());
+        sim.run_ms(150);
+        std::vector<SentFrame> frames = sim.take_frames();
+        pcr::Telemetry t;
+        CHECK(last_telemetry(frames, &t));
+        CHECK_EQ(int(t.rx_dropped), 1);
+        CHECK_EQ(int(t.state), pcr::kStateIdle);
+        uint8_t expected = b.error == "version" ? pcr::kErrBadVersion
+                           : b.error == "type"  ? pcr::kErrUnknownType
+                           : b.error == "length" ? pcr::kErrBadLength
+                                                 : 0;
+        if (expected == 0) {
+            CHECK_EQ(count_type(frames, pcr::kMsgError), 0);  // no reply to untrusted bytes
+            continue;
+        }
+        ++board_level;
+        CHECK_EQ(int(error_code_of(first_of(frames, pcr::kMsgError))), expected);
+    }
+    CHECK_EQ(board_level, 4);
+}
+
+TEST(stale_setpoints_are_refused) {
+    Sim sim;
+    sim.boot();
+    sim.send_setpoints(kTargets);
+    sim.run_ms(5);
+    sim.host_seq = uint16_t(sim.host_seq - 1);  // replay the same seq
+    sim.send_setpoints(kTargets);
+    sim.run_ms(5);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(error_code_of(first_of(frames, pcr::kMsgError))), pcr::kErrStale);
+    CHECK_EQ(count_type(frames, pcr::kMsgTelemetry), 1);
+}
+
+TEST(configuration_is_validated_and_refused_while_running) {
+    Sim sim;
+    sim.boot();
+    sim.take_frames();
+    pcr::ActuatorConfig c = sim.board.config().actuators[0];
+    c.stroke_max_um = 4000;
+    sim.send_config(c);
+    sim.run_ms(5);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    CHECK_EQ(sim.board.config().actuators[0].stroke_max_um, 4000);
+    pcr::ActuatorConfig bad = c;
+    bad.adc_b = bad.adc_a;
+    sim.send_config(bad);
+    sim.run_ms(5);
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadValue);
+    CHECK_EQ(sim.board.config().actuators[0].adc_b, c.adc_b);
+    sim.stream_setpoints(kTargets, 25.0, 3000);  // target 2500 fine; actuator 3 asks 9000 > its 10000? no
+    pcr::Telemetry t;
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK_EQ(int(t.limit_mask & 1), 0);
+    int32_t over[pcr::kActuatorCount];
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) over[i] = kTargets[i];
+    over[0] = 6000;  // beyond the new 4 mm limit: clamped
+    sim.stream_setpoints(over, 25.0, 3000);
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK_EQ(int(t.limit_mask), 1);
+    CHECK(std::abs(t.actuators[0].position_um - 4000) <= 100);
+    sim.send_config(c);  // while running
+    sim.run_ms(5);
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadState);
+}
+
+TEST(saved_configuration_survives_a_reset_and_corruption_falls_back_to_defaults) {
+    Sim sim;
+    sim.boot();
+    pcr::ActuatorConfig c = sim.board.config().actuators[8];
+    c.kp_per_mm = 0.75f;
+    c.deadband_um = 120;
+    sim.send_config(c);
+    sim.send(pcr::kMsgSaveConfig, 0, 0);
+    sim.run_ms(10);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 2);
+    sim.boot();  // reset
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(frames[0].body[6]), pcr::kConfigFromEeprom);
+    CHECK(sim.board.config().actuators[8].kp_per_mm == 0.75f);
+    CHECK_EQ(sim.board.config().actuators[8].deadband_um, 120);
+    sim.hw.eeprom[100] ^= 0x01;
+    sim.boot();
+    frames = sim.take_frames();
+    CHECK_EQ(int(frames[0].body[6]), pcr::kConfigFromDefaults);
+    CHECK_EQ(sim.board.config().actuators[8].deadband_um, 80);
+}
+
+TEST(a_reset_loses_state_brakes_and_announces_itself) {
+    Sim sim;
+    sim.boot();
+    sim.stream_setpoints(kTargets, 25.0, 300);
+    CHECK(!sim.all_braked());
+    sim.take_frames();
+    sim.boot();
+    CHECK(sim.all_braked());
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(frames[0].type), pcr::kMsgReady);
+    CHECK_EQ(int(frames[0].seq), 0);
+}
+
+TEST(idle_board_sends_telemetry_every_idle_period) {
+    Sim sim;
+    sim.boot();
+    sim.take_frames();
+    sim.run_ms(1005);  // the frame sent at 1000 ms needs two polls to leave the 64-byte UART
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(count_type(frames, pcr::kMsgTelemetry), 10);
+    pcr::Telemetry t;
+    CHECK(last_telemetry(frames, &t));
+    CHECK_EQ(t.board_time_ms, 1000u);
+}
+
+TEST(telemetry_carries_load_cell_forces_when_present) {
+    Sim sim;
+    sim.hw.load_cells = true;
+    sim.boot();
+    sim.send_setpoints(kTargets);
+    sim.run_ms(5);
+    pcr::Telemetry t;
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK_EQ(int(t.force_count), 6);
+    CHECK_EQ(int(t.force_mn[0]), -250);
+    CHECK_EQ(int(t.force_mn[5]), 250);
+}
+
+TEST(slow_ticks_are_reported_as_loop_time_and_overruns) {
+    Sim sim;
+    sim.hw.adc_cost_us = 112;  // an analogRead on the Mega
+    sim.boot();
+    sim.stream_setpoints(kTargets, 25.0, 400);
+    pcr::Telemetry t;
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK(t.loop_us_max >= 1120);  // ten conversions
+    CHECK_EQ(int(t.loop_overruns), 0);  // 1.1 ms fits the 4 ms period
+    uint8_t body[pcr::kConfigBoardLen];
+    pcr::BoardConfig fast = {200, 1000, 100};
+    sim.run_ms(300);  // let the watchdog brake so that the config is accepted
+    sim.send_fault_ack(0xFFFF);
+    sim.send(pcr::kMsgConfigBoard, body, pcr::encode_board_config(fast, body, sizeof body));
+    sim.run_ms(5);
+    sim.stream_setpoints(kTargets, 25.0, 400);
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK(t.loop_overruns > 0);  // 1.1 ms of ADC cannot run at 1 kHz
+}
