@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use nalgebra::{Isometry3, Vector6};
+use nalgebra::Vector6;
 use pcr_model::{
     FailureKind, Formulation, MatrixWorkspace, Robot, RobotParams, RobotState, SolveStats, Solver,
     SolverOptions,
@@ -34,18 +34,36 @@ impl Session {
         })
     }
 
-    /// Solves one request, warm-started from the previous converged solution. `Err` means
+    /// Solves one request, warm-started from the previous converged solution (the first
+    /// one, and any whose warm start fails, cold: by the model's homotopy from the
+    /// unloaded reference state). `Err` means
     /// the request itself is malformed (wrong number of values, an impossible combination
     /// of knowns); a solve that does not converge is an `Ok` report with `converged: false`.
     pub fn solve(&mut self, request: &Request) -> Result<Report, String> {
         let formulation = formulation_of(request)?;
-        let mut state = self.starting_state(request)?;
+        self.check_lengths(request)?;
+        let mut state = match &self.state {
+            Some(previous) => previous.clone(),
+            None => self.robot.straight_guess(self.robot.reference_pose(), &[]),
+        };
         apply_knowns(&mut state, request, formulation);
         let solver = self.solvers.entry(formulation).or_insert_with(|| {
             Solver::new(self.robot.clone(), formulation, SolverOptions::default())
         });
-        Ok(match solver.solve(&mut state) {
-            Ok(stats) => {
+        // A warm start that fails (a far jump, a switch of formulation) falls back to the
+        // cold homotopy, which does not depend on where the previous line ended.
+        let solved = match self.state {
+            Some(_) => {
+                let knowns = state.clone();
+                solver
+                    .solve(&mut state)
+                    .map(|stats| (state, stats))
+                    .or_else(|_| solver.solve_cold(&knowns))
+            }
+            None => solver.solve_cold(&state),
+        };
+        Ok(match solved {
+            Ok((state, stats)) => {
                 let report = self.converged_report(formulation, &stats, &state);
                 self.state = Some(state);
                 report
@@ -54,8 +72,8 @@ impl Session {
         })
     }
 
-    /// The previous solution, or a straight-rod guess at the requested pose (home if none).
-    fn starting_state(&self, request: &Request) -> Result<RobotState, String> {
+    /// Every per-leg list has one value per leg.
+    fn check_lengths(&self, request: &Request) -> Result<(), String> {
         let n = self.robot.leg_count();
         for (name, values) in [("q_mm", &request.q_m), ("tau_n", &request.tau_n)] {
             if let Some(values) = values.as_ref().filter(|v| v.len() != n) {
@@ -65,18 +83,7 @@ impl Session {
                 ));
             }
         }
-        if let Some(state) = &self.state {
-            return Ok(state.clone());
-        }
-        let home = Isometry3::translation(0.0, 0.0, self.robot.params().nominal_length_m);
-        let pose = request.pose.unwrap_or(home);
-        let q: Vec<f64> = match &request.q_m {
-            Some(q) => q.clone(),
-            None => (0..n)
-                .map(|i| self.robot.straight_leg_actuation(&pose, i))
-                .collect(),
-        };
-        Ok(self.robot.straight_guess(pose, &q))
+        Ok(())
     }
 
     fn converged_report(

@@ -357,3 +357,22 @@ fn bench_json_has_the_documented_keys() {
         assert!(s["worst_force_balance_n"].as_f64().unwrap() <= 1e-6);
     }
 }
+
+#[test]
+fn a_weight_on_the_platform_is_shared_as_positive_actuator_forces() {
+    // tau_i = -n_iz(0) (eq. 3.18) is positive when the actuator pushes: a 6 N weight on the
+    // symmetric prototype at home puts 1 N on each leg.
+    let json = json_of(&pcr(&[
+        "solve",
+        "--config",
+        "config/prototype-406.toml",
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--wrench",
+        "0,0,-6,0,0,0",
+        "--json",
+    ]));
+    for tau in numbers(&json["tau_n"]) {
+        assert!((tau - 1.0).abs() < 1e-6, "{json}");
+    }
+}

@@ -1,1 +1,34 @@
-//! Cosserat-rod kinetostatics of parallel continuum robots: rods, joints, boundary-value residual, every formulation, J/C/K/W and strain. Pure math, no I/O.
+//! Cosserat-rod kinetostatics of parallel continuum robots: rods, joints, boundary-value
+//! residual, every formulation, J/C/K/W and strain. Pure math, no I/O, no threads.
+//!
+//! Equations follow the seed dissertation (Ch. 3-4); `API.md` in this crate lists the
+//! public surface. Layers, bottom up:
+//! - [`params`]: SI parameter types and their validation;
+//! - [`rod`]: one Cosserat rod (eq. 3.7) and its fixed-step integrator;
+//! - [`robot`]: proximal/distal boundary conditions and equilibrium (Tables 3.1, 3.2);
+//! - [`residual`]: the residual `b` of eq. 3.18 and its block-structured Jacobian;
+//! - [`solver`]: the formulations of Table 3.3 and the allocation-free solver workspace;
+//! - [`matrices`]: J, C, K, W by the B-matrix method (eq. 4.2-4.6);
+//! - [`scenario`]: the benchmark definitions shared by the benches and `pcr bench`.
+//!
+//! Conventions: the actuation `q_i` is the displacement of actuator `i` from home, positive
+//! towards the end effector (see [`params`]); poses are [`nalgebra::Isometry3`] in the base
+//! frame; twists are body-frame `[v; w]`; wrenches are global `[F; M]` at the end-effector
+//! centroid; `tau_i = -n_iz(0)`.
+
+pub mod linalg;
+pub mod matrices;
+pub mod params;
+pub mod residual;
+pub mod robot;
+pub mod rod;
+pub mod scenario;
+pub mod solver;
+
+pub use matrices::{KinetostaticMatrices, MatrixWorkspace};
+pub use params::*;
+pub use robot::{body_twist, retract_pose, LegState, Quantity, Robot, RobotState};
+pub use rod::{RodModel, RodState};
+pub use solver::{
+    FailureKind, Formulation, ResidualSummary, SolveError, SolveStats, Solver, SolverOptions,
+};

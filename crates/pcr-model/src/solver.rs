@@ -1,0 +1,896 @@
+//! The problem formulations of Table 3.3 and one Newton-Broyden solver for all of them.
+//!
+//! A [`Solver`] owns every buffer it needs (created once in [`Solver::new`]); solving
+//! allocates nothing. The unknowns are read from, and written back to, a [`RobotState`]:
+//! the known variables are whatever the state holds, the unknowns start from it (warm start).
+//!
+//! Method: residual rows are weighted by `1 / tolerance` of their physical kind and unknowns
+//! scaled by their characteristic magnitude, so the step is computed in dimensionless
+//! variables and "converged" means every row is within its own tolerance (m, rad, N, N*m).
+//! The Jacobian has the per-rod block structure (each rod integrated once with its tangents,
+//! see [`crate::residual::jacobian`]); its (pseudo-)inverse is kept between solves and
+//! refined by Broyden updates (square systems), and rebuilt when a step fails to reduce the
+//! residual fast enough. A warm start is first moved by a secant/quadratic predictor along
+//! the path of the known inputs. Steps are damped by backtracking, then Levenberg-Marquardt;
+//! failed square solves continue from the last solution (homotopy on the known inputs).
+//! Square systems take Newton steps, over-determined ones (e.g. `F_qtau` with `n > 6`)
+//! Gauss-Newton least-squares steps, under-determined ones (e.g. `F_gw` with `n > 6`)
+//! minimum-norm steps in the scaled variables, so the unknowns move as little as possible
+//! from the warm start (the redundancy resolution).
+
+use nalgebra::{DMatrix, DVector, Vector6};
+
+use crate::linalg::{lu_factor, lu_solve, normal_product, PseudoInverse};
+use crate::residual::{
+    add_to_var, assemble, integrate_all, jacobian, residual_len, row_quantity, Var,
+};
+use crate::robot::{body_twist, retract_pose, Quantity, Robot, RobotState};
+use crate::rod::RodState;
+
+/// Which of `{g_e, q, w, tau}` are known (Table 3.3); `gamma` is always unknown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Formulation {
+    /// Forward kinetostatics `{g_e, tau} = F_qw(q, w)`.
+    ForwardQW,
+    /// Inverse kinetostatics `{q, tau} = F_gw(g_e, w)`.
+    InverseGW,
+    /// Actuation-based wrench sensing `{g_e, w} = F_qtau(q, tau)`.
+    SensingQTau,
+    /// Deflection-based wrench sensing `{tau, w} = F_gq(g_e, q)`.
+    DeflectionGQ,
+    /// Deflection-based wrench sensing `{q, w} = F_gtau(g_e, tau)`.
+    DeflectionGTau,
+    /// Force-controlled forward problem `{g_e, q} = F_tauw(tau, w)`.
+    ForceTauW,
+}
+
+impl Formulation {
+    /// Every formulation, in Table 3.3's order of appearance in the text.
+    pub const ALL: [Formulation; 6] = [
+        Formulation::ForwardQW,
+        Formulation::ForceTauW,
+        Formulation::InverseGW,
+        Formulation::DeflectionGQ,
+        Formulation::DeflectionGTau,
+        Formulation::SensingQTau,
+    ];
+
+    /// `(pose, wrench, q, tau)` unknown?
+    fn unknown(self) -> (bool, bool, bool, bool) {
+        match self {
+            Formulation::ForwardQW => (true, false, false, true),
+            Formulation::InverseGW => (false, false, true, true),
+            Formulation::SensingQTau => (true, true, false, false),
+            Formulation::DeflectionGQ => (false, true, false, true),
+            Formulation::DeflectionGTau => (false, true, true, false),
+            Formulation::ForceTauW => (true, false, true, false),
+        }
+    }
+
+    /// The unknown variables of this formulation for `robot`, rod by rod, then pose, wrench.
+    pub fn unknowns(self, robot: &Robot) -> Vec<Var> {
+        let (pose, wrench, q, tau) = self.unknown();
+        let mut vars = Vec::new();
+        for i in 0..robot.leg_count() {
+            vars.extend((0..robot.gamma_len()).map(|k| Var::Gamma(i, k)));
+            if tau {
+                vars.push(Var::Tau(i));
+            }
+            if q {
+                vars.push(Var::Q(i));
+            }
+        }
+        if pose {
+            vars.extend((0..6).map(Var::Pose));
+        }
+        if wrench {
+            vars.extend((0..6).map(Var::Wrench));
+        }
+        vars
+    }
+}
+
+/// Convergence tolerances (per residual row kind) and iteration limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// Tolerance on position rows, m.
+    pub tolerance_position_m: f64,
+    /// Tolerance on angle rows, rad.
+    pub tolerance_angle_rad: f64,
+    /// Tolerance on force rows, N.
+    pub tolerance_force_n: f64,
+    /// Tolerance on moment rows, N*m.
+    pub tolerance_moment_nm: f64,
+    /// Cap on Newton iterations per solve.
+    pub max_iterations: usize,
+}
+
+impl Default for SolverOptions {
+    /// Tight tolerances: poses accurate to well below 1e-9 m / 1e-9 rad on the seed robots.
+    fn default() -> Self {
+        SolverOptions {
+            tolerance_position_m: 1e-12,
+            tolerance_angle_rad: 1e-12,
+            tolerance_force_n: 1e-10,
+            tolerance_moment_nm: 1e-12,
+            max_iterations: 60,
+        }
+    }
+}
+
+impl SolverOptions {
+    /// Tolerance for a row of this kind.
+    pub fn tolerance(&self, quantity: Quantity) -> f64 {
+        match quantity {
+            Quantity::Position => self.tolerance_position_m,
+            Quantity::Angle => self.tolerance_angle_rad,
+            Quantity::Force => self.tolerance_force_n,
+            Quantity::Moment => self.tolerance_moment_nm,
+        }
+    }
+}
+
+/// Largest residual of each physical kind.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ResidualSummary {
+    /// Largest leg-tip position error, m.
+    pub position_m: f64,
+    /// Largest tip angle error, rad.
+    pub angle_rad: f64,
+    /// Largest force imbalance component, N.
+    pub force_n: f64,
+    /// Largest moment imbalance component (incl. joint moment conditions), N*m.
+    pub moment_nm: f64,
+}
+
+/// Statistics of a solve. For an over-determined formulation fed inconsistent data the solve
+/// ends at the least-squares point and `residual_norm` exceeds 1 (it measures the
+/// inconsistency); otherwise success means `residual_norm <= 1`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveStats {
+    /// Newton iterations taken.
+    pub iterations: usize,
+    /// Residual rows' largest `|b_k| / tolerance_k` (converged when <= 1).
+    pub residual_norm: f64,
+    /// Per-kind largest residuals.
+    pub residual: ResidualSummary,
+    /// Finite-difference Jacobians built during this solve.
+    pub jacobian_builds: usize,
+}
+
+/// Why a solve failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailureKind {
+    /// The iteration cap was reached.
+    MaxIterations,
+    /// NaN or infinity in the residual (e.g. a leg with no free length).
+    Diverged,
+    /// No step reduced the residual even with a fresh Jacobian and backtracking.
+    Stalled,
+    /// The Jacobian of the unknowns is singular: the knowns do not determine the unknowns.
+    /// `F_tauw` is singular whenever a uniform actuation is a rigid lift that changes no
+    /// actuator force (no base plate, or an unloaded platform).
+    Singular,
+    /// The state does not match the robot (wrong number of legs, non-finite values).
+    InvalidInput,
+}
+
+/// A failed solve: the kind and the statistics at the best point reached. The state passed
+/// to [`Solver::solve`] is left unchanged.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("solve failed ({kind:?}) after {} iterations, residual norm {}", stats.iterations, stats.residual_norm)]
+pub struct SolveError {
+    /// What went wrong.
+    pub kind: FailureKind,
+    /// Statistics at the best point reached.
+    pub stats: SolveStats,
+}
+
+/// Solver workspace for one robot and one formulation.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    robot: Robot,
+    formulation: Formulation,
+    options: SolverOptions,
+    vars: Vec<Var>,
+    column_scale: Vec<f64>,
+    row_weight: Vec<f64>,
+    row_kind: Vec<Quantity>,
+    tips: Vec<RodState>,
+    trial_tips: Vec<RodState>,
+    residual: DVector<f64>,
+    trial_residual: DVector<f64>,
+    jacobian: DMatrix<f64>,
+    inverse: DMatrix<f64>,
+    inverse_valid: bool,
+    pseudo_inverse: PseudoInverse,
+    step: DVector<f64>,
+    h_times_y: DVector<f64>,
+    residual_change: DVector<f64>,
+    s_times_h: DVector<f64>,
+    rows_scratch: Vec<f64>,
+    column_scratch: Vec<f64>,
+    normal_matrix: DMatrix<f64>,
+    damped_matrix: DMatrix<f64>,
+    damped_pivots: Vec<usize>,
+    gradient: DVector<f64>,
+    trial: RobotState,
+    backup: RobotState,
+    anchor: RobotState,
+    has_anchor: bool,
+    prior: RobotState,
+    has_prior: bool,
+    prior2: RobotState,
+    has_prior2: bool,
+    known_deltas: [Vec<f64>; 3],
+    path: RobotState,
+    path_trial: RobotState,
+}
+
+/// Largest scaled Gauss-Newton step at which a non-square problem counts as solved in the
+/// least-squares sense (the residual cannot be reduced further).
+const LEAST_SQUARES_STATIONARY: f64 = 1e-12;
+
+/// A state with no legs (allocates nothing), used to move buffers around.
+fn empty_state() -> RobotState {
+    RobotState {
+        pose: nalgebra::Isometry3::identity(),
+        wrench: Vector6::zeros(),
+        legs: Vec::new(),
+    }
+}
+
+impl Solver {
+    /// A workspace for `formulation` on `robot` (all buffers allocated here).
+    pub fn new(robot: Robot, formulation: Formulation, options: SolverOptions) -> Self {
+        let vars = formulation.unknowns(&robot);
+        let rows = residual_len(&robot);
+        let cols = vars.len();
+        let row_kind: Vec<Quantity> = (0..rows).map(|r| row_quantity(&robot, r)).collect();
+        let row_weight = row_kind
+            .iter()
+            .map(|&q| 1.0 / options.tolerance(q))
+            .collect();
+        let column_scale = vars
+            .iter()
+            .map(|v| robot.characteristic(v.quantity(&robot)))
+            .collect();
+        let n = robot.leg_count();
+        let blank = robot.straight_guess(nalgebra::Isometry3::identity(), &[]);
+        let tip = robot.rod_tip(0, &blank.legs[0]);
+        Solver {
+            formulation,
+            options,
+            column_scale,
+            row_weight,
+            row_kind,
+            tips: vec![tip; n],
+            trial_tips: vec![tip; n],
+            residual: DVector::zeros(rows),
+            trial_residual: DVector::zeros(rows),
+            jacobian: DMatrix::zeros(rows, cols),
+            inverse: DMatrix::zeros(cols, rows),
+            inverse_valid: false,
+            pseudo_inverse: PseudoInverse::new(rows, cols),
+            step: DVector::zeros(cols),
+            h_times_y: DVector::zeros(cols),
+            residual_change: DVector::zeros(rows),
+            s_times_h: DVector::zeros(rows),
+            rows_scratch: vec![0.0; robot.rows_per_rod()],
+            column_scratch: vec![0.0; rows],
+            normal_matrix: DMatrix::zeros(cols, cols),
+            damped_matrix: DMatrix::zeros(cols, cols),
+            damped_pivots: vec![0; cols],
+            gradient: DVector::zeros(cols),
+            trial: blank.clone(),
+            backup: blank.clone(),
+            anchor: blank.clone(),
+            has_anchor: false,
+            prior: blank.clone(),
+            has_prior: false,
+            prior2: blank.clone(),
+            has_prior2: false,
+            known_deltas: std::array::from_fn(|_| Vec::with_capacity(12 + 2 * n)),
+            path: blank.clone(),
+            path_trial: blank,
+            vars,
+            robot,
+        }
+    }
+
+    /// The robot this workspace solves.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The formulation this workspace solves.
+    pub fn formulation(&self) -> Formulation {
+        self.formulation
+    }
+
+    /// Number of unknowns and of residual equations.
+    pub fn dimensions(&self) -> (usize, usize) {
+        (self.vars.len(), self.residual.len())
+    }
+
+    /// Forget the stored Jacobian (the next solve builds a fresh one).
+    pub fn reset_jacobian(&mut self) {
+        self.inverse_valid = false;
+    }
+
+    /// Solve from scratch (no warm start) for the known inputs held by `knowns` (its unknown
+    /// fields are ignored). Forgets all warm-start information first and allocates the
+    /// returned state. Homotopy, for `F_qw` and `F_gw`: solve the reference problem (no
+    /// load; `q = 0` for `F_qw`, the platform at [`Robot::reference_pose`] for `F_gw`) from
+    /// straight legs, then continue to the requested knowns. The other formulations start
+    /// directly from straight legs.
+    pub fn solve_cold(
+        &mut self,
+        knowns: &RobotState,
+    ) -> Result<(RobotState, SolveStats), SolveError> {
+        self.reset();
+        let robot = &self.robot;
+        let n = robot.leg_count();
+        if knowns.legs.len() != n {
+            return Err(SolveError {
+                kind: FailureKind::InvalidInput,
+                stats: SolveStats {
+                    iterations: 0,
+                    residual_norm: f64::INFINITY,
+                    residual: ResidualSummary::default(),
+                    jacobian_builds: 0,
+                },
+            });
+        }
+        let (pose_unknown, wrench_unknown, q_unknown, tau_unknown) = self.formulation.unknown();
+        let homotopy = matches!(
+            self.formulation,
+            Formulation::ForwardQW | Formulation::InverseGW
+        );
+        let start_pose = if pose_unknown || homotopy {
+            robot.reference_pose()
+        } else {
+            knowns.pose
+        };
+        let q: Vec<f64> = (0..n)
+            .map(|i| match (q_unknown, homotopy) {
+                (true, _) => robot.straight_leg_actuation(&start_pose, i),
+                (false, true) => 0.0,
+                (false, false) => knowns.legs[i].q_m,
+            })
+            .collect();
+        let mut state = robot.straight_guess(start_pose, &q);
+        for (leg, known) in state.legs.iter_mut().zip(&knowns.legs) {
+            if !tau_unknown {
+                leg.tau_n = known.tau_n;
+            }
+        }
+        if !wrench_unknown && !homotopy {
+            state.wrench = knowns.wrench;
+        }
+        let mut total = self.solve(&mut state)?;
+        if homotopy {
+            if !pose_unknown {
+                state.pose = knowns.pose;
+            }
+            if !wrench_unknown {
+                state.wrench = knowns.wrench;
+            }
+            for (leg, known) in state.legs.iter_mut().zip(&knowns.legs) {
+                if !q_unknown {
+                    leg.q_m = known.q_m;
+                }
+            }
+            let stats = self.solve(&mut state)?;
+            total.iterations += stats.iterations;
+            total.jacobian_builds += stats.jacobian_builds;
+            total.residual_norm = stats.residual_norm;
+            total.residual = stats.residual;
+        }
+        Ok((state, total))
+    }
+
+    /// Forget all warm-start information: the stored Jacobian and the continuation anchor.
+    pub fn reset(&mut self) {
+        self.inverse_valid = false;
+        self.has_anchor = false;
+        self.has_prior = false;
+        self.has_prior2 = false;
+    }
+
+    /// Predictor: when `state` warm-starts from the last solution (its unknowns are the
+    /// anchor's) and its known inputs lie on the line of the previous solves' inputs,
+    /// extrapolate the unknowns along that line: quadratically (Lagrange) through the last
+    /// three solutions when they are on the line too, otherwise linearly (secant).
+    fn predict(&mut self, state: &mut RobotState) {
+        if !(self.has_anchor && self.has_prior && self.unknowns_match_anchor(state)) {
+            return;
+        }
+        let mut deltas = std::mem::take(&mut self.known_deltas);
+        let [new, last, before] = &mut deltas;
+        self.known_delta(&self.anchor, state, new);
+        self.known_delta(&self.prior, &self.anchor, last);
+        let quadratic = self.has_prior2 && {
+            self.known_delta(&self.prior2, &self.prior, before);
+            true
+        };
+        let along = |v: &[f64], d: &[f64]| -> Option<f64> {
+            let dd: f64 = d.iter().map(|x| x * x).sum();
+            let vd: f64 = v.iter().zip(d).map(|(x, y)| x * y).sum();
+            let vv: f64 = v.iter().map(|x| x * x).sum();
+            let c = vd / dd;
+            let off_line = vv - 2.0 * c * vd + c * c * dd;
+            (dd > 0.0 && c.abs() <= 4.0 && off_line <= 1e-6 * vv.max(dd)).then_some(c)
+        };
+        let c = along(new, last);
+        let c_before = if quadratic { along(before, last) } else { None };
+        self.known_deltas = deltas;
+        let Some(c) = c else { return };
+        // Lagrange weights on the line parameter: anchor at 0, prior at -1, prior2 at -1-c2.
+        let (w0, w1, w2) = match c_before {
+            Some(c2) if c2 > 0.0 => {
+                let (t1, t2) = (-1.0, -1.0 - c2);
+                (
+                    (c - t1) * (c - t2) / (t1 * t2),
+                    c * (c - t2) / (t1 * (t1 - t2)),
+                    c * (c - t1) / (t2 * (t2 - t1)),
+                )
+            }
+            _ => (1.0 + c, -c, 0.0),
+        };
+        let (pose, wrench, q, tau) = self.formulation.unknown();
+        let (a, p, p2) = (&self.anchor, &self.prior, &self.prior2);
+        let blend = |x0: f64, x1: f64, x2: f64| w0 * x0 + w1 * x1 + w2 * x2;
+        for (i, s) in state.legs.iter_mut().enumerate() {
+            let (l0, l1) = (&a.legs[i], &p.legs[i]);
+            let l2 = if w2 != 0.0 { &p2.legs[i] } else { l1 };
+            for k in 0..s.gamma.len() {
+                s.gamma[k] = blend(l0.gamma[k], l1.gamma[k], l2.gamma[k]);
+            }
+            if q {
+                s.q_m = blend(l0.q_m, l1.q_m, l2.q_m);
+            }
+            if tau {
+                s.tau_n = blend(l0.tau_n, l1.tau_n, l2.tau_n);
+            }
+        }
+        if pose {
+            let mut twist = body_twist(&a.pose, &p.pose) * w1;
+            if w2 != 0.0 {
+                twist += body_twist(&a.pose, &p2.pose) * w2;
+            }
+            state.pose = retract_pose(&a.pose, &twist);
+        }
+        if wrench {
+            state.wrench = a.wrench * w0 + p.wrench * w1;
+            if w2 != 0.0 {
+                state.wrench += p2.wrench * w2;
+            }
+        }
+    }
+
+    /// Scaled change of the known inputs from `from` to `to`, into `out` (no allocation:
+    /// `out` keeps its capacity).
+    fn known_delta(&self, from: &RobotState, to: &RobotState, out: &mut Vec<f64>) {
+        out.clear();
+        let (pose, wrench, q, tau) = self.formulation.unknown();
+        let l = self.robot.characteristic(Quantity::Position);
+        let f = self.robot.characteristic(Quantity::Force);
+        let m = self.robot.characteristic(Quantity::Moment);
+        if !pose {
+            // Translation in the base frame (a straight-line path stays on a line even while
+            // the platform turns), rotation as the body-frame rotation vector.
+            let dp = to.pose.translation.vector - from.pose.translation.vector;
+            let w = (from.pose.rotation.inverse() * to.pose.rotation).scaled_axis();
+            out.extend(dp.iter().map(|x| x / l).chain(w.iter().copied()));
+        }
+        if !wrench {
+            let d = to.wrench - from.wrench;
+            out.extend((0..6).map(|j| d[j] / if j < 3 { f } else { m }));
+        }
+        for (a, b) in from.legs.iter().zip(&to.legs) {
+            if !q {
+                out.push((b.q_m - a.q_m) / l);
+            }
+            if !tau {
+                out.push((b.tau_n - a.tau_n) / f);
+            }
+        }
+    }
+
+    /// Whether the unknowns of `state` are exactly the anchor's (a warm start from it).
+    fn unknowns_match_anchor(&self, state: &RobotState) -> bool {
+        let (pose, wrench, q, tau) = self.formulation.unknown();
+        let a = &self.anchor;
+        (!pose || state.pose == a.pose)
+            && (!wrench || state.wrench == a.wrench)
+            && state.legs.len() == a.legs.len()
+            && state.legs.iter().zip(&a.legs).all(|(s, b)| {
+                s.gamma == b.gamma && (!q || s.q_m == b.q_m) && (!tau || s.tau_n == b.tau_n)
+            })
+    }
+
+    /// Declare `solved` a solution of this formulation: the start of the continuation path
+    /// used when a direct solve fails (set automatically after every successful solve).
+    pub fn set_anchor(&mut self, solved: &RobotState) {
+        if solved.legs.len() == self.robot.leg_count() {
+            self.anchor.clone_from(solved);
+            self.has_anchor = true;
+            self.has_prior = false;
+            self.has_prior2 = false;
+        }
+    }
+
+    /// Solve for the unknowns of the formulation, starting from `state`. On success `state`
+    /// holds the solution; on failure it is unchanged.
+    ///
+    /// First a direct Newton solve from `state` (the warm start). If that fails, the system
+    /// is square and an anchor exists (see [`Solver::set_anchor`]), the known inputs are
+    /// moved from the anchor's to `state`'s along a straight path (poses by slerp) in
+    /// adaptively halved steps, each solved from the previous one; `max_iterations` then
+    /// applies to each step. Non-square systems are solved directly, with
+    /// Levenberg-Marquardt damping when Gauss-Newton steps fail.
+    pub fn solve(&mut self, state: &mut RobotState) -> Result<SolveStats, SolveError> {
+        let mut stats = SolveStats {
+            iterations: 0,
+            residual_norm: f64::INFINITY,
+            residual: ResidualSummary::default(),
+            jacobian_builds: 0,
+        };
+        if !self.state_is_valid(state) {
+            return Err(SolveError {
+                kind: FailureKind::InvalidInput,
+                stats,
+            });
+        }
+        self.backup.clone_from(state);
+        self.predict(state);
+        // Continuation needs consistent intermediate problems, which blended knowns of an
+        // over-determined formulation are not: those are solved patiently in one go.
+        let square = self.vars.len() == self.residual.len();
+        let mut result = self.iterate(state, &mut stats, !self.has_anchor || !square);
+        if result.is_err() && self.has_anchor && square {
+            state.clone_from(&self.backup);
+            result = self.continue_from_anchor(state, &mut stats);
+        }
+        match result {
+            Ok(()) => {
+                if self.has_anchor {
+                    // History: prior2 <- prior <- anchor <- solution.
+                    std::mem::swap(&mut self.prior2, &mut self.prior);
+                    self.has_prior2 = self.has_prior;
+                    std::mem::swap(&mut self.prior, &mut self.anchor);
+                    self.has_prior = true;
+                }
+                self.anchor.clone_from(state);
+                self.has_anchor = true;
+                Ok(stats)
+            }
+            Err(kind) => {
+                state.clone_from(&self.backup);
+                Err(SolveError { kind, stats })
+            }
+        }
+    }
+
+    /// Continuation from the anchor to the known inputs of `target` (which on success
+    /// becomes the solution).
+    fn continue_from_anchor(
+        &mut self,
+        target: &mut RobotState,
+        stats: &mut SolveStats,
+    ) -> Result<(), FailureKind> {
+        let mut current = std::mem::replace(&mut self.path, empty_state());
+        let mut step = std::mem::replace(&mut self.path_trial, empty_state());
+        current.clone_from(&self.anchor);
+        let (mut t, mut dt) = (0.0_f64, 0.5_f64);
+        let mut outcome = Ok(());
+        while t < 1.0 {
+            let t_next = (t + dt).min(1.0);
+            step.clone_from(&current);
+            self.blend_knowns(target, t_next, &mut step);
+            self.inverse_valid = false;
+            match self.iterate(&mut step, stats, false) {
+                Ok(()) => {
+                    std::mem::swap(&mut current, &mut step);
+                    t = t_next;
+                    dt = (dt * 2.0).min(0.5);
+                }
+                Err(kind) => {
+                    dt *= 0.5;
+                    if dt < 1.0 / 1024.0 {
+                        outcome = Err(kind);
+                        break;
+                    }
+                }
+            }
+        }
+        if outcome.is_ok() {
+            target.clone_from(&current);
+        }
+        self.path = current;
+        self.path_trial = step;
+        outcome
+    }
+
+    /// Set the known inputs of `out` to the anchor's blended towards `target`'s by `t`.
+    fn blend_knowns(&self, target: &RobotState, t: f64, out: &mut RobotState) {
+        let (pose, wrench, q, tau) = self.formulation.unknown();
+        let lerp = |a: f64, b: f64| a + t * (b - a);
+        if !pose {
+            out.pose = self.anchor.pose.lerp_slerp(&target.pose, t);
+        }
+        if !wrench {
+            out.wrench = self.anchor.wrench.lerp(&target.wrench, t);
+        }
+        for ((leg, from), to) in out.legs.iter_mut().zip(&self.anchor.legs).zip(&target.legs) {
+            if !q {
+                leg.q_m = lerp(from.q_m, to.q_m);
+            }
+            if !tau {
+                leg.tau_n = lerp(from.tau_n, to.tau_n);
+            }
+        }
+    }
+
+    fn state_is_valid(&self, state: &RobotState) -> bool {
+        state.legs.len() == self.robot.leg_count()
+            && state.wrench.iter().all(|x| x.is_finite())
+            && state.pose.translation.vector.iter().all(|x| x.is_finite())
+            && state.pose.rotation.coords.iter().all(|x| x.is_finite())
+            && state.legs.iter().all(|l| {
+                l.q_m.is_finite() && l.tau_n.is_finite() && l.gamma.iter().all(|g| g.is_finite())
+            })
+    }
+
+    fn evaluate(&mut self, state: &RobotState) -> f64 {
+        weighted_residual(
+            &self.robot,
+            state,
+            &mut self.tips,
+            &mut self.residual,
+            &self.row_weight,
+        )
+    }
+
+    fn evaluate_trial(&mut self) -> f64 {
+        weighted_residual(
+            &self.robot,
+            &self.trial,
+            &mut self.trial_tips,
+            &mut self.trial_residual,
+            &self.row_weight,
+        )
+    }
+
+    fn summarize(&self, stats: &mut SolveStats) {
+        let mut summary = ResidualSummary::default();
+        let mut worst = 0.0_f64;
+        for ((x, w), kind) in self
+            .residual
+            .iter()
+            .zip(&self.row_weight)
+            .zip(&self.row_kind)
+        {
+            worst = worst.max(x.abs());
+            let value = x.abs() / w;
+            let slot = match kind {
+                Quantity::Position => &mut summary.position_m,
+                Quantity::Angle => &mut summary.angle_rad,
+                Quantity::Force => &mut summary.force_n,
+                Quantity::Moment => &mut summary.moment_nm,
+            };
+            *slot = slot.max(value);
+        }
+        stats.residual_norm = worst;
+        stats.residual = summary;
+    }
+
+    fn build_inverse(&mut self, state: &RobotState) -> bool {
+        jacobian(
+            &self.robot,
+            state,
+            &self.tips,
+            &self.vars,
+            &mut self.jacobian,
+            &mut self.rows_scratch,
+            &mut self.column_scratch[..self.robot.rows_per_rod()],
+        );
+        // Scale rows by 1/tolerance and columns by the unknowns' magnitudes.
+        for (c, s) in self.column_scale.iter().enumerate() {
+            let mut column = self.jacobian.column_mut(c);
+            for (x, w) in column.iter_mut().zip(&self.row_weight) {
+                *x *= w * s;
+            }
+        }
+        self.inverse_valid = self
+            .pseudo_inverse
+            .compute(&self.jacobian, &mut self.inverse);
+        self.inverse_valid
+    }
+
+    fn apply_step(&mut self, state: &RobotState, scale: f64) {
+        self.trial.clone_from(state);
+        let mut twist = Vector6::zeros();
+        for ((var, s), x) in self
+            .vars
+            .iter()
+            .zip(&self.column_scale)
+            .zip(self.step.iter())
+        {
+            add_to_var(&mut self.trial, &mut twist, *var, scale * s * x);
+        }
+        if twist != Vector6::zeros() {
+            self.trial.pose = retract_pose(&self.trial.pose, &twist);
+        }
+    }
+
+    /// Good Broyden update of the stored inverse: `H += (s - H y) s^T H / (s^T H y)`.
+    fn broyden_update(&mut self, step_scale: f64) {
+        // y = b(trial) - b, s = accepted step; all in preallocated buffers.
+        self.residual_change.copy_from(&self.trial_residual);
+        self.residual_change -= &self.residual;
+        self.inverse
+            .mul_to(&self.residual_change, &mut self.h_times_y);
+        self.step *= step_scale;
+        let denominator = self.step.dot(&self.h_times_y);
+        if denominator.abs() < 1e-30 {
+            self.inverse_valid = false;
+            return;
+        }
+        self.inverse.tr_mul_to(&self.step, &mut self.s_times_h);
+        // correction = (s - H y) / (s^T H y), built in place in h_times_y.
+        self.h_times_y -= &self.step;
+        self.h_times_y *= -1.0 / denominator;
+        self.inverse.ger(1.0, &self.h_times_y, &self.s_times_h, 1.0);
+    }
+
+    /// Newton-Broyden iterations. A `patient` solve backtracks as far as needed; an impatient
+    /// one gives up (`Stalled`) when a fresh Jacobian's step must be cut below a quarter,
+    /// leaving the problem to continuation.
+    fn iterate(
+        &mut self,
+        state: &mut RobotState,
+        stats: &mut SolveStats,
+        patient: bool,
+    ) -> Result<(), FailureKind> {
+        let square = self.vars.len() == self.residual.len();
+        let mut iterations = 0;
+        let mut norm = self.evaluate(state);
+        if !norm.is_finite() {
+            return Err(FailureKind::Diverged);
+        }
+        loop {
+            self.summarize(stats);
+            if stats.residual_norm <= 1.0 {
+                return Ok(());
+            }
+            if iterations >= self.options.max_iterations {
+                return Err(FailureKind::MaxIterations);
+            }
+            iterations += 1;
+            stats.iterations += 1;
+            let fresh = !self.inverse_valid;
+            let invertible = if fresh {
+                stats.jacobian_builds += 1;
+                self.build_inverse(state)
+            } else {
+                true
+            };
+            let mut accepted = None;
+            if invertible {
+                self.inverse.mul_to(&self.residual, &mut self.step);
+                self.step.neg_mut();
+                if !square && fresh && self.step.amax() < LEAST_SQUARES_STATIONARY {
+                    // Over-determined and inconsistent: a least-squares point (stationary).
+                    return Ok(());
+                }
+                accepted = self.line_search(state, norm, if fresh { 3 } else { 1 }, square);
+            }
+            let mut damped = false;
+            if accepted.is_none() && fresh && patient {
+                accepted = self.levenberg_marquardt(state, norm);
+                damped = true;
+            }
+            match accepted {
+                Some((scale, trial_norm)) => {
+                    if square && !fresh {
+                        self.broyden_update(scale);
+                    }
+                    if damped || (!fresh && trial_norm > 0.5 * norm) {
+                        self.inverse_valid = false;
+                    }
+                    std::mem::swap(&mut self.tips, &mut self.trial_tips);
+                    std::mem::swap(&mut self.residual, &mut self.trial_residual);
+                    state.clone_from(&self.trial);
+                    norm = trial_norm;
+                }
+                // Over-determined and no Gauss-Newton step of measurable size helps: the
+                // least-squares point (rounding limits how small the step gets).
+                None if fresh && invertible && !square && self.step.amax() < 1e-6 => return Ok(()),
+                None if fresh && invertible => return Err(FailureKind::Stalled),
+                None if fresh => return Err(FailureKind::Singular),
+                None => self.inverse_valid = false,
+            }
+        }
+    }
+
+    /// Try the stored step at scales 1, 1/2, ... (`tries` of them); the accepted scale and
+    /// the trial's weighted residual norm.
+    fn line_search(
+        &mut self,
+        state: &RobotState,
+        norm: f64,
+        tries: usize,
+        square: bool,
+    ) -> Option<(f64, f64)> {
+        let mut scale = 1.0;
+        for _ in 0..tries {
+            self.apply_step(state, scale);
+            let trial = self.evaluate_trial();
+            if trial < norm * (1.0 - 1e-4 * scale) || (trial < norm && !square) {
+                return Some((scale, trial));
+            }
+            scale *= 0.5;
+        }
+        None
+    }
+
+    /// Levenberg-Marquardt steps `-(J^T J + mu I)^-1 J^T b` on the fresh scaled Jacobian with
+    /// growing `mu`, until one reduces the residual: the fallback when the Newton step is
+    /// rejected (strong nonlinearity) or the Jacobian is singular (e.g. straight unloaded
+    /// rods, where axial forces decouple from the shape).
+    fn levenberg_marquardt(&mut self, state: &RobotState, norm: f64) -> Option<(f64, f64)> {
+        normal_product(&self.jacobian, &mut self.normal_matrix);
+        self.jacobian.tr_mul_to(&self.residual, &mut self.gradient);
+        let largest = self.normal_matrix.diagonal().amax();
+        if !(largest.is_finite() && largest > 0.0) {
+            return None;
+        }
+        let mut mu = 1e-9 * largest;
+        for _ in 0..18 {
+            self.damped_matrix.copy_from(&self.normal_matrix);
+            for d in 0..self.damped_matrix.nrows() {
+                self.damped_matrix[(d, d)] += mu;
+            }
+            if lu_factor(&mut self.damped_matrix, &mut self.damped_pivots) {
+                self.step.copy_from(&self.gradient);
+                self.step.neg_mut();
+                lu_solve(
+                    &self.damped_matrix,
+                    &self.damped_pivots,
+                    self.step.as_mut_slice(),
+                );
+                self.apply_step(state, 1.0);
+                let trial = self.evaluate_trial();
+                if trial < norm {
+                    return Some((1.0, trial));
+                }
+            }
+            mu *= 10.0;
+        }
+        None
+    }
+}
+
+/// Integrate all rods, assemble the residual into `out`, weight it; the weighted 2-norm
+/// (infinite when anything is not finite).
+fn weighted_residual(
+    robot: &Robot,
+    state: &RobotState,
+    tips: &mut [RodState],
+    out: &mut DVector<f64>,
+    weights: &[f64],
+) -> f64 {
+    integrate_all(robot, state, tips);
+    assemble(robot, state, tips, out.as_mut_slice());
+    for (x, w) in out.iter_mut().zip(weights) {
+        *x *= w;
+    }
+    let norm = out.norm();
+    if norm.is_finite() {
+        norm
+    } else {
+        f64::INFINITY
+    }
+}

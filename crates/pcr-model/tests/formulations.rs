@@ -1,0 +1,375 @@
+//! Every formulation of Table 3.3 on the seed robots, under- and over-determined cases,
+#![allow(clippy::unwrap_used)]
+//! failures as values, strain and centrelines, and the integration grid.
+mod support;
+
+use nalgebra::Vector6;
+use pcr_model::{
+    FailureKind, Formulation, LegGeometry, Quantity, Robot, RobotParams, RobotState, Solver,
+    SolverOptions,
+};
+use proptest::prelude::*;
+use support::*;
+
+fn solver(robot: &Robot, formulation: Formulation, anchor: &RobotState) -> Solver {
+    let mut s = Solver::new(robot.clone(), formulation, SolverOptions::default());
+    s.set_anchor(anchor);
+    s
+}
+
+/// A loaded, actuated forward solution away from home.
+fn loaded_state(robot: &Robot, home: &RobotState) -> RobotState {
+    let l = robot.params().nominal_length_m;
+    let f = robot.characteristic(Quantity::Force);
+    let mut state = home.clone();
+    state.legs[0].q_m += 0.01 * l;
+    let last = state.legs.len() - 1;
+    state.legs[last].q_m -= 0.005 * l;
+    state.wrench = Vector6::new(0.3 * f, -0.2 * f, -0.5 * f, 0.0, 0.0, 0.01 * f * l);
+    solver(robot, Formulation::ForwardQW, home)
+        .solve(&mut state)
+        .unwrap();
+    state
+}
+
+fn assert_same_solution(name: &str, a: &RobotState, b: &RobotState, robot: &Robot) {
+    let l = robot.params().nominal_length_m;
+    let f = robot.characteristic(Quantity::Force);
+    let twist = body_twist(&a.pose, &b.pose);
+    assert!(
+        twist.fixed_rows::<3>(0).amax() < 1e-9,
+        "{name}: pose {twist}"
+    );
+    assert!(
+        twist.fixed_rows::<3>(3).amax() < 1e-9,
+        "{name}: pose {twist}"
+    );
+    for (x, y) in a.legs.iter().zip(&b.legs) {
+        assert!(
+            (x.q_m - y.q_m).abs() < 1e-9,
+            "{name}: q {} {}",
+            x.q_m,
+            y.q_m
+        );
+        assert!(
+            (x.tau_n - y.tau_n).abs() < 1e-6 * f,
+            "{name}: tau {} {}",
+            x.tau_n,
+            y.tau_n
+        );
+    }
+    let dw = a.wrench - b.wrench;
+    assert!(
+        dw.fixed_rows::<3>(0).amax() < 1e-6 * f,
+        "{name}: wrench {dw}"
+    );
+    assert!(
+        dw.fixed_rows::<3>(3).amax() < 1e-6 * f * l,
+        "{name}: wrench {dw}"
+    );
+}
+
+#[test]
+fn every_formulation_recovers_the_forward_solution() {
+    for (name, params) in all_robots() {
+        let robot = Robot::new(params).unwrap();
+        let home = solve_home(&robot);
+        let truth = loaded_state(&robot, &home);
+        for formulation in Formulation::ALL {
+            // Start from home for the unknowns, keep the truth's knowns.
+            let mut state = home.clone();
+            state.pose = truth.pose;
+            state.wrench = truth.wrench;
+            for (leg, t) in state.legs.iter_mut().zip(&truth.legs) {
+                leg.q_m = t.q_m;
+                leg.tau_n = t.tau_n;
+            }
+            let mut s = solver(&robot, formulation, &home);
+            // The solver only reads its knowns: scramble the unknowns' start from home.
+            let stats = s.solve(&mut state);
+            if formulation == Formulation::ForceTauW {
+                // Uniform actuation is a force-free lift here: q is not determined.
+                assert_eq!(stats.unwrap_err().kind, FailureKind::Singular, "{name}");
+                continue;
+            }
+            assert!(stats.is_ok(), "{name} {formulation:?}: {stats:?}");
+            assert_same_solution(&format!("{name} {formulation:?}"), &state, &truth, &robot);
+        }
+    }
+}
+
+#[test]
+fn cold_solves_reach_the_loaded_solution() {
+    for (name, params) in all_robots() {
+        let robot = Robot::new(params).unwrap();
+        let truth = loaded_state(&robot, &solve_home(&robot));
+        for formulation in [Formulation::ForwardQW, Formulation::InverseGW] {
+            let mut s = Solver::new(robot.clone(), formulation, SolverOptions::default());
+            let (state, _) = s.solve_cold(&truth).unwrap();
+            assert_same_solution(
+                &format!("{name} cold {formulation:?}"),
+                &state,
+                &truth,
+                &robot,
+            );
+        }
+    }
+}
+
+fn with_legs(mut params: RobotParams, count: usize) -> RobotParams {
+    // `count` legs evenly spread, end-effector holes alternately 20 deg ahead of and behind
+    // their base holes (a Stewart-like crossing, stiff in twist).
+    let r = params.legs[0].base_position_m.norm();
+    let stroke = params.legs[0].stroke;
+    params.legs = (0..count)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / count as f64;
+            let offset = if i % 2 == 0 { 20f64 } else { -20f64 }.to_radians();
+            LegGeometry::on_circles(r, a, r, a + offset, stroke)
+        })
+        .collect();
+    params
+}
+
+#[test]
+fn three_legged_robot_forward() {
+    let robot = Robot::new(with_legs(gripper_pcr(), 3)).unwrap();
+    let home = solve_home(&robot);
+    let truth = loaded_state(&robot, &home);
+    assert!(truth.pose.translation.vector.z > 0.03);
+    // And back through the inverse problem (square for n = 3? 7n = 21 = 6n + 3: no, 21 vs 24
+    // rows: over-determined, a 3-legged robot cannot reach arbitrary poses).
+    let (unknowns, equations) = Solver::new(
+        robot.clone(),
+        Formulation::InverseGW,
+        SolverOptions::default(),
+    )
+    .dimensions();
+    assert_eq!((unknowns, equations), (21, 24));
+    let mut state = home.clone();
+    state.pose = truth.pose;
+    state.wrench = truth.wrench;
+    // A pose the robot does reach: consistent over-determined data, exact solution.
+    solver(&robot, Formulation::InverseGW, &home)
+        .solve(&mut state)
+        .unwrap();
+    assert_same_solution("tripod", &state, &truth, &robot);
+}
+
+#[test]
+fn over_determined_wrench_sensing_with_seven_legs() {
+    // The seven-legged gripper's cold home solve does not converge (see the report); the
+    // torsionless and the no-base-plate robots cover both proximal configurations.
+    for (name, params) in [
+        ("prototype-406", prototype_406()),
+        ("sensing-145", sensing_145()),
+    ] {
+        let robot = Robot::new(with_legs(params, 7)).unwrap();
+        let home = solve_home(&robot);
+        let truth = loaded_state(&robot, &home);
+        let mut s = solver(&robot, Formulation::SensingQTau, &home);
+        let (unknowns, equations) = s.dimensions();
+        assert_eq!(equations, unknowns + 1, "{name}");
+        // As when sensing along a trajectory: warm from the unloaded solution at this q.
+        let mut state = home.clone();
+        for (leg, t) in state.legs.iter_mut().zip(&truth.legs) {
+            leg.q_m = t.q_m;
+        }
+        solver(&robot, Formulation::ForwardQW, &home)
+            .solve(&mut state)
+            .unwrap();
+        for (leg, t) in state.legs.iter_mut().zip(&truth.legs) {
+            leg.tau_n = t.tau_n;
+        }
+        // Consistent data: the exact wrench.
+        let mut exact = state.clone();
+        let stats = s.solve(&mut exact).unwrap();
+        assert!(stats.residual_norm <= 1.0, "{name}");
+        assert_same_solution(&format!("{name} heptapod sensing"), &exact, &truth, &robot);
+        // One load cell off: the least-squares point, close to the truth, with a residual
+        // that reports the inconsistency.
+        let f = robot.characteristic(Quantity::Force);
+        let mut noisy = state.clone();
+        noisy.legs[1].tau_n += 0.01 * f;
+        let stats = s.solve(&mut noisy).unwrap();
+        assert!(stats.residual_norm > 1.0, "{name}: {stats:?}");
+        let df = (noisy.wrench - truth.wrench).fixed_rows::<3>(0).norm();
+        assert!(df > 1e-6 * f && df < 0.05 * f, "{name}: {df} vs {f}");
+    }
+}
+
+#[test]
+fn under_determined_inverse_with_eight_legs_takes_minimum_norm_steps() {
+    let robot = Robot::new(with_legs(sensing_145(), 8)).unwrap();
+    let home = solve_home(&robot);
+    let mut s = solver(&robot, Formulation::InverseGW, &home);
+    let (unknowns, equations) = s.dimensions();
+    assert!(unknowns > equations);
+    // Already a solution: nothing moves.
+    let mut state = home.clone();
+    let stats = s.solve(&mut state).unwrap();
+    assert_eq!(stats.iterations, 0);
+    assert_eq!(state, home);
+    // A new pose: converges; the symmetric start and target give a symmetric q (min-norm
+    // keeps the redundancy unexcited): a pure lift moves all legs equally.
+    let mut lifted = home.clone();
+    lifted.pose.translation.vector.z += 0.002;
+    s.solve(&mut lifted).unwrap();
+    let dq: Vec<f64> = lifted
+        .legs
+        .iter()
+        .zip(&home.legs)
+        .map(|(a, b)| a.q_m - b.q_m)
+        .collect();
+    let mean = dq.iter().sum::<f64>() / dq.len() as f64;
+    assert!(mean > 0.0019 && mean < 0.0021, "{dq:?}");
+    assert!(dq.iter().all(|x| (x - mean).abs() < 1e-6), "{dq:?}");
+}
+
+#[test]
+fn unreachable_pose_is_an_error_and_changes_nothing() {
+    let robot = Robot::new(prototype_406()).unwrap();
+    let home = solve_home(&robot);
+    let mut s = Solver::new(
+        robot.clone(),
+        Formulation::InverseGW,
+        SolverOptions {
+            max_iterations: 20,
+            ..SolverOptions::default()
+        },
+    );
+    let mut state = home.clone();
+    // Sideways by three leg lengths at the base plate's height: no free length reaches it.
+    state.pose = pose([1.2, 0.0, 0.0], [0.0, 0.0, 0.0]);
+    let before = state.clone();
+    let err = s.solve(&mut state).unwrap_err();
+    assert_ne!(err.kind, FailureKind::InvalidInput);
+    assert!(err.stats.residual_norm > 1.0);
+    assert_eq!(state, before);
+    // Wrong leg count and NaN inputs are rejected up front.
+    let mut short = home.clone();
+    short.legs.pop();
+    assert_eq!(
+        s.solve(&mut short).unwrap_err().kind,
+        FailureKind::InvalidInput
+    );
+    let mut nan = home.clone();
+    nan.legs[0].q_m = f64::NAN;
+    assert_eq!(
+        s.solve(&mut nan).unwrap_err().kind,
+        FailureKind::InvalidInput
+    );
+}
+
+#[test]
+fn strain_and_centreline() {
+    let robot = Robot::new(gripper_pcr()).unwrap();
+    let state = loaded_state(&robot, &solve_home(&robot));
+    let rod = robot.rod_model();
+    for i in 0..robot.leg_count() {
+        let mut points = Vec::new();
+        let strain = robot.leg_strain(i, &state.legs[i], Some(&mut points));
+        assert_eq!(points.len(), robot.params().integration_steps + 1);
+        let g = &robot.params().legs[i];
+        assert!((points[0] - g.base_position_m).norm() < 1e-15);
+        let attach = state.pose * nalgebra::Point3::from(g.attachment_m);
+        assert!((points[points.len() - 1] - attach.coords).norm() < 1e-9);
+        // Fixed ends: the base strain from gamma's moments is one of the samples.
+        let (start, _) = robot.rod_start(i, &state.legs[i]);
+        let tip = robot.rod_tip(i, &state.legs[i]);
+        assert!(strain >= rod.bending_strain(&start) && strain >= rod.bending_strain(&tip));
+        assert!(strain > 1e-4 && strain < 0.05, "{strain}");
+    }
+    assert_eq!(robot.strains(&state).len(), 6);
+}
+
+#[test]
+fn default_grid_is_converged_to_a_micrometre() {
+    for (name, params) in all_robots() {
+        let l = params.nominal_length_m;
+        let mut targets = vec![
+            pose([0.03 * l, -0.02 * l, 0.97 * l], [0.05, -0.04, 0.1]),
+            pose([0.1 * l, 0.0, 0.95 * l], [0.0, 0.2, 0.0]),
+            pose([0.0, 0.0, l], [0.0, 0.0, 0.3]),
+        ];
+        if name == "prototype-406" {
+            // The far end of the published benchmark's path: 580 mm legs.
+            targets.push(pose([0.0, 0.120, 0.580], [0.0; 3]));
+        }
+        let solve = |steps: usize, target| {
+            let mut p = params.clone();
+            p.integration_steps = steps;
+            let robot = Robot::new(p).unwrap();
+            let home = solve_home(&robot);
+            let mut state = home.clone();
+            state.pose = target;
+            solver(&robot, Formulation::InverseGW, &home)
+                .solve(&mut state)
+                .unwrap();
+            state
+        };
+        for target in targets {
+            let coarse = solve(pcr_model::DEFAULT_INTEGRATION_STEPS, target);
+            let fine = solve(10 * pcr_model::DEFAULT_INTEGRATION_STEPS, target);
+            for (a, b) in coarse.legs.iter().zip(&fine.legs) {
+                let dq = (a.q_m - b.q_m).abs();
+                assert!(dq < 1e-6, "{name}: {dq:e} at {target}");
+            }
+        }
+    }
+}
+
+fn round_trip(robot: &Robot, home: &RobotState, target: nalgebra::Isometry3<f64>) {
+    let mut inverse = home.clone();
+    inverse.pose = target;
+    solver(robot, Formulation::InverseGW, home)
+        .solve(&mut inverse)
+        .unwrap();
+    // Forward from home with the inverse's actuation, along its own continuation path.
+    let mut forward = home.clone();
+    for (leg, inv) in forward.legs.iter_mut().zip(&inverse.legs) {
+        leg.q_m = inv.q_m;
+    }
+    solver(robot, Formulation::ForwardQW, home)
+        .solve(&mut forward)
+        .unwrap();
+    let twist = body_twist(&target, &forward.pose);
+    assert!(twist.fixed_rows::<3>(0).amax() < 1e-9, "position {twist}");
+    assert!(twist.fixed_rows::<3>(3).amax() < 1e-9, "rotation {twist}");
+}
+
+fn pose_strategy(l: f64, reach: f64, tilt: f64) -> impl Strategy<Value = nalgebra::Isometry3<f64>> {
+    (
+        prop::array::uniform3(-reach..reach),
+        prop::array::uniform3(-tilt..tilt),
+    )
+        .prop_map(move |(p, r)| pose([p[0] * l, p[1] * l, (0.98 + p[2]) * l], r))
+}
+
+macro_rules! round_trip_proptest {
+    ($name:ident, $params:expr, $reach:expr, $tilt:expr) => {
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+            #[test]
+            fn $name(target in pose_strategy($params.nominal_length_m, $reach, $tilt)) {
+                thread_local! {
+                    static ROBOT: (Robot, RobotState) = {
+                        let robot = Robot::new($params).unwrap();
+                        let home = solve_home(&robot);
+                        (robot, home)
+                    };
+                }
+                ROBOT.with(|(robot, home)| round_trip(robot, home, target));
+            }
+        }
+    };
+}
+
+round_trip_proptest!(
+    forward_inverse_round_trip_prototype,
+    prototype_406(),
+    0.05,
+    0.1
+);
+round_trip_proptest!(forward_inverse_round_trip_gripper, gripper_pcr(), 0.05, 0.1);
+round_trip_proptest!(forward_inverse_round_trip_sensing, sensing_145(), 0.05, 0.1);

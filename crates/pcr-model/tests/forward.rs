@@ -1,0 +1,319 @@
+//! Forward kinetostatics and the kinetostatic matrices on the seed robots.
+#![allow(clippy::unwrap_used)]
+mod support;
+
+use nalgebra::{DMatrix, Matrix6};
+use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver, SolverOptions};
+use support::*;
+
+#[test]
+fn prototype_home_height_and_orientation() {
+    let robot = Robot::new(prototype_406()).unwrap();
+    let state = solve_home(&robot);
+    let p = state.pose.translation.vector;
+    assert!(p.xy().norm() < 1e-9, "{p}");
+    // The 60 deg connection pattern bends the 406 mm legs: "about 400 mm".
+    assert!(p.z > 0.395 && p.z < 0.405, "{p}");
+    assert!(state.pose.rotation.angle() < 1e-9);
+}
+
+#[test]
+fn prototype_nominal_jacobian_matches_seed() {
+    // Sec. 3.7.2; top rows mm/mm, bottom rows deg/mm.
+    let seed: DMatrix<f64> = DMatrix::from_row_slice(
+        6,
+        6,
+        &[
+            -1.62, -1.62, 1.83, -0.21, -0.21, 1.83, //
+            -1.18, 1.18, -0.82, -2.00, 2.00, 0.82, //
+            0.17, 0.17, 0.17, 0.17, 0.17, 0.17, //
+            -0.12, 0.12, 0.24, 0.12, -0.12, -0.24, //
+            -0.20, -0.20, 0.00, 0.20, 0.20, 0.00, //
+            -0.65, 0.65, -0.65, 0.65, -0.65, 0.65,
+        ],
+    );
+    let robot = Robot::new(prototype_406()).unwrap();
+    let state = solve_home(&robot);
+    let m = MatrixWorkspace::new(robot).compute(&state).unwrap();
+    let mut j = m.jacobian.clone();
+    for r in 3..6 {
+        for c in 0..6 {
+            j[(r, c)] = j[(r, c)].to_degrees() / 1000.0;
+        }
+    }
+    for r in 0..6 {
+        for c in 0..6 {
+            let (ours, theirs) = (j[(r, c)], seed[(r, c)]);
+            if theirs.abs() >= 0.1 {
+                assert!(
+                    (ours / theirs - 1.0).abs() <= 0.05,
+                    "J[{r},{c}] {ours} vs {theirs}"
+                );
+            } else {
+                assert!(
+                    (ours - theirs).abs() <= 0.03,
+                    "J[{r},{c}] {ours} vs {theirs}"
+                );
+            }
+        }
+    }
+}
+
+/// Central differences of full `F_qw` re-solves: (J, C, K, W) as in eq. 4.1.
+fn resolved_matrices(
+    robot: &Robot,
+    home: &RobotState,
+) -> (DMatrix<f64>, Matrix6<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let n = robot.leg_count();
+    let mut solver = Solver::new(
+        robot.clone(),
+        Formulation::ForwardQW,
+        SolverOptions::default(),
+    );
+    solver.set_anchor(home);
+    let mut solve = |perturb: &dyn Fn(&mut RobotState)| {
+        let mut s = home.clone();
+        perturb(&mut s);
+        solver.solve(&mut s).unwrap();
+        s
+    };
+    let dq = 1e-6 * robot.params().nominal_length_m;
+    let df = 1e-3 * robot.characteristic(pcr_model::Quantity::Force);
+    let dm = 1e-3 * robot.characteristic(pcr_model::Quantity::Moment);
+    let mut j = DMatrix::zeros(6, n);
+    let mut k = DMatrix::zeros(n, n);
+    let mut c = Matrix6::zeros();
+    let mut w = DMatrix::zeros(n, 6);
+    for col in 0..n + 6 {
+        let step = if col < n {
+            dq
+        } else if col < n + 3 {
+            df
+        } else {
+            dm
+        };
+        let apply = |s: &mut RobotState, sign: f64| {
+            if col < n {
+                s.legs[col].q_m += sign * step;
+            } else {
+                s.wrench[col - n] += sign * step;
+            }
+        };
+        let plus = solve(&|s| apply(s, 1.0));
+        let minus = solve(&|s| apply(s, -1.0));
+        let twist = (body_twist(&home.pose, &plus.pose) - body_twist(&home.pose, &minus.pose))
+            / (2.0 * step);
+        for i in 0..n {
+            let dtau = (plus.legs[i].tau_n - minus.legs[i].tau_n) / (2.0 * step);
+            if col < n {
+                k[(i, col)] = dtau
+            } else {
+                w[(i, col - n)] = dtau
+            }
+        }
+        for r in 0..6 {
+            if col < n {
+                j[(r, col)] = twist[r]
+            } else {
+                c[(r, col - n)] = twist[r]
+            }
+        }
+    }
+    (j, c, k, w)
+}
+
+fn assert_close(name: &str, ours: &DMatrix<f64>, reference: &DMatrix<f64>) {
+    let scale = reference.amax();
+    let err = (ours - reference).amax();
+    assert!(
+        err <= 1e-5 * scale,
+        "{name}: max error {err:e} vs scale {scale:e}\n{ours}\n{reference}"
+    );
+}
+
+#[test]
+fn matrices_agree_with_resolves_on_every_robot() {
+    for (name, params) in all_robots() {
+        let robot = Robot::new(params).unwrap();
+        // Away from the symmetric home pose: a pushed leg and a side load.
+        let home = solve_home(&robot);
+        let mut state = home.clone();
+        state.legs[2].q_m += 0.02 * robot.params().nominal_length_m;
+        state.wrench[0] = 0.5 * robot.characteristic(pcr_model::Quantity::Force);
+        let mut solver = Solver::new(
+            robot.clone(),
+            Formulation::ForwardQW,
+            SolverOptions::default(),
+        );
+        solver.set_anchor(&home);
+        solver.solve(&mut state).unwrap();
+        let m = MatrixWorkspace::new(robot.clone()).compute(&state).unwrap();
+        let (j, c, k, w) = resolved_matrices(&robot, &state);
+        assert_close(&format!("{name} J"), &m.jacobian, &j);
+        assert_close(&format!("{name} K"), &m.input_stiffness, &k);
+        assert_close(&format!("{name} W"), &m.wrench_reflectivity, &w);
+        let to_d = |x: &Matrix6<f64>| DMatrix::from_column_slice(6, 6, x.as_slice());
+        assert_close(&format!("{name} C"), &to_d(&m.compliance), &to_d(&c));
+    }
+}
+
+#[test]
+fn prototype_output_stiffness_is_reported() {
+    // The seed prints diag(17, 17, 122) N/mm; not reproducible from its parameters (see
+    // issue 2). This pins what this model gives, symmetric and diagonal by symmetry.
+    let robot = Robot::new(prototype_406()).unwrap();
+    let state = solve_home(&robot);
+    let k = MatrixWorkspace::new(robot)
+        .compute(&state)
+        .unwrap()
+        .output_stiffness()
+        .unwrap()
+        / 1000.0;
+    assert!((k[(0, 0)] - k[(1, 1)]).abs() < 1e-4 * k[(0, 0)], "{k}");
+    assert!(k[(0, 1)].abs() < 1e-3 && k[(0, 2)].abs() < 1e-3, "{k}");
+    assert!(k[(0, 0)] > 1.0 && k[(0, 0)] < 1.2, "{k}");
+    assert!(k[(2, 2)] > 75.0 && k[(2, 2)] < 85.0, "{k}");
+}
+
+#[test]
+fn gripper_output_stiffness_matches_seed() {
+    // Sec. 3.8.3 prints diag(1.9, 1.9, 525) N/mm for the neutral configuration.
+    let robot = Robot::new(gripper_pcr()).unwrap();
+    let state = solve_home(&robot);
+    let k = MatrixWorkspace::new(robot)
+        .compute(&state)
+        .unwrap()
+        .output_stiffness()
+        .unwrap()
+        / 1000.0;
+    for (axis, seed) in [(0, 1.9), (1, 1.9), (2, 525.0)] {
+        assert!((k[(axis, axis)] / seed - 1.0).abs() < 0.03, "{k}");
+    }
+    assert!(
+        k[(0, 1)].abs() < 0.05 && k[(0, 2)].abs() < 0.05 && k[(1, 2)].abs() < 0.05,
+        "{k}"
+    );
+}
+
+#[test]
+fn prototype_bending_configuration_stiffness() {
+    // Table 3.4 rows 13-14 ("bending": legs 4, 5 extended, 1, 2 retracted). The seed prints
+    // [[12.7, 0, 12.8], [0, 0.5, 0], [12.8, 0, 14.5]] N/mm for its bending case; like the
+    // straight case it does not reproduce (see issue 2). What must hold: reciprocity
+    // (symmetric in the base frame), the x-z coupling of a tilted platform, and a y stiffness
+    // far below the straight configuration's.
+    let robot = Robot::new(prototype_406()).unwrap();
+    let home = solve_home(&robot);
+    let mut workspace = MatrixWorkspace::new(robot.clone());
+    let straight = workspace
+        .compute(&home)
+        .unwrap()
+        .output_stiffness()
+        .unwrap();
+    let mut solver = Solver::new(robot, Formulation::ForwardQW, SolverOptions::default());
+    solver.set_anchor(&home);
+    for lengths_mm in [
+        [386.0, 386.0, 406.0, 426.0, 426.0, 406.0],
+        [366.0, 366.0, 406.0, 446.0, 446.0, 406.0],
+    ] {
+        let mut state = home.clone();
+        for (leg, l) in state.legs.iter_mut().zip(lengths_mm) {
+            leg.q_m = (l - 406.0) * 1e-3;
+        }
+        solver.solve(&mut state).unwrap();
+        // Bends towards +x, tilting about +y.
+        assert!(state.pose.translation.vector.x > 0.05);
+        assert!(state.pose.rotation.scaled_axis().y > 0.25);
+        let k = workspace
+            .compute(&state)
+            .unwrap()
+            .output_stiffness_in_base(&state.pose.rotation)
+            .unwrap();
+        assert!((k - k.transpose()).amax() < 1e-3 * k.amax(), "{k}");
+        assert!(k[(0, 2)] > 0.1 * k[(2, 2)], "{k}");
+        assert!(k[(1, 1)] < 0.25 * straight[(1, 1)], "{k}");
+    }
+}
+
+#[test]
+fn torsion_gauge_is_fixed_and_harmless() {
+    // Torsionless at both ends: each rod's spin is a free gauge. The model drops it (4 gamma
+    // entries, 5 distal rows per rod) and the physics must not depend on its value.
+    let params = prototype_406();
+    let robot = Robot::new(params.clone()).unwrap();
+    assert!(robot.is_torsion_free());
+    assert_eq!((robot.gamma_len(), robot.rows_per_rod()), (4, 5));
+    let reference = solve_home(&robot);
+    let mut spun = params;
+    for (i, leg) in spun.legs.iter_mut().enumerate() {
+        leg.base_twist_rad = 0.7 * i as f64 - 1.0;
+    }
+    let robot = Robot::new(spun).unwrap();
+    let state = solve_home(&robot);
+    let twist = body_twist(&reference.pose, &state.pose);
+    assert!(twist.amax() < 1e-10, "{twist}");
+    for (a, b) in state.legs.iter().zip(&reference.legs) {
+        assert!((a.tau_n - b.tau_n).abs() < 1e-9);
+    }
+    // A robot with a fixed end keeps the spin unknown and the torsion row.
+    let gripper = Robot::new(gripper_pcr()).unwrap();
+    assert!(!gripper.is_torsion_free());
+    assert_eq!((gripper.gamma_len(), gripper.rows_per_rod()), (5, 6));
+}
+
+#[test]
+fn torsion_behind_the_base_plate_follows_eq_3_15() {
+    // Fixed proximal joints with a base plate: the straight section of length b - q behind
+    // the plate twists by (b - q) m_z / GJ, so the rod leaves the plate rotated by that much.
+    let params = gripper_pcr();
+    let b = match params.base {
+        pcr_model::BaseConfig::BasePlate {
+            straight_length_behind_plate_m,
+        } => straight_length_behind_plate_m,
+        pcr_model::BaseConfig::NoBasePlate => unreachable!("gripper-pcr has a base plate"),
+    };
+    let gj = params.rod.stiffness().bending_torsion_nm2.z;
+    let robot = Robot::new(params.clone()).unwrap();
+    let home = solve_home(&robot);
+    let mut twisted = home.clone();
+    twisted.wrench[5] = 2e-3; // N*m about z
+    twisted.legs[0].q_m += 5e-4;
+    let mut solver = Solver::new(
+        robot.clone(),
+        Formulation::ForwardQW,
+        SolverOptions::default(),
+    );
+    solver.set_anchor(&home);
+    solver.solve(&mut twisted).unwrap();
+    for (i, leg) in twisted.legs.iter().enumerate() {
+        let (start, _) = robot.rod_start(i, leg);
+        let angle = start.rotation[(1, 0)].atan2(start.rotation[(0, 0)]);
+        let m_z = leg.gamma[4];
+        assert!(m_z.abs() > 1e-5, "leg {i} carries torsion");
+        let expected = robot.params().legs[i].base_twist_rad + (b - leg.q_m) * m_z / gj;
+        assert!(
+            (angle - expected).abs() < 1e-12,
+            "leg {i}: {angle} vs {expected}"
+        );
+    }
+    // The behind-plate length matters for fixed joints: a longer section is softer in twist.
+    let mut longer = params;
+    longer.base = pcr_model::BaseConfig::BasePlate {
+        straight_length_behind_plate_m: 2.0 * b,
+    };
+    let robot_longer = Robot::new(longer).unwrap();
+    let home_longer = solve_home(&robot_longer);
+    let mut twisted_longer = home_longer.clone();
+    twisted_longer.wrench[5] = 2e-3;
+    twisted_longer.legs[0].q_m += 5e-4;
+    let mut solver = Solver::new(
+        robot_longer,
+        Formulation::ForwardQW,
+        SolverOptions::default(),
+    );
+    solver.set_anchor(&home_longer);
+    solver.solve(&mut twisted_longer).unwrap();
+    let spin = |s: &RobotState, h: &RobotState| body_twist(&h.pose, &s.pose)[5];
+    let (short, long) = (spin(&twisted, &home), spin(&twisted_longer, &home_longer));
+    assert!(long.abs() > 1.02 * short.abs(), "{long} vs {short}");
+}

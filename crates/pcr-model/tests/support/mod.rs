@@ -1,0 +1,69 @@
+//! Shared helpers of the integration tests and benches: the three seed robots as loaded
+//! from `config/*.toml` by `pcr-config` (one source of truth for their parameters), poses,
+//! and a home solve.
+#![allow(dead_code, clippy::unwrap_used)]
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use pcr_model::RobotParams;
+
+/// The robot parameters of `config/<name>.toml`, loaded and validated by `pcr-config`.
+pub fn config_robot(name: &str) -> RobotParams {
+    let path = format!("{}/../../config/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    pcr_config::load(&path)
+        .unwrap_or_else(|e| panic!("{path}: {e}"))
+        .robot
+        .params
+}
+
+/// Sec. 3.7.1: 1.3 mm music wire, holes on 87 mm, 406 mm, base plate, torsionless ends.
+pub fn prototype_406() -> RobotParams {
+    config_robot("prototype-406")
+}
+
+/// Sec. 3.8.1: NiTi tube 0.597/0.495 mm, 5 mm radius, 12 deg offset, 42 mm, fixed ends.
+pub fn gripper_pcr() -> RobotParams {
+    config_robot("gripper-pcr")
+}
+
+/// Sec. 5.1.1: 1.04 mm AISI 302/304 wire, 32.9 mm radius, 8 deg, 145 mm, no base plate,
+/// fixed at both ends.
+pub fn sensing_145() -> RobotParams {
+    config_robot("sensing-145")
+}
+
+/// Every seed robot with its name.
+pub fn all_robots() -> Vec<(&'static str, RobotParams)> {
+    vec![
+        ("prototype-406", prototype_406()),
+        ("gripper-pcr", gripper_pcr()),
+        ("sensing-145", sensing_145()),
+    ]
+}
+
+/// Pose from a position (m) and a rotation vector (rad).
+pub fn pose(position_m: [f64; 3], rotation_vector: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(position_m[0], position_m[1], position_m[2]),
+        UnitQuaternion::from_scaled_axis(Vector3::from(rotation_vector)),
+    )
+}
+
+use pcr_model::{Formulation, Robot, RobotState, Solver, SolverOptions};
+
+/// Solve `F_qw` at home (all `q = 0`, no load) from the straight guess.
+pub fn solve_home(robot: &Robot) -> RobotState {
+    let n = robot.leg_count();
+    let z = robot.params().nominal_length_m;
+    let mut state = robot.straight_guess(pose([0.0, 0.0, z], [0.0; 3]), &vec![0.0; n]);
+    Solver::new(
+        robot.clone(),
+        Formulation::ForwardQW,
+        SolverOptions::default(),
+    )
+    .solve(&mut state)
+    .unwrap();
+    state
+}
+
+#[allow(unused_imports)]
+pub use pcr_model::body_twist;
