@@ -185,9 +185,19 @@ void Board::latch_faults(const TickFaults &found) {
 void Board::stop_all_loops() {
     for (uint8_t i = 0; i < kActuatorCount; ++i) {
         actuators_[i].duty = 0;
-        actuators_[i].pi.integral_duty = 0.0f;
+        pi_reset(&actuators_[i].pi);
         monitor_reset(&actuators_[i].monitor);
     }
+}
+
+bool Board::motor_slots_distinct() const {
+    uint16_t used = 0;
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        uint16_t slot = bit(config_.actuators[i].motor);
+        if (used & slot) return false;
+        used |= slot;
+    }
+    return true;
 }
 
 bool Board::init_shields() {
@@ -319,6 +329,10 @@ void Board::on_setpoints(const RxFrame &frame) {
     uint16_t ahead = uint16_t(frame.seq - last_setpoint_seq_);
     if (have_setpoint_seq_ && (ahead == 0 || ahead >= 0x8000)) {
         send_error(frame, kErrStale);
+        return;
+    }
+    if (state_ == kStateIdle && !motor_slots_distinct()) {
+        send_error(frame, kErrBadValue);
         return;
     }
     have_setpoint_seq_ = true;

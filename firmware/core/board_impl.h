@@ -15,10 +15,10 @@
 
 namespace pcr {
 
-/// Firmware version reported in READY.
+/// Firmware version reported in READY (major.minor.patch).
 const uint8_t kFirmwareMajor = 0;
-const uint8_t kFirmwareMinor = 1;
-const uint8_t kFirmwarePatch = 0;
+const uint8_t kFirmwareMinor = 1;  ///< see kFirmwareMajor
+const uint8_t kFirmwarePatch = 0;  ///< see kFirmwareMajor
 
 /// Board states (docs/protocol.md Sec. 2.1).
 enum BoardState { kStateIdle = 0, kStateRunning = 1, kStateFaulted = 2 };
@@ -43,8 +43,11 @@ public:
     /// Reads the clock and does all pending work (see board.h).
     void poll();
 
+    /// Current state (idle / running / faulted), as TELEMETRY reports it.
     BoardState state() const { return state_; }
+    /// Latched fault bits (kFault*), cleared only by FAULT_ACK.
     uint16_t faults() const { return faults_; }
+    /// The running configuration (defaults, EEPROM, or what the host sent since).
     const Config &config() const { return config_; }
 
 private:
@@ -89,6 +92,9 @@ private:
     void on_fault_ack(const RxFrame &frame);
     bool require_braked(const RxFrame &frame);
     bool require_empty(const RxFrame &frame);
+    /// True if no two actuators share a Motor Shield slot: two PI loops writing one motor would
+    /// fight, and the actuator whose motor is driven would follow another actuator's pot.
+    bool motor_slots_distinct() const;
     bool init_shields();
     void apply_loop_rate();
     void prepare_actuator(uint8_t i);

@@ -19,8 +19,8 @@ const uint8_t kActuatorCount = PCR_ACTUATOR_COUNT;
 
 /// Every setting the host can send, for the whole board.
 struct Config {
-    BoardConfig board;
-    ActuatorConfig actuators[kActuatorCount];
+    BoardConfig board;                         ///< CONFIG_BOARD
+    ActuatorConfig actuators[kActuatorCount];  ///< CONFIG_ACTUATOR, by index
 };
 
 /// Built-in defaults: idealised two-point calibrations (pot rail to rail = full stroke) and gains

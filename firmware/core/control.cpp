@@ -42,6 +42,10 @@ PiGains prepare_pi(const ActuatorConfig &c, float dt_s) {
     return g;
 }
 
+void pi_reset(PiState *state) {
+    state->integral_duty = 0.0f;
+}
+
 PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um) {
     PiOutput out = {0, true};
     int32_t error_um = target_um - position_um;
@@ -85,8 +89,9 @@ uint8_t monitor_step(const ActuatorConfig &c, MotionMonitor *m, uint32_t now_ms,
     } else {
         m->tracking_active = false;
     }
-    int16_t magnitude = duty < 0 ? int16_t(-duty) : duty;
-    if (c.stall_time_ms != 0 && magnitude >= int16_t(c.stall_duty) && magnitude > 0) {
+    // Unsigned compare: stall_duty is a u16 and may exceed 4095 (never reached); as int16 it would go negative.
+    uint16_t magnitude = uint16_t(duty < 0 ? -int32_t(duty) : int32_t(duty));
+    if (c.stall_time_ms != 0 && magnitude >= c.stall_duty && magnitude > 0) {
         if (!m->stall_active || abs32(position_um - m->stall_from_um) >= int32_t(c.stall_um)) {
             m->stall_active = true;
             m->stall_since_ms = now_ms;

@@ -48,6 +48,9 @@ struct PiState {
     float integral_duty;
 };
 
+/// A PI loop at rest: no integral (after a brake, a new configuration, or at start).
+void pi_reset(PiState *state);
+
 /// Output of one PI step.
 struct PiOutput {
     int16_t duty;  ///< signed PWM counts, -max_duty..max_duty; 0 = brake
@@ -67,8 +70,9 @@ struct MotionMonitor {
     int32_t stall_from_um;
 };
 
-/// Bits returned by monitor_step.
+/// monitor_step bit: |error| stayed above tracking_limit_um for tracking_time_ms.
 const uint8_t kMonitorTracking = 0x01;
+/// monitor_step bit: drove at >= stall_duty without moving stall_um for stall_time_ms.
 const uint8_t kMonitorStall = 0x02;
 
 /// Forget any running window (after a brake, a new configuration, or fresh setpoints).

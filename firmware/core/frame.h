@@ -49,6 +49,7 @@ struct RxFrame {
 /// Incremental frame receiver: feed it bytes as they arrive; it reports frames and drop reasons.
 class FrameReceiver {
 public:
+    /// An empty receiver, waiting for the first byte of a frame.
     FrameReceiver() { reset(); }
     /// Forget any partial frame.
     void reset();

@@ -1,5 +1,6 @@
 #include "messages.h"
 
+#include "field_lists.h"
 #include "wire_bytes.h"
 
 namespace pcr {
@@ -8,54 +9,35 @@ namespace {
 
 uint16_t finish(const ByteWriter &w) { return w.ok() ? w.len() : 0; }
 
+/// Encodes `m` through its field list `fields` (field_lists.h).
+template <class M> uint16_t encode_fields(void (*fields)(ByteWriter &, const M &), const M &m, uint8_t *out,
+                                          uint16_t cap) {
+    ByteWriter w(out, cap);
+    fields(w, m);
+    return finish(w);
+}
+
+/// Decodes a body of exactly `expected_len` bytes into `m` through its field list.
+template <class M> bool decode_fields(void (*fields)(ByteReader &, M &), const uint8_t *body, uint16_t len,
+                                      uint16_t expected_len, M *m) {
+    if (len != expected_len) return false;
+    ByteReader r(body, len);
+    fields(r, *m);
+    return r.ok();
+}
+
 }  // namespace
 
 uint16_t encode_board_config(const BoardConfig &m, uint8_t *out, uint16_t cap) {
-    ByteWriter w(out, cap);
-    w.u16(m.watchdog_ms);
-    w.u16(m.loop_rate_hz);
-    w.u16(m.idle_telemetry_ms);
-    return finish(w);
+    return encode_fields(board_config_fields<ByteWriter, const BoardConfig>, m, out, cap);
 }
 
 uint16_t encode_actuator_config(const ActuatorConfig &m, uint8_t *out, uint16_t cap) {
-    ByteWriter w(out, cap);
-    w.u8(m.index);
-    w.u8(m.flags);
-    w.u16(m.adc_a);
-    w.i32(m.um_a);
-    w.u16(m.adc_b);
-    w.i32(m.um_b);
-    w.i32(m.stroke_min_um);
-    w.i32(m.stroke_max_um);
-    w.f32(m.kp_per_mm);
-    w.f32(m.ki_per_mm_s);
-    w.f32(m.integral_limit);
-    w.u16(m.max_duty);
-    w.u16(m.min_duty);
-    w.u16(m.deadband_um);
-    w.u16(m.tracking_limit_um);
-    w.u16(m.tracking_time_ms);
-    w.u16(m.stall_duty);
-    w.u16(m.stall_um);
-    w.u16(m.stall_time_ms);
-    w.u8(m.adc_channel);
-    w.u8(m.motor);
-    w.u8(m.pot_margin_counts);
-    return finish(w);
+    return encode_fields(actuator_config_fields<ByteWriter, const ActuatorConfig>, m, out, cap);
 }
 
 uint16_t encode_ready(const Ready &m, uint8_t *out, uint16_t cap) {
-    ByteWriter w(out, cap);
-    w.u8(m.firmware_major);
-    w.u8(m.firmware_minor);
-    w.u8(m.firmware_patch);
-    w.u8(m.protocol_version);
-    w.u8(m.actuator_count);
-    w.u8(m.reset_cause);
-    w.u8(m.config_source);
-    w.u8(m.state);
-    return finish(w);
+    return encode_fields(ready_fields<ByteWriter, const Ready>, m, out, cap);
 }
 
 uint16_t encode_telemetry(const Telemetry &m, uint8_t *out, uint16_t cap) {
@@ -83,65 +65,23 @@ uint16_t encode_telemetry(const Telemetry &m, uint8_t *out, uint16_t cap) {
 }
 
 uint16_t encode_fault(const FaultReport &m, uint8_t *out, uint16_t cap) {
-    ByteWriter w(out, cap);
-    w.u16(m.faults);
-    w.u16(m.new_faults);
-    w.u16(m.actuator_mask);
-    w.u32(m.board_time_ms);
-    w.u16(m.setpoint_seq);
-    return finish(w);
+    return encode_fields(fault_fields<ByteWriter, const FaultReport>, m, out, cap);
 }
 
 uint16_t encode_ack(const Ack &m, uint8_t *out, uint16_t cap) {
-    ByteWriter w(out, cap);
-    w.u8(m.acked_type);
-    w.u16(m.acked_seq);
-    return finish(w);
+    return encode_fields(ack_fields<ByteWriter, const Ack>, m, out, cap);
 }
 
 uint16_t encode_error(const ErrorReply &m, uint8_t *out, uint16_t cap) {
-    ByteWriter w(out, cap);
-    w.u8(m.rejected_type);
-    w.u16(m.rejected_seq);
-    w.u8(m.code);
-    return finish(w);
+    return encode_fields(error_fields<ByteWriter, const ErrorReply>, m, out, cap);
 }
 
 bool decode_board_config(const uint8_t *body, uint16_t len, BoardConfig *m) {
-    if (len != kConfigBoardLen) return false;
-    ByteReader r(body, len);
-    m->watchdog_ms = r.u16();
-    m->loop_rate_hz = r.u16();
-    m->idle_telemetry_ms = r.u16();
-    return r.ok();
+    return decode_fields(board_config_fields<ByteReader, BoardConfig>, body, len, kConfigBoardLen, m);
 }
 
 bool decode_actuator_config(const uint8_t *body, uint16_t len, ActuatorConfig *m) {
-    if (len != kConfigActuatorLen) return false;
-    ByteReader r(body, len);
-    m->index = r.u8();
-    m->flags = r.u8();
-    m->adc_a = r.u16();
-    m->um_a = r.i32();
-    m->adc_b = r.u16();
-    m->um_b = r.i32();
-    m->stroke_min_um = r.i32();
-    m->stroke_max_um = r.i32();
-    m->kp_per_mm = r.f32();
-    m->ki_per_mm_s = r.f32();
-    m->integral_limit = r.f32();
-    m->max_duty = r.u16();
-    m->min_duty = r.u16();
-    m->deadband_um = r.u16();
-    m->tracking_limit_um = r.u16();
-    m->tracking_time_ms = r.u16();
-    m->stall_duty = r.u16();
-    m->stall_um = r.u16();
-    m->stall_time_ms = r.u16();
-    m->adc_channel = r.u8();
-    m->motor = r.u8();
-    m->pot_margin_counts = r.u8();
-    return r.ok();
+    return decode_fields(actuator_config_fields<ByteReader, ActuatorConfig>, body, len, kConfigActuatorLen, m);
 }
 
 bool decode_setpoints(const uint8_t *body, uint16_t len, Setpoints *m) {
@@ -154,10 +94,7 @@ bool decode_setpoints(const uint8_t *body, uint16_t len, Setpoints *m) {
 }
 
 bool decode_fault_ack(const uint8_t *body, uint16_t len, FaultAck *m) {
-    if (len != kFaultAckLen) return false;
-    ByteReader r(body, len);
-    m->clear_mask = r.u16();
-    return r.ok();
+    return decode_fields(fault_ack_fields<ByteReader, FaultAck>, body, len, kFaultAckLen, m);
 }
 
 }  // namespace pcr

@@ -12,6 +12,7 @@ const uint16_t kTxQueueSize = 512;
 /// A ring buffer of bytes.
 class TxQueue {
 public:
+    /// Empties the queue (at board init: nothing half-sent survives a reset).
     void reset() { head_ = 0; len_ = 0; }
     /// Appends all `n` bytes, or nothing (returns false) if they do not fit.
     bool push(const uint8_t *data, uint16_t n);
@@ -19,6 +20,7 @@ public:
     uint16_t front_run(const uint8_t **data) const;
     /// Drops `n` bytes from the front.
     void pop(uint16_t n);
+    /// Bytes queued and not yet handed to the serial port.
     uint16_t len() const { return len_; }
 
 private:

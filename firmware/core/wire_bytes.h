@@ -10,7 +10,9 @@ namespace pcr {
 /// Appends little-endian values to a fixed buffer; remembers overflow instead of writing past the end.
 class ByteWriter {
 public:
+    /// Writes into `buf`, at most `cap` bytes.
     ByteWriter(uint8_t *buf, uint16_t cap) : buf_(buf), cap_(cap), len_(0), overflow_(false) {}
+    /// Appends one value (u8 .. f32, little-endian; f32 as its IEEE-754 bits).
     void u8(uint8_t v) {
         if (len_ >= cap_) { overflow_ = true; return; }
         buf_[len_++] = v;
@@ -24,7 +26,16 @@ public:
         memcpy(&bits, &v, sizeof bits);
         u32(bits);
     }
+    /// Field-list visitor (field_lists.h): writes each field, ignoring its name.
+    void operator()(const char *, uint8_t v) { u8(v); }
+    void operator()(const char *, uint16_t v) { u16(v); }
+    void operator()(const char *, uint32_t v) { u32(v); }
+    void operator()(const char *, int16_t v) { i16(v); }
+    void operator()(const char *, int32_t v) { i32(v); }
+    void operator()(const char *, float v) { f32(v); }
+    /// Bytes written so far.
     uint16_t len() const { return len_; }
+    /// True if every write fitted.
     bool ok() const { return !overflow_; }
 
 private:
@@ -37,7 +48,9 @@ private:
 /// Reads little-endian values from a buffer; reading past the end yields 0 and marks the reader bad.
 class ByteReader {
 public:
+    /// Reads from the `len` bytes at `buf`.
     ByteReader(const uint8_t *buf, uint16_t len) : buf_(buf), len_(len), pos_(0), bad_(false) {}
+    /// Reads one value (u8 .. f32, little-endian; f32 from its IEEE-754 bits).
     uint8_t u8() {
         if (pos_ >= len_) { bad_ = true; return 0; }
         return buf_[pos_++];
@@ -52,6 +65,14 @@ public:
         memcpy(&v, &bits, sizeof v);
         return v;
     }
+    /// Field-list visitor (field_lists.h): reads each field, ignoring its name.
+    void operator()(const char *, uint8_t &v) { v = u8(); }
+    void operator()(const char *, uint16_t &v) { v = u16(); }
+    void operator()(const char *, uint32_t &v) { v = u32(); }
+    void operator()(const char *, int16_t &v) { v = i16(); }
+    void operator()(const char *, int32_t &v) { v = i32(); }
+    void operator()(const char *, float &v) { v = f32(); }
+    /// Bytes not read yet.
     uint16_t remaining() const { return uint16_t(len_ - pos_); }
     /// True if every read so far was in bounds.
     bool ok() const { return !bad_; }

@@ -247,10 +247,12 @@ int pcr_plant_adc_counts(pcr_plant *plant, int index) {
     return (int)clamp(counts, 0.0, 1023.0);
 }
 
+/* The cable's two ends move in opposite directions by (D/2) * angle each (the arc
+ * they wind on or off the capstan), so the differential of the two ends is D * angle. */
 double pcr_plant_jaw_angle_rad(const pcr_plant *plant, int jaw) {
     if (jaw < 0 || jaw >= plant->params.jaw_count) return 0.0;
-    double radius = 0.5 * plant->params.jaw[jaw].pulley_diameter_m;
-    return (jaw_differential_m(plant, jaw) - plant->jaw_reference_m[jaw]) / radius;
+    double diameter = plant->params.jaw[jaw].pulley_diameter_m;
+    return (jaw_differential_m(plant, jaw) - plant->jaw_reference_m[jaw]) / diameter;
 }
 
 /* ---- parameters by key ----------------------------------------------- */

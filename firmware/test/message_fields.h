@@ -1,5 +1,7 @@
 // Maps the firmware's message structs to and from the `field` lines of the vector file,
 // with one visit() per struct used both ways (Describe: struct -> text, Fill: text -> struct).
+// The fixed-layout bodies reuse the firmware's own field lists (core/field_lists.h), so the
+// names and order checked against the vector file are the ones the codec encodes.
 #ifndef PCR_TEST_MESSAGE_FIELDS_H
 #define PCR_TEST_MESSAGE_FIELDS_H
 
@@ -10,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "field_lists.h"
 #include "messages.h"
 #include "vectors.h"
 
@@ -67,54 +70,18 @@ struct Fill {
     }
 };
 
-template <class V> void visit(V &v, pcr::BoardConfig &m) {
-    v("watchdog_ms", m.watchdog_ms);
-    v("loop_rate_hz", m.loop_rate_hz);
-    v("idle_telemetry_ms", m.idle_telemetry_ms);
-}
+template <class V> void visit(V &v, pcr::BoardConfig &m) { pcr::board_config_fields(v, m); }
 
-template <class V> void visit(V &v, pcr::ActuatorConfig &m) {
-    v("index", m.index);
-    v("flags", m.flags);
-    v("adc_a", m.adc_a);
-    v("um_a", m.um_a);
-    v("adc_b", m.adc_b);
-    v("um_b", m.um_b);
-    v("stroke_min_um", m.stroke_min_um);
-    v("stroke_max_um", m.stroke_max_um);
-    v("kp_per_mm", m.kp_per_mm);
-    v("ki_per_mm_s", m.ki_per_mm_s);
-    v("integral_limit", m.integral_limit);
-    v("max_duty", m.max_duty);
-    v("min_duty", m.min_duty);
-    v("deadband_um", m.deadband_um);
-    v("tracking_limit_um", m.tracking_limit_um);
-    v("tracking_time_ms", m.tracking_time_ms);
-    v("stall_duty", m.stall_duty);
-    v("stall_um", m.stall_um);
-    v("stall_time_ms", m.stall_time_ms);
-    v("adc_channel", m.adc_channel);
-    v("motor", m.motor);
-    v("pot_margin_counts", m.pot_margin_counts);
-}
+template <class V> void visit(V &v, pcr::ActuatorConfig &m) { pcr::actuator_config_fields(v, m); }
 
 template <class V> void visit(V &v, pcr::Setpoints &m) {
     v("count", m.count);
     v.list("target_um", m.target_um, m.count);
 }
 
-template <class V> void visit(V &v, pcr::FaultAck &m) { v("clear_mask", m.clear_mask); }
+template <class V> void visit(V &v, pcr::FaultAck &m) { pcr::fault_ack_fields(v, m); }
 
-template <class V> void visit(V &v, pcr::Ready &m) {
-    v("firmware_major", m.firmware_major);
-    v("firmware_minor", m.firmware_minor);
-    v("firmware_patch", m.firmware_patch);
-    v("protocol_version", m.protocol_version);
-    v("actuator_count", m.actuator_count);
-    v("reset_cause", m.reset_cause);
-    v("config_source", m.config_source);
-    v("state", m.state);
-}
+template <class V> void visit(V &v, pcr::Ready &m) { pcr::ready_fields(v, m); }
 
 template <class V> void visit(V &v, pcr::Telemetry &m) {
     v("setpoint_seq", m.setpoint_seq);
@@ -145,24 +112,11 @@ template <class V> void visit(V &v, pcr::Telemetry &m) {
     }
 }
 
-template <class V> void visit(V &v, pcr::FaultReport &m) {
-    v("faults", m.faults);
-    v("new_faults", m.new_faults);
-    v("actuator_mask", m.actuator_mask);
-    v("board_time_ms", m.board_time_ms);
-    v("setpoint_seq", m.setpoint_seq);
-}
+template <class V> void visit(V &v, pcr::FaultReport &m) { pcr::fault_fields(v, m); }
 
-template <class V> void visit(V &v, pcr::Ack &m) {
-    v("acked_type", m.acked_type);
-    v("acked_seq", m.acked_seq);
-}
+template <class V> void visit(V &v, pcr::Ack &m) { pcr::ack_fields(v, m); }
 
-template <class V> void visit(V &v, pcr::ErrorReply &m) {
-    v("rejected_type", m.rejected_type);
-    v("rejected_seq", m.rejected_seq);
-    v("code", m.code);
-}
+template <class V> void visit(V &v, pcr::ErrorReply &m) { pcr::error_fields(v, m); }
 
 /// True if `actual` (from the firmware) equals the block's fields: same names in the same order,
 /// integers textually equal, floats equal as binary32 values.

@@ -320,6 +320,24 @@ TEST(configuration_is_validated_and_refused_while_running) {
     CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadState);
 }
 
+TEST(setpoints_are_refused_while_two_actuators_share_a_motor) {
+    Sim sim;
+    sim.boot();
+    pcr::ActuatorConfig c = sim.board.config().actuators[1];
+    c.motor = 0;  // actuator 1 wired to actuator 0's motor: valid alone, unsafe together
+    sim.send_config(c);
+    sim.run_ms(5);
+    sim.take_frames();
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    CHECK(sim.all_braked());
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadValue);
+    c.motor = 1;  // rewired: accepted
+    sim.send_config(c);
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+}
+
 TEST(saved_configuration_survives_a_reset_and_corruption_falls_back_to_defaults) {
     Sim sim;
     sim.boot();

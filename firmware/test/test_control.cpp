@@ -55,8 +55,8 @@ TEST(pi_output_is_zero_inside_the_deadband_and_holds_the_integral) {
     CHECK_EQ(out.duty, 0);
     CHECK(out.settled);
     CHECK(s.integral_duty == 400.0f);
-    s.integral_duty = 0.0f;
-    out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &s, 5000, 5031);
+    pcr::PiState fresh = {0.0f};
+    out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &fresh, 5000, 5031);
     CHECK(!out.settled);
     CHECK(out.duty < 0);
 }
@@ -133,6 +133,10 @@ TEST(stall_fault_needs_drive_without_motion) {
     pcr::monitor_reset(&m);
     // Below stall_duty (e.g. holding near the target) never counts.
     for (uint32_t t = 0; t < 5000; t += 100) CHECK_EQ(pcr::monitor_step(c, &m, t, 100, 1000, 1999), 0);
+    // A stall_duty above full duty can never be reached (it must not wrap to a negative int16).
+    c.stall_duty = 40000;
+    pcr::monitor_reset(&m);
+    for (uint32_t t = 0; t < 5000; t += 100) CHECK_EQ(pcr::monitor_step(c, &m, t, 3000, 1000, -4095), 0);
 }
 
 TEST(pot_plausibility_flags_readings_at_the_rails) {

@@ -162,7 +162,7 @@ fn in_process_true_positions_match_telemetry_and_jaws_follow_cables() {
     };
     let differential = relative(jaw.cable_a, jaw.leg_a, 0.025, 0.005)
         - relative(jaw.cable_b, jaw.leg_b, 0.025, 0.005);
-    let expected = differential / (0.5 * jaw.pulley_diameter_mm * 1e-3);
+    let expected = differential / (jaw.pulley_diameter_mm * 1e-3);
     assert!((plant.jaw_angle_rad(0) - expected).abs() < 1e-9);
     assert!(plant.jaw_angle_rad(0).abs() > 1.0, "the targets turn jaw 0");
 }
@@ -210,7 +210,9 @@ fn a_slow_actuator_still_settles_but_later() {
         stream.telemetry.last().unwrap().0
     };
     let nominal = time_to_settle(None);
-    let slow = time_to_settle(Some(0.5));
+    // A quarter of its speed makes actuator 7 (31 mm) the last to arrive, so the delay
+    // measures its speed; at half speed it can arrive before the others have settled.
+    let slow = time_to_settle(Some(0.25));
     assert!(
         slow > nominal + Duration::from_millis(200),
         "slow {slow:?} vs nominal {nominal:?}"
@@ -259,14 +261,8 @@ fn a_scheduled_reset_sends_a_fresh_ready() {
     assert_eq!(ready.reset_cause, reset_cause::EXTERNAL);
 }
 
-#[test]
-fn unplug_closes_the_port_and_replug_boots_a_fresh_board() {
-    let (emulator, mut client) = start("unplug", board_options());
-    client.handshake(&board_options().plant);
-    emulator.send(Command::Unplug {
-        replug_after: Some(Duration::from_millis(300)),
-    });
-    // The client sees the line go dead (EOF / hang-up) ...
+/// Waits (up to 2 s, else fails the test) until the client's port has hung up.
+fn wait_for_hang_up(client: &Client<PtyTransport>) {
     let deadline = std::time::Instant::now() + Duration::from_secs(2);
     while !client.transport.hung_up() {
         assert!(
@@ -275,6 +271,17 @@ fn unplug_closes_the_port_and_replug_boots_a_fresh_board() {
         );
         std::thread::sleep(Duration::from_millis(10));
     }
+}
+
+#[test]
+fn unplug_closes_the_port_and_replug_boots_a_fresh_board() {
+    let (emulator, mut client) = start("unplug", board_options());
+    client.handshake(&board_options().plant);
+    emulator.send(Command::Unplug {
+        replug_after: Some(Duration::from_millis(300)),
+    });
+    // The client sees the line go dead (EOF / hang-up) ...
+    wait_for_hang_up(&client);
     // ... and after the replug, opening the link again gives a fresh READY.
     std::thread::sleep(Duration::from_millis(400));
     let mut again = Client::new(PtyTransport::open(emulator.link_path()));
@@ -328,14 +335,7 @@ fn a_scheduled_unplug_closes_the_port() {
     options.faults.unplug_at_s = Some(0.3);
     let (emulator, mut client) = start("scheduled-unplug", options);
     client.connect();
-    let deadline = std::time::Instant::now() + Duration::from_secs(2);
-    while !client.transport.hung_up() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the port did not close"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_hang_up(&client);
     emulator.stop().unwrap();
 }
 

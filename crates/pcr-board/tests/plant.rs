@@ -222,7 +222,8 @@ fn a_jaw_turns_with_differential_cable_motion_only() {
     let differential = (plant.position_m(CABLE_A) - 0.025) - (plant.position_m(CABLE_B) - 0.025);
     let angle = plant.jaw_angle_rad(0);
     assert!(differential > 0.002);
-    assert!((angle - differential / (0.5 * diameter_m)).abs() < 1e-12);
+    // Each end winds (D/2) * angle: the differential of the two ends is D * angle.
+    assert!((angle - differential / diameter_m).abs() < 1e-12);
     assert_eq!(plant.jaw_angle_rad(1), 0.0, "the other jaw did not move");
     // A leg and the cable in its tube moving together leave the jaw alone.
     let cable_before = plant.position_m(CABLE_A);

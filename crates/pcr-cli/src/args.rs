@@ -185,8 +185,8 @@ fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, C
         .map_err(bad_line)?;
         let report = session.solve(&request).map_err(bad_line)?;
         writeln!(out, "{}", report.to_json())?;
-        if outcome_of(&report) == Outcome::SolveFailed {
-            outcome = Outcome::SolveFailed;
+        if outcome_of(&report) == Outcome::Unsuccessful {
+            outcome = Outcome::Unsuccessful;
         }
     }
     Ok(outcome)
@@ -195,6 +195,6 @@ fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, C
 fn outcome_of(report: &Report) -> Outcome {
     match report.converged {
         true => Outcome::Success,
-        false => Outcome::SolveFailed,
+        false => Outcome::Unsuccessful,
     }
 }

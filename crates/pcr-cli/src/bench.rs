@@ -94,7 +94,7 @@ pub fn run(args: &BenchArgs) -> Result<Outcome, CliError> {
     }
     let failed = report.published_ik.failures + report.teleop_step.failures > 0;
     Ok(if failed {
-        Outcome::SolveFailed
+        Outcome::Unsuccessful
     } else {
         Outcome::Success
     })

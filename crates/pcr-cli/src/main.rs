@@ -5,13 +5,18 @@
 //!   `--batch FILE` solves JSON lines warm-started along the file.
 //! - `pcr bench` measures the solver on the published benchmark and a teleoperation step.
 //! - `pcr calibrate-jaws` fits the jaws' pulley diameters from measured jaw angles.
+//! - `pcr record summarize|recover` inspects and repairs `pcrd`'s MCAP recordings.
+//! - `pcr emulate` runs the emulated actuator board (native, or the ELF in simavr).
 //!
-//! Exit codes: 0 success; 1 a solve did not converge (the JSON says why); 2 bad usage,
-//! bad configuration or unreadable input.
+//! Exit codes: 0 success; 1 the result is a failure (a solve did not converge, a
+//! recording is incomplete or misses ticks: the output says which); 2 bad usage, bad
+//! configuration or unreadable input.
 
 mod args;
 mod bench;
 mod calibrate;
+mod emulate;
+mod record;
 mod report;
 mod session;
 
@@ -19,8 +24,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-/// Exit code for a solve that did not converge.
-const EXIT_SOLVE_FAILED: u8 = 1;
+/// Exit code for a command whose result is a failure (a solve that did not converge, an
+/// incomplete recording).
+const EXIT_UNSUCCESSFUL: u8 = 1;
 /// Exit code for bad usage, configuration or input.
 const EXIT_BAD_INPUT: u8 = 2;
 
@@ -43,6 +49,10 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Fit the jaws' pulley diameters from measured jaw angles (seed Sec. 3.8.2).
     CalibrateJaws(calibrate::CalibrateArgs),
+    /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first).
+    Emulate(emulate::EmulateArgs),
+    /// Summarize or recover an MCAP recording of `pcrd`.
+    Record(record::RecordArgs),
 }
 
 fn main() -> ExitCode {
@@ -51,10 +61,12 @@ fn main() -> ExitCode {
         Command::Solve(args) => args::run_solve(&args),
         Command::Bench(args) => bench::run(&args),
         Command::CalibrateJaws(args) => calibrate::run(&args),
+        Command::Record(args) => record::run(&args),
+        Command::Emulate(args) => emulate::run_emulator(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
-        Ok(Outcome::SolveFailed) => ExitCode::from(EXIT_SOLVE_FAILED),
+        Ok(Outcome::Unsuccessful) => ExitCode::from(EXIT_UNSUCCESSFUL),
         Err(error) => {
             eprintln!("pcr: {error}");
             ExitCode::from(EXIT_BAD_INPUT)
@@ -67,8 +79,9 @@ fn main() -> ExitCode {
 pub enum Outcome {
     /// Everything converged.
     Success,
-    /// At least one solve failed; its status was printed.
-    SolveFailed,
+    /// The command ran but its result is a failure that was printed: a solve that did
+    /// not converge, a recording that is incomplete or misses ticks.
+    Unsuccessful,
 }
 
 /// An error that stops a command before or while it runs: bad configuration, bad

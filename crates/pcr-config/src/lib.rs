@@ -14,6 +14,7 @@
 
 pub mod error;
 pub mod robot;
+pub mod session;
 pub mod source;
 
 use std::path::Path;
@@ -22,12 +23,16 @@ use pcr_model::params::RobotParams;
 use serde::Deserialize;
 
 pub use error::{ConfigError, KeyError, Location};
+pub use session::{load_gamepad_mapping, load_timeline, Session};
 
 /// A loaded and validated configuration file.
 #[derive(Debug, Clone)]
 pub struct Config {
     /// The robot the file describes.
     pub robot: Robot,
+    /// The daemon's bench session around it (`[teleop]`, `[board]`, ...), when the
+    /// file has one; a robot-only file has `None`.
+    pub session: Option<Session>,
 }
 
 /// A robot: its name and its model parameters in SI units.
@@ -46,6 +51,13 @@ pub struct Robot {
 #[serde(deny_unknown_fields)]
 struct ConfigFile {
     robot: robot::RobotSection,
+    teleop: Option<pcr_teleop::TeleopSettings>,
+    input: Option<session::InputSection>,
+    link: Option<session::LinkSection>,
+    board: Option<session::BoardSection>,
+    log: Option<session::LogSection>,
+    record: Option<session::RecordSection>,
+    live_view: Option<session::LiveViewSection>,
 }
 
 /// Reads and validates the configuration file at `path`.
@@ -58,16 +70,49 @@ pub fn load(path: impl AsRef<Path>) -> Result<Config, ConfigError> {
     parse(path, &text)
 }
 
+/// Reads a configuration that must describe a bench session (what `pcrd` runs): a file
+/// without `[teleop]` is an error located at the top of the file.
+pub fn load_session(path: impl AsRef<Path>) -> Result<(Config, Session), ConfigError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: path.to_owned(),
+        source,
+    })?;
+    let mut config = parse(path, &text)?;
+    match config.session.take() {
+        Some(session) => Ok((config, session)),
+        None => Err(error::locate(
+            path,
+            &text,
+            KeyError::new(
+                "teleop",
+                "missing section [teleop]: this file describes only a robot, not a session",
+            ),
+        )),
+    }
+}
+
 /// Validates configuration `text`; `path` is only used to name the file in errors.
 pub fn parse(path: &Path, text: &str) -> Result<Config, ConfigError> {
     let file: ConfigFile = toml::from_str(text).map_err(|e| error::from_toml(path, text, &e))?;
     let located = |e| error::locate(path, text, e);
     let params = file.robot.to_params().map_err(located)?;
+    let session = session::SessionSections {
+        teleop: file.teleop,
+        input: file.input,
+        link: file.link,
+        board: file.board,
+        log: file.log,
+        record: file.record,
+        live_view: file.live_view,
+    }
+    .into_session(path, text)?;
     Ok(Config {
         robot: Robot {
             name: file.robot.name,
             description: file.robot.description,
             params,
         },
+        session,
     })
 }

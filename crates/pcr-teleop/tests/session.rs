@@ -9,6 +9,7 @@ use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
 use pcr_teleop::teleop::{Actuator, Event, FaultReason, TeleopState, TickInput};
+use std::time::Duration;
 
 #[test]
 fn connecting_goes_through_handshake_to_idle_and_engaging_needs_a_deadman_press() {
@@ -313,6 +314,21 @@ fn repeated_ik_failure_faults_and_nothing_moves_meanwhile() {
     assert_eq!(bench.core.target(), home());
 }
 
+/// A +x drive at 1 mm/s over an up link with telemetry (all lengths zero) received at `now`,
+/// for tests that call `plan`/`complete` by hand instead of `Bench::tick`.
+fn drive_x_with_fresh_telemetry(now: Duration) -> TickInput {
+    TickInput {
+        command: drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        link: LinkStatus::Up,
+        telemetry: Some(pcr_teleop::Telemetry {
+            received_at: now,
+            legs_m: [0.0; 6],
+            cables_m: [0.0; 4],
+            fault_flags: 0,
+        }),
+    }
+}
+
 #[test]
 fn a_missed_deadline_holds_and_counts_as_a_failure() {
     let mut bench = Bench::new(StewartGough::new());
@@ -321,17 +337,7 @@ fn a_missed_deadline_holds_and_counts_as_a_failure() {
     let mut fault = None;
     for _ in 0..5 {
         now += TICK;
-        let input = TickInput {
-            command: drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
-            link: LinkStatus::Up,
-            telemetry: Some(pcr_teleop::Telemetry {
-                received_at: now,
-                legs_m: [0.0; 6],
-                cables_m: [0.0; 4],
-                fault_flags: 0,
-            }),
-        };
-        let plan = bench.core.plan(now, &input);
+        let plan = bench.core.plan(now, &drive_x_with_fresh_telemetry(now));
         assert!(plan.job.is_some());
         let out = bench.core.complete(plan.pending, None);
         assert!(out
@@ -353,17 +359,7 @@ fn a_result_for_another_job_is_not_used() {
     let mut bench = Bench::new(StewartGough::new());
     bench.connect();
     let now = bench.now + TICK;
-    let input = TickInput {
-        command: drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
-        link: LinkStatus::Up,
-        telemetry: Some(pcr_teleop::Telemetry {
-            received_at: now,
-            legs_m: [0.0; 6],
-            cables_m: [0.0; 4],
-            fault_flags: 0,
-        }),
-    };
-    let plan = bench.core.plan(now, &input);
+    let plan = bench.core.plan(now, &drive_x_with_fresh_telemetry(now));
     let mut job = plan.job.unwrap();
     job.id += 1;
     let stale = pcr_teleop::search::search_step(&mut bench.solver, &job);

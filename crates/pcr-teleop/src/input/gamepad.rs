@@ -10,6 +10,7 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use super::buttons::Toggle;
+use super::check_fine_factor;
 use super::{Freshness, Motion, OperatorCommand, VelocityScales};
 use crate::settings_error::{check_range, SettingsError};
 
@@ -137,7 +138,7 @@ pub struct GamepadMapping {
     #[serde(default = "default_deadzone")]
     pub deadzone: f64,
     /// Speed factor in fine mode, in (0, 1]. Default 0.2.
-    #[serde(default = "default_fine_factor")]
+    #[serde(default = "super::default_fine_factor")]
     pub fine_factor: f64,
     /// No event for this long makes the pad stale (zero command), ms. Default 200
     /// (five ticks at 25 Hz).
@@ -153,9 +154,6 @@ pub struct GamepadMapping {
 fn default_deadzone() -> f64 {
     0.15
 }
-fn default_fine_factor() -> f64 {
-    0.2
-}
 fn default_stale_after_ms() -> u64 {
     200
 }
@@ -170,13 +168,7 @@ impl GamepadMapping {
             0.95,
             "a deadzone in [0, 0.95]",
         )?;
-        check_range(
-            "fine_factor",
-            self.fine_factor,
-            1e-6,
-            1.0,
-            "a factor in (0, 1]",
-        )?;
+        check_fine_factor(self.fine_factor)?;
         self.scale.validate()
     }
 }
@@ -352,16 +344,20 @@ mod tests {
         }
     }
 
+    /// Feeds the pad one axis reading at T0.
+    fn move_axis(pad: &mut Gamepad, axis: AxisId, value: f64) {
+        pad.handle(T0, GamepadEvent::Axis { axis, value });
+    }
+
+    /// Feeds the pad one button change at T0.
+    fn set_button(pad: &mut Gamepad, button: ButtonId, pressed: bool) {
+        pad.handle(T0, GamepadEvent::Button { button, pressed });
+    }
+
     fn engaged_pad() -> Gamepad {
         let mut pad = Gamepad::new(mapping());
         pad.handle(T0, GamepadEvent::Connected);
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::RightTrigger2,
-                pressed: true,
-            },
-        );
+        set_button(&mut pad, ButtonId::RightTrigger2, true);
         pad
     }
 
@@ -375,27 +371,9 @@ mod tests {
     #[test]
     fn full_deflection_commands_the_configured_speed() {
         let mut pad = engaged_pad();
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 1.0,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickY,
-                value: -1.0,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::LeftTrigger,
-                pressed: true,
-            },
-        );
+        move_axis(&mut pad, AxisId::LeftStickX, 1.0);
+        move_axis(&mut pad, AxisId::LeftStickY, -1.0);
+        set_button(&mut pad, ButtonId::LeftTrigger, true);
         let c = pad.command(T0);
         assert!(c.enabled);
         let t = twist_of(c);
@@ -407,54 +385,24 @@ mod tests {
     #[test]
     fn deadzone_suppresses_small_readings_and_rescales_the_rest() {
         let mut pad = engaged_pad();
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 0.19,
-            },
-        );
+        move_axis(&mut pad, AxisId::LeftStickX, 0.19);
         assert_eq!(twist_of(pad.command(T0))[0], 0.0);
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 0.6,
-            },
-        );
+        move_axis(&mut pad, AxisId::LeftStickX, 0.6);
         assert_relative_eq!(twist_of(pad.command(T0))[0], 0.002 * 0.5);
     }
 
     #[test]
     fn releasing_the_deadman_zeroes_the_command_at_once() {
         let mut pad = engaged_pad();
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 1.0,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::RightTrigger2,
-                pressed: false,
-            },
-        );
+        move_axis(&mut pad, AxisId::LeftStickX, 1.0);
+        set_button(&mut pad, ButtonId::RightTrigger2, false);
         assert_eq!(pad.command(T0), OperatorCommand::stop());
     }
 
     #[test]
     fn disconnect_zeroes_and_forgets_the_held_buttons() {
         let mut pad = engaged_pad();
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 1.0,
-            },
-        );
+        move_axis(&mut pad, AxisId::LeftStickX, 1.0);
         pad.handle(T0, GamepadEvent::Disconnected);
         assert_eq!(pad.command(T0), OperatorCommand::stop());
         pad.handle(T0, GamepadEvent::Connected);
@@ -467,13 +415,7 @@ mod tests {
     #[test]
     fn a_silent_pad_goes_stale() {
         let mut pad = engaged_pad();
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 1.0,
-            },
-        );
+        move_axis(&mut pad, AxisId::LeftStickX, 1.0);
         assert!(pad.command(T0 + Duration::from_millis(100)).enabled);
         assert_eq!(
             pad.command(T0 + Duration::from_millis(101)),
@@ -484,34 +426,10 @@ mod tests {
     #[test]
     fn fine_toggle_scales_motion_and_jaws() {
         let mut pad = engaged_pad();
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::Select,
-                pressed: true,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::Select,
-                pressed: false,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickX,
-                value: 1.0,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::DPadUp,
-                pressed: true,
-            },
-        );
+        set_button(&mut pad, ButtonId::Select, true);
+        set_button(&mut pad, ButtonId::Select, false);
+        move_axis(&mut pad, AxisId::LeftStickX, 1.0);
+        set_button(&mut pad, ButtonId::DPadUp, true);
         let c = pad.command(T0);
         assert_relative_eq!(twist_of(c)[0], 0.002 * 0.25);
         assert_eq!(c.jaws[0], JawCommand::Rate(45f64.to_radians() * 0.25));
@@ -535,28 +453,10 @@ mod tests {
             ..Bindings::default()
         };
         let mut pad = Gamepad::new(m);
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::RightTrigger2,
-                pressed: true,
-            },
-        );
-        pad.handle(
-            T0,
-            GamepadEvent::Axis {
-                axis: AxisId::LeftStickY,
-                value: 1.0,
-            },
-        );
+        set_button(&mut pad, ButtonId::RightTrigger2, true);
+        move_axis(&mut pad, AxisId::LeftStickY, 1.0);
         assert_eq!(twist_of(pad.command(T0)), [0.0; 6]);
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::North,
-                pressed: true,
-            },
-        );
+        set_button(&mut pad, ButtonId::North, true);
         let t = twist_of(pad.command(T0));
         assert_eq!(t[0], 0.0);
         assert_relative_eq!(t[2], 0.002);
@@ -565,13 +465,7 @@ mod tests {
     #[test]
     fn clear_fault_is_reported_without_the_deadman() {
         let mut pad = Gamepad::new(mapping());
-        pad.handle(
-            T0,
-            GamepadEvent::Button {
-                button: ButtonId::Start,
-                pressed: true,
-            },
-        );
+        set_button(&mut pad, ButtonId::Start, true);
         let c = pad.command(T0);
         assert!(c.clear_fault && !c.enabled);
     }

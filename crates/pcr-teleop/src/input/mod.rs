@@ -207,6 +207,18 @@ pub fn arbitrate(commands: &[OperatorCommand]) -> OperatorCommand {
     }
 }
 
+/// Default fine-mode scale shared by the gamepad and SpaceMouse mappings: a fifth of the
+/// coarse speed, fine enough for suturing-scale moves without a second slow button.
+pub(crate) fn default_fine_factor() -> f64 {
+    0.2
+}
+
+/// Checks a fine-mode scale: it must slow motion down (0 < factor <= 1), never reverse or
+/// amplify it.
+pub(crate) fn check_fine_factor(value: f64) -> Result<(), SettingsError> {
+    check_range("fine_factor", value, 1e-6, 1.0, "a factor in (0, 1]")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -216,6 +228,18 @@ mod tests {
             enabled: true,
             motion: Motion::Velocity(Twist::from_components([vx, 0.0, 0.0, 0.0, 0.0, 0.0])),
             ..OperatorCommand::stop()
+        }
+    }
+
+    #[test]
+    fn fine_factor_must_slow_motion_down() {
+        assert!(check_fine_factor(default_fine_factor()).is_ok());
+        assert!(check_fine_factor(1.0).is_ok());
+        for bad in [0.0, -0.2, 1.5, f64::NAN] {
+            assert_eq!(
+                check_fine_factor(bad).map_err(|e| e.key),
+                Err("fine_factor")
+            );
         }
     }
 

@@ -13,6 +13,7 @@ use serde::Deserialize;
 use thiserror::Error;
 
 use super::buttons::{ActiveRoles, ButtonAssignment, ButtonRole, Toggle};
+use super::check_fine_factor;
 use super::{Freshness, Motion, OperatorCommand, VelocityScales};
 use crate::settings_error::{check_range, SettingsError};
 
@@ -127,7 +128,7 @@ pub struct SpaceMouseSettings {
     #[serde(default = "default_static_timeout_ms")]
     pub static_timeout_ms: u64,
     /// Speed factor in fine mode, in (0, 1]. Default 0.2.
-    #[serde(default = "default_fine_factor")]
+    #[serde(default = "super::default_fine_factor")]
     pub fine_factor: f64,
     /// The robot DOF each device axis (x, y, z, rx, ry, rz in spacenavd's order)
     /// drives. Default: the same order.
@@ -153,9 +154,6 @@ fn default_full_scale() -> f64 {
 fn default_static_timeout_ms() -> u64 {
     100
 }
-fn default_fine_factor() -> f64 {
-    0.2
-}
 fn default_axis_map() -> [Dof; 6] {
     [Dof::X, Dof::Y, Dof::Z, Dof::Rx, Dof::Ry, Dof::Rz]
 }
@@ -178,7 +176,7 @@ impl Default for SpaceMouseSettings {
             deadband_counts: default_deadband(),
             full_scale_counts: default_full_scale(),
             static_timeout_ms: default_static_timeout_ms(),
-            fine_factor: default_fine_factor(),
+            fine_factor: super::default_fine_factor(),
             axis_map: default_axis_map(),
             invert: [false; 6],
             scale: VelocityScales::default(),
@@ -204,13 +202,7 @@ impl SpaceMouseSettings {
             1e6,
             "a count above deadband_counts",
         )?;
-        check_range(
-            "fine_factor",
-            self.fine_factor,
-            1e-6,
-            1.0,
-            "a factor in (0, 1]",
-        )?;
+        check_fine_factor(self.fine_factor)?;
         let all = default_axis_map();
         if !all.iter().all(|d| self.axis_map.contains(d)) {
             return Err(SettingsError {

@@ -1,0 +1,144 @@
+//! The daemon's sections of the shipped gripper config, and the located errors of
+//! each section.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+
+use pcr_config::session::LogFormat;
+use pcr_config::{load_gamepad_mapping, load_session, load_timeline, parse, ConfigError};
+
+fn config_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config")
+}
+
+fn gripper() -> String {
+    std::fs::read_to_string(config_dir().join("gripper-pcr.toml")).unwrap()
+}
+
+fn line_of(text: &str, needle: &str) -> usize {
+    let offset = text.find(needle).expect("needle in text");
+    text[..offset].matches('\n').count() + 1
+}
+
+/// Parses `text` as `bad.toml` in the config directory (so relative files resolve).
+fn error_of(text: &str) -> (PathBuf, usize, String, String) {
+    match parse(&config_dir().join("bad.toml"), text) {
+        Ok(_) => panic!("expected an error"),
+        Err(ConfigError::Invalid { location, message }) => {
+            (location.file, location.line, location.key, message)
+        }
+        Err(other) => panic!("unexpected error kind: {other}"),
+    }
+}
+
+fn assert_located(text: &str, needle: &str, key: &str) -> String {
+    let (file, line, found, message) = error_of(text);
+    assert_eq!(file, config_dir().join("bad.toml"));
+    assert_eq!(found, key, "{message}");
+    assert_eq!(line, line_of(text, needle), "{key}: {message}");
+    message
+}
+
+#[test]
+fn the_gripper_session_loads_with_every_section() {
+    let (config, session) = load_session(config_dir().join("gripper-pcr.toml")).unwrap();
+    assert_eq!(config.robot.name, "gripper-pcr");
+    assert_eq!(session.teleop.tick_hz, 25.0);
+    assert_eq!(session.teleop.gate.strain_limit, 0.025);
+    assert_eq!(session.teleop.gripper.cable_legs, [0, 1, 3, 4]);
+    assert_eq!(session.board.actuators.len(), 10);
+    assert_eq!(session.link.baud, 115_200);
+    assert_eq!(session.log.format, LogFormat::Text);
+    assert!(session.gamepad.is_some(), "the mapping file was loaded");
+}
+
+#[test]
+fn robot_only_files_have_no_session_and_are_refused_as_one() {
+    let path = config_dir().join("prototype-406.toml");
+    assert!(pcr_config::load(&path).unwrap().session.is_none());
+    let err = load_session(&path).unwrap_err();
+    assert_eq!(err.location().unwrap().key, "teleop");
+}
+
+#[test]
+fn shipped_mappings_and_the_demo_session_load() {
+    for name in ["gamepad-xbox-analog.toml", "gamepad-seed-six-buttons.toml"] {
+        load_gamepad_mapping(config_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    let demo = load_timeline(config_dir().join("demo-session.toml")).unwrap();
+    assert_eq!(demo.end_s, 30.0);
+}
+
+#[test]
+fn a_teleop_value_out_of_range_is_located_in_its_subsection() {
+    let text = gripper().replace("strain_limit = 0.025", "strain_limit = 0.1");
+    assert_located(&text, "strain_limit = 0.1", "teleop.gate.strain_limit");
+    let text = gripper().replace("tick_hz = 25.0", "tick_hz = 0.0");
+    assert_located(&text, "tick_hz = 0.0", "teleop.tick_hz");
+}
+
+#[test]
+fn an_unknown_teleop_key_is_located() {
+    let text = gripper().replace(
+        "max_bisections = 4",
+        "max_bisections = 4\nmax_bisektions = 4",
+    );
+    assert_located(&text, "max_bisektions", "teleop.max_bisektions");
+}
+
+#[test]
+fn board_errors_name_the_actuator_and_key() {
+    let text = gripper().replacen("motor = 3\n", "motor = 12\n", 1);
+    assert_located(&text, "motor = 12", "board.actuators[3].motor");
+    let text = gripper().replace("watchdog_ms = 200", "watchdog_ms = 5");
+    assert_located(&text, "watchdog_ms = 5", "board.watchdog_ms");
+    let text = gripper().replacen("kp_per_mm = 1.0", "kp_per_mm = -1.0", 1);
+    assert_located(&text, "kp_per_mm = -1.0", "board.leg.kp_per_mm");
+}
+
+#[test]
+fn a_missing_board_section_is_named() {
+    let start = gripper().find("[board]").unwrap();
+    let text = gripper()[..start].to_owned();
+    let (_, _, key, message) = error_of(&text);
+    assert_eq!(key, "board", "{message}");
+}
+
+#[test]
+fn link_errors_are_located() {
+    let text = gripper().replace("ready_timeout_ms = 5000", "ready_timeout_ms = 1000");
+    assert_located(&text, "ready_timeout_ms = 1000", "link.ready_timeout_ms");
+    let text = gripper().replace("baud = 115200", "baud = \"fast\"");
+    assert_located(&text, "baud = \"fast\"", "link.baud");
+}
+
+#[test]
+fn input_device_errors_are_located() {
+    let text = gripper().replace("fine_factor = 0.2", "fine_factor = 2.0");
+    assert_located(&text, "fine_factor = 2.0", "input.spacemouse.fine_factor");
+    let text = gripper().replace("jaw_deg_s = 45.0", "jaw_deg_s = -45.0");
+    assert_located(&text, "jaw_deg_s = -45.0", "input.pose_stream.jaw_deg_s");
+    let text = gripper().replace("flush_interval_ms = 1000", "flush_interval_ms = 0");
+    assert_located(&text, "flush_interval_ms = 0", "record.flush_interval_ms");
+    let text = gripper().replace("port = 8765", "port = 87650");
+    assert_located(&text, "port = 87650", "live_view.port");
+    let text = gripper().replace("format = \"text\"", "format = \"xml\"");
+    assert_located(&text, "format = \"xml\"", "log.format");
+}
+
+#[test]
+fn an_error_in_the_gamepad_mapping_file_names_that_file() {
+    let dir = std::env::temp_dir().join(format!("pcr-config-session-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mapping = std::fs::read_to_string(config_dir().join("gamepad-xbox-analog.toml"))
+        .unwrap()
+        .replace("deadzone = 0.15", "deadzone = 0.99");
+    std::fs::write(dir.join("pad.toml"), &mapping).unwrap();
+    let text = gripper().replace("gamepad-xbox-analog.toml", "pad.toml");
+    let err = parse(&dir.join("session.toml"), &text).unwrap_err();
+    let location = err.location().unwrap();
+    assert_eq!(location.file, dir.join("pad.toml"));
+    assert_eq!(location.key, "deadzone");
+    assert_eq!(location.line, line_of(&mapping, "deadzone = 0.99"));
+}

@@ -1,0 +1,47 @@
+//! The error of every fallible operation of this crate.
+
+use std::path::PathBuf;
+
+/// What went wrong while recording, reading or recovering a recording.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// A file could not be opened, read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The MCAP library refused a record or failed to write it.
+    #[error("MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// The file does not start like an MCAP file: nothing to summarize or recover.
+    #[error("{}: not an MCAP file", path.display())]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
+    /// `recover` was asked to overwrite its input.
+    #[error("{}: recovery must write a new file, not its input", path.display())]
+    RecoverInPlace {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The live-view server could not start or register a channel.
+    #[error("live view: {0}")]
+    LiveView(String),
+    /// The writer thread could not be started or panicked.
+    #[error("the recorder's writer thread failed: {0}")]
+    Writer(String),
+}
+
+impl RecordError {
+    /// An I/O error on `path`.
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

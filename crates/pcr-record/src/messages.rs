@@ -1,0 +1,480 @@
+//! The messages of our own channels (`/pcr/...`): the record's contract with analysis
+//! tools.
+//!
+//! Every message is JSON with a JSON Schema derived from these types, so any MCAP
+//! reader decodes it without this crate. An `Option` that is `None` is left out of the
+//! JSON; a non-finite float is written as `null` (serde_json's rule), which the schema
+//! (a plain `number`) does not admit: readers should take `null` as NaN. Every message carries [`Stamp`] (flattened:
+//! `tick` and `t_ns` at the top level); the MCAP record around it carries the
+//! per-channel sequence number the recorder assigns. All values are SI (m, rad, N, s);
+//! the unit is in each field name.
+//!
+//! The types mirror the daemon's (pcr-teleop's) on purpose without depending on them:
+//! the daemon converts its values into these, and a change inside the daemon does not
+//! silently change the recorded format.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Number of legs (NiTi tubes).
+pub const LEGS: usize = 6;
+/// Number of jaw-cable actuators.
+pub const CABLES: usize = 4;
+/// Number of jaws.
+pub const JAWS: usize = 2;
+
+/// When a message was produced: which tick, and the monotonic time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct Stamp {
+    /// The daemon's tick counter (the tick during which this was produced), from 0.
+    pub tick: u64,
+    /// Monotonic time since the start of the session, ns.
+    pub t_ns: u64,
+}
+
+/// The teleoperation state, as recorded every tick on `/pcr/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct StateMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The core's state after the tick.
+    pub state: StateKind,
+    /// The latched fault while `state` is `fault` (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<Fault>,
+    /// The serial link's status.
+    pub link: LinkState,
+}
+
+/// The states of the teleoperation core.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StateKind {
+    /// No link to the board.
+    Disconnected,
+    /// Link open, handshake in progress.
+    Handshaking,
+    /// Connected, holding the last accepted setpoints.
+    Idle,
+    /// The operator holds the deadman: the target follows the input.
+    Engaged,
+    /// A fault is latched (see `fault`).
+    Fault,
+}
+
+/// The serial link's status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkState {
+    /// No port, or the port closed.
+    Down,
+    /// Handshake in progress.
+    Handshaking,
+    /// Setpoints flow, telemetry expected.
+    Up,
+}
+
+/// An actuator by kind and index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", content = "index", rename_all = "snake_case")]
+pub enum ActuatorRef {
+    /// Leg actuator 0..6.
+    Leg(usize),
+    /// Cable actuator 0..4.
+    Cable(usize),
+}
+
+/// Why a fault was latched. Tagged by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Fault {
+    /// The link went down while connected.
+    LinkLost,
+    /// No telemetry within the timeout.
+    TelemetryStale,
+    /// An actuator did not follow its setpoint.
+    TrackingError {
+        /// The worst actuator.
+        actuator: ActuatorRef,
+        /// Measured minus commanded, m.
+        error_m: f64,
+    },
+    /// The firmware reported fault flags.
+    FirmwareFault {
+        /// The flags.
+        flags: u32,
+    },
+    /// The solver failed this many ticks in a row.
+    IkFailures {
+        /// Consecutive failures.
+        consecutive: u32,
+    },
+    /// A fault the daemon raised outside the core (device error, I/O).
+    Daemon {
+        /// What happened, for the operator.
+        detail: String,
+    },
+}
+
+/// A fault event on `/pcr/faults`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct FaultMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// What happened to the fault.
+    pub action: FaultAction,
+    /// The fault.
+    pub fault: Fault,
+}
+
+/// What happened to a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultAction {
+    /// The fault was latched.
+    Latched,
+    /// The operator cleared it.
+    Cleared,
+    /// A clear request was refused: the condition persists.
+    ClearRefused,
+}
+
+/// A rigid pose in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PoseMsg {
+    /// Position, m.
+    pub position_m: [f64; 3],
+    /// Orientation, unit quaternion `[x, y, z, w]`.
+    pub orientation_xyzw: [f64; 4],
+}
+
+/// The accepted end-effector target after the tick, on `/pcr/target`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TargetMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The target pose of the end effector in the base frame.
+    pub pose: PoseMsg,
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    /// The residual met the tolerance.
+    Converged,
+    /// The iteration budget ran out.
+    NotConverged,
+    /// The solve broke down.
+    Failed,
+}
+
+/// One inverse solve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct IkSolution {
+    /// How it ended.
+    pub status: SolveStatus,
+    /// Leg displacements from home, m (the `q` of `pcr solve --q-mm`).
+    pub q_m: [f64; LEGS],
+    /// Axial actuator force at each leg base, N.
+    pub tau_n: [f64; LEGS],
+    /// Largest bending strain along each tube (dimensionless).
+    pub strain: [f64; LEGS],
+    /// Solver iterations used.
+    pub iterations: u32,
+}
+
+/// The step (or fraction of it) that passed the gate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct AcceptedSolution {
+    /// Fraction of the straight-line step accepted before sliding, [0, 1].
+    pub fraction: f64,
+    /// Bit mask of base-frame axes (x, y, z, rx, ry, rz = bits 0..5) whose remainder
+    /// was then accepted (sliding along a limit).
+    pub slid_axes: u8,
+    /// Its solve.
+    pub solution: IkSolution,
+}
+
+/// The tick's IK search, on `/pcr/ik`: the solve of the full step at the top level.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct IkMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The solve of the full proposed step.
+    #[serde(flatten)]
+    pub full: IkSolution,
+    /// What was accepted, if any fraction above 0 passed the gate (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accepted: Option<AcceptedSolution>,
+    /// Solves performed this tick, the full step included.
+    pub solves: u32,
+    /// Wall time of the whole search on the IK thread, s.
+    pub solve_time_s: f64,
+}
+
+/// Why the gate refused a candidate (the first check it failed). Tagged by `kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Rejection {
+    /// The solver did not converge.
+    NotConverged {
+        /// How the solve ended.
+        status: SolveStatus,
+    },
+    /// A setpoint or strain is NaN or infinite.
+    NonFinite,
+    /// A tube would exceed the strain limit.
+    StrainLimit {
+        /// Tube index.
+        tube: usize,
+        /// Its maximum strain.
+        strain: f64,
+    },
+    /// A leg would leave its stroke.
+    LegStroke {
+        /// Leg index.
+        leg: usize,
+        /// The displacement asked, m.
+        q_m: f64,
+    },
+    /// A cable actuator would leave its stroke.
+    CableStroke {
+        /// Cable index.
+        cable: usize,
+        /// The displacement asked, m.
+        position_m: f64,
+    },
+    /// A leg would move further than it can in one tick.
+    LegStep {
+        /// Leg index.
+        leg: usize,
+        /// The move asked, m.
+        step_m: f64,
+    },
+    /// A cable actuator would move further than it can in one tick.
+    CableStep {
+        /// Cable index.
+        cable: usize,
+        /// The move asked, m.
+        step_m: f64,
+    },
+    /// The solver's answer missed the tick's deadline.
+    DeadlineMissed,
+}
+
+/// Which virtual limit cut a jaw command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JawLimitKind {
+    /// The jaw's own range.
+    Range,
+    /// The minimum gap to the other jaw.
+    Gap,
+}
+
+/// One decision of the gate. Tagged by `decision`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "decision", rename_all = "snake_case")]
+pub enum GateDecision {
+    /// The step (or a fraction of it) passed and was commanded.
+    StepAccepted {
+        /// Fraction of the straight-line step, [0, 1].
+        fraction: f64,
+        /// Axes slid along after bisecting (bit mask, as in [`AcceptedSolution`]).
+        slid_axes: u8,
+        /// Solves used.
+        solves: u32,
+    },
+    /// The full proposed step failed (a fraction may still be accepted).
+    StepRejected {
+        /// Why.
+        reason: Rejection,
+    },
+    /// The proposed target was moved into the configured workspace.
+    TargetClamped,
+    /// A jaw command was cut by a virtual limit.
+    JawLimited {
+        /// Jaw index, 0 or 1.
+        jaw: usize,
+        /// The limit.
+        limit: JawLimitKind,
+    },
+    /// The jaw move was refused.
+    JawRejected {
+        /// Why.
+        reason: Rejection,
+    },
+}
+
+/// A gate decision on `/pcr/gate` (one message per decision; a tick may have several).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct GateMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The decision.
+    #[serde(flatten)]
+    pub decision: GateDecision,
+}
+
+/// The setpoints sent this tick, on `/pcr/setpoints`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SetpointsMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The setpoint sequence number on the wire, +1 per setpoint sent.
+    pub seq: u64,
+    /// Leg setpoints: q, displacement from home, m (as `pcr solve --q-mm`, in m).
+    pub legs_m: [f64; LEGS],
+    /// Cable actuator setpoints, displacement from home, m.
+    pub cables_m: [f64; CABLES],
+    /// The jaw angles these cables realise, rad.
+    pub jaw_rad: [f64; JAWS],
+}
+
+/// One telemetry sample from the board, on `/pcr/telemetry`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TelemetryMsg {
+    /// When (the tick that consumed it).
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// Monotonic time the sample arrived, ns since the start of the session.
+    pub received_ns: u64,
+    /// Measured leg positions, m from home.
+    pub legs_m: [f64; LEGS],
+    /// Measured cable actuator positions, m from home.
+    pub cables_m: [f64; CABLES],
+    /// Firmware fault flags; any bit set is a fault.
+    pub fault_flags: u32,
+}
+
+/// The operator command of one tick after arbitration, on `/pcr/command`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CommandMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// Deadman / enable held.
+    pub enabled: bool,
+    /// Requested motion.
+    pub motion: MotionCommand,
+    /// Requested motion of each jaw.
+    pub jaws: [JawCommandMsg; JAWS],
+    /// The operator asked to clear a latched fault.
+    pub clear_fault: bool,
+}
+
+/// Requested end-effector motion. Tagged by `kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum MotionCommand {
+    /// A twist to integrate.
+    Velocity {
+        /// Linear velocity, m/s.
+        linear_m_s: [f64; 3],
+        /// Angular velocity, rad/s.
+        angular_rad_s: [f64; 3],
+    },
+    /// An absolute device pose (device frame).
+    DevicePose {
+        /// The device pose.
+        pose: PoseMsg,
+    },
+}
+
+/// Requested motion of one jaw. Tagged by `kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", content = "value", rename_all = "snake_case")]
+pub enum JawCommandMsg {
+    /// Keep the current angle.
+    Hold,
+    /// Turn at this rate, rad/s.
+    RateRadS(f64),
+    /// Go to this angle, rad.
+    AngleRad(f64),
+}
+
+/// A raw input event as a device delivered it, on `/pcr/input`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct InputMsg {
+    /// When it arrived (the tick then current).
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The configured name of the source (e.g. `gamepad`, `spacemouse`, `script`).
+    pub source: String,
+    /// The event.
+    pub event: InputEvent,
+}
+
+/// A raw input event. Tagged by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum InputEvent {
+    /// A gamepad appeared.
+    GamepadConnected,
+    /// The gamepad went away.
+    GamepadDisconnected,
+    /// A gamepad axis reading in [-1, 1].
+    GamepadAxis {
+        /// The axis (gilrs name, e.g. `LeftStickX`).
+        axis: String,
+        /// The reading.
+        value: f64,
+    },
+    /// A gamepad button changed.
+    GamepadButton {
+        /// The button (gilrs name, e.g. `South`).
+        button: String,
+        /// True when pressed.
+        pressed: bool,
+    },
+    /// SpaceMouse deflection in device counts.
+    SpaceMouseMotion {
+        /// Translation x, y, z.
+        translation: [i32; 3],
+        /// Rotation rx, ry, rz.
+        rotation: [i32; 3],
+        /// Milliseconds since the previous motion event (spacenavd's period).
+        period_ms: i32,
+    },
+    /// A SpaceMouse button changed.
+    SpaceMouseButton {
+        /// Button number (spacenavd's).
+        button_number: u32,
+        /// True on press.
+        pressed: bool,
+    },
+    /// A sample of an absolute pose stream.
+    PoseSample {
+        /// Device timestamp, s.
+        t_s: f64,
+        /// Stylus pose in the device frame.
+        pose: PoseMsg,
+        /// Clutch held.
+        clutch: bool,
+        /// Other buttons, numbered from 0.
+        buttons: Vec<bool>,
+    },
+    /// A scripted step became active.
+    ScriptStep {
+        /// Start of the step, s from the start of the session.
+        at_s: f64,
+        /// Deadman held.
+        deadman: bool,
+        /// Linear velocity, m/s.
+        linear_m_s: [f64; 3],
+        /// Angular velocity, rad/s.
+        angular_rad_s: [f64; 3],
+        /// Jaw target angles, rad, if commanded (absent otherwise).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        jaw_rad: Option<[f64; JAWS]>,
+        /// Clear a latched fault.
+        clear_fault: bool,
+    },
+}

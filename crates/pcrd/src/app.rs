@@ -1,0 +1,415 @@
+//! The daemon from configuration to exit code: load and validate, start the solver,
+//! the board (or its emulator), the link and the input, run the tick until the script
+//! ends or a signal arrives, then stop motion and shut everything down.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use pcr_config::session::relative_to;
+use pcr_config::{ConfigError, Session};
+use pcr_teleop::Teleop;
+use tokio::sync::watch;
+
+use crate::cli::{Args, EXIT_CONFIG, EXIT_OK, EXIT_RUNTIME};
+use crate::daemon::{StopReason, TickLoop, TickObserver, TickStats};
+use crate::ik::{IkThread, ModelIk};
+use crate::link::{Link, LinkOptions};
+use crate::record::{RecordOptions, TickRecorder};
+use crate::sources::{spacenav_socket, InputSpec, Source, SourceSettings};
+use crate::status::{print_status, StatusLine};
+
+/// A failure with the exit code it maps to.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// Bad configuration or command line: exit 2.
+    #[error("{0}")]
+    Config(String),
+    /// Anything else: exit 1.
+    #[error("{0}")]
+    Runtime(String),
+}
+
+impl AppError {
+    /// The process exit code.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Config(_) => EXIT_CONFIG,
+            Self::Runtime(_) => EXIT_RUNTIME,
+        }
+    }
+}
+
+impl From<ConfigError> for AppError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e.to_string())
+    }
+}
+
+fn runtime(e: impl std::fmt::Display) -> AppError {
+    AppError::Runtime(e.to_string())
+}
+
+/// Everything loaded and checked before anything starts.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The robot's model parameters.
+    pub params: pcr_model::params::RobotParams,
+    /// The session sections.
+    pub session: Session,
+    /// The input source.
+    pub input: InputSpec,
+    /// The timeline when the input is a script.
+    pub timeline: Option<pcr_teleop::input::script::Timeline>,
+}
+
+/// Loads the config, applies the command line and validates the result.
+pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
+    let (config, mut session) = pcr_config::load_session(&args.config)?;
+    if let Some(hz) = args.tick_hz {
+        session.teleop.tick_hz = hz;
+        session
+            .teleop
+            .validate()
+            .map_err(|e| AppError::Config(format!("--tick-hz: {e}")))?;
+    }
+    if args.log_json {
+        session.log.format = pcr_config::session::LogFormat::Json;
+    }
+    let input = match &args.input {
+        Some(spec) => spec.clone(),
+        None => configured_input(&args.config, &session)?,
+    };
+    let timeline = match &input {
+        InputSpec::Script(file) => Some(pcr_config::load_timeline(file)?),
+        _ => None,
+    };
+    if input == InputSpec::Gamepad && session.gamepad.is_none() {
+        return Err(AppError::Config(format!(
+            "{}: key `input.gamepad_mapping`: the gamepad input needs a mapping file",
+            args.config.display()
+        )));
+    }
+    Ok(Prepared {
+        params: config.robot.params,
+        session,
+        input,
+        timeline,
+    })
+}
+
+/// `[input] source`, a script path taken relative to the config file.
+fn configured_input(config: &Path, session: &Session) -> Result<InputSpec, AppError> {
+    let text = session.input.source.as_deref().unwrap_or("gamepad");
+    let spec: InputSpec = text
+        .parse()
+        .map_err(|e| AppError::Config(format!("{}: key `input.source`: {e}", config.display())))?;
+    Ok(match spec {
+        InputSpec::Script(file) => InputSpec::Script(relative_to(config, &file)),
+        other => other,
+    })
+}
+
+/// Installs the tracing subscriber; logs go through a non-blocking writer so that
+/// the tick never waits on stderr. Keep the guard alive until exit.
+pub fn init_logging(session: &Session) -> tracing_appender::non_blocking::WorkerGuard {
+    let (writer, guard) = tracing_appender::non_blocking(std::io::stderr());
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .or_else(|_| tracing_subscriber::EnvFilter::try_new(&session.log.filter))
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(writer);
+    let installed = match session.log.format {
+        pcr_config::session::LogFormat::Json => builder.json().try_init(),
+        pcr_config::session::LogFormat::Text => builder.try_init(),
+    };
+    if let Err(e) = installed {
+        eprintln!("pcrd: logging not installed: {e}");
+    }
+    guard
+}
+
+/// A started daemon: the tick loop and what it owns.
+pub struct Daemon {
+    tick: TickLoop,
+    emulator: Option<pcr_board::Emulator>,
+    printer: tokio::task::JoinHandle<()>,
+}
+
+impl std::fmt::Debug for Daemon {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Daemon")
+            .field("tick", &self.tick)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Where the board is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BoardPort {
+    /// Start the emulated board in-process.
+    Emulate,
+    /// Open this port (`--port`), or `[link] port` when `None`.
+    Port(Option<String>),
+}
+
+impl Daemon {
+    /// Starts the solver, the board (or its emulator), the link and the input.
+    pub async fn start(
+        config: &Path,
+        board: BoardPort,
+        prepared: Prepared,
+    ) -> Result<Self, AppError> {
+        let Prepared {
+            params,
+            session,
+            input,
+            timeline,
+        } = prepared;
+        let origin = Instant::now();
+        let period = Duration::from_secs_f64(1.0 / session.teleop.tick_hz);
+        let (solver, home) = ModelIk::at_home(params).map_err(runtime)?;
+        let core = Teleop::new(session.teleop.clone(), home)
+            .map_err(|e| AppError::Config(format!("[teleop]: {e}")))?;
+        let ik = IkThread::spawn(solver).map_err(runtime)?;
+        let mut link_section = session.link.clone();
+        let emulator = if board == BoardPort::Emulate {
+            let emulator = crate::emulate::start(&session.teleop.gripper, link_section.baud)
+                .map_err(runtime)?;
+            // The emulator resets the board when the port is first written (DTR): no
+            // bootloader to wait for.
+            link_section.reset_grace_ms = 0;
+            Some(emulator)
+        } else {
+            None
+        };
+        let port = match (&emulator, board, &link_section.port) {
+            (Some(emulator), _, _) => emulator.link_path().display().to_string(),
+            (None, BoardPort::Port(Some(port)), _) => port,
+            (None, _, Some(port)) => port.clone(),
+            (None, _, None) => {
+                return Err(AppError::Config(format!(
+                    "{}: key `link.port`: no serial port (give --port, [link] port or --emulate)",
+                    config.display()
+                )))
+            }
+        };
+        tracing::info!(%port, tick_hz = session.teleop.tick_hz, ?input, "pcrd starting");
+        let link = Link::start(LinkOptions::new(
+            port,
+            link_section,
+            &session.board,
+            &session.teleop.actuators,
+            period,
+            origin,
+        ))
+        .map_err(runtime)?;
+        let source = match (&input, timeline) {
+            (_, Some(timeline)) => Source::script(timeline),
+            (spec, None) => Source::live(spec, &source_settings(&session))
+                .await
+                .map_err(runtime)?,
+        };
+        let (status, status_rx) = watch::channel(StatusLine::default());
+        let printer = tokio::spawn(print_status(status_rx, session.teleop.gate.strain_limit));
+        Ok(Self {
+            tick: TickLoop {
+                core,
+                ik,
+                link,
+                source,
+                period,
+                origin,
+                status,
+            },
+            emulator,
+            printer,
+        })
+    }
+
+    /// The emulated board, when `--emulate` started one (fault injection in tests).
+    pub fn emulator(&self) -> Option<&pcr_board::Emulator> {
+        self.emulator.as_ref()
+    }
+
+    /// Runs ticks until the script ends or `shutdown` resolves.
+    pub async fn run(
+        &mut self,
+        observers: &mut [&mut dyn TickObserver],
+        shutdown: impl std::future::Future<Output = ()>,
+    ) -> StopReason {
+        let reason = self.tick.run(observers, shutdown).await;
+        tracing::info!(?reason, "stopping: holding position");
+        reason
+    }
+
+    /// Stops the link (the board's watchdog brakes once setpoints stop; the last ones
+    /// held position), the status line and the emulator.
+    pub async fn finish(self) -> Result<(), AppError> {
+        let Self {
+            tick,
+            emulator,
+            printer,
+        } = self;
+        let TickLoop { link, status, .. } = tick;
+        drop(status);
+        let _ = printer.await;
+        link.stop();
+        if let Some(emulator) = emulator {
+            emulator.stop().map_err(runtime)?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs the session of `args` to its end.
+pub async fn run(args: &Args, prepared: Prepared) -> Result<StopReason, AppError> {
+    let board = if args.emulate {
+        BoardPort::Emulate
+    } else {
+        BoardPort::Port(args.port.clone())
+    };
+    let record = record_options(args, &prepared.session);
+    let recording = record.path.is_some() || record.live_view_port.is_some();
+    let strain_limit = prepared.session.teleop.gate.strain_limit;
+    let source = format!("{:?}", prepared.input);
+    let mut daemon = Daemon::start(&args.config, board, prepared).await?;
+    let mut recorder = match recording {
+        true => Some(TickRecorder::start(record, strain_limit, source).map_err(runtime)?),
+        false => None,
+    };
+    if let Some(port) = recorder.as_ref().and_then(TickRecorder::live_view_port) {
+        tracing::info!(port, "live view on ws://127.0.0.1:{port}");
+    }
+    let mut stats = TickStats::new(daemon.tick.period);
+    let reason = match recorder.as_mut() {
+        Some(recorder) => {
+            daemon
+                .run(&mut [&mut stats, recorder], shutdown_signal())
+                .await
+        }
+        None => daemon.run(&mut [&mut stats], shutdown_signal()).await,
+    };
+    let (jitter, compute, ik) = (stats.jitter(), stats.compute(), stats.ik());
+    tracing::info!(
+        ticks = compute.count,
+        jitter_p99_us = jitter.p99.as_micros(),
+        jitter_max_us = jitter.max.as_micros(),
+        compute_p50_us = compute.p50.as_micros(),
+        compute_p99_us = compute.p99.as_micros(),
+        ik_p50_us = ik.p50.as_micros(),
+        ik_p99_us = ik.p99.as_micros(),
+        "tick timing"
+    );
+    daemon.finish().await?;
+    if let Some(recorder) = recorder {
+        let written = recorder.finish().map_err(runtime)?;
+        tracing::info!(
+            messages = written.total_written(),
+            dropped = written.dropped,
+            "recording finished"
+        );
+    }
+    Ok(reason)
+}
+
+fn record_options(args: &Args, session: &Session) -> RecordOptions {
+    let live_view = &session.live_view;
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert("config".to_owned(), args.config.display().to_string());
+    meta.insert("pcrd".to_owned(), env!("CARGO_PKG_VERSION").to_owned());
+    RecordOptions {
+        path: args.record.clone().or_else(|| session.record.path.clone()),
+        live_view_port: args
+            .live_view
+            .or(live_view.enabled.then_some(live_view.port)),
+        flush_interval: Duration::from_millis(session.record.flush_interval_ms),
+        queue_capacity: session.record.queue_capacity,
+        session: meta,
+    }
+}
+
+fn source_settings(session: &Session) -> SourceSettings {
+    SourceSettings {
+        gamepad: session.gamepad.clone(),
+        spacemouse: session.input.spacemouse.clone(),
+        spacenav_socket: spacenav_socket(session.input.spacenav_socket.clone()),
+        pose_stream: session.input.pose_stream.clone(),
+    }
+}
+
+/// `--check-config`: a robot-only file passes when its robot is valid; a session file
+/// passes when every section, and the script or mapping it names, is valid.
+fn check_config(args: &Args) -> u8 {
+    let checked = pcr_config::load(&args.config)
+        .map_err(AppError::from)
+        .and_then(|config| match config.session {
+            None => Ok(format!("robot `{}` only, no session", config.robot.name)),
+            Some(_) => prepare(args).map(|p| {
+                format!(
+                    "session at {} Hz, input {:?}",
+                    p.session.teleop.tick_hz, p.input
+                )
+            }),
+        });
+    match checked {
+        Ok(what) => {
+            println!("{}: ok: {what}", args.config.display());
+            EXIT_OK
+        }
+        Err(e) => {
+            eprintln!("pcrd: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+/// Resolves on SIGINT or SIGTERM (or never, if the handlers cannot be installed).
+async fn shutdown_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    let (Ok(mut int), Ok(mut term)) = (
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::terminate()),
+    ) else {
+        tracing::warn!("cannot install signal handlers");
+        return std::future::pending().await;
+    };
+    tokio::select! {
+        _ = int.recv() => tracing::info!("SIGINT"),
+        _ = term.recv() => tracing::info!("SIGTERM"),
+    }
+}
+
+/// The whole program: parse, prepare, run; the exit code.
+pub fn main_with(args: &Args) -> u8 {
+    if args.check_config {
+        return check_config(args);
+    }
+    let prepared = match prepare(args) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("pcrd: {e}");
+            return e.exit_code();
+        }
+    };
+    let _guard = init_logging(&prepared.session);
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("pcrd: cannot start the runtime: {e}");
+            return EXIT_RUNTIME;
+        }
+    };
+    match runtime.block_on(run(args, prepared)) {
+        Ok(_) => EXIT_OK,
+        Err(e) => {
+            tracing::error!(%e, "pcrd failed");
+            eprintln!("pcrd: {e}");
+            e.exit_code()
+        }
+    }
+}

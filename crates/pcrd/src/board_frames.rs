@@ -1,0 +1,191 @@
+//! Conversions between the teleop core's SI values and the board's wire messages
+//! (docs/protocol.md): setpoints and telemetry in micrometres from each actuator's
+//! calibration zero, and the CONFIG messages built from the `[board]` section.
+
+use std::time::Duration;
+
+use pcr_config::session::{ActuatorTuning, BoardSection};
+use pcr_link::message::{self, ActuatorConfig, BoardConfig};
+use pcr_teleop::board::{ActuatorSettings, CABLES};
+use pcr_teleop::ik::LEGS;
+use pcr_teleop::{Setpoints, Telemetry};
+
+/// Where home (the core's zero) lies on each actuator's stroke, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Homes {
+    /// Leg home along its stroke, m.
+    pub leg_m: f64,
+    /// Cable home along its stroke, m.
+    pub cable_m: f64,
+}
+
+impl Homes {
+    /// The homes of `[teleop.actuators]`.
+    pub fn of(actuators: &ActuatorSettings) -> Self {
+        Self {
+            leg_m: actuators.leg_home_mm * 1e-3,
+            cable_m: actuators.cable_home_mm * 1e-3,
+        }
+    }
+
+    fn home_of(&self, index: usize) -> f64 {
+        if index < LEGS {
+            self.leg_m
+        } else {
+            self.cable_m
+        }
+    }
+}
+
+/// The SETPOINTS body for `setpoints`: legs 0-5 then cables 6-9, um from zero.
+pub fn setpoints_message(homes: &Homes, setpoints: &Setpoints) -> message::Setpoints {
+    let displacements = setpoints.legs_m.iter().chain(&setpoints.cables_m);
+    let target_um = displacements
+        .enumerate()
+        .map(|(i, q)| to_um(homes.home_of(i) + q))
+        .collect();
+    message::Setpoints { target_um }
+}
+
+fn to_um(position_m: f64) -> i32 {
+    let um = (position_m * 1e6).round();
+    // The board clamps to its stroke anyway; keep the cast defined for any input.
+    um.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+}
+
+/// The core's view of a TELEMETRY received at `received_at`, or `None` when it does not
+/// carry all ten actuators.
+pub fn telemetry_sample(
+    homes: &Homes,
+    telemetry: &message::Telemetry,
+    received_at: Duration,
+) -> Option<Telemetry> {
+    if telemetry.actuators.len() != LEGS + CABLES {
+        return None;
+    }
+    let position =
+        |i: usize| f64::from(telemetry.actuators[i].position_um) * 1e-6 - homes.home_of(i);
+    Some(Telemetry {
+        received_at,
+        legs_m: std::array::from_fn(position),
+        cables_m: std::array::from_fn(|k| position(LEGS + k)),
+        fault_flags: u32::from(telemetry.faults.0),
+    })
+}
+
+/// CONFIG_BOARD from `[board]`.
+pub fn board_config(board: &BoardSection) -> BoardConfig {
+    BoardConfig {
+        watchdog_ms: board.watchdog_ms,
+        loop_rate_hz: board.loop_rate_hz,
+        idle_telemetry_ms: board.idle_telemetry_ms,
+    }
+}
+
+/// CONFIG_ACTUATOR for every actuator of `[board]`, strokes from `[teleop.actuators]`.
+pub fn actuator_configs(board: &BoardSection, actuators: &ActuatorSettings) -> Vec<ActuatorConfig> {
+    board
+        .actuators
+        .iter()
+        .enumerate()
+        .map(|(index, wiring)| {
+            let (tuning, stroke_mm) = if index < LEGS {
+                (&board.leg, actuators.leg_stroke_mm)
+            } else {
+                (&board.cable, actuators.cable_stroke_mm)
+            };
+            let mut flags = ActuatorConfig::FLAG_ENABLED;
+            if wiring.reverse_motor {
+                flags |= ActuatorConfig::FLAG_REVERSE_MOTOR;
+            }
+            actuator_config(index, flags, wiring, tuning, stroke_mm)
+        })
+        .collect()
+}
+
+fn actuator_config(
+    index: usize,
+    flags: u8,
+    wiring: &pcr_config::session::ActuatorWiring,
+    tuning: &ActuatorTuning,
+    stroke_mm: f64,
+) -> ActuatorConfig {
+    ActuatorConfig {
+        index: u8::try_from(index).unwrap_or(u8::MAX),
+        flags,
+        adc_a: wiring.adc_a,
+        um_a: wiring.um_a,
+        adc_b: wiring.adc_b,
+        um_b: wiring.um_b,
+        stroke_min_um: 0,
+        stroke_max_um: to_um(stroke_mm * 1e-3),
+        kp_per_mm: tuning.kp_per_mm,
+        ki_per_mm_s: tuning.ki_per_mm_s,
+        integral_limit: tuning.integral_limit,
+        max_duty: tuning.max_duty,
+        min_duty: tuning.min_duty,
+        deadband_um: tuning.deadband_um,
+        tracking_limit_um: tuning.tracking_limit_um,
+        tracking_time_ms: tuning.tracking_time_ms,
+        stall_duty: tuning.stall_duty,
+        stall_um: tuning.stall_um,
+        stall_time_ms: tuning.stall_time_ms,
+        adc_channel: wiring.adc_channel,
+        motor: wiring.motor,
+        pot_margin_counts: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pcr_link::message::{ActuatorTelemetry, BoardState, Faults};
+
+    #[test]
+    fn setpoints_and_telemetry_round_trip_through_micrometres() {
+        let homes = Homes::of(&ActuatorSettings::default());
+        let setpoints = Setpoints {
+            seq: 1,
+            legs_m: [0.001, -0.002, 0.0, 0.0005, 0.0, -0.005],
+            cables_m: [0.01, -0.01, 0.0, 0.0],
+            jaw_rad: [0.0; 2],
+        };
+        let wire = setpoints_message(&homes, &setpoints);
+        assert_eq!(wire.target_um[0], 6000);
+        assert_eq!(wire.target_um[5], 0);
+        assert_eq!(wire.target_um[6], 35_000);
+        let telemetry = message::Telemetry {
+            setpoint_seq: 1,
+            board_time_ms: 10,
+            state: BoardState::Running,
+            faults: Faults::TRACKING,
+            loop_overruns: 0,
+            loop_us_max: 0,
+            rx_dropped: 0,
+            settled_mask: 0,
+            limit_mask: 0,
+            tracking_mask: 0,
+            stall_mask: 0,
+            actuators: wire
+                .target_um
+                .iter()
+                .map(|&position_um| ActuatorTelemetry {
+                    position_um,
+                    output: 0,
+                })
+                .collect(),
+            force_mn: Vec::new(),
+        };
+        let sample = telemetry_sample(&homes, &telemetry, Duration::from_secs(1)).unwrap();
+        for (got, sent) in sample.legs_m.iter().zip(&setpoints.legs_m) {
+            assert!((got - sent).abs() < 1e-9);
+        }
+        for (got, sent) in sample.cables_m.iter().zip(&setpoints.cables_m) {
+            assert!((got - sent).abs() < 1e-9);
+        }
+        assert_eq!(sample.fault_flags, 2);
+        let mut short = telemetry;
+        short.actuators.pop();
+        assert!(telemetry_sample(&homes, &short, Duration::ZERO).is_none());
+    }
+}

@@ -1,0 +1,267 @@
+//! The tick: every period, input → core plan → IK thread (within the deadline) → core
+//! complete → link, status and observers. It never waits on disk, network or logging:
+//! the link, the status line and the observers sit behind bounded queues that drop
+//! and count.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Isometry3;
+use pcr_teleop::teleop::Event;
+use pcr_teleop::{OperatorCommand, Teleop, TeleopState, TickInput, TickOutput};
+use tokio::sync::watch;
+
+use crate::ik::{IkThread, TimedResult};
+use crate::link::{Link, LinkSnapshot};
+use crate::sources::Source;
+use crate::status::StatusLine;
+
+/// Fraction of the tick period the IK thread has to answer.
+pub const IK_DEADLINE_FRACTION: f64 = 0.6;
+
+/// One tick's facts, handed to observers (recorder, tests, measurements).
+#[derive(Debug, Clone)]
+pub struct TickReport {
+    /// Tick counter from 0.
+    pub tick: u64,
+    /// Daemon time at the tick's start.
+    pub now: Duration,
+    /// The operator command the core acted on.
+    pub command: OperatorCommand,
+    /// The link as the tick saw it.
+    pub link: LinkSnapshot,
+    /// The core's output.
+    pub output: TickOutput,
+    /// The IK thread's answer and its compute time, when there was a job in time.
+    pub ik: Option<TimedResult>,
+    /// Raw input events drained this tick.
+    pub inputs: Vec<crate::sources::RawInput>,
+    /// Tick start relative to its scheduled time.
+    pub lateness: Duration,
+    /// Tick start to setpoints handed to the link writer.
+    pub compute: Duration,
+}
+
+/// Something that sees every tick; must not block (queue and drop instead).
+pub trait TickObserver {
+    /// Called once per tick after the setpoints went to the link.
+    fn observe(&mut self, report: &TickReport);
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The scripted session reached its end.
+    ScriptFinished,
+    /// SIGINT or SIGTERM.
+    Signal,
+}
+
+/// The pieces the tick drives.
+pub struct TickLoop {
+    /// The teleop core.
+    pub core: Teleop,
+    /// The IK thread.
+    pub ik: IkThread,
+    /// The link.
+    pub link: Link,
+    /// The active input source.
+    pub source: Source,
+    /// Tick period.
+    pub period: Duration,
+    /// The daemon's clock origin.
+    pub origin: Instant,
+    /// The latest status for the terminal.
+    pub status: watch::Sender<StatusLine>,
+}
+
+impl std::fmt::Debug for TickLoop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TickLoop")
+            .field("period", &self.period)
+            .finish_non_exhaustive()
+    }
+}
+
+impl TickLoop {
+    /// Runs ticks until the script ends or `shutdown` resolves; then holds once more
+    /// (setpoints unchanged) and returns.
+    pub async fn run(
+        &mut self,
+        observers: &mut [&mut dyn TickObserver],
+        shutdown: impl std::future::Future<Output = ()>,
+    ) -> StopReason {
+        let mut interval = tokio::time::interval(self.period);
+        interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        tokio::pin!(shutdown);
+        let mut tick = 0u64;
+        let mut script_started = false;
+        let mut clear_was_held = false;
+        loop {
+            let scheduled = tokio::select! {
+                instant = interval.tick() => instant.into_std(),
+                () = &mut shutdown => return StopReason::Signal,
+            };
+            let started = Instant::now();
+            let now = started.duration_since(self.origin);
+            self.source.drain(now);
+            let link = self.link.snapshot();
+            // A script starts once the board is up, so that its timeline is the session's.
+            script_started |= self.core.state() == TeleopState::Idle;
+            let command = if self.source.is_script() && !script_started {
+                OperatorCommand::stop()
+            } else {
+                self.source.command(now)
+            };
+            if command.clear_fault && !clear_was_held && has_board_fault(&link) {
+                self.link.acknowledge_faults();
+            }
+            clear_was_held = command.clear_fault;
+            let plan = self.core.plan(
+                now,
+                &TickInput {
+                    command,
+                    link: link.status,
+                    telemetry: link.telemetry,
+                },
+            );
+            let deadline = self.period.mul_f64(IK_DEADLINE_FRACTION);
+            let ik = match plan.job {
+                Some(job) => self.ik.search(job, deadline).await,
+                None => None,
+            };
+            let output = self.core.complete(plan.pending, ik.map(|t| t.result));
+            if let Some(setpoints) = output.setpoints {
+                self.link.send_setpoints(setpoints);
+            }
+            let compute = started.elapsed();
+            log_events(&output.events);
+            let report = TickReport {
+                tick,
+                now,
+                command,
+                inputs: std::mem::take(&mut self.source.last_events),
+                link,
+                output,
+                ik,
+                lateness: started.saturating_duration_since(scheduled),
+                compute,
+            };
+            self.status
+                .send_replace(StatusLine::of(&report, self.core.jaw_angles()));
+            for observer in observers.iter_mut() {
+                observer.observe(&report);
+            }
+            tick += 1;
+            if script_started && self.source.is_finished(now) {
+                return StopReason::ScriptFinished;
+            }
+        }
+    }
+
+    /// The accepted target now.
+    pub fn target(&self) -> Isometry3<f64> {
+        self.core.target()
+    }
+}
+
+fn has_board_fault(link: &LinkSnapshot) -> bool {
+    link.board_frame
+        .as_ref()
+        .is_some_and(|frame| !frame.faults.is_empty())
+}
+
+fn log_events(events: &[Event]) {
+    for event in events {
+        match event {
+            Event::StateChanged { from, to } => tracing::info!(?from, ?to, "state"),
+            Event::FaultLatched(reason) => tracing::warn!(?reason, "fault latched"),
+            Event::FaultCleared(reason) => tracing::info!(?reason, "fault cleared"),
+            Event::ClearRefused(reason) => tracing::warn!(?reason, "fault clear refused"),
+            Event::StepRejected(rejection) => tracing::debug!(?rejection, "step rejected"),
+            _ => {}
+        }
+    }
+}
+
+/// Timing of the ticks, for the closing log line and measurements.
+#[derive(Debug, Clone, Default)]
+pub struct TickStats {
+    period: Duration,
+    last_start: Option<Duration>,
+    jitter: Vec<Duration>,
+    compute: Vec<Duration>,
+    ik: Vec<Duration>,
+}
+
+/// Samples kept per series (an hour at 100 Hz, a few MB).
+const MAX_SAMPLES: usize = 360_000;
+
+/// Percentiles of one series.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Percentiles {
+    /// Samples.
+    pub count: usize,
+    /// Median.
+    pub p50: Duration,
+    /// 99th percentile.
+    pub p99: Duration,
+    /// Largest.
+    pub max: Duration,
+}
+
+fn percentiles(samples: &[Duration]) -> Percentiles {
+    let mut sorted = samples.to_vec();
+    sorted.sort_unstable();
+    let at = |q: f64| {
+        let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+        sorted.get(i).copied().unwrap_or_default()
+    };
+    Percentiles {
+        count: sorted.len(),
+        p50: at(0.5),
+        p99: at(0.99),
+        max: sorted.last().copied().unwrap_or_default(),
+    }
+}
+
+impl TickStats {
+    /// Statistics of ticks meant to come every `period`.
+    pub fn new(period: Duration) -> Self {
+        Self {
+            period,
+            ..Self::default()
+        }
+    }
+
+    /// `|tick start − previous tick start − period|`.
+    pub fn jitter(&self) -> Percentiles {
+        percentiles(&self.jitter)
+    }
+
+    /// Tick start to setpoints handed to the link writer.
+    pub fn compute(&self) -> Percentiles {
+        percentiles(&self.compute)
+    }
+
+    /// The IK thread's search time, on ticks with a job.
+    pub fn ik(&self) -> Percentiles {
+        percentiles(&self.ik)
+    }
+}
+
+impl TickObserver for TickStats {
+    fn observe(&mut self, report: &TickReport) {
+        if self.compute.len() >= MAX_SAMPLES {
+            return;
+        }
+        if let Some(last) = self.last_start {
+            let gap = report.now.saturating_sub(last);
+            self.jitter.push(gap.abs_diff(self.period));
+        }
+        self.last_start = Some(report.now);
+        self.compute.push(report.compute);
+        if let Some(ik) = report.ik {
+            self.ik.push(ik.solve_time);
+        }
+    }
+}

@@ -1,0 +1,54 @@
+//! `--emulate`: the emulated actuator board (pcr-board: the firmware's own logic against
+//! simulated L12 actuators) in this process, behind a pseudo-terminal that the link opens
+//! like `/dev/ttyACM0`.
+
+use pcr_board::{
+    BoardOptions, Emulator, EmulatorOptions, FaultOptions, JawConfig, Pacing, PlantConfig, RunError,
+};
+use pcr_teleop::gripper::GripperSettings;
+use pcr_teleop::ik::LEGS;
+
+/// Why the emulator could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum EmulateError {
+    /// The shipped plant does not parse (a build problem).
+    #[error("the shipped plant: {0}")]
+    Plant(#[from] toml::de::Error),
+    /// The board or its pty could not start.
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+/// The shipped L12 plant with the jaws wired as the config's gripper is: jaw `j`'s
+/// cable actuators `6 + 2j`, `7 + 2j` run through the legs and over the pulleys the
+/// config names, so the emulated jaw turns exactly as the daemon's cable map expects.
+pub fn plant_for(gripper: &GripperSettings) -> Result<PlantConfig, EmulateError> {
+    let mut plant = PlantConfig::shipped()?;
+    let first_cable = u8::try_from(LEGS).unwrap_or(u8::MAX);
+    let leg = |k: usize| u8::try_from(gripper.cable_legs[k]).ok();
+    plant.jaws = (0..2)
+        .map(|jaw| JawConfig {
+            cable_a: first_cable + 2 * jaw as u8,
+            cable_b: first_cable + 2 * jaw as u8 + 1,
+            leg_a: leg(2 * jaw),
+            leg_b: leg(2 * jaw + 1),
+            pulley_diameter_mm: gripper.pulley_diameter_mm[jaw],
+        })
+        .collect();
+    Ok(plant)
+}
+
+/// Starts the emulated board paced to wall time; the link opens `link_path()`.
+pub fn start(gripper: &GripperSettings, baud: u32) -> Result<Emulator, EmulateError> {
+    let options = EmulatorOptions {
+        board: BoardOptions {
+            plant: plant_for(gripper)?,
+            baud,
+            faults: FaultOptions::default(),
+            load_cell_period_s: 0.01,
+        },
+        link: None,
+        pacing: Pacing::WallClock,
+    };
+    Ok(Emulator::start(&options, None)?)
+}

@@ -1,0 +1,170 @@
+//! Inverse kinetostatics on a dedicated thread.
+//!
+//! [`ModelIk`] implements the teleop core's [`InverseKinetostatics`] with the
+//! Cosserat-rod solver of pcr-model (formulation `F_gw`: pose and external wrench known,
+//! leg displacements unknown), warm-started from its last converged state, and reports
+//! the largest bending strain of every tube (seed Sec. 3.8.3). [`IkThread`] owns one
+//! `ModelIk` on its own OS thread: the tick hands it an [`IkJob`] and waits for the
+//! [`StepResult`] no longer than its deadline.
+
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use nalgebra::Isometry3;
+use pcr_model::params::RobotParams;
+use pcr_model::scenario::{benchmark_options, cold_inverse};
+use pcr_model::{Formulation, ParamError, Robot, RobotState, SolveError, Solver};
+use pcr_teleop::ik::LEGS;
+use pcr_teleop::search::{search_step, IkJob, StepResult};
+use pcr_teleop::{IkOutcome, IkStatus, InverseKinetostatics};
+use tokio::sync::oneshot;
+
+/// Why the solver could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum IkSetupError {
+    /// The robot parameters are invalid.
+    #[error(transparent)]
+    Params(#[from] ParamError),
+    /// The robot has a leg count the teleop core does not drive.
+    #[error("the robot has {0} legs; the gripper PCR has {LEGS}")]
+    LegCount(usize),
+    /// The home pose (q = 0) or its inverse could not be solved.
+    #[error("home pose: {0}")]
+    Home(#[from] SolveError),
+    /// The thread could not be spawned.
+    #[error("cannot start the IK thread: {0}")]
+    Spawn(#[from] std::io::Error),
+}
+
+/// The pcr-model solver behind the teleop core's solver trait.
+#[derive(Debug, Clone)]
+pub struct ModelIk {
+    solver: Solver,
+    last: RobotState,
+    trial: RobotState,
+}
+
+impl ModelIk {
+    /// A solver for `params`, warm-started at the home pose (q = 0, no load), which
+    /// it also returns.
+    pub fn at_home(params: RobotParams) -> Result<(Self, Isometry3<f64>), IkSetupError> {
+        let robot = Robot::new(params)?;
+        if robot.leg_count() != LEGS {
+            return Err(IkSetupError::LegCount(robot.leg_count()));
+        }
+        let home = forward_home(&robot)?;
+        let mut solver = Solver::new(robot, Formulation::InverseGW, benchmark_options());
+        let (state, _) = cold_inverse(&mut solver, home)?;
+        Ok((
+            Self {
+                solver,
+                trial: state.clone(),
+                last: state,
+            },
+            home,
+        ))
+    }
+
+    fn outcome(&self, status: IkStatus, state: &RobotState, iterations: usize) -> IkOutcome {
+        let strains = self.solver.robot().strains(state);
+        IkOutcome {
+            status,
+            q_m: std::array::from_fn(|i| state.legs[i].q_m),
+            tau_n: std::array::from_fn(|i| state.legs[i].tau_n),
+            max_strain: std::array::from_fn(|i| strains[i]),
+            iterations: u32::try_from(iterations).unwrap_or(u32::MAX),
+        }
+    }
+}
+
+/// The end-effector pose with every leg at home (q = 0) and no external load.
+pub fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, SolveError> {
+    let mut forward = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
+    let z = robot.params().nominal_length_m;
+    let mut home = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &[0.0; LEGS]);
+    forward.solve(&mut home)?;
+    Ok(home.pose)
+}
+
+impl InverseKinetostatics for ModelIk {
+    fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
+        self.trial.clone_from(&self.last);
+        self.trial.pose = *target;
+        match self.solver.solve(&mut self.trial) {
+            Ok(stats) if stats.residual_norm <= 1.0 => {
+                std::mem::swap(&mut self.last, &mut self.trial);
+                self.outcome(IkStatus::Converged, &self.last, stats.iterations)
+            }
+            Ok(stats) => self.outcome(IkStatus::NotConverged, &self.trial, stats.iterations),
+            Err(e) => {
+                let status = match e.kind {
+                    pcr_model::FailureKind::MaxIterations => IkStatus::NotConverged,
+                    _ => IkStatus::Failed,
+                };
+                self.outcome(status, &self.last, e.stats.iterations)
+            }
+        }
+    }
+}
+
+/// A search answered by the IK thread, with its compute time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimedResult {
+    /// The search's answer.
+    pub result: StepResult,
+    /// Wall time the search took on the IK thread.
+    pub solve_time: Duration,
+}
+
+type Request = (IkJob, oneshot::Sender<TimedResult>);
+
+/// The IK thread: owns the warm-started solver, answers one job at a time.
+#[derive(Debug)]
+pub struct IkThread {
+    jobs: Option<mpsc::Sender<Request>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl IkThread {
+    /// Starts the thread with `solver`.
+    pub fn spawn<S: InverseKinetostatics + Send + 'static>(
+        mut solver: S,
+    ) -> Result<Self, IkSetupError> {
+        let (jobs, inbox) = mpsc::channel::<Request>();
+        let thread = std::thread::Builder::new()
+            .name("pcrd-ik".into())
+            .spawn(move || {
+                for (job, reply) in inbox {
+                    let started = Instant::now();
+                    let result = search_step(&mut solver, &job);
+                    // The tick may have given up on this job (deadline): that is fine.
+                    let _ = reply.send(TimedResult {
+                        result,
+                        solve_time: started.elapsed(),
+                    });
+                }
+            })?;
+        Ok(Self {
+            jobs: Some(jobs),
+            thread: Some(thread),
+        })
+    }
+
+    /// Searches `job` and waits for the answer at most `deadline`; `None` when the
+    /// thread missed it (the late answer is dropped: its job id is stale).
+    pub async fn search(&self, job: IkJob, deadline: Duration) -> Option<TimedResult> {
+        let (reply, answer) = oneshot::channel();
+        self.jobs.as_ref()?.send((job, reply)).ok()?;
+        tokio::time::timeout(deadline, answer).await.ok()?.ok()
+    }
+}
+
+impl Drop for IkThread {
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}

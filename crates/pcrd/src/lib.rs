@@ -1,0 +1,27 @@
+//! `pcrd`, the teleoperation daemon of the gripper PCR: its runtime pieces.
+//!
+//! ```text
+//!  sources (gamepad thread, spacenavd / pose stream / stdin tasks, script)
+//!        │ bounded queues, drained each tick
+//!        ▼
+//!  daemon::TickLoop (tokio interval, 25 Hz default)
+//!        │ pcr_teleop::Teleop::plan ──► ik::IkThread (pcr-model F_gw, warm start,
+//!        │                               answer within 60 % of the period)
+//!        │ pcr_teleop::Teleop::complete (the gate) ──► link::Link (serial threads:
+//!        │                               READY, CONFIG, SETPOINTS, TELEMETRY, loss)
+//!        └► status line (watch channel), tracing (non-blocking writer), observers
+//!           (record::TickRecorder: MCAP + Foxglove live view through pcr-record)
+//! ```
+//!
+//! `app` wires them from a configuration file (`pcr_config::load_session`).
+
+pub mod app;
+pub mod board_frames;
+pub mod cli;
+pub mod daemon;
+pub mod emulate;
+pub mod ik;
+pub mod link;
+pub mod record;
+pub mod sources;
+pub mod status;

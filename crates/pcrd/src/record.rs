@@ -1,0 +1,347 @@
+//! The tick observer that records every tick with pcr-record (MCAP file and/or the
+//! Foxglove live view): the daemon's values converted into the record's own message
+//! types. Recording never blocks the tick: pcr-record queues and drops (and counts).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use nalgebra::Isometry3;
+use pcr_record::messages::{
+    AcceptedSolution, ActuatorRef, CommandMsg, Fault, FaultAction, FaultMsg, GateDecision, GateMsg,
+    IkMsg, IkSolution, InputEvent, InputMsg, JawCommandMsg, JawLimitKind, LinkState, MotionCommand,
+    PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
+    TelemetryMsg,
+};
+use pcr_record::scene::{RobotView, SceneStyle};
+use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
+use pcr_teleop::gate::Rejection;
+use pcr_teleop::gripper::JawLimit;
+use pcr_teleop::input::gamepad::GamepadEvent;
+use pcr_teleop::input::spacemouse::SpnavEvent;
+use pcr_teleop::input::{JawCommand, Motion};
+use pcr_teleop::teleop::{Actuator, Event, FaultReason};
+use pcr_teleop::{IkOutcome, IkStatus, LinkStatus, TeleopState};
+
+use crate::daemon::{TickObserver, TickReport};
+use crate::sources::RawInput;
+
+/// Where to record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordOptions {
+    /// The MCAP file, if any.
+    pub path: Option<PathBuf>,
+    /// The live view's loopback port, if any.
+    pub live_view_port: Option<u16>,
+    /// Flush period.
+    pub flush_interval: Duration,
+    /// Queue capacity.
+    pub queue_capacity: usize,
+    /// Session metadata (config path, versions).
+    pub session: BTreeMap<String, String>,
+}
+
+/// Records every tick.
+pub struct TickRecorder {
+    recorder: Recorder,
+    strain_limit: f64,
+    source: String,
+}
+
+impl std::fmt::Debug for TickRecorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TickRecorder")
+            .field("source", &self.source)
+            .finish_non_exhaustive()
+    }
+}
+
+impl TickRecorder {
+    /// Starts the recorder thread (and the live view).
+    pub fn start(
+        options: RecordOptions,
+        strain_limit: f64,
+        source: String,
+    ) -> Result<Self, RecordError> {
+        let recorder = Recorder::start(RecorderConfig {
+            path: options.path,
+            live_view: options.live_view_port.map(|port| LiveViewConfig { port }),
+            queue_capacity: options.queue_capacity,
+            flush_interval: options.flush_interval,
+            session: options.session,
+        })?;
+        Ok(Self {
+            recorder,
+            strain_limit,
+            source,
+        })
+    }
+
+    /// The live view's bound port, when it runs.
+    pub fn live_view_port(&self) -> Option<u16> {
+        self.recorder.live_view_port()
+    }
+
+    /// Drains the queue and finishes the file.
+    pub fn finish(self) -> Result<RecordStats, RecordError> {
+        self.recorder.finish()
+    }
+}
+
+impl TickObserver for TickRecorder {
+    fn observe(&mut self, report: &TickReport) {
+        let stamp = Stamp {
+            tick: report.tick,
+            t_ns: nanos(report.now),
+        };
+        let rec = &self.recorder;
+        let out = &report.output;
+        for event in &report.inputs {
+            if let Some(event) = input_event(event) {
+                rec.record(&InputMsg {
+                    stamp,
+                    source: self.source.clone(),
+                    event,
+                });
+            }
+        }
+        rec.record(&command_msg(stamp, report));
+        rec.record(&state_msg(stamp, out.state, report.link.status));
+        rec.record(&TargetMsg {
+            stamp,
+            pose: pose_msg(&out.target),
+        });
+        if let Some(ik) = report.ik {
+            rec.record(&IkMsg {
+                stamp,
+                full: solution(&ik.result.full_outcome),
+                accepted: ik.result.accepted.map(|a| AcceptedSolution {
+                    fraction: a.fraction,
+                    slid_axes: a.slid_axes,
+                    solution: solution(&a.outcome),
+                }),
+                solves: ik.result.solves,
+                solve_time_s: ik.solve_time.as_secs_f64(),
+            });
+        }
+        for event in &out.events {
+            record_event(rec, stamp, event);
+        }
+        if let Some(s) = out.setpoints {
+            rec.record(&SetpointsMsg {
+                stamp,
+                seq: s.seq,
+                legs_m: s.legs_m,
+                cables_m: s.cables_m,
+                jaw_rad: s.jaw_rad,
+            });
+        }
+        if let Some(t) = report.link.telemetry {
+            rec.record(&TelemetryMsg {
+                stamp,
+                received_ns: nanos(t.received_at),
+                legs_m: t.legs_m,
+                cables_m: t.cables_m,
+                fault_flags: t.fault_flags,
+            });
+        }
+        let jaw_rad = out.setpoints.map_or([0.0; 2], |s| s.jaw_rad);
+        let view = RobotView {
+            stamp,
+            ee_pose: pose_msg(&out.target),
+            rods: Vec::new(),
+            jaw_rad,
+            strain_limit: self.strain_limit,
+            style: SceneStyle::default(),
+        };
+        rec.record(&view.transforms());
+        rec.record(&view.scene());
+    }
+}
+
+fn nanos(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+}
+
+fn pose_msg(pose: &Isometry3<f64>) -> PoseMsg {
+    let t = pose.translation.vector;
+    let q = pose.rotation.coords;
+    PoseMsg {
+        position_m: [t.x, t.y, t.z],
+        orientation_xyzw: [q.x, q.y, q.z, q.w],
+    }
+}
+
+fn state_msg(stamp: Stamp, state: TeleopState, link: LinkStatus) -> StateMsg {
+    let (state, fault) = match state {
+        TeleopState::Disconnected => (StateKind::Disconnected, None),
+        TeleopState::Handshaking => (StateKind::Handshaking, None),
+        TeleopState::Idle => (StateKind::Idle, None),
+        TeleopState::Engaged => (StateKind::Engaged, None),
+        TeleopState::Fault(reason) => (StateKind::Fault, Some(fault(reason))),
+    };
+    let link = match link {
+        LinkStatus::Down => LinkState::Down,
+        LinkStatus::Handshaking => LinkState::Handshaking,
+        LinkStatus::Up => LinkState::Up,
+    };
+    StateMsg {
+        stamp,
+        state,
+        fault,
+        link,
+    }
+}
+
+fn fault(reason: FaultReason) -> Fault {
+    match reason {
+        FaultReason::LinkLost => Fault::LinkLost,
+        FaultReason::TelemetryStale => Fault::TelemetryStale,
+        FaultReason::TrackingError { actuator, error_m } => Fault::TrackingError {
+            actuator: match actuator {
+                Actuator::Leg(i) => ActuatorRef::Leg(i),
+                Actuator::Cable(i) => ActuatorRef::Cable(i),
+            },
+            error_m,
+        },
+        FaultReason::FirmwareFault { flags } => Fault::FirmwareFault { flags },
+        FaultReason::IkFailures { consecutive } => Fault::IkFailures { consecutive },
+    }
+}
+
+fn status(status: IkStatus) -> SolveStatus {
+    match status {
+        IkStatus::Converged => SolveStatus::Converged,
+        IkStatus::NotConverged => SolveStatus::NotConverged,
+        IkStatus::Failed => SolveStatus::Failed,
+    }
+}
+
+fn solution(outcome: &IkOutcome) -> IkSolution {
+    IkSolution {
+        status: status(outcome.status),
+        q_m: outcome.q_m,
+        tau_n: outcome.tau_n,
+        strain: outcome.max_strain,
+        iterations: outcome.iterations,
+    }
+}
+
+fn rejection(r: Rejection) -> RecRejection {
+    match r {
+        Rejection::NotConverged(s) => RecRejection::NotConverged { status: status(s) },
+        Rejection::NonFinite => RecRejection::NonFinite,
+        Rejection::StrainLimit { tube, strain } => RecRejection::StrainLimit { tube, strain },
+        Rejection::LegStroke { leg, q_m } => RecRejection::LegStroke { leg, q_m },
+        Rejection::CableStroke { cable, position_m } => {
+            RecRejection::CableStroke { cable, position_m }
+        }
+        Rejection::LegStep { leg, step_m } => RecRejection::LegStep { leg, step_m },
+        Rejection::CableStep { cable, step_m } => RecRejection::CableStep { cable, step_m },
+        Rejection::DeadlineMissed => RecRejection::DeadlineMissed,
+    }
+}
+
+fn record_event(rec: &Recorder, stamp: Stamp, event: &Event) {
+    let gate = |decision| {
+        rec.record(&GateMsg { stamp, decision });
+    };
+    let faults = |action, reason: &FaultReason| {
+        rec.record(&FaultMsg {
+            stamp,
+            action,
+            fault: fault(*reason),
+        });
+    };
+    match event {
+        Event::StateChanged { .. } => {}
+        Event::FaultLatched(r) => faults(FaultAction::Latched, r),
+        Event::FaultCleared(r) => faults(FaultAction::Cleared, r),
+        Event::ClearRefused(r) => faults(FaultAction::ClearRefused, r),
+        Event::TargetClamped => gate(GateDecision::TargetClamped),
+        Event::StepAccepted {
+            fraction,
+            slid_axes,
+            solves,
+        } => gate(GateDecision::StepAccepted {
+            fraction: *fraction,
+            slid_axes: *slid_axes,
+            solves: *solves,
+        }),
+        Event::StepRejected(r) => gate(GateDecision::StepRejected {
+            reason: rejection(*r),
+        }),
+        Event::JawLimited { jaw, limit } => gate(GateDecision::JawLimited {
+            jaw: *jaw,
+            limit: match limit {
+                JawLimit::Range => JawLimitKind::Range,
+                JawLimit::Gap => JawLimitKind::Gap,
+            },
+        }),
+        Event::JawRejected(r) => gate(GateDecision::JawRejected {
+            reason: rejection(*r),
+        }),
+    }
+}
+
+fn command_msg(stamp: Stamp, report: &TickReport) -> CommandMsg {
+    let c = &report.command;
+    let motion = match c.motion {
+        Motion::Velocity(t) => MotionCommand::Velocity {
+            linear_m_s: [t.linear.x, t.linear.y, t.linear.z],
+            angular_rad_s: [t.angular.x, t.angular.y, t.angular.z],
+        },
+        Motion::DevicePose(pose) => MotionCommand::DevicePose {
+            pose: pose_msg(&pose),
+        },
+    };
+    CommandMsg {
+        stamp,
+        enabled: c.enabled,
+        motion,
+        jaws: c.jaws.map(|j| match j {
+            JawCommand::Hold => JawCommandMsg::Hold,
+            JawCommand::Rate(r) => JawCommandMsg::RateRadS(r),
+            JawCommand::Angle(a) => JawCommandMsg::AngleRad(a),
+        }),
+        clear_fault: c.clear_fault,
+    }
+}
+
+fn input_event(raw: &RawInput) -> Option<InputEvent> {
+    Some(match raw {
+        RawInput::Gamepad(GamepadEvent::Connected) => InputEvent::GamepadConnected,
+        RawInput::Gamepad(GamepadEvent::Disconnected) => InputEvent::GamepadDisconnected,
+        RawInput::Gamepad(GamepadEvent::Axis { axis, value }) => InputEvent::GamepadAxis {
+            axis: format!("{axis:?}"),
+            value: *value,
+        },
+        RawInput::Gamepad(GamepadEvent::Button { button, pressed }) => InputEvent::GamepadButton {
+            button: format!("{button:?}"),
+            pressed: *pressed,
+        },
+        RawInput::Spnav(SpnavEvent::Motion {
+            translation,
+            rotation,
+            period_ms,
+        }) => InputEvent::SpaceMouseMotion {
+            translation: *translation,
+            rotation: *rotation,
+            period_ms: *period_ms,
+        },
+        RawInput::Spnav(SpnavEvent::Button { button, pressed }) => InputEvent::SpaceMouseButton {
+            button_number: *button,
+            pressed: *pressed,
+        },
+        RawInput::Line(line) => {
+            let sample = pcr_teleop::input::pose_stream::PoseSample::parse(line).ok()?;
+            InputEvent::PoseSample {
+                t_s: sample.t_s,
+                pose: pose_msg(&sample.pose()),
+                clutch: sample.clutch,
+                buttons: sample.buttons,
+            }
+        }
+        RawInput::Lost => return None,
+    })
+}

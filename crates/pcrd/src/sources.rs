@@ -1,0 +1,528 @@
+//! Operator input sources at the daemon's edge: each feeds one of pcr-teleop's sans-IO
+//! decoders and yields an [`OperatorCommand`] per tick.
+//!
+//! Device I/O runs off the tick: the gamepad on its own OS thread (gilrs is not
+//! async), spacenavd, the pose stream and stdin as tokio tasks. They hand raw events
+//! to the tick through bounded channels that drop and count when full; the tick
+//! drains them, stamps them with its clock and asks the decoder for the command.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use pcr_teleop::input::gamepad::{AxisId, ButtonId, Gamepad, GamepadEvent, GamepadMapping};
+use pcr_teleop::input::pose_stream::{PoseStream, PoseStreamSettings};
+use pcr_teleop::input::script::{ScriptPlayer, Timeline};
+use pcr_teleop::input::spacemouse::{SpaceMouse, SpaceMouseSettings, SpnavEvent, SpnavFramer};
+use pcr_teleop::OperatorCommand;
+use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncReadExt, BufReader};
+use tokio::sync::mpsc;
+
+/// Which input drives the robot (`--input`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum InputSpec {
+    /// A gamepad through gilrs.
+    Gamepad,
+    /// A SpaceMouse through spacenavd.
+    SpaceMouse,
+    /// Newline-delimited JSON poses on a loopback socket.
+    Pose(PoseAddr),
+    /// Newline-delimited JSON poses on standard input.
+    Stdin,
+    /// A scripted session (timeline file).
+    Script(PathBuf),
+}
+
+/// Where a pose stream listens (loopback only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseAddr {
+    /// `pose:HOST:PORT` or `pose:tcp:HOST:PORT`: one client at a time.
+    Tcp(SocketAddr),
+    /// `pose:udp:HOST:PORT`: one or more lines per datagram.
+    Udp(SocketAddr),
+}
+
+/// A `--input` value that is not one of the forms.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("input `{0}`: expected gamepad, spacemouse, pose:[tcp:|udp:]ADDR (loopback), stdin or script:FILE")]
+pub struct InputSpecError(String);
+
+impl FromStr for InputSpec {
+    type Err = InputSpecError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || InputSpecError(s.to_owned());
+        match s {
+            "gamepad" => return Ok(Self::Gamepad),
+            "spacemouse" => return Ok(Self::SpaceMouse),
+            "stdin" => return Ok(Self::Stdin),
+            _ => {}
+        }
+        if let Some(file) = s.strip_prefix("script:").filter(|f| !f.is_empty()) {
+            return Ok(Self::Script(PathBuf::from(file)));
+        }
+        let addr = s.strip_prefix("pose:").ok_or_else(bad)?;
+        let (udp, addr) = match addr.split_once(':') {
+            Some(("udp", rest)) => (true, rest),
+            Some(("tcp", rest)) => (false, rest),
+            _ => (false, addr),
+        };
+        let addr: SocketAddr = addr.parse().map_err(|_| bad())?;
+        if !addr.ip().is_loopback() {
+            return Err(bad());
+        }
+        Ok(Self::Pose(if udp {
+            PoseAddr::Udp(addr)
+        } else {
+            PoseAddr::Tcp(addr)
+        }))
+    }
+}
+
+/// A raw event from a device task.
+#[derive(Debug, Clone)]
+pub enum RawInput {
+    /// A gamepad event.
+    Gamepad(GamepadEvent),
+    /// A spacenavd event.
+    Spnav(SpnavEvent),
+    /// The device (connection, stream) went away.
+    Lost,
+    /// One line of a pose stream.
+    Line(String),
+}
+
+/// Raw events that may queue between two ticks before new ones are dropped.
+const INPUT_QUEUE: usize = 1024;
+
+/// Counters of an input source.
+#[derive(Debug, Default)]
+pub struct InputCounters {
+    /// Raw events dropped because the tick's queue was full.
+    pub dropped: AtomicU64,
+    /// Lines or packets the decoder refused.
+    pub rejected: AtomicU64,
+}
+
+/// The decoder of the active source.
+#[derive(Debug)]
+enum Decoder {
+    Script(ScriptPlayer),
+    Gamepad(Gamepad),
+    SpaceMouse(SpaceMouse),
+    Pose(PoseStream),
+}
+
+/// The active input source: its decoder and the queue its device task fills.
+#[derive(Debug)]
+pub struct Source {
+    decoder: Decoder,
+    events: Option<mpsc::Receiver<RawInput>>,
+    counters: Arc<InputCounters>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    /// Raw events of the last drain, for the record.
+    pub last_events: Vec<RawInput>,
+}
+
+/// What a source needs from the config.
+#[derive(Debug, Clone)]
+pub struct SourceSettings {
+    /// The gamepad mapping (required for `gamepad`).
+    pub gamepad: Option<GamepadMapping>,
+    /// SpaceMouse settings.
+    pub spacemouse: SpaceMouseSettings,
+    /// spacenavd's socket.
+    pub spacenav_socket: PathBuf,
+    /// Pose stream settings.
+    pub pose_stream: PoseStreamSettings,
+}
+
+/// Why a source could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceError {
+    /// `gamepad` without a mapping.
+    #[error("input gamepad needs [input] gamepad_mapping in the config")]
+    NoGamepadMapping,
+    /// A socket could not be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A script is a timeline, built with [`Source::script`].
+    #[error("a script has no device to start")]
+    NotLive,
+    /// A thread could not be spawned.
+    #[error("cannot start the input thread: {0}")]
+    Spawn(std::io::Error),
+}
+
+impl Source {
+    /// A scripted session.
+    pub fn script(timeline: Timeline) -> Self {
+        Self::with(Decoder::Script(ScriptPlayer::new(timeline)), None)
+    }
+
+    fn with(decoder: Decoder, events: Option<mpsc::Receiver<RawInput>>) -> Self {
+        Self {
+            decoder,
+            events,
+            counters: Arc::new(InputCounters::default()),
+            stop: Arc::new(AtomicBool::new(false)),
+            thread: None,
+            last_events: Vec::new(),
+        }
+    }
+
+    /// Starts the device side of a live source (needs a tokio runtime).
+    pub async fn live(spec: &InputSpec, settings: &SourceSettings) -> Result<Self, SourceError> {
+        let (tx, rx) = mpsc::channel(INPUT_QUEUE);
+        let mut source = match spec {
+            InputSpec::Script(_) => return Err(SourceError::NotLive),
+            InputSpec::Gamepad => {
+                let mapping = settings
+                    .gamepad
+                    .clone()
+                    .ok_or(SourceError::NoGamepadMapping)?;
+                Self::with(Decoder::Gamepad(Gamepad::new(mapping)), Some(rx))
+            }
+            InputSpec::SpaceMouse => Self::with(
+                Decoder::SpaceMouse(SpaceMouse::new(settings.spacemouse.clone())),
+                Some(rx),
+            ),
+            InputSpec::Pose(_) | InputSpec::Stdin => Self::with(
+                Decoder::Pose(PoseStream::new(settings.pose_stream.clone())),
+                Some(rx),
+            ),
+        };
+        let feed = Feed {
+            tx,
+            counters: source.counters.clone(),
+        };
+        match spec {
+            InputSpec::Gamepad => {
+                let stop = source.stop.clone();
+                let thread = std::thread::Builder::new()
+                    .name("pcrd-gamepad".into())
+                    .spawn(move || gamepad_thread(&feed, &stop))
+                    .map_err(SourceError::Spawn)?;
+                source.thread = Some(thread);
+            }
+            InputSpec::SpaceMouse => {
+                tokio::spawn(spacenav_task(settings.spacenav_socket.clone(), feed));
+            }
+            InputSpec::Pose(PoseAddr::Tcp(addr)) => {
+                let listener = tokio::net::TcpListener::bind(addr)
+                    .await
+                    .map_err(|source| SourceError::Bind {
+                        addr: *addr,
+                        source,
+                    })?;
+                tokio::spawn(tcp_task(listener, feed));
+            }
+            InputSpec::Pose(PoseAddr::Udp(addr)) => {
+                let socket = tokio::net::UdpSocket::bind(addr).await.map_err(|source| {
+                    SourceError::Bind {
+                        addr: *addr,
+                        source,
+                    }
+                })?;
+                tokio::spawn(udp_task(socket, feed));
+            }
+            InputSpec::Stdin => {
+                tokio::spawn(async move {
+                    lines_task(tokio::io::stdin(), &feed).await;
+                    feed.send(RawInput::Lost);
+                });
+            }
+            InputSpec::Script(_) => {}
+        }
+        Ok(source)
+    }
+
+    /// Feeds every queued raw event to the decoder, stamped `now`.
+    pub fn drain(&mut self, now: Duration) {
+        self.last_events.clear();
+        let Some(events) = self.events.as_mut() else {
+            return;
+        };
+        while let Ok(event) = events.try_recv() {
+            let accepted = match (&mut self.decoder, &event) {
+                (Decoder::Gamepad(pad), RawInput::Gamepad(e)) => {
+                    pad.handle(now, *e);
+                    true
+                }
+                (Decoder::Gamepad(pad), RawInput::Lost) => {
+                    pad.handle(now, GamepadEvent::Disconnected);
+                    true
+                }
+                (Decoder::SpaceMouse(mouse), RawInput::Spnav(e)) => {
+                    mouse.handle(now, *e);
+                    true
+                }
+                (Decoder::SpaceMouse(mouse), RawInput::Lost) => {
+                    mouse.disconnect();
+                    true
+                }
+                (Decoder::Pose(stream), RawInput::Line(line)) => {
+                    stream.handle_line(now, line).is_ok()
+                }
+                (Decoder::Pose(stream), RawInput::Lost) => {
+                    stream.disconnect();
+                    true
+                }
+                _ => false,
+            };
+            if !accepted {
+                self.counters.rejected.fetch_add(1, Ordering::Relaxed);
+            }
+            self.last_events.push(event);
+        }
+    }
+
+    /// The source's command at `now`.
+    pub fn command(&mut self, now: Duration) -> OperatorCommand {
+        match &mut self.decoder {
+            Decoder::Script(player) => player.command(now),
+            Decoder::Gamepad(pad) => pad.command(now),
+            Decoder::SpaceMouse(mouse) => mouse.command(now),
+            Decoder::Pose(stream) => stream.command(now),
+        }
+    }
+
+    /// True when a scripted session has run to its end (never for live devices).
+    pub fn is_finished(&self, now: Duration) -> bool {
+        matches!(&self.decoder, Decoder::Script(p) if p.is_finished(now))
+    }
+
+    /// True for a scripted session.
+    pub fn is_script(&self) -> bool {
+        matches!(self.decoder, Decoder::Script(_))
+    }
+
+    /// Raw events dropped and decoder rejections so far.
+    pub fn counts(&self) -> (u64, u64) {
+        (
+            self.counters.dropped.load(Ordering::Relaxed),
+            self.counters.rejected.load(Ordering::Relaxed),
+        )
+    }
+}
+
+impl Drop for Source {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// The sending side of a source's queue.
+#[derive(Debug, Clone)]
+struct Feed {
+    tx: mpsc::Sender<RawInput>,
+    counters: Arc<InputCounters>,
+}
+
+impl Feed {
+    fn send(&self, event: RawInput) {
+        if self.tx.try_send(event).is_err() {
+            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+async fn lines_task(reader: impl AsyncRead + Unpin, feed: &Feed) {
+    let mut lines = BufReader::new(reader).lines();
+    while let Ok(Some(line)) = lines.next_line().await {
+        if !line.trim().is_empty() {
+            feed.send(RawInput::Line(line));
+        }
+    }
+}
+
+async fn tcp_task(listener: tokio::net::TcpListener, feed: Feed) {
+    while let Ok((stream, peer)) = listener.accept().await {
+        tracing::info!(%peer, "pose stream connected");
+        lines_task(stream, &feed).await;
+        tracing::warn!(%peer, "pose stream lost");
+        feed.send(RawInput::Lost);
+    }
+}
+
+async fn udp_task(socket: tokio::net::UdpSocket, feed: Feed) {
+    let mut buffer = vec![0u8; 64 * 1024];
+    while let Ok(n) = socket.recv(&mut buffer).await {
+        let text = String::from_utf8_lossy(&buffer[..n]);
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            feed.send(RawInput::Line(line.to_owned()));
+        }
+    }
+}
+
+/// How long to wait before reconnecting to spacenavd.
+const SPACENAV_RETRY: Duration = Duration::from_secs(1);
+
+async fn spacenav_task(socket: PathBuf, feed: Feed) {
+    loop {
+        match tokio::net::UnixStream::connect(&socket).await {
+            Ok(mut stream) => {
+                tracing::info!(socket = %socket.display(), "spacenavd connected");
+                let mut framer = SpnavFramer::default();
+                let mut buffer = [0u8; 512];
+                while let Ok(n) = stream.read(&mut buffer).await {
+                    if n == 0 {
+                        break;
+                    }
+                    for event in framer.push(&buffer[..n]) {
+                        match event {
+                            Ok(e) => feed.send(RawInput::Spnav(e)),
+                            Err(_) => {
+                                feed.counters.rejected.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                }
+                tracing::warn!("spacenavd connection lost");
+                feed.send(RawInput::Lost);
+            }
+            Err(e) => tracing::debug!(socket = %socket.display(), %e, "no spacenavd"),
+        }
+        tokio::time::sleep(SPACENAV_RETRY).await;
+    }
+}
+
+/// The spacenavd socket: `$SPNAV_SOCKET`, else the configured one, else the default.
+pub fn spacenav_socket(configured: Option<PathBuf>) -> PathBuf {
+    std::env::var_os("SPNAV_SOCKET")
+        .map(PathBuf::from)
+        .or(configured)
+        .unwrap_or_else(|| PathBuf::from("/var/run/spnav.sock"))
+}
+
+/// How often the gamepad thread samples every axis (axis events fire only on change,
+/// and the core needs a full sample each tick).
+const AXIS_SAMPLE: Duration = Duration::from_millis(10);
+
+const AXES: [(AxisId, gilrs::Axis); 8] = [
+    (AxisId::LeftStickX, gilrs::Axis::LeftStickX),
+    (AxisId::LeftStickY, gilrs::Axis::LeftStickY),
+    (AxisId::LeftZ, gilrs::Axis::LeftZ),
+    (AxisId::RightStickX, gilrs::Axis::RightStickX),
+    (AxisId::RightStickY, gilrs::Axis::RightStickY),
+    (AxisId::RightZ, gilrs::Axis::RightZ),
+    (AxisId::DPadX, gilrs::Axis::DPadX),
+    (AxisId::DPadY, gilrs::Axis::DPadY),
+];
+
+fn button_id(button: gilrs::Button) -> Option<ButtonId> {
+    use gilrs::Button as B;
+    Some(match button {
+        B::South => ButtonId::South,
+        B::East => ButtonId::East,
+        B::North => ButtonId::North,
+        B::West => ButtonId::West,
+        B::LeftTrigger => ButtonId::LeftTrigger,
+        B::LeftTrigger2 => ButtonId::LeftTrigger2,
+        B::RightTrigger => ButtonId::RightTrigger,
+        B::RightTrigger2 => ButtonId::RightTrigger2,
+        B::Select => ButtonId::Select,
+        B::Start => ButtonId::Start,
+        B::Mode => ButtonId::Mode,
+        B::LeftThumb => ButtonId::LeftThumb,
+        B::RightThumb => ButtonId::RightThumb,
+        B::DPadUp => ButtonId::DPadUp,
+        B::DPadDown => ButtonId::DPadDown,
+        B::DPadLeft => ButtonId::DPadLeft,
+        B::DPadRight => ButtonId::DPadRight,
+        _ => return None,
+    })
+}
+
+fn gamepad_thread(feed: &Feed, stop: &AtomicBool) {
+    let mut gilrs = match gilrs::Gilrs::new() {
+        Ok(gilrs) => gilrs,
+        Err(e) => {
+            tracing::warn!(%e, "no gamepad support: the command stays at stop");
+            return;
+        }
+    };
+    let mut active = gilrs.gamepads().next().map(|(id, _)| id);
+    if active.is_some() {
+        feed.send(RawInput::Gamepad(GamepadEvent::Connected));
+    } else {
+        tracing::info!("no gamepad connected yet");
+    }
+    while !stop.load(Ordering::Relaxed) {
+        while let Some(event) = gilrs.next_event_blocking(Some(AXIS_SAMPLE)) {
+            if let Some(raw) = translate(&mut active, event) {
+                feed.send(RawInput::Gamepad(raw));
+            }
+        }
+        if let Some(pad) = active.map(|id| gilrs.gamepad(id)) {
+            for (axis, gilrs_axis) in AXES {
+                let value = f64::from(pad.value(gilrs_axis));
+                feed.send(RawInput::Gamepad(GamepadEvent::Axis { axis, value }));
+            }
+        }
+    }
+}
+
+fn translate(active: &mut Option<gilrs::GamepadId>, event: gilrs::Event) -> Option<GamepadEvent> {
+    use gilrs::EventType as E;
+    match event.event {
+        E::Connected if active.is_none() => {
+            *active = Some(event.id);
+            Some(GamepadEvent::Connected)
+        }
+        E::Disconnected if *active == Some(event.id) => {
+            *active = None;
+            Some(GamepadEvent::Disconnected)
+        }
+        E::ButtonPressed(b, _) if *active == Some(event.id) => Some(GamepadEvent::Button {
+            button: button_id(b)?,
+            pressed: true,
+        }),
+        E::ButtonReleased(b, _) if *active == Some(event.id) => Some(GamepadEvent::Button {
+            button: button_id(b)?,
+            pressed: false,
+        }),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn input_specs_parse_and_refuse_non_loopback_addresses() {
+        assert_eq!("gamepad".parse(), Ok(InputSpec::Gamepad));
+        assert_eq!(
+            "script:config/demo-session.toml".parse(),
+            Ok(InputSpec::Script("config/demo-session.toml".into()))
+        );
+        assert_eq!(
+            "pose:127.0.0.1:9000".parse(),
+            Ok(InputSpec::Pose(PoseAddr::Tcp(
+                "127.0.0.1:9000".parse().unwrap()
+            )))
+        );
+        assert_eq!(
+            "pose:udp:[::1]:9000".parse(),
+            Ok(InputSpec::Pose(PoseAddr::Udp(
+                "[::1]:9000".parse().unwrap()
+            )))
+        );
+        assert!("pose:10.0.0.1:9000".parse::<InputSpec>().is_err());
+        assert!("script:".parse::<InputSpec>().is_err());
+        assert!("joystick".parse::<InputSpec>().is_err());
+    }
+}

@@ -1,0 +1,120 @@
+//! The operator's one-line live status: state, pose, strain margin, jaw angles, link
+//! rate and the last fault. The tick publishes it into a watch channel (never
+//! blocking); a task prints it a few times a second when stderr is a terminal.
+
+use std::io::{IsTerminal, Write};
+use std::time::Duration;
+
+use pcr_teleop::teleop::Event;
+use pcr_teleop::TeleopState;
+use tokio::sync::watch;
+
+use crate::daemon::TickReport;
+
+/// What the status line shows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StatusLine {
+    /// Daemon time, s.
+    pub time_s: f64,
+    /// The core's state.
+    pub state: String,
+    /// Target position, mm.
+    pub position_mm: [f64; 3],
+    /// Largest tube strain of the last solve, if any.
+    pub max_strain: Option<f64>,
+    /// Commanded jaw angles, deg.
+    pub jaw_deg: [f64; 2],
+    /// Telemetry frames received so far.
+    pub telemetry_frames: u64,
+    /// The most recent fault, as text.
+    pub last_fault: Option<String>,
+}
+
+impl StatusLine {
+    /// The status after `report`, keeping nothing from before except what the core
+    /// carries (the last fault is taken from the state when one is latched).
+    pub fn of(report: &TickReport, jaw_rad: [f64; 2]) -> Self {
+        let t = report.output.target.translation.vector * 1e3;
+        let max_strain = report.ik.map(|ik| {
+            ik.result
+                .accepted
+                .map_or(ik.result.full_outcome.max_strain, |a| a.outcome.max_strain)
+                .into_iter()
+                .fold(0.0, f64::max)
+        });
+        let last_fault = report.output.events.iter().rev().find_map(|e| match e {
+            Event::FaultLatched(reason) => Some(format!("{reason:?}")),
+            _ => None,
+        });
+        let last_fault = last_fault.or_else(|| match report.output.state {
+            TeleopState::Fault(reason) => Some(format!("{reason:?}")),
+            _ => None,
+        });
+        Self {
+            time_s: report.now.as_secs_f64(),
+            state: state_name(report.output.state),
+            position_mm: [t.x, t.y, t.z],
+            max_strain,
+            jaw_deg: jaw_rad.map(f64::to_degrees),
+            telemetry_frames: report.link.counters.telemetry,
+            last_fault,
+        }
+    }
+
+    /// The line as printed.
+    pub fn render(&self, telemetry_hz: f64, strain_limit: f64) -> String {
+        let [x, y, z] = self.position_mm;
+        let margin = self.max_strain.map_or("  -  ".to_owned(), |e| {
+            format!("{:+.2}%", (strain_limit - e) * 100.0)
+        });
+        format!(
+            "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}",
+            self.time_s,
+            self.state,
+            self.jaw_deg[0],
+            self.jaw_deg[1],
+            self.last_fault.as_deref().unwrap_or("-"),
+        )
+    }
+}
+
+fn state_name(state: TeleopState) -> String {
+    match state {
+        TeleopState::Disconnected => "disconnected".into(),
+        TeleopState::Handshaking => "handshaking".into(),
+        TeleopState::Idle => "idle".into(),
+        TeleopState::Engaged => "ENGAGED".into(),
+        TeleopState::Fault(_) => "FAULT".into(),
+    }
+}
+
+/// Refresh period of the printed line.
+const REFRESH: Duration = Duration::from_millis(200);
+
+/// Prints the status line on stderr while it is a terminal, until the sender goes.
+pub async fn print_status(mut status: watch::Receiver<StatusLine>, strain_limit: f64) {
+    if !std::io::stderr().is_terminal() {
+        return;
+    }
+    let mut last_frames = 0u64;
+    let mut last_fault = None;
+    let mut interval = tokio::time::interval(REFRESH);
+    loop {
+        interval.tick().await;
+        if status.has_changed().is_err() {
+            break;
+        }
+        let mut line = status.borrow_and_update().clone();
+        let frames = line.telemetry_frames;
+        let hz = frames.saturating_sub(last_frames) as f64 / REFRESH.as_secs_f64();
+        last_frames = frames;
+        if line.last_fault.is_some() {
+            last_fault.clone_from(&line.last_fault);
+        }
+        line.last_fault.clone_from(&last_fault);
+        let mut err = std::io::stderr().lock();
+        let _ = write!(err, "\r\x1b[2K{}", line.render(hz, strain_limit));
+        let _ = err.flush();
+    }
+    let _ = writeln!(std::io::stderr());
+}
