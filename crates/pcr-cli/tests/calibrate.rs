@@ -2,20 +2,11 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
+
+use common::{assert_success, pcr, repo};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn pcr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pcr"))
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .expect("pcr runs")
-}
 
 /// A scratch copy of the gripper config and a samples file of jaws with pulley diameters
 /// `d1`, `d2` (mm) and home angles `home_deg`, angles = home + differential / d (rad).
@@ -91,11 +82,7 @@ fn write_updates_only_the_calibrated_keys() {
         "--fit-home",
         "--write",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let after = std::fs::read_to_string(&config).unwrap();
     let changed: Vec<(&str, &str)> = before
         .lines()
@@ -119,11 +106,7 @@ fn pcr_config_reload(config: &Path) -> String {
         "--q-mm",
         "0,0,0,0,0,0",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 

@@ -2,24 +2,14 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use common::{assert_success, pcr, scratch};
+
+use std::path::Path;
 
 use pcr_record::messages::{LinkState, Stamp, StateKind, StateMsg};
 use pcr_record::{Recorder, RecorderConfig};
-
-fn pcr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pcr"))
-        .args(args)
-        .output()
-        .expect("pcr runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pcr-record-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// A recording of `ticks` state messages at 25 Hz, leaving out the ticks in `skip`.
 fn write_recording(path: &Path, ticks: u64, skip: &[u64]) {
@@ -49,11 +39,7 @@ fn a_complete_recording_is_summarized_with_exit_0() {
     let file = dir.join("run.mcap");
     write_recording(&file, 50, &[]);
     let out = pcr(&["record", "summarize", file.to_str().unwrap(), "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(json["complete"], true);
     let state = json["channels"]
@@ -99,11 +85,7 @@ fn a_truncated_recording_is_flagged_and_recovered() {
         cut.to_str().unwrap(),
         fixed.to_str().unwrap(),
     ]);
-    assert!(
-        recover.status.success(),
-        "{}",
-        String::from_utf8_lossy(&recover.stderr)
-    );
+    assert_success(&recover);
     assert!(String::from_utf8_lossy(&recover.stdout).contains("recovered"));
     let again = pcr(&["record", "summarize", fixed.to_str().unwrap(), "--json"]);
     let json: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();

@@ -3,22 +3,13 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use common::{assert_success, pcr, repo};
+
+use std::process::Output;
 
 use serde_json::Value;
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn pcr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pcr"))
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .expect("pcr runs")
-}
 
 fn json_of(output: &Output) -> Value {
     let text = String::from_utf8_lossy(&output.stdout);
@@ -44,11 +35,7 @@ fn forward_solve_of_the_prototype_at_home_prints_the_documented_json() {
         "0,0,0,0,0,0",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let json = json_of(&out);
     assert_eq!(json["converged"], true);
     assert_eq!(json["formulation"], "F_qw");
@@ -296,11 +283,7 @@ fn batch_solves_every_line_warm_started_in_order() {
         "--batch",
         batch.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let results: Vec<Value> = String::from_utf8_lossy(&out.stdout)
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -343,11 +326,7 @@ fn a_malformed_batch_line_is_named() {
 #[test]
 fn bench_json_has_the_documented_keys() {
     let out = pcr(&["bench", "--solves", "50", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let json = json_of(&out);
     for scenario in ["published_ik", "teleop_step"] {
         let s = &json[scenario];
