@@ -41,17 +41,24 @@ fn fixture(name: &str, d_mm: [f64; 2], home_deg: [f64; 2]) -> (PathBuf, PathBuf)
     (config, samples)
 }
 
-#[test]
-fn fits_the_diameters_and_leaves_the_file_alone_without_write() {
-    let (config, samples) = fixture("dry", [3.2, 4.1], [0.0, 0.0]);
-    let before = std::fs::read_to_string(&config).unwrap();
-    let out = pcr(&[
+/// Runs `pcr calibrate-jaws` on `config` with `samples` and the `extra` flags.
+fn calibrate(config: &Path, samples: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
         "calibrate-jaws",
         "--config",
         config.to_str().unwrap(),
         "--samples",
         samples.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    pcr(&args)
+}
+
+#[test]
+fn fits_the_diameters_and_leaves_the_file_alone_without_write() {
+    let (config, samples) = fixture("dry", [3.2, 4.1], [0.0, 0.0]);
+    let before = std::fs::read_to_string(&config).unwrap();
+    let out = calibrate(&config, &samples, &[]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -73,15 +80,7 @@ fn fits_the_diameters_and_leaves_the_file_alone_without_write() {
 fn write_updates_only_the_calibrated_keys() {
     let (config, samples) = fixture("write", [3.2, 4.1], [5.0, -2.0]);
     let before = std::fs::read_to_string(&config).unwrap();
-    let out = pcr(&[
-        "calibrate-jaws",
-        "--config",
-        config.to_str().unwrap(),
-        "--samples",
-        samples.to_str().unwrap(),
-        "--fit-home",
-        "--write",
-    ]);
+    let out = calibrate(&config, &samples, &["--fit-home", "--write"]);
     assert_success(&out);
     let after = std::fs::read_to_string(&config).unwrap();
     let changed: Vec<(&str, &str)> = before
@@ -119,25 +118,11 @@ fn bad_samples_are_named_and_change_nothing() {
         "jaw,cable_differential_mm,angle_deg\n1,1.0,10\n3,1.0,10\n",
     )
     .unwrap();
-    let out = pcr(&[
-        "calibrate-jaws",
-        "--config",
-        config.to_str().unwrap(),
-        "--samples",
-        samples.to_str().unwrap(),
-        "--write",
-    ]);
+    let out = calibrate(&config, &samples, &["--write"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("samples.csv:3: jaw must be 1 or 2"));
     std::fs::write(&samples, "jaw,cable_differential_mm,angle_deg\n1,1.0,10\n").unwrap();
-    let too_few = pcr(&[
-        "calibrate-jaws",
-        "--config",
-        config.to_str().unwrap(),
-        "--samples",
-        samples.to_str().unwrap(),
-        "--write",
-    ]);
+    let too_few = calibrate(&config, &samples, &["--write"]);
     assert_eq!(too_few.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&too_few.stderr).contains("jaw 2"),
