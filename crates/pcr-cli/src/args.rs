@@ -14,7 +14,10 @@ const MM: f64 = 1e-3;
 
 /// Arguments of `pcr solve`. Which knowns are given picks the formulation (Table 3.3):
 /// `--q-mm` forward F_qw; `--pose` inverse F_gw; `--q-mm --tau-n` actuation-based wrench
-/// sensing F_qtau; `--pose --q-mm` F_gq; `--pose --tau-n` F_gtau; `--tau-n` F_tauw.
+/// sensing F_qtau; `--pose --q-mm` F_gq; `--pose --tau-n` F_gtau; `--tau-n` F_tauw. F_tauw
+/// has a one-parameter family of solutions on the seed robots (a combination of actuation and
+/// platform motion changes neither tau nor w): the model returns the member nearest its start
+/// (the straight-leg guess, or the previous line of a batch).
 #[derive(Debug, clap::Args)]
 pub struct SolveArgs {
     /// Robot configuration file (config/*.toml).
@@ -35,7 +38,8 @@ pub struct SolveArgs {
     /// end-effector centroid. Zero when absent (for formulations where it is known).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
     pub wrench: Option<Vec<f64>>,
-    /// Actuator forces `tau_i = -n_iz(0)`, one per leg, N (positive: tension).
+    /// Actuator forces `tau_i = -n_iz(0)`, one per leg, N (positive: the actuator pushes,
+    /// the rod in compression).
     #[arg(
         long = "tau-n",
         value_delimiter = ',',

@@ -355,3 +355,55 @@ fn a_weight_on_the_platform_is_shared_as_positive_actuator_forces() {
         assert!((tau - 1.0).abs() < 1e-6, "{json}");
     }
 }
+
+#[test]
+fn force_controlled_forward_returns_a_lifted_member_of_its_family() {
+    // The forces of a loaded F_qw solve, then F_tauw with them: on the sensing robot (no
+    // base plate) the free direction is a rigid lift, so the answer is the F_qw state moved
+    // up by some d: every q and the platform height change by the same d.
+    let wrench = "0.3,-0.2,-1.0,0,0,0";
+    let loaded = json_of(&pcr(&[
+        "solve",
+        "--config",
+        "config/sensing-145.toml",
+        "--q-mm",
+        "1,0,-1,2,0,0",
+        "--wrench",
+        wrench,
+        "--json",
+    ]));
+    assert_eq!(loaded["converged"], true, "{loaded}");
+    let tau = numbers(&loaded["tau_n"]);
+    let tau_text: Vec<String> = tau.iter().map(|t| format!("{t}")).collect();
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/sensing-145.toml",
+        "--tau-n",
+        &tau_text.join(","),
+        "--wrench",
+        wrench,
+        "--json",
+    ]);
+    assert_success(&out);
+    let forced = json_of(&out);
+    assert_eq!(forced["formulation"], "F_tauw");
+    assert_eq!(forced["converged"], true, "{forced}");
+    assert_eq!(numbers(&forced["tau_n"]), tau);
+    let lift: Vec<f64> = numbers(&forced["q_m"])
+        .iter()
+        .zip(numbers(&loaded["q_m"]))
+        .map(|(a, b)| a - b)
+        .collect();
+    let d = lift[0];
+    assert!(lift.iter().all(|x| (x - d).abs() < 1e-8), "{lift:?}");
+    let (p, p_loaded) = (
+        numbers(&forced["pose"]["position_m"]),
+        numbers(&loaded["pose"]["position_m"]),
+    );
+    assert!((p[0] - p_loaded[0]).abs() < 1e-8 && (p[1] - p_loaded[1]).abs() < 1e-8);
+    assert!(
+        (p[2] - p_loaded[2] - d).abs() < 1e-8,
+        "{p:?} vs {p_loaded:?}, d {d}"
+    );
+}

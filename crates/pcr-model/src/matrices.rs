@@ -13,7 +13,7 @@
 use nalgebra::{DMatrix, Matrix3, Matrix6, UnitQuaternion};
 
 use crate::linalg::{lu_factor, lu_solve};
-use crate::residual::{integrate_all, jacobian, residual_len, Var};
+use crate::residual::{integrate_with_jacobian, residual_len, Var};
 use crate::robot::{Robot, RobotState};
 use crate::rod::RodState;
 use crate::solver::Formulation;
@@ -100,11 +100,10 @@ impl MatrixWorkspace {
         if state.legs.len() != n {
             return None;
         }
-        integrate_all(&self.robot, state, &mut self.tips);
-        jacobian(
+        integrate_with_jacobian(
             &self.robot,
             state,
-            &self.tips,
+            &mut self.tips,
             &self.vars,
             &mut self.b_full,
             &mut self.rows_scratch,

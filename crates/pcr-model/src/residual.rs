@@ -114,14 +114,18 @@ fn moved(mut leg: LegState, var: Var, delta: f64) -> LegState {
 /// Tip tangents of rod `i` for its variables `cols`: start tangents from central differences
 /// of the (algebraic) proximal conditions, propagated exactly through the integrator, plus
 /// the tip derivative times the change of free length.
+///
+/// `tip` is the rod's integrated tip; `None` takes it from the tangent pass itself (which
+/// then must run on the model's grid, so that it equals [`Robot::rod_tip`]). Returns the tip.
 fn rod_tip_tangents(
     robot: &Robot,
     i: usize,
     leg: &LegState,
-    tip: &RodState,
+    tip: Option<&RodState>,
     cols: &[(usize, Var)],
+    steps: usize,
     tangents: &mut [RodState; MAX_ROD_VARS],
-) {
+) -> RodState {
     let (start, length) = robot.rod_start(i, leg);
     let mut dlength = [0.0; MAX_ROD_VARS];
     for (t, &(_, var)) in cols.iter().enumerate() {
@@ -146,16 +150,22 @@ fn rod_tip_tangents(
         }
     }
     let model = robot.rod_model();
-    let steps = robot.params().integration_steps;
     macro_rules! propagate {
         ($n:literal) => {
-            if let Some(first) = moving.first_chunk_mut::<$n>() {
-                model.integrate_with_tangents(&start, first, length, steps, |_, _| {});
+            match moving.first_chunk_mut::<$n>() {
+                Some(first) => {
+                    model.integrate_with_tangents(&start, first, length, steps, |_, _| {})
+                }
+                None => robot.rod_tip(i, leg),
             }
         };
     }
-    match count {
-        0 => {}
+    // No tangent to move, or no free length (a NaN tip, see `Robot::rod_tip`): no pass.
+    let pass_tip = match count {
+        _ if count == 0 || length.is_nan() || length <= 0.0 => match tip {
+            Some(tip) => *tip,
+            None => robot.rod_tip(i, leg),
+        },
         1 => propagate!(1),
         2 => propagate!(2),
         3 => propagate!(3),
@@ -163,14 +173,16 @@ fn rod_tip_tangents(
         5 => propagate!(5),
         6 => propagate!(6),
         _ => propagate!(7),
-    }
+    };
     for (tangent, &t) in moving.iter().zip(&owner).take(count) {
         tangents[t] = *tangent;
     }
-    let tip_rate = model.derivative(tip);
+    let tip = tip.copied().unwrap_or(pass_tip);
+    let tip_rate = model.derivative(&tip);
     for (tangent, dl) in tangents.iter_mut().zip(dlength).take(cols.len()) {
         *tangent = tangent.add_scaled(&tip_rate, dl);
     }
+    tip
 }
 
 /// Rows of residual column `column` for a rod-tip tangent: central differences of the
@@ -258,7 +270,62 @@ pub fn jacobian(
     plus: &mut [f64],
     minus: &mut [f64],
 ) {
+    let steps = robot.params().integration_steps;
+    jacobian_on_grid(robot, state, tips, vars, steps, out, plus, minus);
+}
+
+/// [`jacobian`] with the rod tangents integrated on a grid of `steps` steps instead of the
+/// model's: the derivative of a coarser discretisation, which differs from the exact one by
+/// that grid's truncation error. Good enough for Newton directions at a fraction of the cost
+/// (the solver's use); use [`jacobian`] where the derivative itself is the result.
+#[allow(clippy::too_many_arguments)]
+pub fn jacobian_on_grid(
+    robot: &Robot,
+    state: &RobotState,
+    tips: &[RodState],
+    vars: &[Var],
+    steps: usize,
+    out: &mut DMatrix<f64>,
+    plus: &mut [f64],
+    minus: &mut [f64],
+) {
     out.fill(0.0);
+    shared_columns(robot, state, tips, vars, out, plus, minus);
+    for (i, tip) in tips.iter().enumerate() {
+        rod_columns(robot, state, i, Some(tip), vars, steps, out, plus, minus);
+    }
+}
+
+/// [`jacobian`] of a state whose rods are not integrated yet: each rod's tip (written to
+/// `tips`, identical to [`integrate_all`]'s) comes out of its tangent pass, which saves one
+/// integration per rod.
+pub fn integrate_with_jacobian(
+    robot: &Robot,
+    state: &RobotState,
+    tips: &mut [RodState],
+    vars: &[Var],
+    out: &mut DMatrix<f64>,
+    plus: &mut [f64],
+    minus: &mut [f64],
+) {
+    out.fill(0.0);
+    let steps = robot.params().integration_steps;
+    for (i, tip) in tips.iter_mut().enumerate() {
+        *tip = rod_columns(robot, state, i, None, vars, steps, out, plus, minus);
+    }
+    shared_columns(robot, state, tips, vars, out, plus, minus);
+}
+
+/// The wrench (exact) and pose (central differences, no integration) columns.
+fn shared_columns(
+    robot: &Robot,
+    state: &RobotState,
+    tips: &[RodState],
+    vars: &[Var],
+    out: &mut DMatrix<f64>,
+    plus: &mut [f64],
+    minus: &mut [f64],
+) {
     let eq = robot.rows_per_rod() * tips.len();
     for (c, &var) in vars.iter().enumerate() {
         match var {
@@ -267,28 +334,44 @@ pub fn jacobian(
             Var::Gamma(..) | Var::Tau(_) | Var::Q(_) => {}
         }
     }
+}
+
+/// The columns of rod `i`'s variables, from one tangent pass on `steps` steps; `tip` as in
+/// [`rod_tip_tangents`], whose tip it returns.
+#[allow(clippy::too_many_arguments)]
+fn rod_columns(
+    robot: &Robot,
+    state: &RobotState,
+    i: usize,
+    tip: Option<&RodState>,
+    vars: &[Var],
+    steps: usize,
+    out: &mut DMatrix<f64>,
+    plus: &mut [f64],
+    minus: &mut [f64],
+) -> RodState {
     let mut cols = [(0, Var::Pose(0)); MAX_ROD_VARS];
-    let mut tangents = [RodState::zero(); MAX_ROD_VARS];
-    for (i, tip) in tips.iter().enumerate() {
-        let mut count = 0;
-        for (c, &var) in vars.iter().enumerate() {
-            if var.leg() == Some(i) && count < MAX_ROD_VARS {
-                cols[count] = (c, var);
-                count += 1;
-            }
-        }
-        rod_tip_tangents(robot, i, &state.legs[i], tip, &cols[..count], &mut tangents);
-        for (&(c, _), tangent) in cols.iter().zip(&tangents).take(count) {
-            tangent_rows(
-                robot,
-                i,
-                tip,
-                tangent,
-                &state.pose,
-                out.column_mut(c),
-                plus,
-                minus,
-            );
+    let mut count = 0;
+    for (c, &var) in vars.iter().enumerate() {
+        if var.leg() == Some(i) && count < MAX_ROD_VARS {
+            cols[count] = (c, var);
+            count += 1;
         }
     }
+    let cols = &cols[..count];
+    let mut tangents = [RodState::zero(); MAX_ROD_VARS];
+    let tip = rod_tip_tangents(robot, i, &state.legs[i], tip, cols, steps, &mut tangents);
+    for (&(c, _), tangent) in cols.iter().zip(&tangents) {
+        tangent_rows(
+            robot,
+            i,
+            &tip,
+            tangent,
+            &state.pose,
+            out.column_mut(c),
+            plus,
+            minus,
+        );
+    }
+    tip
 }

@@ -60,6 +60,7 @@ struct Strains {
 }
 
 /// `R a^`, column by column: `(R a^) e_j = R (a x e_j)`.
+#[inline]
 fn times_hat(r: &Matrix3<f64>, a: &Vector3<f64>) -> Matrix3<f64> {
     let (c0, c1, c2) = (r.column(0), r.column(1), r.column(2));
     Matrix3::from_columns(&[
@@ -96,6 +97,7 @@ impl RodModel {
     }
 
     /// Body-frame strains `v = Kse^-1 R^T n + e_z` and `u = Kbt^-1 R^T m` (eq. 3.7).
+    #[inline]
     fn strains(&self, y: &RodState) -> Strains {
         let r = &y.rotation;
         Strains {
@@ -108,6 +110,7 @@ impl RodModel {
     }
 
     /// `dy/ds` of eq. 3.7 given the strains of `y`.
+    #[inline]
     fn rate(&self, y: &RodState, strains: &Strains) -> RodState {
         let dp = y.rotation * strains.v;
         RodState {
@@ -119,6 +122,7 @@ impl RodModel {
     }
 
     /// Tangent of the rate along `dy`, given the strains and the rate `k` of `y`.
+    #[inline(always)]
     fn tangent_rate(
         &self,
         y: &RodState,
@@ -184,15 +188,15 @@ impl RodModel {
         let h = length_m / steps as f64;
         let mut y = *start;
         visit(0.0, &y);
-        let mut k = [RodState::zero(); 6];
-        let mut dk = [[RodState::zero(); 6]; N];
+        let mut k = [RodState::zero(); STAGES];
+        let mut dk = [[RodState::zero(); STAGES]; N];
         let strains = self.strains(&y);
         k[0] = self.rate(&y, &strains);
         for (dk, dy) in dk.iter_mut().zip(tangents.iter()) {
             dk[0] = self.tangent_rate(&y, &strains, &k[0], dy);
         }
         for step in 0..steps {
-            for stage in 1..=6 {
+            for stage in 1..=STAGES {
                 let coefficients = &TABLEAU[stage];
                 let mut y_stage = combine(&y, h, &k, coefficients, stage);
                 y_stage.force_n = y.force_n - self.distributed_force_n_per_m * (h * NODES[stage]);
@@ -201,14 +205,14 @@ impl RodModel {
                 for (dk, dy) in dk.iter_mut().zip(tangents.iter_mut()) {
                     let dy_stage = combine(dy, h, dk, coefficients, stage);
                     let dk_stage = self.tangent_rate(&y_stage, &strains, &k_stage, &dy_stage);
-                    if stage < 6 {
+                    if stage < STAGES {
                         dk[stage] = dk_stage;
                     } else {
                         *dy = dy_stage;
                         dk[0] = dk_stage;
                     }
                 }
-                if stage < 6 {
+                if stage < STAGES {
                     k[stage] = k_stage;
                 } else {
                     // First same as last: the new state's derivative starts the next step.
@@ -222,13 +226,16 @@ impl RodModel {
     }
 }
 
+/// Derivative evaluations per step (the stage after them is the next step's first).
+const STAGES: usize = 6;
+
 /// Stage nodes `c_i` of the Dormand-Prince tableau (row sums), as fractions of a step.
-const NODES: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+const NODES: [f64; STAGES + 1] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
 
 /// Dormand-Prince 5(4) tableau: row `i` (1..=5) gives stage `i + 1`'s combination of the
 /// earlier stage derivatives, row 6 the fifth-order weights (whose state is also stage 7).
-const TABLEAU: [[f64; 6]; 7] = [
-    [0.0; 6],
+const TABLEAU: [[f64; STAGES]; STAGES + 1] = [
+    [0.0; STAGES],
     [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
     [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
@@ -261,11 +268,12 @@ const TABLEAU: [[f64; 6]; 7] = [
 /// `y + h * sum(coefficients[j] * k[j])` over the first `count` stage derivatives, except
 /// the internal force: its rate is the constant `-f`, so callers set it exactly (the base
 /// state at stage node `c h` has `n - f c h`; a tangent's force is constant).
+#[inline(always)]
 fn combine(
     y: &RodState,
     h: f64,
-    k: &[RodState; 6],
-    coefficients: &[f64; 6],
+    k: &[RodState; STAGES],
+    coefficients: &[f64; STAGES],
     count: usize,
 ) -> RodState {
     let mut out = *y;

@@ -10,19 +10,26 @@
 //! The Jacobian has the per-rod block structure (each rod integrated once with its tangents,
 //! see [`crate::residual::jacobian`]); its (pseudo-)inverse is kept between solves and
 //! refined by Broyden updates (square systems), and rebuilt when a step fails to reduce the
-//! residual fast enough. A warm start is first moved by a secant/quadratic predictor along
-//! the path of the known inputs. Steps are damped by backtracking, then Levenberg-Marquardt;
-//! failed square solves continue from the last solution (homotopy on the known inputs).
+//! residual fast enough. A warm start is first moved by a predictor along the path of the
+//! known inputs (Lagrange polynomial, up to cubic, through the last solutions; each solution
+//! is refined by one more unverified step for this history, so the predictor extrapolates
+//! solutions, not their convergence noise). Newton directions of square systems use rod
+//! tangents on a coarser grid, exact ones when those do not halve the residual; the residual
+//! always uses the model's grid, so the solution does not depend on it. Steps are damped by
+//! backtracking, then Levenberg-Marquardt; failed square solves continue from the last
+//! solution (homotopy on the known inputs).
 //! Square systems take Newton steps, over-determined ones (e.g. `F_qtau` with `n > 6`)
 //! Gauss-Newton least-squares steps, under-determined ones (e.g. `F_gw` with `n > 6`)
 //! minimum-norm steps in the scaled variables, so the unknowns move as little as possible
-//! from the warm start (the redundancy resolution).
+//! from the warm start (the redundancy resolution). Rank-deficient square systems (e.g.
+//! `F_tauw`, whose Jacobian has a free direction) take truncated minimum-norm steps (Jacobi
+//! SVD) and converge to the member of the solution family nearest the warm start.
 
 use nalgebra::{DMatrix, DVector, Vector6};
 
-use crate::linalg::{lu_factor, lu_solve, normal_product, PseudoInverse};
+use crate::linalg::{lu_factor, lu_solve, normal_product, Inversion, PseudoInverse};
 use crate::residual::{
-    add_to_var, assemble, integrate_all, jacobian, residual_len, row_quantity, Var,
+    add_to_var, assemble, integrate_all, jacobian_on_grid, residual_len, row_quantity, Var,
 };
 use crate::robot::{body_twist, retract_pose, Quantity, Robot, RobotState};
 use crate::rod::RodState;
@@ -167,9 +174,9 @@ pub enum FailureKind {
     Diverged,
     /// No step reduced the residual even with a fresh Jacobian and backtracking.
     Stalled,
-    /// The Jacobian of the unknowns is singular: the knowns do not determine the unknowns.
-    /// `F_tauw` is singular whenever a uniform actuation is a rigid lift that changes no
-    /// actuator force (no base plate, or an unloaded platform).
+    /// No step could be computed: the Jacobian of the unknowns is not finite, or a
+    /// non-square system is rank-deficient. (Rank-deficient square systems such as `F_tauw`
+    /// are solved with minimum-norm steps instead; see the module docs.)
     Singular,
     /// The state does not match the robot (wrong number of legs, non-finite values).
     InvalidInput,
@@ -203,6 +210,9 @@ pub struct Solver {
     jacobian: DMatrix<f64>,
     inverse: DMatrix<f64>,
     inverse_valid: bool,
+    inverse_truncated: bool,
+    use_coarse_jacobian: bool,
+    coarse_jacobian: bool,
     pseudo_inverse: PseudoInverse,
     step: DVector<f64>,
     h_times_y: DVector<f64>,
@@ -218,11 +228,9 @@ pub struct Solver {
     backup: RobotState,
     anchor: RobotState,
     has_anchor: bool,
-    prior: RobotState,
-    has_prior: bool,
-    prior2: RobotState,
-    has_prior2: bool,
-    known_deltas: [Vec<f64>; 3],
+    history: [RobotState; HISTORY],
+    history_len: usize,
+    known_deltas: [Vec<f64>; HISTORY],
     path: RobotState,
     path_trial: RobotState,
 }
@@ -230,6 +238,18 @@ pub struct Solver {
 /// Largest scaled Gauss-Newton step at which a non-square problem counts as solved in the
 /// least-squares sense (the residual cannot be reduced further).
 const LEAST_SQUARES_STATIONARY: f64 = 1e-12;
+
+/// Solutions the predictor extrapolates from (so at most a cubic). With a cubic through the
+/// refined solutions about 60% of the published benchmark's solves converge at the
+/// predicted point without any Newton step; with a quadratic about 1% do.
+const HISTORY: usize = 4;
+
+/// Integration steps of the rod tangents behind the solver's Newton directions (square
+/// systems): a third of the model's grid. The coarse derivative costs a third as much and
+/// only changes the convergence rate by the coarse grid's relative truncation error.
+fn newton_grid_steps(model_steps: usize) -> usize {
+    model_steps.div_ceil(3)
+}
 
 /// A state with no legs (allocates nothing), used to move buffers around.
 fn empty_state() -> RobotState {
@@ -271,6 +291,9 @@ impl Solver {
             jacobian: DMatrix::zeros(rows, cols),
             inverse: DMatrix::zeros(cols, rows),
             inverse_valid: false,
+            inverse_truncated: false,
+            use_coarse_jacobian: true,
+            coarse_jacobian: false,
             pseudo_inverse: PseudoInverse::new(rows, cols),
             step: DVector::zeros(cols),
             h_times_y: DVector::zeros(cols),
@@ -286,10 +309,8 @@ impl Solver {
             backup: blank.clone(),
             anchor: blank.clone(),
             has_anchor: false,
-            prior: blank.clone(),
-            has_prior: false,
-            prior2: blank.clone(),
-            has_prior2: false,
+            history: std::array::from_fn(|_| blank.clone()),
+            history_len: 0,
             known_deltas: std::array::from_fn(|_| Vec::with_capacity(12 + 2 * n)),
             path: blank.clone(),
             path_trial: blank,
@@ -394,78 +415,105 @@ impl Solver {
     pub fn reset(&mut self) {
         self.inverse_valid = false;
         self.has_anchor = false;
-        self.has_prior = false;
-        self.has_prior2 = false;
+        self.history_len = 0;
     }
 
     /// Predictor: when `state` warm-starts from the last solution (its unknowns are the
     /// anchor's) and its known inputs lie on the line of the previous solves' inputs,
-    /// extrapolate the unknowns along that line: quadratically (Lagrange) through the last
-    /// three solutions when they are on the line too, otherwise linearly (secant).
+    /// extrapolate the unknowns along that line with the Lagrange polynomial through the
+    /// refined history (up to [`HISTORY`] solutions, newest first, as long as they lie on the
+    /// line in order): cubic on a long straight path, linear (secant) right after a turn.
     fn predict(&mut self, state: &mut RobotState) {
-        if !(self.has_anchor && self.has_prior && self.unknowns_match_anchor(state)) {
+        if !(self.has_anchor && self.history_len >= 2 && self.unknowns_match_anchor(state)) {
             return;
         }
         let mut deltas = std::mem::take(&mut self.known_deltas);
-        let [new, last, before] = &mut deltas;
-        self.known_delta(&self.anchor, state, new);
-        self.known_delta(&self.prior, &self.anchor, last);
-        let quadratic = self.has_prior2 && {
-            self.known_delta(&self.prior2, &self.prior, before);
-            true
+        let [new, last, rest @ ..] = &mut deltas;
+        self.known_delta(&self.history[0], state, new);
+        self.known_delta(&self.history[1], &self.history[0], last);
+        let Some(c) = along_line(new, last) else {
+            self.known_deltas = deltas;
+            return;
         };
-        let along = |v: &[f64], d: &[f64]| -> Option<f64> {
-            let dd: f64 = d.iter().map(|x| x * x).sum();
-            let vd: f64 = v.iter().zip(d).map(|(x, y)| x * y).sum();
-            let vv: f64 = v.iter().map(|x| x * x).sum();
-            let c = vd / dd;
-            let off_line = vv - 2.0 * c * vd + c * c * dd;
-            (dd > 0.0 && c.abs() <= 4.0 && off_line <= 1e-6 * vv.max(dd)).then_some(c)
-        };
-        let c = along(new, last);
-        let c_before = if quadratic { along(before, last) } else { None };
-        self.known_deltas = deltas;
-        let Some(c) = c else { return };
-        // Lagrange weights on the line parameter: anchor at 0, prior at -1, prior2 at -1-c2.
-        let (w0, w1, w2) = match c_before {
-            Some(c2) if c2 > 0.0 => {
-                let (t1, t2) = (-1.0, -1.0 - c2);
-                (
-                    (c - t1) * (c - t2) / (t1 * t2),
-                    c * (c - t2) / (t1 * (t1 - t2)),
-                    c * (c - t1) / (t2 * (t2 - t1)),
-                )
+        // Line parameters of the history: newest at 0, the one before at -1, then further back.
+        let mut nodes = [0.0; HISTORY];
+        nodes[1] = -1.0;
+        let mut count = 2;
+        for (j, before) in rest.iter_mut().enumerate().take(self.history_len - 2) {
+            self.known_delta(&self.history[j + 2], &self.history[j + 1], before);
+            match along_line(before, last) {
+                Some(spacing) if spacing > 0.0 => {
+                    nodes[count] = nodes[count - 1] - spacing;
+                    count += 1;
+                }
+                _ => break,
             }
-            _ => (1.0 + c, -c, 0.0),
-        };
+        }
+        self.known_deltas = deltas;
+        let weights = lagrange_weights(&nodes[..count], c);
+        self.blend_history(&weights[..count], state);
+    }
+
+    /// Set the unknowns of `state` to the history combined with `weights` (one per entry,
+    /// newest first; poses combined as body twists from the newest).
+    fn blend_history(&self, weights: &[f64], state: &mut RobotState) {
         let (pose, wrench, q, tau) = self.formulation.unknown();
-        let (a, p, p2) = (&self.anchor, &self.prior, &self.prior2);
-        let blend = |x0: f64, x1: f64, x2: f64| w0 * x0 + w1 * x1 + w2 * x2;
+        let history = &self.history[..weights.len()];
+        let blend = |value: &dyn Fn(&RobotState) -> f64| -> f64 {
+            history.iter().zip(weights).map(|(h, w)| w * value(h)).sum()
+        };
         for (i, s) in state.legs.iter_mut().enumerate() {
-            let (l0, l1) = (&a.legs[i], &p.legs[i]);
-            let l2 = if w2 != 0.0 { &p2.legs[i] } else { l1 };
             for k in 0..s.gamma.len() {
-                s.gamma[k] = blend(l0.gamma[k], l1.gamma[k], l2.gamma[k]);
+                s.gamma[k] = blend(&|h| h.legs[i].gamma[k]);
             }
             if q {
-                s.q_m = blend(l0.q_m, l1.q_m, l2.q_m);
+                s.q_m = blend(&|h| h.legs[i].q_m);
             }
             if tau {
-                s.tau_n = blend(l0.tau_n, l1.tau_n, l2.tau_n);
+                s.tau_n = blend(&|h| h.legs[i].tau_n);
             }
         }
+        let newest = &history[0];
         if pose {
-            let mut twist = body_twist(&a.pose, &p.pose) * w1;
-            if w2 != 0.0 {
-                twist += body_twist(&a.pose, &p2.pose) * w2;
+            let mut twist = Vector6::zeros();
+            for (h, w) in history.iter().zip(weights).skip(1) {
+                twist += body_twist(&newest.pose, &h.pose) * *w;
             }
-            state.pose = retract_pose(&a.pose, &twist);
+            state.pose = retract_pose(&newest.pose, &twist);
         }
         if wrench {
-            state.wrench = a.wrench * w0 + p.wrench * w1;
-            if w2 != 0.0 {
-                state.wrench += p2.wrench * w2;
-            }
+            state.wrench = history
+                .iter()
+                .zip(weights)
+                .fold(Vector6::zeros(), |sum, (h, w)| sum + h.wrench * *w);
+        }
+    }
+
+    /// Record a new solution (the state just returned, whose residual is in
+    /// `self.residual`): it becomes the anchor and the newest history entry. The history
+    /// entry is refined by one more step with the current inverse (no integration), which
+    /// removes most of the error a loose tolerance leaves, so the predictor extrapolates
+    /// solutions rather than their convergence noise.
+    fn record_solution(&mut self, solved: &RobotState) {
+        let len = if self.has_anchor { self.history_len } else { 0 };
+        self.history.rotate_right(1);
+        self.history_len = (len + 1).min(HISTORY);
+        self.anchor.clone_from(solved);
+        self.has_anchor = true;
+        if self.inverse_valid {
+            self.inverse.mul_to(&self.residual, &mut self.step);
+            self.step.neg_mut();
+            let history = &mut self.history[0];
+            add_step(
+                &self.vars,
+                &self.column_scale,
+                &self.step,
+                1.0,
+                solved,
+                history,
+            );
+        } else {
+            self.history[0].clone_from(solved);
         }
     }
 
@@ -516,8 +564,8 @@ impl Solver {
         if solved.legs.len() == self.robot.leg_count() {
             self.anchor.clone_from(solved);
             self.has_anchor = true;
-            self.has_prior = false;
-            self.has_prior2 = false;
+            self.history[0].clone_from(solved);
+            self.history_len = 1;
         }
     }
 
@@ -544,6 +592,7 @@ impl Solver {
             });
         }
         self.backup.clone_from(state);
+        self.use_coarse_jacobian = true;
         self.predict(state);
         // Continuation needs consistent intermediate problems, which blended knowns of an
         // over-determined formulation are not: those are solved patiently in one go.
@@ -555,15 +604,7 @@ impl Solver {
         }
         match result {
             Ok(()) => {
-                if self.has_anchor {
-                    // History: prior2 <- prior <- anchor <- solution.
-                    std::mem::swap(&mut self.prior2, &mut self.prior);
-                    self.has_prior2 = self.has_prior;
-                    std::mem::swap(&mut self.prior, &mut self.anchor);
-                    self.has_prior = true;
-                }
-                self.anchor.clone_from(state);
-                self.has_anchor = true;
+                self.record_solution(state);
                 Ok(stats)
             }
             Err(kind) => {
@@ -687,11 +728,23 @@ impl Solver {
     }
 
     fn build_inverse(&mut self, state: &RobotState) -> bool {
-        jacobian(
+        // Square systems only need a Newton direction: tangents on a coarser grid do (the
+        // solution is set by the residual alone). The least-squares point of an
+        // over-determined system depends on the Jacobian itself: exact grid there.
+        let exact = self.robot.params().integration_steps;
+        let square = self.vars.len() == self.residual.len();
+        let steps = if square && self.use_coarse_jacobian {
+            newton_grid_steps(exact)
+        } else {
+            exact
+        };
+        self.coarse_jacobian = steps != exact;
+        jacobian_on_grid(
             &self.robot,
             state,
             &self.tips,
             &self.vars,
+            steps,
             &mut self.jacobian,
             &mut self.rows_scratch,
             &mut self.column_scratch[..self.robot.rows_per_rod()],
@@ -703,26 +756,23 @@ impl Solver {
                 *x *= w * s;
             }
         }
-        self.inverse_valid = self
+        let inversion = self
             .pseudo_inverse
-            .compute(&self.jacobian, &mut self.inverse);
+            .compute_minimum_norm(&self.jacobian, &mut self.inverse);
+        self.inverse_valid = inversion.is_some();
+        self.inverse_truncated = matches!(inversion, Some(Inversion::Truncated { .. }));
         self.inverse_valid
     }
 
     fn apply_step(&mut self, state: &RobotState, scale: f64) {
-        self.trial.clone_from(state);
-        let mut twist = Vector6::zeros();
-        for ((var, s), x) in self
-            .vars
-            .iter()
-            .zip(&self.column_scale)
-            .zip(self.step.iter())
-        {
-            add_to_var(&mut self.trial, &mut twist, *var, scale * s * x);
-        }
-        if twist != Vector6::zeros() {
-            self.trial.pose = retract_pose(&self.trial.pose, &twist);
-        }
+        add_step(
+            &self.vars,
+            &self.column_scale,
+            &self.step,
+            scale,
+            state,
+            &mut self.trial,
+        );
     }
 
     /// Good Broyden update of the stored inverse: `H += (s - H y) s^T H / (s^T H y)`.
@@ -787,6 +837,15 @@ impl Solver {
                 }
                 accepted = self.line_search(state, norm, if fresh { 3 } else { 1 }, square);
             }
+            if fresh && self.coarse_jacobian && !accepted.is_some_and(|(_, t)| t <= 0.5 * norm) {
+                // The coarse derivative is not good enough here (e.g. an ill-conditioned
+                // system): exact tangents from now on in this solve, retry this step.
+                self.use_coarse_jacobian = false;
+                self.inverse_valid = false;
+                if accepted.is_none() {
+                    continue;
+                }
+            }
             let mut damped = false;
             if accepted.is_none() && fresh && patient {
                 accepted = self.levenberg_marquardt(state, norm);
@@ -797,7 +856,9 @@ impl Solver {
                     if square && !fresh {
                         self.broyden_update(scale);
                     }
-                    if damped || (!fresh && trial_norm > 0.5 * norm) {
+                    // A truncated (rank-deficient) inverse is not Broyden-updated: the
+                    // update would mix the free directions back in.
+                    if damped || self.inverse_truncated || (!fresh && trial_norm > 0.5 * norm) {
                         self.inverse_valid = false;
                     }
                     std::mem::swap(&mut self.tips, &mut self.trial_tips);
@@ -871,6 +932,51 @@ impl Solver {
         }
         None
     }
+}
+
+/// `out = from + scale * step`, the step being in the scaled unknowns `vars` (pose
+/// components as a body twist).
+fn add_step(
+    vars: &[Var],
+    column_scale: &[f64],
+    step: &DVector<f64>,
+    scale: f64,
+    from: &RobotState,
+    out: &mut RobotState,
+) {
+    out.clone_from(from);
+    let mut twist = Vector6::zeros();
+    for ((var, s), x) in vars.iter().zip(column_scale).zip(step.iter()) {
+        add_to_var(out, &mut twist, *var, scale * s * x);
+    }
+    if twist != Vector6::zeros() {
+        out.pose = retract_pose(&out.pose, &twist);
+    }
+}
+
+/// Where `v` lies on the line through the origin along `d`: `c` with `v ~ c d`, when `v` is
+/// on that line (to rounding) and not far beyond a few steps.
+fn along_line(v: &[f64], d: &[f64]) -> Option<f64> {
+    let dd: f64 = d.iter().map(|x| x * x).sum();
+    let vd: f64 = v.iter().zip(d).map(|(x, y)| x * y).sum();
+    let vv: f64 = v.iter().map(|x| x * x).sum();
+    let c = vd / dd;
+    let off_line = vv - 2.0 * c * vd + c * c * dd;
+    (dd > 0.0 && c.abs() <= 4.0 && off_line <= 1e-6 * vv.max(dd)).then_some(c)
+}
+
+/// Lagrange weights of the polynomial through distinct `nodes`, evaluated at `t`.
+fn lagrange_weights(nodes: &[f64], t: f64) -> [f64; HISTORY] {
+    let mut weights = [0.0; HISTORY];
+    for (j, (w, &tj)) in weights.iter_mut().zip(nodes).enumerate() {
+        *w = nodes
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| k != j)
+            .map(|(_, &tk)| (t - tk) / (tj - tk))
+            .product();
+    }
+    weights
 }
 
 /// Integrate all rods, assemble the residual into `out`, weight it; the weighted 2-norm

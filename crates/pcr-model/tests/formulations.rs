@@ -3,7 +3,8 @@
 //! failures as values, strain and centrelines, and the integration grid.
 mod support;
 
-use nalgebra::Vector6;
+use nalgebra::{DMatrix, DVector, Vector6};
+use pcr_model::residual::{self, Var};
 use pcr_model::{
     FailureKind, Formulation, LegGeometry, Quantity, Robot, RobotParams, RobotState, Solver,
     SolverOptions,
@@ -87,13 +88,114 @@ fn every_formulation_recovers_the_forward_solution() {
             let mut s = solver(&robot, formulation, &home);
             // The solver only reads its knowns: scramble the unknowns' start from home.
             let stats = s.solve(&mut state);
+            assert!(stats.is_ok(), "{name} {formulation:?}: {stats:?}");
             if formulation == Formulation::ForceTauW {
-                // Uniform actuation is a force-free lift here: q is not determined.
-                assert_eq!(stats.unwrap_err().kind, FailureKind::Singular, "{name}");
+                // A family of solutions (see the test below): converged, knowns kept.
+                assert!(stats.unwrap().residual_norm <= 1.0, "{name}");
+                assert_eq!(state.wrench, truth.wrench, "{name}");
                 continue;
             }
-            assert!(stats.is_ok(), "{name} {formulation:?}: {stats:?}");
             assert_same_solution(&format!("{name} {formulation:?}"), &state, &truth, &robot);
+        }
+    }
+}
+
+/// Scaled unknowns of `formulation` at `state` relative to `from` (pose as a body twist),
+/// in the solver's variables: each divided by its characteristic magnitude.
+fn scaled_change(
+    robot: &Robot,
+    vars: &[Var],
+    from: &RobotState,
+    state: &RobotState,
+) -> DVector<f64> {
+    let twist = body_twist(&from.pose, &state.pose);
+    DVector::from_iterator(
+        vars.len(),
+        vars.iter().map(|&var| {
+            let delta = match var {
+                Var::Gamma(i, k) => state.legs[i].gamma[k] - from.legs[i].gamma[k],
+                Var::Tau(i) => state.legs[i].tau_n - from.legs[i].tau_n,
+                Var::Q(i) => state.legs[i].q_m - from.legs[i].q_m,
+                Var::Pose(j) => twist[j],
+                Var::Wrench(j) => state.wrench[j] - from.wrench[j],
+            };
+            delta / robot.characteristic(var.quantity(robot))
+        }),
+    )
+}
+
+/// Unit null vector of the scaled Jacobian of `formulation` at the solved `state`.
+fn null_direction(robot: &Robot, vars: &[Var], state: &RobotState) -> DVector<f64> {
+    let mut tips: Vec<_> = (0..robot.leg_count())
+        .map(|i| robot.rod_tip(i, &state.legs[i]))
+        .collect();
+    residual::integrate_all(robot, state, &mut tips);
+    let rows = residual::residual_len(robot);
+    let mut j = DMatrix::zeros(rows, vars.len());
+    let (mut plus, mut minus) = (
+        vec![0.0; robot.rows_per_rod()],
+        vec![0.0; robot.rows_per_rod()],
+    );
+    residual::jacobian(robot, state, &tips, vars, &mut j, &mut plus, &mut minus);
+    let options = SolverOptions::default();
+    for (c, var) in vars.iter().enumerate() {
+        let scale = robot.characteristic(var.quantity(robot));
+        for r in 0..rows {
+            j[(r, c)] *= scale / options.tolerance(residual::row_quantity(robot, r));
+        }
+    }
+    let svd = j.svd(false, true);
+    let v_t = svd.v_t.unwrap();
+    let smallest = svd.singular_values.imin();
+    let largest = svd.singular_values.max();
+    assert!(
+        svd.singular_values[smallest] < 1e-9 * largest,
+        "not rank-deficient"
+    );
+    v_t.row(smallest).transpose()
+}
+
+#[test]
+fn force_controlled_forward_takes_the_nearest_member_of_its_family() {
+    for (name, params) in all_robots() {
+        let robot = Robot::new(params).unwrap();
+        let l = robot.params().nominal_length_m;
+        let home = solve_home(&robot);
+        let start = loaded_state(&robot, &home);
+        // Actuator forces the robot does produce: F_qw at a slightly different actuation.
+        let mut moved = start.clone();
+        for (i, leg) in moved.legs.iter_mut().enumerate() {
+            leg.q_m += 1e-4 * l * (i as f64 - 2.0);
+        }
+        solver(&robot, Formulation::ForwardQW, &start)
+            .solve(&mut moved)
+            .unwrap();
+        let mut state = start.clone();
+        for (leg, m) in state.legs.iter_mut().zip(&moved.legs) {
+            leg.tau_n = m.tau_n;
+        }
+        let stats = solver(&robot, Formulation::ForceTauW, &start)
+            .solve(&mut state)
+            .unwrap();
+        assert!(stats.residual_norm <= 1.0, "{name}: {stats:?}");
+        for (leg, m) in state.legs.iter().zip(&moved.legs) {
+            assert_eq!(leg.tau_n, m.tau_n, "{name}: a known changed");
+        }
+        let vars = Formulation::ForceTauW.unknowns(&robot);
+        let free = null_direction(&robot, &vars, &state);
+        // The smallest change from the warm start: nothing along the free direction...
+        let change = scaled_change(&robot, &vars, &start, &state);
+        assert!(change.norm() > 1e-6, "{name}: nothing moved");
+        let along = change.dot(&free).abs() / change.norm();
+        assert!(
+            along < 1e-3,
+            "{name}: {along:e} of the change is along the free direction"
+        );
+        // ...and the F_qw state it came from is another member: they differ along it only.
+        let offset = scaled_change(&robot, &vars, &moved, &state);
+        if offset.norm() > 1e-9 {
+            let along = offset.dot(&free).abs() / offset.norm();
+            assert!(along > 0.99, "{name}: {along} (offset {})", offset.norm());
         }
     }
 }
@@ -373,3 +475,41 @@ round_trip_proptest!(
 );
 round_trip_proptest!(forward_inverse_round_trip_gripper, gripper_pcr(), 0.05, 0.1);
 round_trip_proptest!(forward_inverse_round_trip_sensing, sensing_145(), 0.05, 0.1);
+
+#[test]
+fn gripper_forward_warm_started_from_an_inverse_state_nearby() {
+    // The state of an F_gw solve 0.8 mm to the side, then F_qw back at home actuation.
+    let robot = Robot::new(gripper_pcr()).unwrap();
+    let home = solve_home(&robot);
+    let options = pcr_model::scenario::benchmark_options();
+    let mut inverse = Solver::new(robot.clone(), Formulation::InverseGW, options);
+    inverse.set_anchor(&home);
+    let mut beside = home.clone();
+    beside.pose = nalgebra::Translation3::new(0.8e-3, 0.0, 0.0) * home.pose;
+    inverse.solve(&mut beside).unwrap();
+    let back_home = |state: &RobotState| {
+        let mut s = state.clone();
+        s.legs.iter_mut().for_each(|leg| leg.q_m = 0.0);
+        s
+    };
+    // Directly, without any history (damped steps), at the benchmark's accuracy...
+    let mut direct = back_home(&beside);
+    Solver::new(robot.clone(), Formulation::ForwardQW, options)
+        .solve(&mut direct)
+        .unwrap();
+    assert!(
+        body_twist(&home.pose, &direct.pose).amax() < 1e-7,
+        "{}",
+        direct.pose
+    );
+    // ...and at full accuracy by continuation from the given state declared as anchor.
+    let mut forward = Solver::new(
+        robot.clone(),
+        Formulation::ForwardQW,
+        SolverOptions::default(),
+    );
+    forward.set_anchor(&beside);
+    let mut continued = back_home(&beside);
+    forward.solve(&mut continued).unwrap();
+    assert!(body_twist(&home.pose, &continued.pose).amax() < 1e-9);
+}
