@@ -16,7 +16,7 @@ use pcr_model::scenario::benchmark_options;
 use pcr_model::{Formulation, Robot, RobotState, Solver};
 use pcr_teleop::input::script::Timeline;
 use pcr_teleop::{Setpoints, TeleopState};
-use pcrd::app::{BoardPort, Daemon, Prepared};
+use pcrd::app::{BoardPort, Daemon, Prepared, TimedInput};
 use pcrd::daemon::{StopReason, TickObserver, TickReport};
 use pcrd::sources::InputSpec;
 
@@ -49,7 +49,7 @@ pub fn prepared(input: InputSpec, timeline: Option<Timeline>, tick_hz: Option<f6
         params: config.robot.params,
         session,
         input,
-        timeline,
+        timed: timeline.map(TimedInput::Script),
     }
 }
 

@@ -28,6 +28,27 @@ pub enum RecordError {
         /// The file.
         path: PathBuf,
     },
+    /// The recording has no channel with this topic (not a pcrd recording, or one
+    /// that never had the channel).
+    #[error("{}: no `{topic}` channel", path.display())]
+    MissingChannel {
+        /// The file.
+        path: PathBuf,
+        /// The topic looked for.
+        topic: &'static str,
+    },
+    /// A message is not the JSON its channel's schema describes.
+    #[error("{}: `{topic}` message {sequence}: {reason}", path.display())]
+    BadMessage {
+        /// The file.
+        path: PathBuf,
+        /// Its channel's topic.
+        topic: &'static str,
+        /// The message's MCAP sequence number.
+        sequence: u32,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The live-view server could not start or register a channel.
     #[error("live view: {0}")]
     LiveView(String),

@@ -5,12 +5,14 @@
 //! with [`scene::RobotView`]) and hands them to a [`Recorder`], which never blocks the
 //! tick: a writer thread writes them to an MCAP file, every channel JSON with a JSON
 //! Schema derived from the types, and publishes the same bytes to the live view. The
-//! `pcr record` tools call [`summarize`] and [`recover`]. See `API.md`.
+//! `pcr record` tools call [`summarize`] and [`recover`]; [`read_messages`] reads a
+//! channel back (the daemon's replay). See `API.md`.
 
 pub mod channel;
 mod error;
 mod live;
 pub mod messages;
+mod read;
 mod recorder;
 mod recover;
 mod scan;
@@ -23,6 +25,7 @@ pub use channel::{Channel, Message};
 pub use error::RecordError;
 pub use live::{LiveViewConfig, LOOPBACK};
 pub use messages::Stamp;
+pub use read::{read_messages, read_session};
 pub use recorder::{RecordStats, Recorder, RecorderConfig, SESSION_METADATA};
 pub use recover::{recover, RecoveryReport};
 pub use summary::{summarize, ChannelSummary, RecordingSummary, TickRange};

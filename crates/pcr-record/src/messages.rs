@@ -477,4 +477,7 @@ pub enum InputEvent {
         /// Clear a latched fault.
         clear_fault: bool,
     },
+    /// The device or its connection went away (gamepad thread, spacenavd socket,
+    /// pose-stream client, stdin): the source's command is stop from here.
+    SourceLost,
 }

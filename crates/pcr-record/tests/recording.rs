@@ -75,6 +75,53 @@ fn summary_counts_every_channel_and_finds_no_missing_tick() {
 }
 
 #[test]
+fn read_messages_gives_one_channel_back_as_written_and_names_what_is_wrong() {
+    let (_dir, path, stats) = session("read.mcap");
+    let setpoints: Vec<SetpointsMsg> = pcr_record::read_messages(&path).unwrap();
+    assert_eq!(setpoints.len() as u64, stats.written["/pcr/setpoints"]);
+    for (tick, m) in setpoints.iter().enumerate() {
+        assert_eq!(m.seq, tick as u64);
+        // Bit for bit: a replay depends on it.
+        assert_eq!(m.legs_m, common::leg_setpoints(tick as u64));
+    }
+    let session = pcr_record::read_session(&path).unwrap();
+    assert_eq!(session["config"], "config/gripper-pcr.toml");
+
+    // The magic and nothing readable: no channel.
+    let (_other, damaged) = temp_path("damaged.mcap");
+    std::fs::write(&damaged, [mcap::MAGIC, b"junk"].concat()).unwrap();
+    match pcr_record::read_messages::<StateMsg>(&damaged) {
+        Err(RecordError::MissingChannel { topic, .. }) => assert_eq!(topic, "/pcr/state"),
+        other => panic!("expected a missing channel, got {other:?}"),
+    }
+    // A /pcr/state message that is not a state.
+    let (_third, bad) = temp_path("bad.mcap");
+    let file = std::io::BufWriter::new(std::fs::File::create(&bad).unwrap());
+    let mut writer = mcap::Writer::new(file).unwrap();
+    let channel = writer
+        .add_channel(0, "/pcr/state", "json", &Default::default())
+        .unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: channel,
+        sequence: 3,
+        log_time: 0,
+        publish_time: 0,
+    };
+    writer
+        .write_to_known_channel(&header, b"{\"tick\":1}")
+        .unwrap();
+    writer.finish().unwrap();
+    drop(writer);
+    match pcr_record::read_messages::<StateMsg>(&bad) {
+        Err(e @ RecordError::BadMessage { .. }) => {
+            let text = e.to_string();
+            assert!(text.contains("`/pcr/state` message 3"), "{text}");
+        }
+        other => panic!("expected a bad message, got {other:?}"),
+    }
+}
+
+#[test]
 fn messages_read_back_with_the_mcap_crate_as_written() {
     let (_dir, path, _) = session("roundtrip.mcap");
     let bytes = std::fs::read(&path).unwrap();

@@ -45,4 +45,11 @@ pub trait InverseKinetostatics {
     /// Solves for the leg displacements that put the end effector at `target`
     /// (base frame).
     fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome;
+
+    /// The gate passed the most recent solve: the search commands it unless a later
+    /// solve of the same search passes too, so after a search the last solve reported
+    /// here is the accepted one. A solver that holds more than the [`IkOutcome`] (the
+    /// daemon samples the rod centrelines of the accepted solution) keeps its copy
+    /// here. Default: nothing to keep.
+    fn keep_accepted(&mut self) {}
 }

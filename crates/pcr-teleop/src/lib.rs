@@ -27,7 +27,7 @@
 //!  Teleop::complete(pending, result)                                 (tick thread)
 //!        re-gate; accept pose and q or hold; cables = legs + jaw wrap
 //!                         ▼
-//!  TickOutput { state, target, setpoints, events } ─► link, record
+//!  TickOutput { state, target, setpoints, fault ack, events } ─► link, record
 //! ```
 //!
 //! The target never runs ahead of what was accepted: each tick integrates from the last

@@ -190,6 +190,9 @@ fn try_pose<S: InverseKinetostatics + ?Sized>(
         outcome,
         cables_m,
     });
+    if verdict.is_ok() {
+        solver.keep_accepted();
+    }
     Attempt { outcome, verdict }
 }
 
@@ -205,11 +208,28 @@ mod tests {
     /// x = 2.5 mm.
     struct Linear {
         calls: u32,
+        last: Option<Isometry3<f64>>,
+        kept: Option<Isometry3<f64>>,
+    }
+
+    impl Linear {
+        fn new() -> Self {
+            Self {
+                calls: 0,
+                last: None,
+                kept: None,
+            }
+        }
     }
 
     impl InverseKinetostatics for Linear {
+        fn keep_accepted(&mut self) {
+            self.kept = self.last;
+        }
+
         fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
             self.calls += 1;
+            self.last = Some(*target);
             let x = target.translation.x;
             IkOutcome {
                 status: IkStatus::Converged,
@@ -241,16 +261,17 @@ mod tests {
 
     #[test]
     fn a_passing_step_costs_one_solve() {
-        let mut solver = Linear { calls: 0 };
+        let mut solver = Linear::new();
         let r = search_step(&mut solver, &job(0.0, 0.0001));
         assert_eq!((r.job_id, r.solves, solver.calls), (7, 1, 1));
         assert_eq!(r.full_rejection, None);
         assert_eq!(r.accepted.map(|a| a.fraction), Some(1.0));
+        assert_eq!(solver.kept, r.accepted.map(|a| a.pose));
     }
 
     #[test]
     fn a_step_into_the_strain_limit_advances_as_far_as_bisection_allows() {
-        let mut solver = Linear { calls: 0 };
+        let mut solver = Linear::new();
         // From 2.4 mm a 0.17 mm step would reach strain 0.0257.
         let r = search_step(&mut solver, &job(0.0024, 0.00257));
         assert!(matches!(
@@ -264,11 +285,14 @@ mod tests {
         assert!((accepted.pose.translation.vector - Vector3::new(x, 0.0, 0.0)).norm() < 1e-12);
         // Four bisections, then the x remainder alone (which fails).
         assert_eq!((r.solves, accepted.slid_axes), (6, 0));
+        // The solver was told which solve was accepted, not just the last one.
+        assert_eq!(solver.kept, Some(accepted.pose));
+        assert_ne!(solver.last, Some(accepted.pose));
     }
 
     #[test]
     fn a_step_faster_than_the_actuator_is_cut_to_its_speed() {
-        let mut solver = Linear { calls: 0 };
+        let mut solver = Linear::new();
         let r = search_step(&mut solver, &job(0.0, 0.0007));
         assert!(matches!(r.full_rejection, Some(Rejection::LegStep { .. })));
         assert_eq!(r.accepted.unwrap().fraction, 0.25);
@@ -276,15 +300,16 @@ mod tests {
 
     #[test]
     fn a_step_with_no_passing_fraction_holds() {
-        let mut solver = Linear { calls: 0 };
+        let mut solver = Linear::new();
         let r = search_step(&mut solver, &job(0.0025, 0.003));
         assert_eq!(r.accepted, None);
         assert_eq!(r.solves, 6);
+        assert_eq!(solver.kept, None);
     }
 
     #[test]
     fn a_diagonal_push_into_a_limit_slides_along_it() {
-        let mut solver = Linear { calls: 0 };
+        let mut solver = Linear::new();
         let mut j = job(0.0025 - 1e-9, 0.0026);
         j.to.translation.y = 0.0001;
         let r = search_step(&mut solver, &j);
@@ -299,5 +324,6 @@ mod tests {
             "x stays at the limit"
         );
         assert_eq!(r.solves, 1 + 4 + 2);
+        assert_eq!(solver.kept, Some(accepted.pose));
     }
 }

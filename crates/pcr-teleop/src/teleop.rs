@@ -10,7 +10,10 @@
 //! States: `Disconnected → Handshaking → Idle ⇄ Engaged`, and `Fault` latched by link
 //! loss, stale telemetry, tracking error, a firmware fault or repeated IK failure. A
 //! fault clears only on the operator's request with the deadman released and the cause
-//! gone; moving again takes a fresh deadman press, as after every reconnect.
+//! gone: one press asks, and the fault clears as soon as the cause is gone (the board
+//! clears its fault flags once the daemon has acknowledged them), or the request is
+//! refused when the cause outlasts the telemetry timeout. Moving again takes a fresh
+//! deadman press, as after every reconnect.
 
 use std::time::Duration;
 
@@ -234,7 +237,7 @@ pub enum Event {
     FaultLatched(FaultReason),
     /// The operator cleared this fault.
     FaultCleared(FaultReason),
-    /// A clear request was refused because this condition persists.
+    /// A clear request was refused because this condition outlasted its wait.
     ClearRefused(FaultReason),
     /// The proposed target was moved into the configured workspace.
     TargetClamped,
@@ -276,6 +279,7 @@ pub struct TickInput {
 pub struct Plan {
     /// The step to search on the IK thread, when there is one.
     pub job: Option<IkJob>,
+
     /// Hand back to [`Teleop::complete`].
     pub pending: PendingTick,
 }
@@ -285,6 +289,7 @@ pub struct Plan {
 pub struct PendingTick {
     events: Vec<Event>,
     job_id: Option<u64>,
+    acknowledge_board_faults: bool,
 }
 
 /// What a tick produced.
@@ -296,6 +301,10 @@ pub struct TickOutput {
     pub target: Isometry3<f64>,
     /// The setpoints to send (whenever the link is up, holding when not engaged).
     pub setpoints: Option<Setpoints>,
+    /// Send the board its fault acknowledgement (FAULT_ACK) before the setpoints: the
+    /// operator asked to clear a fault while the board reports fault flags, which it
+    /// clears once acknowledged; the fault here clears when telemetry shows them gone.
+    pub acknowledge_board_faults: bool,
     /// This tick's IK search (full solve, accepted step) when there was one and it
     /// answered in time, for the record's `/pcr/ik`.
     pub search: Option<StepResult>,
@@ -317,6 +326,8 @@ pub struct Teleop {
     engaged: bool,
     armed: bool,
     clear_was_held: bool,
+    /// A clear request waiting for its cause to go, until this time.
+    clear_pending_until: Option<Duration>,
     reported: TeleopState,
     accepted: Isometry3<f64>,
     legs_m: [f64; LEGS],
@@ -350,6 +361,7 @@ impl Teleop {
             engaged: false,
             armed: false,
             clear_was_held: false,
+            clear_pending_until: None,
             reported: TeleopState::Disconnected,
             accepted: home,
             legs_m: [0.0; LEGS],
@@ -409,7 +421,7 @@ impl Teleop {
             self.observe_telemetry(telemetry, &mut events);
         }
         self.check_telemetry_fresh(now, &mut events);
-        self.handle_clear(now, &input.command, &mut events);
+        let acknowledge_board_faults = self.handle_clear(now, &input.command, &mut events);
         self.update_engagement(&input.command);
         let job = if self.engaged {
             self.command_jaws(&input.command, &mut events);
@@ -423,6 +435,7 @@ impl Teleop {
             pending: PendingTick {
                 events,
                 job_id: job.map(|j| j.id),
+                acknowledge_board_faults,
             },
             job,
         }
@@ -453,6 +466,7 @@ impl Teleop {
             state: self.state(),
             target: self.accepted,
             setpoints,
+            acknowledge_board_faults: pending.acknowledge_board_faults,
             search,
             events,
         }
@@ -549,24 +563,49 @@ impl Teleop {
         }
     }
 
-    /// Clears the latched fault on a rising edge of the clear request, deadman up.
-    fn handle_clear(&mut self, now: Duration, command: &OperatorCommand, events: &mut Vec<Event>) {
+    /// A rising edge of the clear request (deadman up) asks to clear the latched
+    /// fault; it clears on the first tick its cause is gone, within the telemetry
+    /// timeout (the board's acknowledgement of its own faults shows in its next
+    /// telemetry), and is refused after that. Holding the deadman or losing the link
+    /// cancels the request; a new press starts a new wait. True when the board's
+    /// faults are to be acknowledged now (a press while its telemetry flags faults).
+    fn handle_clear(
+        &mut self,
+        now: Duration,
+        command: &OperatorCommand,
+        events: &mut Vec<Event>,
+    ) -> bool {
         let pressed = command.clear_fault && !self.clear_was_held;
         self.clear_was_held = command.clear_fault;
         let Some(fault) = self
             .fault
-            .filter(|_| pressed && !command.enabled && self.link == LinkStatus::Up)
+            .filter(|_| !command.enabled && self.link == LinkStatus::Up)
         else {
-            return;
+            self.clear_pending_until = None;
+            return false;
         };
-        if let Some(persisting) = self.persisting_cause(now) {
-            events.push(Event::ClearRefused(persisting));
-            return;
+        if pressed {
+            let wait = Duration::from_millis(self.settings.telemetry_timeout_ms);
+            self.clear_pending_until = Some(now + wait);
         }
-        self.fault = None;
-        self.tracking_strikes = 0;
-        self.ik_failures = 0;
-        events.push(Event::FaultCleared(fault));
+        let Some(until) = self.clear_pending_until else {
+            return false;
+        };
+        match self.persisting_cause(now) {
+            None => {
+                self.fault = None;
+                self.clear_pending_until = None;
+                self.tracking_strikes = 0;
+                self.ik_failures = 0;
+                events.push(Event::FaultCleared(fault));
+            }
+            Some(persisting) if now >= until => {
+                self.clear_pending_until = None;
+                events.push(Event::ClearRefused(persisting));
+            }
+            Some(_) => {}
+        }
+        pressed && self.telemetry.is_some_and(|t| t.fault_flags != 0)
     }
 
     fn persisting_cause(&self, now: Duration) -> Option<FaultReason> {

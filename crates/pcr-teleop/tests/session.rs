@@ -179,7 +179,7 @@ fn rejections_carry_their_reason() {
 }
 
 #[test]
-fn stale_telemetry_latches_a_fault_that_clears_only_when_fresh_and_needs_a_new_press() {
+fn stale_telemetry_latches_a_fault_and_a_clear_waits_the_telemetry_timeout_for_it() {
     let mut bench = Bench::new(StewartGough::new());
     bench.connect();
     bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
@@ -192,18 +192,37 @@ fn stale_telemetry_latches_a_fault_that_clears_only_when_fresh_and_needs_a_new_p
     assert_eq!(states[..2], [TeleopState::Engaged, TeleopState::Engaged]);
     assert_eq!(states[3], TeleopState::Fault(FaultReason::TelemetryStale));
     let held = bench.last.unwrap();
-    let out = bench.tick(clear());
-    assert!(out
+    // A press while the telemetry stays away: refused once the 120 ms wait is over.
+    let waits: Vec<_> = (0..4)
+        .map(|k| {
+            bench.tick(if k == 0 {
+                clear()
+            } else {
+                OperatorCommand::stop()
+            })
+        })
+        .collect();
+    assert!(
+        !waits[0].acknowledge_board_faults,
+        "no board fault to acknowledge"
+    );
+    for out in &waits[..3] {
+        assert!(out.events.is_empty(), "{:?}", out.events);
+        assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m, "a fault holds");
+    }
+    assert!(waits[3]
         .events
         .contains(&Event::ClearRefused(FaultReason::TelemetryStale)));
-    assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m, "a fault holds");
+    // Another single press: the telemetry is back within the wait, and the fault
+    // clears without a second press.
+    bench.tick(clear());
     bench.telemetry_on = true;
-    bench.tick(OperatorCommand::stop());
-    let out = bench.tick(clear());
+    let out = bench.tick(OperatorCommand::stop());
     assert!(out
         .events
         .contains(&Event::FaultCleared(FaultReason::TelemetryStale)));
     assert_eq!(out.state, TeleopState::Idle);
+    assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m);
     assert_eq!(
         bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state,
         TeleopState::Engaged
@@ -253,7 +272,7 @@ fn a_board_reset_mid_session_is_a_link_loss() {
 }
 
 #[test]
-fn a_firmware_fault_latches_and_cannot_be_cleared_while_flagged() {
+fn a_firmware_fault_clears_with_one_press_once_the_board_confirms() {
     let mut bench = Bench::new(StewartGough::new());
     bench.connect();
     bench.fault_flags = 0b100;
@@ -262,13 +281,83 @@ fn a_firmware_fault_latches_and_cannot_be_cleared_while_flagged() {
         out.state,
         TeleopState::Fault(FaultReason::FirmwareFault { flags: 4 })
     );
+    let held = out.setpoints.unwrap();
     bench.tick(OperatorCommand::stop());
-    assert!(bench.tick(clear()).events.contains(&Event::ClearRefused(
-        FaultReason::FirmwareFault { flags: 4 }
-    )));
+    // One press: the board still reports the fault on this tick (the daemon sends
+    // FAULT_ACK now), so the core waits for it.
+    let out = bench.tick(clear());
+    assert_eq!(
+        out.state,
+        TeleopState::Fault(FaultReason::FirmwareFault { flags: 4 })
+    );
+    assert!(out.events.is_empty(), "{:?}", out.events);
+    assert!(
+        out.acknowledge_board_faults,
+        "the board is acknowledged at once"
+    );
+    // The board's next telemetry has the flags cleared: the fault clears, and the
+    // robot still holds until the operator engages again.
     bench.fault_flags = 0;
+    let out = bench.tick(OperatorCommand::stop());
+    assert!(!out.acknowledge_board_faults, "acknowledged once");
+    assert!(out
+        .events
+        .contains(&Event::FaultCleared(FaultReason::FirmwareFault {
+            flags: 4
+        })));
+    assert_eq!(out.state, TeleopState::Idle);
+    assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m);
+    assert_eq!(
+        bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state,
+        TeleopState::Engaged
+    );
+}
+
+#[test]
+fn a_firmware_fault_still_flagged_after_the_wait_is_refused_and_stays_latched() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.fault_flags = 0b1;
     bench.tick(OperatorCommand::stop());
-    assert_eq!(bench.tick(clear()).state, TeleopState::Idle);
+    let refused = Event::ClearRefused(FaultReason::FirmwareFault { flags: 1 });
+    let events: Vec<Event> = (0..5)
+        .flat_map(|k| {
+            bench
+                .tick(if k == 0 {
+                    clear()
+                } else {
+                    OperatorCommand::stop()
+                })
+                .events
+        })
+        .collect();
+    assert_eq!(events, vec![refused]);
+    // Flags that clear after the refusal do not clear the fault by themselves.
+    bench.fault_flags = 0;
+    for _ in 0..3 {
+        assert_eq!(
+            bench.tick(OperatorCommand::stop()).state,
+            TeleopState::Fault(FaultReason::FirmwareFault { flags: 1 })
+        );
+    }
+}
+
+#[test]
+fn holding_the_deadman_cancels_a_pending_clear() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    bench.fault_flags = 0b10;
+    bench.tick(OperatorCommand::stop());
+    bench.tick(clear());
+    bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    bench.fault_flags = 0;
+    for _ in 0..3 {
+        let out = bench.tick(OperatorCommand::stop());
+        assert_eq!(
+            out.state,
+            TeleopState::Fault(FaultReason::FirmwareFault { flags: 2 })
+        );
+    }
 }
 
 #[test]

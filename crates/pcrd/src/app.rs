@@ -12,9 +12,10 @@ use tokio::sync::watch;
 
 use crate::cli::{Args, EXIT_CONFIG, EXIT_OK, EXIT_RUNTIME};
 use crate::daemon::{StopReason, TickLoop, TickObserver, TickStats};
-use crate::ik::{IkThread, ModelIk};
+use crate::ik::{IkThread, ModelIk, Rods};
 use crate::link::{Link, LinkOptions};
 use crate::record::{RecordOptions, TickRecorder};
+use crate::replay::{RecordedSource, Replay, TICK_HZ_KEY};
 use crate::sources::{spacenav_socket, InputSpec, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
 
@@ -49,6 +50,15 @@ fn runtime(e: impl std::fmt::Display) -> AppError {
     AppError::Runtime(e.to_string())
 }
 
+/// A session whose input is a timeline rather than a device.
+#[derive(Debug, Clone)]
+pub enum TimedInput {
+    /// A scripted session.
+    Script(pcr_teleop::input::script::Timeline),
+    /// The input of a recording.
+    Replay(Replay),
+}
+
 /// Everything loaded and checked before anything starts.
 #[derive(Debug, Clone)]
 pub struct Prepared {
@@ -58,8 +68,8 @@ pub struct Prepared {
     pub session: Session,
     /// The input source.
     pub input: InputSpec,
-    /// The timeline when the input is a script.
-    pub timeline: Option<pcr_teleop::input::script::Timeline>,
+    /// The timeline when the input is a script or a replay.
+    pub timed: Option<TimedInput>,
 }
 
 /// Loads the config, applies the command line and validates the result.
@@ -79,11 +89,16 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
         Some(spec) => spec.clone(),
         None => configured_input(&args.config, &session)?,
     };
-    let timeline = match &input {
-        InputSpec::Script(file) => Some(pcr_config::load_timeline(file)?),
+    let timed = match &input {
+        InputSpec::Script(file) => Some(TimedInput::Script(pcr_config::load_timeline(file)?)),
+        InputSpec::Replay(file) => Some(TimedInput::Replay(
+            Replay::load(file).map_err(|e| AppError::Config(e.to_string()))?,
+        )),
         _ => None,
     };
-    if input == InputSpec::Gamepad && session.gamepad.is_none() {
+    let replays_gamepad =
+        matches!(&timed, Some(TimedInput::Replay(r)) if r.source == RecordedSource::Gamepad);
+    if (input == InputSpec::Gamepad || replays_gamepad) && session.gamepad.is_none() {
         return Err(AppError::Config(format!(
             "{}: key `input.gamepad_mapping`: the gamepad input needs a mapping file",
             args.config.display()
@@ -93,7 +108,7 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
         params: config.robot.params,
         session,
         input,
-        timeline,
+        timed,
     })
 }
 
@@ -105,6 +120,7 @@ fn configured_input(config: &Path, session: &Session) -> Result<InputSpec, AppEr
         .map_err(|e| AppError::Config(format!("{}: key `input.source`: {e}", config.display())))?;
     Ok(match spec {
         InputSpec::Script(file) => InputSpec::Script(relative_to(config, &file)),
+        InputSpec::Replay(file) => InputSpec::Replay(relative_to(config, &file)),
         other => other,
     })
 }
@@ -164,13 +180,15 @@ impl Daemon {
             params,
             session,
             input,
-            timeline,
+            timed,
         } = prepared;
         let origin = Instant::now();
         let period = Duration::from_secs_f64(1.0 / session.teleop.tick_hz);
         let (solver, home) = ModelIk::at_home(params).map_err(runtime)?;
         let core = Teleop::new(session.teleop.clone(), home)
             .map_err(|e| AppError::Config(format!("[teleop]: {e}")))?;
+        let mut rods = Rods::default();
+        solver.sample_rods(&mut rods);
         let ik = IkThread::spawn(solver).map_err(runtime)?;
         let mut link_section = session.link.clone();
         let emulator = if board == BoardPort::Emulate {
@@ -204,11 +222,13 @@ impl Daemon {
             origin,
         ))
         .map_err(runtime)?;
-        let source = match (&input, timeline) {
-            (_, Some(timeline)) => Source::script(timeline),
-            (spec, None) => Source::live(spec, &source_settings(&session))
-                .await
-                .map_err(runtime)?,
+        let settings = source_settings(&session);
+        let source = match timed {
+            Some(TimedInput::Script(timeline)) => Source::script(timeline),
+            Some(TimedInput::Replay(replay)) => {
+                Source::replay(replay, period, &settings).map_err(runtime)?
+            }
+            None => Source::live(&input, &settings).await.map_err(runtime)?,
         };
         let (status, status_rx) = watch::channel(StatusLine::default());
         let printer = tokio::spawn(print_status(status_rx, session.teleop.gate.strain_limit));
@@ -221,6 +241,8 @@ impl Daemon {
                 period,
                 origin,
                 status,
+                rods,
+                spare_rods: Rods::default(),
             },
             emulator,
             printer,
@@ -318,6 +340,7 @@ fn record_options(args: &Args, session: &Session) -> RecordOptions {
     let mut meta = std::collections::BTreeMap::new();
     meta.insert("config".to_owned(), args.config.display().to_string());
     meta.insert("pcrd".to_owned(), env!("CARGO_PKG_VERSION").to_owned());
+    meta.insert(TICK_HZ_KEY.to_owned(), session.teleop.tick_hz.to_string());
     RecordOptions {
         path: args.record.clone().or_else(|| session.record.path.clone()),
         live_view_port: args

@@ -6,7 +6,8 @@ use clap::Parser;
 
 use crate::sources::InputSpec;
 
-/// Exit code: the session ended normally (script finished, SIGINT or SIGTERM).
+/// Exit code: the session ended normally (script or replay finished, SIGINT or
+/// SIGTERM).
 pub const EXIT_OK: u8 = 0;
 /// Exit code: a runtime failure (emulator, solver set-up, input device, link thread).
 pub const EXIT_RUNTIME: u8 = 1;
@@ -15,8 +16,9 @@ pub const EXIT_CONFIG: u8 = 2;
 
 /// The teleoperation daemon of the gripper PCR.
 ///
-/// Exit codes: 0 the session ended (script finished, SIGINT/SIGTERM: motion stopped);
-/// 1 runtime failure; 2 bad configuration or command line (file, line and key named).
+/// Exit codes: 0 the session ended (script or replay finished, SIGINT/SIGTERM: motion
+/// stopped); 1 runtime failure; 2 bad configuration or command line (file, line and
+/// key named).
 #[derive(Debug, Clone, Parser)]
 #[command(name = "pcrd", version)]
 pub struct Args {
@@ -29,8 +31,9 @@ pub struct Args {
     /// Start the emulated board in-process and connect to its pseudo-terminal.
     #[arg(long)]
     pub emulate: bool,
-    /// Input source: gamepad, spacemouse, pose:[tcp:|udp:]ADDR, stdin or script:FILE
-    /// (overrides [input] source).
+    /// Input source: gamepad, spacemouse, pose:[tcp:|udp:]ADDR, stdin, script:FILE or
+    /// replay:FILE.mcap (the /pcr/input events of a recording on their original
+    /// timing) (overrides [input] source).
     #[arg(long, value_name = "SOURCE")]
     pub input: Option<InputSpec>,
     /// Tick (setpoint) rate, Hz (overrides [teleop] tick_hz).

@@ -10,7 +10,7 @@ use pcr_teleop::teleop::Event;
 use pcr_teleop::{OperatorCommand, Teleop, TeleopState, TickInput, TickOutput};
 use tokio::sync::watch;
 
-use crate::ik::{IkThread, TimedResult};
+use crate::ik::{IkThread, Rods, TimedResult};
 use crate::link::{Link, LinkSnapshot};
 use crate::sources::Source;
 use crate::status::StatusLine;
@@ -33,6 +33,9 @@ pub struct TickReport {
     pub output: TickOutput,
     /// The IK thread's answer and its compute time, when there was a job in time.
     pub ik: Option<TimedResult>,
+    /// The rods of the accepted solution after this tick (the home pose's until the
+    /// first step is accepted).
+    pub rods: Rods,
     /// Raw input events drained this tick.
     pub inputs: Vec<crate::sources::RawInput>,
     /// Tick start relative to its scheduled time.
@@ -72,6 +75,10 @@ pub struct TickLoop {
     pub origin: Instant,
     /// The latest status for the terminal.
     pub status: watch::Sender<StatusLine>,
+    /// The rods of the accepted solution.
+    pub rods: Rods,
+    /// The buffer the IK thread samples the next accepted solution's rods into.
+    pub spare_rods: Rods,
 }
 
 impl std::fmt::Debug for TickLoop {
@@ -95,7 +102,6 @@ impl TickLoop {
         tokio::pin!(shutdown);
         let mut tick = 0u64;
         let mut script_started = false;
-        let mut clear_was_held = false;
         loop {
             let scheduled = tokio::select! {
                 instant = interval.tick() => instant.into_std(),
@@ -103,19 +109,19 @@ impl TickLoop {
             };
             let started = Instant::now();
             let now = started.duration_since(self.origin);
+            // A script or replay starts once the board is up, so that its timeline is
+            // the session's.
+            script_started |= self.core.state() == TeleopState::Idle;
+            if script_started {
+                self.source.start(now);
+            }
             self.source.drain(now);
             let link = self.link.snapshot();
-            // A script starts once the board is up, so that its timeline is the session's.
-            script_started |= self.core.state() == TeleopState::Idle;
-            let command = if self.source.is_script() && !script_started {
+            let command = if self.source.is_timed() && !script_started {
                 OperatorCommand::stop()
             } else {
                 self.source.command(now)
             };
-            if command.clear_fault && !clear_was_held && has_board_fault(&link) {
-                self.link.acknowledge_faults();
-            }
-            clear_was_held = command.clear_fault;
             let plan = self.core.plan(
                 now,
                 &TickInput {
@@ -125,11 +131,21 @@ impl TickLoop {
                 },
             );
             let deadline = self.period.mul_f64(IK_DEADLINE_FRACTION);
-            let ik = match plan.job {
-                Some(job) => self.ik.search(job, deadline).await,
+            let answer = match plan.job {
+                Some(job) => {
+                    let rods = std::mem::take(&mut self.spare_rods);
+                    self.ik.search(job, rods, deadline).await
+                }
                 None => None,
             };
+            let ik = answer.as_ref().map(|a| a.timed);
             let output = self.core.complete(plan.pending, ik.map(|t| t.result));
+            if let Some(answer) = answer {
+                self.adopt_rods(answer.rods, &output);
+            }
+            if output.acknowledge_board_faults {
+                self.link.acknowledge_faults();
+            }
             if let Some(setpoints) = output.setpoints {
                 self.link.send_setpoints(setpoints);
             }
@@ -143,6 +159,7 @@ impl TickLoop {
                 link,
                 output,
                 ik,
+                rods: std::mem::take(&mut self.rods),
                 lateness: started.saturating_duration_since(scheduled),
                 compute,
             };
@@ -151,6 +168,7 @@ impl TickLoop {
             for observer in observers.iter_mut() {
                 observer.observe(&report);
             }
+            self.rods = report.rods;
             tick += 1;
             if script_started && self.source.is_finished(now) {
                 return StopReason::ScriptFinished;
@@ -162,12 +180,21 @@ impl TickLoop {
     pub fn target(&self) -> Isometry3<f64> {
         self.core.target()
     }
-}
 
-fn has_board_fault(link: &LinkSnapshot) -> bool {
-    link.board_frame
-        .as_ref()
-        .is_some_and(|frame| !frame.faults.is_empty())
+    /// Takes the IK thread's rods when the core commanded the step they belong to
+    /// (the core re-gates, so a step the search accepted may still be refused); the
+    /// buffer left over becomes the spare.
+    fn adopt_rods(&mut self, rods: Rods, output: &TickOutput) {
+        let commanded = output
+            .events
+            .iter()
+            .any(|e| matches!(e, Event::StepAccepted { .. }));
+        self.spare_rods = if commanded {
+            std::mem::replace(&mut self.rods, rods)
+        } else {
+            rods
+        };
+    }
 }
 
 fn log_events(events: &[Event]) {

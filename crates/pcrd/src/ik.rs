@@ -5,13 +5,16 @@
 //! leg displacements unknown), warm-started from its last converged state, and reports
 //! the largest bending strain of every tube (seed Sec. 3.8.3). [`IkThread`] owns one
 //! `ModelIk` on its own OS thread: the tick hands it an [`IkJob`] and waits for the
-//! [`StepResult`] no longer than its deadline.
+//! [`StepResult`] no longer than its deadline. After a search that accepted a step the
+//! thread samples the accepted solution's rod centrelines ([`Rods`], for the live view
+//! and the record's `/scene`) into a buffer the tick hands back and forth, so that the
+//! thread allocates nothing once the buffers have grown.
 
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Vector3};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::{benchmark_options, cold_inverse};
 use pcr_model::{Formulation, ParamError, Robot, RobotState, SolveError, Solver};
@@ -43,6 +46,19 @@ pub struct ModelIk {
     solver: Solver,
     last: RobotState,
     trial: RobotState,
+    /// The last solve the gate passed ([`InverseKinetostatics::keep_accepted`]).
+    accepted: RobotState,
+}
+
+/// The six rods of a solution as drawn: each centreline sampled at the integration
+/// grid (`integration_steps + 1` points from the base hole to the platform, base
+/// frame, m) and each rod's largest bending strain.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rods {
+    /// Centreline points of each rod, base to tip.
+    pub points_m: [Vec<Vector3<f64>>; LEGS],
+    /// Largest bending strain of each rod.
+    pub strain: [f64; LEGS],
 }
 
 impl ModelIk {
@@ -60,10 +76,21 @@ impl ModelIk {
             Self {
                 solver,
                 trial: state.clone(),
+                accepted: state.clone(),
                 last: state,
             },
             home,
         ))
+    }
+
+    /// Samples the rods of the last accepted solution (the home pose until a step is
+    /// accepted) into `rods`, reusing its buffers.
+    pub fn sample_rods(&self, rods: &mut Rods) {
+        let robot = self.solver.robot();
+        for (i, (points, strain)) in rods.points_m.iter_mut().zip(&mut rods.strain).enumerate() {
+            points.clear();
+            *strain = robot.leg_strain(i, &self.accepted.legs[i], Some(points));
+        }
     }
 
     fn outcome(&self, status: IkStatus, state: &RobotState, iterations: usize) -> IkOutcome {
@@ -88,6 +115,11 @@ pub fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, SolveError> {
 }
 
 impl InverseKinetostatics for ModelIk {
+    fn keep_accepted(&mut self) {
+        // The gate passes converged solves only, and a converged solve became `last`.
+        self.accepted.clone_from(&self.last);
+    }
+
     fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
         self.trial.clone_from(&self.last);
         self.trial.pose = *target;
@@ -113,11 +145,25 @@ impl InverseKinetostatics for ModelIk {
 pub struct TimedResult {
     /// The search's answer.
     pub result: StepResult,
-    /// Wall time the search took on the IK thread.
+    /// Wall time the job took on the IK thread (the search and the rod sampling).
     pub solve_time: Duration,
 }
 
-type Request = (IkJob, oneshot::Sender<TimedResult>);
+/// The IK thread's answer to one job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkAnswer {
+    /// The search and its time.
+    pub timed: TimedResult,
+    /// The rods of `timed.result.accepted` when the search accepted a step; otherwise
+    /// the buffer handed in with the job, as it was.
+    pub rods: Rods,
+}
+
+struct Request {
+    job: IkJob,
+    rods: Rods,
+    reply: oneshot::Sender<IkAnswer>,
+}
 
 /// The IK thread: owns the warm-started solver, answers one job at a time.
 #[derive(Debug)]
@@ -128,20 +174,29 @@ pub struct IkThread {
 
 impl IkThread {
     /// Starts the thread with `solver`.
-    pub fn spawn<S: InverseKinetostatics + Send + 'static>(
-        mut solver: S,
-    ) -> Result<Self, IkSetupError> {
+    pub fn spawn(mut solver: ModelIk) -> Result<Self, IkSetupError> {
         let (jobs, inbox) = mpsc::channel::<Request>();
         let thread = std::thread::Builder::new()
             .name("pcrd-ik".into())
             .spawn(move || {
-                for (job, reply) in inbox {
+                for Request {
+                    job,
+                    mut rods,
+                    reply,
+                } in inbox
+                {
                     let started = Instant::now();
                     let result = search_step(&mut solver, &job);
+                    if result.accepted.is_some() {
+                        solver.sample_rods(&mut rods);
+                    }
                     // The tick may have given up on this job (deadline): that is fine.
-                    let _ = reply.send(TimedResult {
-                        result,
-                        solve_time: started.elapsed(),
+                    let _ = reply.send(IkAnswer {
+                        timed: TimedResult {
+                            result,
+                            solve_time: started.elapsed(),
+                        },
+                        rods,
                     });
                 }
             })?;
@@ -152,10 +207,14 @@ impl IkThread {
     }
 
     /// Searches `job` and waits for the answer at most `deadline`; `None` when the
-    /// thread missed it (the late answer is dropped: its job id is stale).
-    pub async fn search(&self, job: IkJob, deadline: Duration) -> Option<TimedResult> {
+    /// thread missed it (the late answer is dropped: its job id is stale). `rods` is
+    /// the buffer the accepted solution's rods are sampled into (empty the first time).
+    pub async fn search(&self, job: IkJob, rods: Rods, deadline: Duration) -> Option<IkAnswer> {
         let (reply, answer) = oneshot::channel();
-        self.jobs.as_ref()?.send((job, reply)).ok()?;
+        self.jobs
+            .as_ref()?
+            .send(Request { job, rods, reply })
+            .ok()?;
         tokio::time::timeout(deadline, answer).await.ok()?.ok()
     }
 }

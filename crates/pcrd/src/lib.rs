@@ -1,7 +1,7 @@
 //! `pcrd`, the teleoperation daemon of the gripper PCR: its runtime pieces.
 //!
 //! ```text
-//!  sources (gamepad thread, spacenavd / pose stream / stdin tasks, script)
+//!  sources (gamepad thread, spacenavd / pose stream / stdin tasks, script, replay)
 //!        │ bounded queues, drained each tick
 //!        ▼
 //!  daemon::TickLoop (tokio interval, 25 Hz default)
@@ -23,5 +23,6 @@ pub mod emulate;
 pub mod ik;
 pub mod link;
 pub mod record;
+pub mod replay;
 pub mod sources;
 pub mod status;

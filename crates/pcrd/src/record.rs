@@ -13,7 +13,7 @@ use pcr_record::messages::{
     PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
     TelemetryMsg,
 };
-use pcr_record::scene::{RobotView, SceneStyle};
+use pcr_record::scene::{RobotView, Rod, SceneStyle};
 use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::gripper::JawLimit;
@@ -24,6 +24,7 @@ use pcr_teleop::teleop::{Actuator, Event, FaultReason};
 use pcr_teleop::{IkOutcome, IkStatus, LinkStatus, TeleopState};
 
 use crate::daemon::{TickObserver, TickReport};
+use crate::ik::Rods;
 use crate::sources::RawInput;
 
 /// Where to record.
@@ -149,7 +150,7 @@ impl TickObserver for TickRecorder {
         let view = RobotView {
             stamp,
             ee_pose: pose_msg(&out.target),
-            rods: Vec::new(),
+            rods: rods(&report.rods),
             jaw_rad,
             strain_limit: self.strain_limit,
             style: SceneStyle::default(),
@@ -157,6 +158,17 @@ impl TickObserver for TickRecorder {
         rec.record(&view.transforms());
         rec.record(&view.scene());
     }
+}
+
+fn rods(rods: &Rods) -> Vec<Rod> {
+    rods.points_m
+        .iter()
+        .zip(rods.strain)
+        .map(|(points, strain)| Rod {
+            points_m: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            strain,
+        })
+        .collect()
 }
 
 fn nanos(d: Duration) -> u64 {
@@ -342,6 +354,22 @@ fn input_event(raw: &RawInput) -> Option<InputEvent> {
                 buttons: sample.buttons,
             }
         }
-        RawInput::Lost => return None,
+        RawInput::Script(step) => InputEvent::ScriptStep {
+            at_s: step.at_s,
+            deadman: step.deadman,
+            linear_m_s: [
+                step.twist.linear.x,
+                step.twist.linear.y,
+                step.twist.linear.z,
+            ],
+            angular_rad_s: [
+                step.twist.angular.x,
+                step.twist.angular.y,
+                step.twist.angular.z,
+            ],
+            jaw_rad: step.jaw_rad,
+            clear_fault: step.clear_fault,
+        },
+        RawInput::Lost => InputEvent::SourceLost,
     })
 }

@@ -15,11 +15,13 @@ use std::time::Duration;
 
 use pcr_teleop::input::gamepad::{AxisId, ButtonId, Gamepad, GamepadEvent, GamepadMapping};
 use pcr_teleop::input::pose_stream::{PoseStream, PoseStreamSettings};
-use pcr_teleop::input::script::{ScriptPlayer, Timeline};
+use pcr_teleop::input::script::{ScriptPlayer, StepCommand, Timeline};
 use pcr_teleop::input::spacemouse::{SpaceMouse, SpaceMouseSettings, SpnavEvent, SpnavFramer};
 use pcr_teleop::OperatorCommand;
 use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncReadExt, BufReader};
 use tokio::sync::mpsc;
+
+use crate::replay::{RecordedSource, Replay, ReplayClock};
 
 /// Which input drives the robot (`--input`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -34,6 +36,8 @@ pub enum InputSpec {
     Stdin,
     /// A scripted session (timeline file).
     Script(PathBuf),
+    /// The input of a recording (MCAP file), replayed on its original timing.
+    Replay(PathBuf),
 }
 
 /// Where a pose stream listens (loopback only).
@@ -47,7 +51,7 @@ pub enum PoseAddr {
 
 /// A `--input` value that is not one of the forms.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("input `{0}`: expected gamepad, spacemouse, pose:[tcp:|udp:]ADDR (loopback), stdin or script:FILE")]
+#[error("input `{0}`: expected gamepad, spacemouse, pose:[tcp:|udp:]ADDR (loopback), stdin, script:FILE or replay:FILE.mcap")]
 pub struct InputSpecError(String);
 
 impl FromStr for InputSpec {
@@ -63,6 +67,9 @@ impl FromStr for InputSpec {
         }
         if let Some(file) = s.strip_prefix("script:").filter(|f| !f.is_empty()) {
             return Ok(Self::Script(PathBuf::from(file)));
+        }
+        if let Some(file) = s.strip_prefix("replay:").filter(|f| !f.is_empty()) {
+            return Ok(Self::Replay(PathBuf::from(file)));
         }
         let addr = s.strip_prefix("pose:").ok_or_else(bad)?;
         let (udp, addr) = match addr.split_once(':') {
@@ -93,6 +100,8 @@ pub enum RawInput {
     Lost,
     /// One line of a pose stream.
     Line(String),
+    /// A script step took effect.
+    Script(StepCommand),
 }
 
 /// Raw events that may queue between two ticks before new ones are dropped.
@@ -111,6 +120,8 @@ pub struct InputCounters {
 #[derive(Debug)]
 enum Decoder {
     Script(ScriptPlayer),
+    /// Replayed script steps: the step in force.
+    Steps(Option<StepCommand>),
     Gamepad(Gamepad),
     SpaceMouse(SpaceMouse),
     Pose(PoseStream),
@@ -121,6 +132,7 @@ enum Decoder {
 pub struct Source {
     decoder: Decoder,
     events: Option<mpsc::Receiver<RawInput>>,
+    replay: Option<ReplayClock>,
     counters: Arc<InputCounters>,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -155,8 +167,9 @@ pub enum SourceError {
         /// Why.
         source: std::io::Error,
     },
-    /// A script is a timeline, built with [`Source::script`].
-    #[error("a script has no device to start")]
+    /// A script or a replay has no device, built with [`Source::script`] or
+    /// [`Source::replay`].
+    #[error("a script or replay has no device to start")]
     NotLive,
     /// A thread could not be spawned.
     #[error("cannot start the input thread: {0}")]
@@ -169,10 +182,36 @@ impl Source {
         Self::with(Decoder::Script(ScriptPlayer::new(timeline)), None)
     }
 
+    /// The replay of a recording's input on ticks of `period`, decoded as its
+    /// source was.
+    pub fn replay(
+        replay: Replay,
+        period: Duration,
+        settings: &SourceSettings,
+    ) -> Result<Self, SourceError> {
+        let decoder = match replay.source {
+            RecordedSource::Script => Decoder::Steps(None),
+            RecordedSource::Gamepad => Decoder::Gamepad(Gamepad::new(
+                settings
+                    .gamepad
+                    .clone()
+                    .ok_or(SourceError::NoGamepadMapping)?,
+            )),
+            RecordedSource::SpaceMouse => {
+                Decoder::SpaceMouse(SpaceMouse::new(settings.spacemouse.clone()))
+            }
+            RecordedSource::Pose => Decoder::Pose(PoseStream::new(settings.pose_stream.clone())),
+        };
+        let mut source = Self::with(decoder, None);
+        source.replay = Some(ReplayClock::new(replay, period));
+        Ok(source)
+    }
+
     fn with(decoder: Decoder, events: Option<mpsc::Receiver<RawInput>>) -> Self {
         Self {
             decoder,
             events,
+            replay: None,
             counters: Arc::new(InputCounters::default()),
             stop: Arc::new(AtomicBool::new(false)),
             thread: None,
@@ -184,7 +223,7 @@ impl Source {
     pub async fn live(spec: &InputSpec, settings: &SourceSettings) -> Result<Self, SourceError> {
         let (tx, rx) = mpsc::channel(INPUT_QUEUE);
         let mut source = match spec {
-            InputSpec::Script(_) => return Err(SourceError::NotLive),
+            InputSpec::Script(_) | InputSpec::Replay(_) => return Err(SourceError::NotLive),
             InputSpec::Gamepad => {
                 let mapping = settings
                     .gamepad
@@ -241,69 +280,106 @@ impl Source {
                     feed.send(RawInput::Lost);
                 });
             }
-            InputSpec::Script(_) => {}
+            InputSpec::Script(_) | InputSpec::Replay(_) => {}
         }
         Ok(source)
     }
 
-    /// Feeds every queued raw event to the decoder, stamped `now`.
-    pub fn drain(&mut self, now: Duration) {
-        self.last_events.clear();
-        let Some(events) = self.events.as_mut() else {
-            return;
-        };
-        while let Ok(event) = events.try_recv() {
-            let accepted = match (&mut self.decoder, &event) {
-                (Decoder::Gamepad(pad), RawInput::Gamepad(e)) => {
-                    pad.handle(now, *e);
-                    true
-                }
-                (Decoder::Gamepad(pad), RawInput::Lost) => {
-                    pad.handle(now, GamepadEvent::Disconnected);
-                    true
-                }
-                (Decoder::SpaceMouse(mouse), RawInput::Spnav(e)) => {
-                    mouse.handle(now, *e);
-                    true
-                }
-                (Decoder::SpaceMouse(mouse), RawInput::Lost) => {
-                    mouse.disconnect();
-                    true
-                }
-                (Decoder::Pose(stream), RawInput::Line(line)) => {
-                    stream.handle_line(now, line).is_ok()
-                }
-                (Decoder::Pose(stream), RawInput::Lost) => {
-                    stream.disconnect();
-                    true
-                }
-                _ => false,
-            };
-            if !accepted {
-                self.counters.rejected.fetch_add(1, Ordering::Relaxed);
-            }
-            self.last_events.push(event);
+    /// Starts a scripted or replayed session's timeline at `now` (once; nothing for
+    /// a live device).
+    pub fn start(&mut self, now: Duration) {
+        if let Decoder::Script(player) = &mut self.decoder {
+            player.start(now);
+        }
+        if let Some(replay) = &mut self.replay {
+            replay.start();
         }
     }
 
-    /// The source's command at `now`.
+    /// Feeds every raw event that arrived (or, for a script or replay, is due) to
+    /// the decoder, stamped `now`; they are kept in [`Self::last_events`].
+    pub fn drain(&mut self, now: Duration) {
+        self.last_events.clear();
+        if let Decoder::Script(player) = &mut self.decoder {
+            if let Some(step) = player.newly_in_force(now) {
+                self.last_events.push(RawInput::Script(step));
+            }
+        }
+        if let Some(replay) = &mut self.replay {
+            replay.advance();
+        }
+        while let Some(event) = self.replay.as_mut().and_then(ReplayClock::next_due) {
+            self.decode(now, event);
+        }
+        while let Some(event) = self.events.as_mut().and_then(|e| e.try_recv().ok()) {
+            self.decode(now, event);
+        }
+    }
+
+    fn decode(&mut self, now: Duration, event: RawInput) {
+        let accepted = match (&mut self.decoder, &event) {
+            (Decoder::Steps(in_force), RawInput::Script(step)) => {
+                *in_force = Some(*step);
+                true
+            }
+            (Decoder::Gamepad(pad), RawInput::Gamepad(e)) => {
+                pad.handle(now, *e);
+                true
+            }
+            (Decoder::Gamepad(pad), RawInput::Lost) => {
+                pad.handle(now, GamepadEvent::Disconnected);
+                true
+            }
+            (Decoder::SpaceMouse(mouse), RawInput::Spnav(e)) => {
+                mouse.handle(now, *e);
+                true
+            }
+            (Decoder::SpaceMouse(mouse), RawInput::Lost) => {
+                mouse.disconnect();
+                true
+            }
+            (Decoder::Pose(stream), RawInput::Line(line)) => stream.handle_line(now, line).is_ok(),
+            (Decoder::Pose(stream), RawInput::Lost) => {
+                stream.disconnect();
+                true
+            }
+            _ => false,
+        };
+        if !accepted {
+            self.counters.rejected.fetch_add(1, Ordering::Relaxed);
+        }
+        self.last_events.push(event);
+    }
+
+    /// The source's command at `now` (stop once a script or replay has ended).
     pub fn command(&mut self, now: Duration) -> OperatorCommand {
+        if self.is_finished(now) {
+            return OperatorCommand::stop();
+        }
         match &mut self.decoder {
             Decoder::Script(player) => player.command(now),
+            Decoder::Steps(in_force) => {
+                in_force.map_or_else(OperatorCommand::stop, |s| s.command())
+            }
             Decoder::Gamepad(pad) => pad.command(now),
             Decoder::SpaceMouse(mouse) => mouse.command(now),
             Decoder::Pose(stream) => stream.command(now),
         }
     }
 
-    /// True when a scripted session has run to its end (never for live devices).
+    /// True when a scripted or replayed session has run to its end (never for live
+    /// devices).
     pub fn is_finished(&self, now: Duration) -> bool {
-        matches!(&self.decoder, Decoder::Script(p) if p.is_finished(now))
+        match (&self.decoder, &self.replay) {
+            (_, Some(replay)) => replay.is_finished(),
+            (Decoder::Script(player), None) => player.is_finished(now),
+            _ => false,
+        }
     }
 
-    /// True for a scripted session.
-    pub fn is_script(&self) -> bool {
-        matches!(self.decoder, Decoder::Script(_))
+    /// True for a scripted or replayed session (it starts once the board is up).
+    pub fn is_timed(&self) -> bool {
+        matches!(self.decoder, Decoder::Script(_)) || self.replay.is_some()
     }
 
     /// Raw events dropped and decoder rejections so far.
@@ -523,6 +599,11 @@ mod tests {
         );
         assert!("pose:10.0.0.1:9000".parse::<InputSpec>().is_err());
         assert!("script:".parse::<InputSpec>().is_err());
+        assert_eq!(
+            "replay:run.mcap".parse(),
+            Ok(InputSpec::Replay("run.mcap".into()))
+        );
+        assert!("replay:".parse::<InputSpec>().is_err());
         assert!("joystick".parse::<InputSpec>().is_err());
     }
 }

@@ -150,7 +150,7 @@ fn sigterm_stops_the_session_finishes_the_record_and_exits_0() {
     let gripper = config_dir().join("gripper-pcr.toml");
     let demo = format!("script:{}", path(&config_dir().join("demo-session.toml")));
     let record = scratch("sigterm.mcap", "");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pcrd"))
+    let child = Command::new(env!("CARGO_BIN_EXE_pcrd"))
         .args(["--config", path(&gripper), "--emulate", "--input", &demo])
         .args(["--record", path(&record)])
         .stdout(Stdio::null())
@@ -158,22 +158,8 @@ fn sigterm_stops_the_session_finishes_the_record_and_exits_0() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_secs(3));
-    let killed = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(Instant::now() < deadline, "pcrd did not stop on SIGTERM");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(status.code(), Some(0), "{stderr}");
+    let (code, stderr) = terminate(child);
+    assert_eq!(code, Some(0), "{stderr}");
     assert!(stderr.contains("SIGTERM"), "{stderr}");
     assert_complete_recording(&record);
 }
@@ -203,26 +189,322 @@ fn assert_complete_recording(file: &Path) -> pcr_record::RecordingSummary {
     summary
 }
 
-#[test]
-fn the_readme_main_command_runs_the_demo_unattended_records_it_and_exits_0() {
+/// Runs an unattended session of `input` on the emulated board into `record`.
+fn run_recorded(input: &str, record: &Path) {
     let gripper = config_dir().join("gripper-pcr.toml");
-    let demo = format!("script:{}", path(&config_dir().join("demo-session.toml")));
-    let record = scratch("demo.mcap", "");
     let out = pcrd(&[
         "--config",
         path(&gripper),
         "--emulate",
         "--input",
-        &demo,
+        input,
         "--record",
-        path(&record),
+        path(record),
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
     assert!(stderr.contains("ScriptFinished"), "{stderr}");
     assert!(!stderr.contains("fault latched"), "{stderr}");
+}
+
+/// The README's main command, then the replay of its recording (one test: the demo
+/// takes 30 s of wall time, and the replay needs its recording).
+#[test]
+fn the_readme_main_command_records_the_demo_and_its_replay_sends_the_same_setpoints() {
+    let demo = format!("script:{}", path(&config_dir().join("demo-session.toml")));
+    let record = scratch("demo.mcap", "");
+    run_recorded(&demo, &record);
     let summary = assert_complete_recording(&record);
     let ticks = summary.ticks.unwrap();
     // 30 s at 25 Hz, and the handshake before the script starts.
     assert!(ticks.last - ticks.first >= 740, "{ticks:?}");
+    assert_scene_draws_the_solved_rods(&record);
+    assert_every_script_step_is_recorded_as_it_takes_effect(&record);
+
+    let replayed = scratch("demo-replayed.mcap", "");
+    run_recorded(&format!("replay:{}", path(&record)), &replayed);
+    assert_complete_recording(&replayed);
+    assert_same_setpoints_from_the_start(&record, &replayed);
+}
+
+/// The demo's steps on `/pcr/input`, one event each, on the tick it took effect (the
+/// first at or after its time: the script runs on the clock).
+fn assert_every_script_step_is_recorded_as_it_takes_effect(file: &Path) {
+    use pcr_record::messages::{InputEvent, InputMsg};
+    let timeline = pcr_config::load_timeline(config_dir().join("demo-session.toml")).unwrap();
+    let inputs = read::<InputMsg>(file);
+    assert_eq!(inputs.len(), timeline.steps.len());
+    let first_tick = inputs[0].stamp.tick;
+    let tick_time: std::collections::BTreeMap<u64, u64> =
+        read::<pcr_record::messages::StateMsg>(file)
+            .iter()
+            .map(|s| (s.stamp.tick, s.stamp.t_ns))
+            .collect();
+    for (message, step) in inputs.iter().zip(&timeline.steps) {
+        let InputEvent::ScriptStep {
+            at_s,
+            deadman,
+            linear_m_s,
+            angular_rad_s,
+            jaw_rad,
+            clear_fault,
+        } = &message.event
+        else {
+            panic!("not a script step: {message:?}");
+        };
+        assert_eq!(
+            (*at_s, *deadman, *clear_fault),
+            (step.at_s, step.deadman, step.clear_fault)
+        );
+        assert_eq!(*linear_m_s, step.linear_mm_s.map(|v| v * 1e-3));
+        assert_eq!(*angular_rad_s, step.angular_deg_s.map(f64::to_radians));
+        assert_eq!(*jaw_rad, step.jaw_deg.map(|j| j.map(f64::to_radians)));
+        // On the first tick at or after its time from the start.
+        let at_ns = (step.at_s * 1e9).round() as u64;
+        let since_start = |tick: u64| tick_time[&tick] - tick_time[&first_tick];
+        assert!(since_start(message.stamp.tick) >= at_ns, "{message:?}");
+        if message.stamp.tick > first_tick {
+            assert!(since_start(message.stamp.tick - 1) < at_ns, "{message:?}");
+        }
+    }
+}
+
+/// The tick a session's timeline starts on: the one after the first that ended idle.
+fn start_tick(file: &Path) -> u64 {
+    use pcr_record::messages::{StateKind, StateMsg};
+    let states = read::<StateMsg>(file);
+    let idle = states.iter().find(|s| s.state == StateKind::Idle).unwrap();
+    idle.stamp.tick + 1
+}
+
+/// The replay commands what the original did, tick for tick from the start (the board
+/// up): the replay delivers each event on the tick (counted from the start) it was
+/// recorded on, and the core, the solver and the gate are deterministic, so every
+/// leg, cable and jaw setpoint agrees exactly.
+fn assert_same_setpoints_from_the_start(original: &Path, replayed: &Path) {
+    use pcr_record::messages::{InputMsg, SetpointsMsg};
+    let from_start = |file: &Path| -> Vec<([f64; 6], [f64; 4], [f64; 2])> {
+        let start = start_tick(file);
+        read::<SetpointsMsg>(file)
+            .into_iter()
+            .filter(|s| s.stamp.tick >= start)
+            .map(|s| (s.legs_m, s.cables_m, s.jaw_rad))
+            .collect()
+    };
+    let (a, b) = (from_start(original), from_start(replayed));
+    assert_eq!(
+        read::<InputMsg>(original).len(),
+        read::<InputMsg>(replayed).len(),
+        "the replay's own recording holds the replayed input"
+    );
+    assert_eq!(a.len(), b.len());
+    let moved = a.iter().any(|s| s.0.iter().any(|q| q.abs() > 0.2e-3));
+    assert!(moved, "the session moved the legs");
+    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x, y, "setpoint {k} from the start");
+    }
+}
+
+/// Streams `seconds` of stylus samples at 50 Hz to pcrd's pose port: clutch up for
+/// the first second, then held while the stylus moves +x at 10 mm/s; then hangs up.
+fn stylus(addr: std::net::SocketAddr, seconds: f64) -> std::thread::JoinHandle<()> {
+    use std::io::Write;
+    std::thread::spawn(move || {
+        let started = Instant::now();
+        let mut stream = loop {
+            match std::net::TcpStream::connect(addr) {
+                Ok(stream) => break stream,
+                Err(_) if started.elapsed() < Duration::from_secs(20) => {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                Err(e) => panic!("pcrd's pose port: {e}"),
+            }
+        };
+        for k in 0..(seconds * 50.0) as u32 {
+            let t_s = 0.02 * f64::from(k);
+            let clutch = t_s >= 1.0;
+            let x = if clutch { 10e-3 * (t_s - 1.0) } else { 0.0 };
+            let line = format!(
+                "{{\"t_s\":{t_s},\"position_m\":[{x},0.0,0.0],\"orientation_xyzw\":[0.0,0.0,0.0,1.0],\"clutch\":{clutch}}}\n"
+            );
+            if stream.write_all(line.as_bytes()).is_err() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    })
+}
+
+/// SIGTERM to `child`; its exit status and stderr.
+fn terminate(mut child: std::process::Child) -> (Option<i32>, String) {
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while child.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "pcrd did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_recorded_pose_stream_session_replays_into_the_same_setpoints() {
+    use pcr_record::messages::{InputEvent, InputMsg};
+    let gripper = config_dir().join("gripper-pcr.toml");
+    let addr = {
+        let probe = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        probe.local_addr().unwrap()
+    };
+    let record = scratch("pose.mcap", "");
+    let child = Command::new(env!("CARGO_BIN_EXE_pcrd"))
+        .args(["--config", path(&gripper), "--emulate"])
+        .args([
+            "--input",
+            &format!("pose:{addr}"),
+            "--record",
+            path(&record),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    stylus(addr, 3.0).join().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let (code, stderr) = terminate(child);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_complete_recording(&record);
+    let inputs = read::<InputMsg>(&record);
+    assert!(inputs.len() >= 140, "{} input events", inputs.len());
+    assert!(matches!(
+        inputs.last().unwrap().event,
+        InputEvent::SourceLost
+    ));
+
+    let replayed = scratch("pose-replayed.mcap", "");
+    run_recorded(&format!("replay:{}", path(&record)), &replayed);
+    assert_same_setpoints_from_the_start(&record, &replayed);
+}
+
+#[test]
+fn replaying_what_is_not_a_pcrd_recording_exits_2() {
+    let gripper = config_dir().join("gripper-pcr.toml");
+    let not_mcap = scratch("not.mcap", "end_s = 1.0\n");
+    // The MCAP magic, then no record.
+    let damaged = scratch("damaged.mcap", "");
+    std::fs::write(&damaged, b"\x89MCAP0\r\n and nothing else").unwrap();
+    for (file, says) in [
+        (&not_mcap, "not an MCAP file"),
+        (&damaged, "no `/pcr/input` channel"),
+    ] {
+        let input = format!("replay:{}", path(file));
+        for check in [true, false] {
+            let mut args = vec!["--config", path(&gripper), "--emulate", "--input", &input];
+            if check {
+                args.push("--check-config");
+            }
+            let out = pcrd(&args);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{stderr}");
+            assert!(
+                stderr.contains(path(file)) && stderr.contains(says),
+                "{stderr}"
+            );
+        }
+    }
+}
+
+fn read<M: pcr_record::Message + serde::de::DeserializeOwned>(file: &Path) -> Vec<M> {
+    pcr_record::read_messages(file).unwrap()
+}
+
+/// Every tick's `/scene` draws the six rods of the pose on `/pcr/target`: one line
+/// strip per rod with a point per integration node, from the rod's base hole (moved
+/// by its q where the model moves it) to its attachment point on the platform, in
+/// the strain colour of the accepted solve.
+fn assert_scene_draws_the_solved_rods(file: &Path) {
+    use pcr_record::messages::{GateDecision, GateMsg, IkMsg, SetpointsMsg, TargetMsg};
+    use pcr_record::wellknown::SceneUpdate;
+    use std::collections::BTreeMap;
+
+    let config = pcr_config::load(config_dir().join("gripper-pcr.toml")).unwrap();
+    let robot = pcr_model::Robot::new(config.robot.params).unwrap();
+    let nodes = robot.params().integration_steps + 1;
+    let by_tick = |t: pcr_record::Stamp| t.tick;
+    let targets: BTreeMap<u64, TargetMsg> = read::<TargetMsg>(file)
+        .into_iter()
+        .map(|m| (m.stamp.t_ns, m))
+        .collect();
+    let setpoints: BTreeMap<u64, SetpointsMsg> = read::<SetpointsMsg>(file)
+        .into_iter()
+        .map(|m| (by_tick(m.stamp), m))
+        .collect();
+    let accepted_strain: BTreeMap<u64, [f64; 6]> = read::<IkMsg>(file)
+        .into_iter()
+        .filter_map(|m| Some((by_tick(m.stamp), m.accepted?.solution.strain)))
+        .collect();
+    let commanded: Vec<u64> = read::<GateMsg>(file)
+        .into_iter()
+        .filter(|m| matches!(m.decision, GateDecision::StepAccepted { .. }))
+        .map(|m| by_tick(m.stamp))
+        .collect();
+    let scenes = read::<SceneUpdate>(file);
+    assert_eq!(scenes.len(), targets.len());
+    let (mut checked, mut coloured, mut moved_m) = (0, 0, 0.0_f64);
+    let mut home_tips = Vec::new();
+    for scene in &scenes {
+        let rods = scene.entities.iter().find(|e| e.id == "rods").unwrap();
+        let target = &targets[&rods.timestamp.ns()];
+        let tick = target.stamp.tick;
+        assert_eq!(rods.lines.len(), 6, "tick {tick}");
+        let [x, y, z, w] = target.pose.orientation_xyzw;
+        let rotation =
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let position = nalgebra::Vector3::from(target.pose.position_m);
+        let q_m = setpoints.get(&tick).map_or([0.0; 6], |s| s.legs_m);
+        for (i, line) in rods.lines.iter().enumerate() {
+            assert_eq!(line.points.len(), nodes, "tick {tick} rod {i}");
+            let at = |k: usize| {
+                let p = line.points[k];
+                nalgebra::Vector3::new(p.x, p.y, p.z)
+            };
+            let leg = pcr_model::LegState {
+                q_m: q_m[i],
+                tau_n: 0.0,
+                gamma: [0.0; 5],
+            };
+            let base = robot.rod_start(i, &leg).0.position_m;
+            assert!((at(0) - base).norm() < 1e-12, "tick {tick} rod {i} base");
+            let attachment = position + rotation * robot.params().legs[i].attachment_m;
+            // The solver's position tolerance, 1 um per component.
+            let tip_error = (at(nodes - 1) - attachment).norm();
+            assert!(
+                tip_error < 2e-6,
+                "tick {tick} rod {i}: tip {tip_error} m off"
+            );
+            if home_tips.len() < 6 {
+                home_tips.push(at(nodes - 1));
+            }
+            moved_m = moved_m.max((at(nodes - 1) - home_tips[i]).norm());
+        }
+        if let (Some(strain), true) = (accepted_strain.get(&tick), commanded.contains(&tick)) {
+            for (line, strain) in rods.lines.iter().zip(strain) {
+                assert_eq!(line.color, pcr_record::scene::strain_color(*strain, 0.025));
+            }
+            coloured += 1;
+        }
+        checked += 1;
+    }
+    assert!(
+        checked > 700 && coloured > 300,
+        "{checked} scenes, {coloured} coloured"
+    );
+    // The drawing followed the platform.
+    assert!(moved_m > 3e-3, "the rods' tips moved {moved_m} m");
 }

@@ -32,6 +32,11 @@ fn legs(tick: u64, scale: f64) -> [f64; LEGS] {
     std::array::from_fn(|i| scale * ((tick as f64) * 0.05 + i as f64).sin())
 }
 
+/// The leg setpoints recorded on tick `tick`.
+pub fn leg_setpoints(tick: u64) -> [f64; LEGS] {
+    legs(tick, 0.002)
+}
+
 /// Every message of tick `tick`, as the daemon would record them.
 pub fn record_tick(rec: &Recorder, tick: u64) {
     let stamp = stamp(tick);

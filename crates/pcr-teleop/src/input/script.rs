@@ -45,6 +45,57 @@ pub struct ScriptStep {
     pub clear_fault: bool,
 }
 
+/// A step in SI units, as it takes effect: what the record's `/pcr/input` holds for
+/// it and what a replay of that record plays back, so both give the same command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepCommand {
+    /// Start of the step, s from the start of the session.
+    pub at_s: f64,
+    /// Deadman held.
+    pub deadman: bool,
+    /// Commanded twist, m/s and rad/s.
+    pub twist: Twist,
+    /// Jaw target angles, rad; `None` holds the jaws.
+    pub jaw_rad: Option<[f64; 2]>,
+    /// Ask to clear a latched fault.
+    pub clear_fault: bool,
+}
+
+impl StepCommand {
+    /// The operator command while this step is in force: no motion and jaws held
+    /// without the deadman.
+    pub fn command(&self) -> OperatorCommand {
+        OperatorCommand {
+            enabled: self.deadman,
+            motion: Motion::Velocity(if self.deadman {
+                self.twist
+            } else {
+                Twist::zero()
+            }),
+            jaws: match self.jaw_rad {
+                Some(angles) if self.deadman => angles.map(JawCommand::Angle),
+                _ => [JawCommand::Hold; 2],
+            },
+            clear_fault: self.clear_fault,
+        }
+    }
+}
+
+impl ScriptStep {
+    /// This step in SI units.
+    pub fn in_si(&self) -> StepCommand {
+        let [vx, vy, vz] = self.linear_mm_s.map(|v| v * 1e-3);
+        let [wx, wy, wz] = self.angular_deg_s.map(f64::to_radians);
+        StepCommand {
+            at_s: self.at_s,
+            deadman: self.deadman,
+            twist: Twist::from_components([vx, vy, vz, wx, wy, wz]),
+            jaw_rad: self.jaw_deg.map(|j| j.map(f64::to_radians)),
+            clear_fault: self.clear_fault,
+        }
+    }
+}
+
 /// A whole scripted session.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -93,61 +144,72 @@ impl Timeline {
 
     /// The command `elapsed` after the start of the session.
     pub fn command_at(&self, elapsed: Duration) -> OperatorCommand {
+        self.step_at(elapsed)
+            .map_or_else(OperatorCommand::stop, |i| self.steps[i].in_si().command())
+    }
+
+    /// The index of the step in force `elapsed` after the start (none before the
+    /// first step and from `end_s` on).
+    fn step_at(&self, elapsed: Duration) -> Option<usize> {
         let t = elapsed.as_secs_f64();
         if t >= self.end_s {
-            return OperatorCommand::stop();
+            return None;
         }
-        let Some(step) = self.steps.iter().rev().find(|s| s.at_s <= t) else {
-            return OperatorCommand::stop();
-        };
-        let [vx, vy, vz] = step.linear_mm_s.map(|v| v * 1e-3);
-        let [wx, wy, wz] = step.angular_deg_s.map(f64::to_radians);
-        let jaws = step.jaw_deg.map_or([JawCommand::Hold; 2], |j| {
-            j.map(|a| JawCommand::Angle(a.to_radians()))
-        });
-        OperatorCommand {
-            enabled: step.deadman,
-            motion: Motion::Velocity(if step.deadman {
-                Twist::from_components([vx, vy, vz, wx, wy, wz])
-            } else {
-                Twist::zero()
-            }),
-            jaws: if step.deadman {
-                jaws
-            } else {
-                [JawCommand::Hold; 2]
-            },
-            clear_fault: step.clear_fault,
-        }
+        self.steps.iter().rposition(|s| s.at_s <= t)
     }
 }
 
-/// Plays a timeline against the monotonic clock from the first tick it is asked for.
+/// Plays a timeline against the monotonic clock from its start (the first
+/// [`ScriptPlayer::start`] or [`ScriptPlayer::command`]).
 #[derive(Debug, Clone)]
 pub struct ScriptPlayer {
     timeline: Timeline,
     started_at: Option<Duration>,
+    in_force: Option<usize>,
 }
 
 impl ScriptPlayer {
-    /// A player that starts at its first [`ScriptPlayer::command`].
+    /// A player that starts when first started or asked for a command.
     pub fn new(timeline: Timeline) -> Self {
         Self {
             timeline,
             started_at: None,
+            in_force: None,
         }
+    }
+
+    /// Marks the start of the session at `now` (once: later calls change nothing).
+    pub fn start(&mut self, now: Duration) {
+        self.started_at.get_or_insert(now);
     }
 
     /// The command at `now`; the first call marks the start of the session.
     pub fn command(&mut self, now: Duration) -> OperatorCommand {
-        let start = *self.started_at.get_or_insert(now);
-        self.timeline.command_at(now.saturating_sub(start))
+        self.start(now);
+        self.timeline.command_at(self.elapsed(now))
+    }
+
+    /// The step that took effect since the last call, if the session has started and
+    /// a new step is in force at `now` (steps shorter than the calls' spacing that
+    /// were never in force at a call are skipped, as [`Self::command`] skips them).
+    pub fn newly_in_force(&mut self, now: Duration) -> Option<StepCommand> {
+        self.started_at?;
+        let step = self.timeline.step_at(self.elapsed(now));
+        if step == self.in_force {
+            return None;
+        }
+        self.in_force = step;
+        step.map(|i| self.timeline.steps[i].in_si())
+    }
+
+    fn elapsed(&self, now: Duration) -> Duration {
+        self.started_at
+            .map_or(Duration::ZERO, |start| now.saturating_sub(start))
     }
 
     /// True once the session has run to its end.
     pub fn is_finished(&self, now: Duration) -> bool {
-        self.started_at
-            .is_some_and(|start| now.saturating_sub(start).as_secs_f64() >= self.timeline.end_s)
+        self.started_at.is_some() && self.elapsed(now).as_secs_f64() >= self.timeline.end_s
     }
 }
 
@@ -207,6 +269,31 @@ mod tests {
             player.command(t0 + Duration::from_secs(3)),
             OperatorCommand::stop()
         );
+    }
+
+    #[test]
+    fn each_step_is_reported_once_as_it_takes_effect() {
+        let mut player = ScriptPlayer::new(timeline());
+        let t0 = Duration::from_secs(100);
+        assert_eq!(player.newly_in_force(t0), None, "not started");
+        player.start(t0);
+        assert_eq!(player.newly_in_force(t0), None, "before the first step");
+        let first = player
+            .newly_in_force(t0 + Duration::from_millis(500))
+            .unwrap();
+        assert_eq!(first, timeline().steps[0].in_si());
+        assert_relative_eq!(first.twist.linear.x, 0.001);
+        assert_eq!(
+            first.command(),
+            player.command(t0 + Duration::from_millis(500))
+        );
+        assert_eq!(player.newly_in_force(t0 + Duration::from_secs(1)), None);
+        let second = player.newly_in_force(t0 + Duration::from_secs(2)).unwrap();
+        assert_eq!(second.jaw_rad, Some([30f64.to_radians(), 0.0]));
+        assert!(!second.command().enabled);
+        assert_eq!(second.command().jaws, [JawCommand::Hold; 2]);
+        // From the end on no step is in force: nothing new to report.
+        assert_eq!(player.newly_in_force(t0 + Duration::from_secs(3)), None);
     }
 
     #[test]
