@@ -61,8 +61,10 @@ fn assert_deadman_release_stops_at_once(ticks: &[TickReport]) {
     }
 }
 
-/// The jaw-angle accuracy the board's PI deadbands and 10-bit pots allow (see the
-/// demo test): both ends of a cable off by a deadband and a pot step, over the pulley.
+/// The jaw-angle accuracy the board's positioning allows (see the demo test): once
+/// settled, each actuator's PI loop rests anywhere within its deadband plus hysteresis
+/// of the averaged pot reading, and that reading is within one pot step of the rod;
+/// both ends of a cable (its leg and its own actuator), twice per jaw, over the pulley.
 fn jaw_accuracy_rad(map: &pcr_teleop::gripper::CableMap) -> f64 {
     let (_, session) = pcr_config::load_session(gripper_config()).unwrap();
     let board = &session.board;
@@ -70,7 +72,10 @@ fn jaw_accuracy_rad(map: &pcr_teleop::gripper::CableMap) -> f64 {
         let a = &board.actuators[i];
         f64::from(a.um_b - a.um_a) / (f64::from(a.adc_b) - f64::from(a.adc_a))
     };
-    let pair_um = f64::from(board.leg.deadband_um) + f64::from(board.cable.deadband_um);
+    let band_um = |b: &pcr_config::session::ActuatorTuning| {
+        f64::from(b.deadband_um) + f64::from(b.hysteresis_um)
+    };
+    let pair_um = band_um(&board.leg) + band_um(&board.cable);
     let pair_m = (pair_um + lsb_um(0) + lsb_um(6)) * 1e-6;
     let pulley_m = map.pulley_diameter_m[0].min(map.pulley_diameter_m[1]);
     2.0 * pair_m / pulley_m
@@ -152,8 +157,8 @@ fn the_demo_session_moves_the_platform_and_both_jaws_within_every_limit() {
     // The actuators followed: measured positions track the setpoints and settle on
     // them during every rest. The setpoints hold the jaws exactly (cables follow their
     // legs); the plant's true jaws stay within what the board can position: each
-    // cable-leg pair is off by at most both deadbands plus one pot LSB of each, twice
-    // per jaw, over the pulley diameter.
+    // cable-leg pair is off by at most both settle bands (deadband plus hysteresis)
+    // plus one pot LSB of each, twice per jaw, over the pulley diameter.
     let map = cable_map();
     let mut worst_jaw_error: f64 = 0.0;
     let mut rests = 0;

@@ -77,8 +77,10 @@ void Board::apply_loop_rate() {
 }
 
 void Board::prepare_actuator(uint8_t i) {
-    actuators_[i].gains = prepare_pi(config_.actuators[i], period_s_);
-    actuators_[i].calibration = prepare_calibration(config_.actuators[i]);
+    const PositioningConfig &p = config_.positioning[i];
+    actuators_[i].gains = prepare_pi(config_.actuators[i], p, period_s_);
+    actuators_[i].calibration = prepare_calibration(config_.actuators[i], uint16_t(p.oversample * p.filter_ticks));
+    filter_reset(&actuators_[i].filter, p.filter_ticks);
 }
 
 void Board::advance_clock(uint32_t now_us) {
@@ -121,9 +123,10 @@ Board::TickFaults Board::measure_and_control() {
     for (uint8_t i = 0; i < kActuatorCount; ++i) {
         Actuator &a = actuators_[i];
         const ActuatorConfig &c = config_.actuators[i];
-        uint16_t adc = hal_->adc_read(hal_->ctx, c.adc_channel);
-        a.position_um = adc_to_um(a.calibration, adc);
-        if (pot_reading_implausible(c, adc)) {
+        bool implausible = false;
+        uint16_t tick_sum = read_pot(i, &implausible);
+        a.position_um = adc_to_um(a.calibration, filter_push(&a.filter, tick_sum));
+        if (implausible) {
             found.faults |= kFaultSensor;
             found.sensor_mask |= bit(i);
         }
@@ -147,6 +150,17 @@ Board::TickFaults Board::measure_and_control() {
         }
     }
     return found;
+}
+
+uint16_t Board::read_pot(uint8_t i, bool *implausible) {
+    const ActuatorConfig &c = config_.actuators[i];
+    uint16_t sum = 0;
+    for (uint8_t k = 0; k < config_.positioning[i].oversample; ++k) {
+        uint16_t adc = hal_->adc_read(hal_->ctx, c.adc_channel);
+        if (pot_reading_implausible(c, adc)) *implausible = true;
+        sum = uint16_t(sum + adc);
+    }
+    return sum;
 }
 
 bool Board::drive_motors() {
@@ -239,6 +253,7 @@ void Board::handle_frame(const RxFrame &frame) {
     case kMsgHello: on_hello(frame); break;
     case kMsgConfigBoard: on_config_board(frame); break;
     case kMsgConfigActuator: on_config_actuator(frame); break;
+    case kMsgConfigPositioning: on_config_positioning(frame); break;
     case kMsgSaveConfig: on_save_config(frame); break;
     case kMsgSetpoints: on_setpoints(frame); break;
     case kMsgFaultAck: on_fault_ack(frame); break;
@@ -304,6 +319,22 @@ void Board::on_config_actuator(const RxFrame &frame) {
         TickFaults driver = {kFaultDriver, 0, 0, 0};
         latch_faults(driver);
     }
+}
+
+void Board::on_config_positioning(const RxFrame &frame) {
+    PositioningConfig p;
+    if (!decode_positioning_config(frame.body, frame.body_len, &p)) {
+        reject(frame, kErrBadLength);
+        return;
+    }
+    if (!require_braked(frame)) return;
+    if (!positioning_config_valid(p)) {
+        send_error(frame, kErrBadValue);
+        return;
+    }
+    config_.positioning[p.index] = p;
+    prepare_actuator(p.index);
+    send_ack(frame);
 }
 
 void Board::on_save_config(const RxFrame &frame) {

@@ -59,7 +59,8 @@ private:
         bool limited;
         PiState pi;
         PiGains gains;
-        Calibration calibration;
+        Calibration calibration;  ///< for the filter's window sums
+        PositionFilter filter;
         MotionMonitor monitor;
     };
 
@@ -87,6 +88,7 @@ private:
     void on_hello(const RxFrame &frame);
     void on_config_board(const RxFrame &frame);
     void on_config_actuator(const RxFrame &frame);
+    void on_config_positioning(const RxFrame &frame);
     void on_save_config(const RxFrame &frame);
     void on_setpoints(const RxFrame &frame);
     void on_fault_ack(const RxFrame &frame);
@@ -98,6 +100,9 @@ private:
     bool init_shields();
     void apply_loop_rate();
     void prepare_actuator(uint8_t i);
+    /// Sums the configured number of readings of actuator i's pot; sets *implausible if any
+    /// of them sits at a rail.
+    uint16_t read_pot(uint8_t i, bool *implausible);
 
     void send(uint8_t type, const uint8_t *body, uint16_t len);
     void send_ready();

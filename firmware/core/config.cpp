@@ -8,8 +8,9 @@ namespace {
 
 const uint8_t kMagic0 = 'P';
 const uint8_t kMagic1 = 'C';
-const uint8_t kLayoutVersion = 1;
-const uint16_t kImageLen = 4 + kConfigBoardLen + uint16_t(kActuatorCount) * kConfigActuatorLen + 2;
+const uint8_t kLayoutVersion = 2;  // 2: CONFIG_POSITIONING after the actuators
+const uint16_t kImageLen =
+    4 + kConfigBoardLen + uint16_t(kActuatorCount) * (kConfigActuatorLen + kConfigPositioningLen) + 2;
 const int32_t kPositionLimitUm = 250000;  // 250 mm: beyond any L12 stroke, keeps adc_to_um in 32 bits
 
 bool finite(float x) { return x == x && x - x == 0.0f; }
@@ -40,6 +41,14 @@ void default_actuator(uint8_t index, ActuatorConfig *a) {
     a->pot_margin_counts = 0;
 }
 
+void default_positioning(uint8_t index, PositioningConfig *p) {
+    bool leg = index < 6;
+    p->index = index;
+    p->oversample = leg ? 1 : 2;  // a cable's count is 5x a leg's in um: twice the reads
+    p->filter_ticks = 8;          // 32 ms at 250 Hz, the same on legs and cables (same lag)
+    p->hysteresis_um = 15;
+}
+
 bool in_position_range(int32_t um) { return um >= -kPositionLimitUm && um <= kPositionLimitUm; }
 
 /// Serialises the whole configuration into the EEPROM image (without the CRC).
@@ -53,6 +62,9 @@ uint16_t write_image(const Config &c, uint8_t *img) {
     for (uint8_t i = 0; i < kActuatorCount; ++i) {
         n = uint16_t(n + encode_actuator_config(c.actuators[i], img + n, kConfigActuatorLen));
     }
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        n = uint16_t(n + encode_positioning_config(c.positioning[i], img + n, kConfigPositioningLen));
+    }
     return n;
 }
 
@@ -62,7 +74,10 @@ void default_config(Config *config) {
     config->board.watchdog_ms = 200;
     config->board.loop_rate_hz = 250;
     config->board.idle_telemetry_ms = 100;
-    for (uint8_t i = 0; i < kActuatorCount; ++i) default_actuator(i, &config->actuators[i]);
+    for (uint8_t i = 0; i < kActuatorCount; ++i) {
+        default_actuator(i, &config->actuators[i]);
+        default_positioning(i, &config->positioning[i]);
+    }
 }
 
 bool board_config_valid(const BoardConfig &c) {
@@ -79,6 +94,11 @@ bool actuator_config_valid(const ActuatorConfig &c) {
            c.integral_limit >= 0.0f && c.integral_limit <= 1.0f && c.max_duty <= 4095 &&
            c.min_duty <= c.max_duty && c.adc_channel < 16 && c.motor < kMaxActuators &&
            c.pot_margin_counts < 128;
+}
+
+bool positioning_config_valid(const PositioningConfig &c) {
+    return c.index < kActuatorCount && c.oversample >= 1 && c.oversample <= kMaxOversample && c.filter_ticks >= 1 &&
+           c.filter_ticks <= kMaxFilterTicks && c.hysteresis_um <= 10000;
 }
 
 bool load_config(const pcr_hal *hal, Config *config) {
@@ -99,6 +119,11 @@ bool load_config(const pcr_hal *hal, Config *config) {
         ok = decode_actuator_config(img + n, kConfigActuatorLen, &loaded.actuators[i]) &&
              loaded.actuators[i].index == i && actuator_config_valid(loaded.actuators[i]);
         n = uint16_t(n + kConfigActuatorLen);
+    }
+    for (uint8_t i = 0; i < kActuatorCount && ok; ++i) {
+        ok = decode_positioning_config(img + n, kConfigPositioningLen, &loaded.positioning[i]) &&
+             loaded.positioning[i].index == i && positioning_config_valid(loaded.positioning[i]);
+        n = uint16_t(n + kConfigPositioningLen);
     }
     if (ok) *config = loaded;
     return ok;

@@ -21,7 +21,13 @@ const uint8_t kActuatorCount = PCR_ACTUATOR_COUNT;
 struct Config {
     BoardConfig board;                         ///< CONFIG_BOARD
     ActuatorConfig actuators[kActuatorCount];  ///< CONFIG_ACTUATOR, by index
+    PositioningConfig positioning[kActuatorCount];  ///< CONFIG_POSITIONING, by index
 };
+
+/// Most ADC reads of one pot summed per control tick (CONFIG_POSITIONING `oversample`).
+const uint8_t kMaxOversample = 16;
+/// Longest moving-average window in ticks (CONFIG_POSITIONING `filter_ticks`).
+const uint8_t kMaxFilterTicks = 16;
 
 /// Built-in defaults: idealised two-point calibrations (pot rail to rail = full stroke) and gains
 /// that are only a starting point; the host sends the real values from its config at handshake.
@@ -32,6 +38,9 @@ bool board_config_valid(const BoardConfig &c);
 
 /// True if every field of `c` is in the range docs/protocol.md gives for an actuator of this board.
 bool actuator_config_valid(const ActuatorConfig &c);
+
+/// True if every field of `c` is in the range docs/protocol.md gives for an actuator of this board.
+bool positioning_config_valid(const PositioningConfig &c);
 
 /// Loads the configuration saved in EEPROM; false (and `config` untouched) if none is stored,
 /// it is corrupt (CRC), or it was written for another actuator count.

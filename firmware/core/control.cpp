@@ -10,17 +10,38 @@ float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : 
 
 }  // namespace
 
-Calibration prepare_calibration(const ActuatorConfig &c) {
+Calibration prepare_calibration(const ActuatorConfig &c, uint16_t samples) {
     Calibration cal;
     cal.um_a = c.um_a;
-    cal.adc_a = int16_t(c.adc_a);
-    cal.um_per_count = float(c.um_b - c.um_a) / float(int32_t(c.adc_b) - int32_t(c.adc_a));
+    cal.sum_a = int32_t(c.adc_a) * int32_t(samples);
+    float um_per_count = float(c.um_b - c.um_a) / float(int32_t(c.adc_b) - int32_t(c.adc_a));
+    cal.um_per_unit = um_per_count / float(samples);
     return cal;
 }
 
-int32_t adc_to_um(const Calibration &cal, uint16_t adc) {
-    float offset = cal.um_per_count * float(int16_t(adc) - cal.adc_a);
+int32_t adc_to_um(const Calibration &cal, uint32_t adc_sum) {
+    float offset = cal.um_per_unit * float(int32_t(adc_sum) - cal.sum_a);
     return cal.um_a + int32_t(offset < 0.0f ? offset - 0.5f : offset + 0.5f);
+}
+
+void filter_reset(PositionFilter *f, uint8_t ticks) {
+    f->ticks = ticks < 1 ? 1 : (ticks > kMaxFilterTicks ? kMaxFilterTicks : ticks);
+    f->total = 0;
+    f->next = 0;
+    f->primed = false;
+}
+
+uint32_t filter_push(PositionFilter *f, uint16_t tick_sum) {
+    if (!f->primed) {
+        for (uint8_t i = 0; i < f->ticks; ++i) f->tick_sums[i] = tick_sum;
+        f->total = uint32_t(tick_sum) * f->ticks;
+        f->primed = true;
+        return f->total;
+    }
+    f->total = f->total - f->tick_sums[f->next] + tick_sum;
+    f->tick_sums[f->next] = tick_sum;
+    f->next = uint8_t(f->next + 1 == f->ticks ? 0 : f->next + 1);
+    return f->total;
 }
 
 int32_t clamp_to_stroke(const ActuatorConfig &c, int32_t target_um, bool *clamped) {
@@ -30,7 +51,7 @@ int32_t clamp_to_stroke(const ActuatorConfig &c, int32_t target_um, bool *clampe
     return target_um;
 }
 
-PiGains prepare_pi(const ActuatorConfig &c, float dt_s) {
+PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt_s) {
     const float duty_per_mm = float(kFullDuty);  // gains are "fraction of full duty per mm"
     PiGains g;
     g.kp_duty_per_um = c.kp_per_mm * duty_per_mm * 0.001f;
@@ -39,17 +60,20 @@ PiGains prepare_pi(const ActuatorConfig &c, float dt_s) {
     g.max_duty = float(c.max_duty);
     g.min_duty = int16_t(c.min_duty);
     g.deadband_um = int32_t(c.deadband_um);
+    g.restart_um = int32_t(c.deadband_um) + int32_t(p.hysteresis_um);
     return g;
 }
 
 void pi_reset(PiState *state) {
     state->integral_duty = 0.0f;
+    state->settled = false;
 }
 
 PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um) {
     PiOutput out = {0, true};
     int32_t error_um = target_um - position_um;
-    if (abs32(error_um) <= g.deadband_um) return out;
+    state->settled = abs32(error_um) <= (state->settled ? g.restart_um : g.deadband_um);
+    if (state->settled) return out;
     out.settled = false;
     float e = float(error_um);
     float p = g.kp_duty_per_um * e;

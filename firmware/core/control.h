@@ -5,6 +5,7 @@
 
 #include <stdint.h>
 
+#include "config.h"
 #include "messages.h"
 
 namespace pcr {
@@ -12,19 +13,41 @@ namespace pcr {
 /// Full-scale PWM count of the PCA9685.
 const int16_t kFullDuty = 4095;
 
-/// The two-point pot calibration, prepared once per configuration so a tick does no division.
+/// The two-point pot calibration for a sum of `samples` ADC readings, prepared once per
+/// configuration so a tick does no division.
 struct Calibration {
     int32_t um_a;
-    int16_t adc_a;
-    float um_per_count;
+    int32_t sum_a;  ///< adc_a * samples
+    float um_per_unit;  ///< um per count of the sum: (um_b - um_a) / (adc_b - adc_a) / samples
 };
 
-/// Prepares the calibration of `c`.
-Calibration prepare_calibration(const ActuatorConfig &c);
+/// Prepares the calibration of `c` for sums of `samples` readings (1 = a single reading).
+Calibration prepare_calibration(const ActuatorConfig &c, uint16_t samples);
 
-/// Position in micrometres for an ADC reading, linear through the two calibration points,
-/// rounded half away from zero.
-int32_t adc_to_um(const Calibration &cal, uint16_t adc);
+/// Position in micrometres for a sum of `samples` ADC readings (their mean, with the sub-count
+/// resolution the sum keeps), linear through the two calibration points, rounded half away
+/// from zero.
+int32_t adc_to_um(const Calibration &cal, uint32_t adc_sum);
+
+/// Moving average of one pot: the sums of the last `ticks` control ticks' readings
+/// (CONFIG_POSITIONING `oversample` reads each). The wiper noise dithers the 10-bit ADC, so
+/// the mean of many readings resolves the position finer than one count; the price is a lag
+/// of (ticks - 1) / 2 ticks, the same on every actuator given the same `ticks`.
+struct PositionFilter {
+    uint16_t tick_sums[kMaxFilterTicks];  ///< ring of the last `ticks` per-tick sums
+    uint32_t total;                       ///< sum of the ring
+    uint8_t next;                         ///< slot the next tick's sum replaces
+    uint8_t ticks;                        ///< window length, 1..kMaxFilterTicks
+    bool primed;                          ///< false until the first sum filled the ring
+};
+
+/// Empties the filter and sets its window (clamped to 1..kMaxFilterTicks); the next push
+/// fills the whole window with its sum, so the average starts at the first reading.
+void filter_reset(PositionFilter *f, uint8_t ticks);
+
+/// Adds one tick's sum of readings; returns the sum over the window (ticks * oversample
+/// readings).
+uint32_t filter_push(PositionFilter *f, uint16_t tick_sum);
 
 /// `target_um` clamped to the stroke limits; `*clamped` says whether it had to be.
 int32_t clamp_to_stroke(const ActuatorConfig &c, int32_t target_um, bool *clamped);
@@ -37,15 +60,17 @@ struct PiGains {
     float integral_limit_duty;
     float max_duty;
     int16_t min_duty;
-    int32_t deadband_um;
+    int32_t deadband_um;  ///< a moving loop brakes (settles) at or below this |error|
+    int32_t restart_um;   ///< a settled loop drives again only above this |error| (deadband + hysteresis)
 };
 
-/// Prepares the gains of `c` for a loop period of `dt_s`.
-PiGains prepare_pi(const ActuatorConfig &c, float dt_s);
+/// Prepares the gains of `c` and the deadband hysteresis of `p` for a loop period of `dt_s`.
+PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt_s);
 
-/// State of one PI loop: the integral term, in PWM counts.
+/// State of one PI loop: the integral term, in PWM counts, and whether it has settled.
 struct PiState {
     float integral_duty;
+    bool settled;  ///< braked inside the deadband; stays so until |error| > restart_um
 };
 
 /// A PI loop at rest: no integral (after a brake, a new configuration, or at start).
@@ -58,7 +83,10 @@ struct PiOutput {
 };
 
 /// One PI step with anti-windup (integral clamp and conditional integration), saturation,
-/// deadband and minimum duty (docs/protocol.md, CONFIG_ACTUATOR).
+/// a deadband with hysteresis and minimum duty (docs/protocol.md, CONFIG_ACTUATOR and
+/// CONFIG_POSITIONING): a moving loop settles once |error| <= deadband_um, a settled one
+/// drives again only when |error| > restart_um, so noise around one threshold cannot make
+/// the motor chatter.
 PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um);
 
 /// Tracking and stall watch of one actuator.

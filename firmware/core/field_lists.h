@@ -42,6 +42,14 @@ template <class V, class M> void actuator_config_fields(V &v, M &m) {
     v("pot_margin_counts", m.pot_margin_counts);
 }
 
+/// CONFIG_POSITIONING fields in wire order.
+template <class V, class M> void positioning_config_fields(V &v, M &m) {
+    v("index", m.index);
+    v("oversample", m.oversample);
+    v("filter_ticks", m.filter_ticks);
+    v("hysteresis_um", m.hysteresis_um);
+}
+
 /// FAULT_ACK fields in wire order.
 template <class V, class M> void fault_ack_fields(V &v, M &m) { v("clear_mask", m.clear_mask); }
 

@@ -36,6 +36,10 @@ uint16_t encode_actuator_config(const ActuatorConfig &m, uint8_t *out, uint16_t 
     return encode_fields(actuator_config_fields<ByteWriter, const ActuatorConfig>, m, out, cap);
 }
 
+uint16_t encode_positioning_config(const PositioningConfig &m, uint8_t *out, uint16_t cap) {
+    return encode_fields(positioning_config_fields<ByteWriter, const PositioningConfig>, m, out, cap);
+}
+
 uint16_t encode_ready(const Ready &m, uint8_t *out, uint16_t cap) {
     return encode_fields(ready_fields<ByteWriter, const Ready>, m, out, cap);
 }
@@ -82,6 +86,11 @@ bool decode_board_config(const uint8_t *body, uint16_t len, BoardConfig *m) {
 
 bool decode_actuator_config(const uint8_t *body, uint16_t len, ActuatorConfig *m) {
     return decode_fields(actuator_config_fields<ByteReader, ActuatorConfig>, body, len, kConfigActuatorLen, m);
+}
+
+bool decode_positioning_config(const uint8_t *body, uint16_t len, PositioningConfig *m) {
+    return decode_fields(positioning_config_fields<ByteReader, PositioningConfig>, body, len, kConfigPositioningLen,
+                         m);
 }
 
 bool decode_setpoints(const uint8_t *body, uint16_t len, Setpoints *m) {

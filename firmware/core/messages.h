@@ -16,6 +16,7 @@ enum MessageType {
     kMsgSaveConfig = 0x04,
     kMsgSetpoints = 0x05,
     kMsgFaultAck = 0x06,
+    kMsgConfigPositioning = 0x07,
     kMsgReady = 0x81,
     kMsgTelemetry = 0x82,
     kMsgFault = 0x83,
@@ -42,6 +43,7 @@ const uint8_t kMaxActuators = 12;
 const uint16_t kReadyLen = 8;
 const uint16_t kConfigBoardLen = 6;
 const uint16_t kConfigActuatorLen = 53;
+const uint16_t kConfigPositioningLen = 5;
 const uint16_t kFaultAckLen = 2;
 const uint16_t kFaultLen = 12;
 const uint16_t kAckLen = 3;
@@ -83,6 +85,15 @@ struct ActuatorConfig {
     uint8_t adc_channel;
     uint8_t motor;
     uint8_t pot_margin_counts;
+};
+
+/// CONFIG_POSITIONING body: how finely one actuator is positioned: pot oversampling and
+/// averaging (sub-count resolution from the wiper noise) and the deadband's hysteresis.
+struct PositioningConfig {
+    uint8_t index;
+    uint8_t oversample;      ///< ADC reads summed per control tick, 1..16
+    uint8_t filter_ticks;    ///< ticks the position is averaged over (moving average), 1..16
+    uint16_t hysteresis_um;  ///< a settled loop restarts only beyond deadband_um + this
 };
 
 /// READY body.
@@ -158,6 +169,7 @@ struct ErrorReply {
 // Encoders write the body into `out` (capacity `cap`) and return its length, 0 if it does not fit.
 uint16_t encode_board_config(const BoardConfig &m, uint8_t *out, uint16_t cap);
 uint16_t encode_actuator_config(const ActuatorConfig &m, uint8_t *out, uint16_t cap);
+uint16_t encode_positioning_config(const PositioningConfig &m, uint8_t *out, uint16_t cap);
 uint16_t encode_ready(const Ready &m, uint8_t *out, uint16_t cap);
 uint16_t encode_telemetry(const Telemetry &m, uint8_t *out, uint16_t cap);
 uint16_t encode_fault(const FaultReport &m, uint8_t *out, uint16_t cap);
@@ -167,6 +179,7 @@ uint16_t encode_error(const ErrorReply &m, uint8_t *out, uint16_t cap);
 // Decoders accept a body of exactly the right length and return false otherwise.
 bool decode_board_config(const uint8_t *body, uint16_t len, BoardConfig *m);
 bool decode_actuator_config(const uint8_t *body, uint16_t len, ActuatorConfig *m);
+bool decode_positioning_config(const uint8_t *body, uint16_t len, PositioningConfig *m);
 bool decode_setpoints(const uint8_t *body, uint16_t len, Setpoints *m);
 bool decode_fault_ack(const uint8_t *body, uint16_t len, FaultAck *m);
 

@@ -162,6 +162,11 @@ void Sim::send_config(const pcr::ActuatorConfig &c) {
     send(pcr::kMsgConfigActuator, body, pcr::encode_actuator_config(c, body, sizeof body));
 }
 
+void Sim::send_positioning(const pcr::PositioningConfig &p) {
+    uint8_t body[pcr::kConfigPositioningLen];
+    send(pcr::kMsgConfigPositioning, body, pcr::encode_positioning_config(p, body, sizeof body));
+}
+
 void Sim::send_fault_ack(uint16_t mask) {
     uint8_t body[2] = {uint8_t(mask), uint8_t(mask >> 8)};
     send(pcr::kMsgFaultAck, body, 2);

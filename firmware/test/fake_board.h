@@ -70,6 +70,7 @@ public:
     void send(uint8_t type, const uint8_t *body, uint16_t len);
     void send_setpoints(const int32_t *targets_um);
     void send_config(const pcr::ActuatorConfig &c);
+    void send_positioning(const pcr::PositioningConfig &p);
     void send_fault_ack(uint16_t mask);
     /// Runs at `rate_hz` sending `targets_um` for `ms`.
     void stream_setpoints(const int32_t *targets_um, double rate_hz, double ms);

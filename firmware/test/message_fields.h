@@ -74,6 +74,8 @@ template <class V> void visit(V &v, pcr::BoardConfig &m) { pcr::board_config_fie
 
 template <class V> void visit(V &v, pcr::ActuatorConfig &m) { pcr::actuator_config_fields(v, m); }
 
+template <class V> void visit(V &v, pcr::PositioningConfig &m) { pcr::positioning_config_fields(v, m); }
+
 template <class V> void visit(V &v, pcr::Setpoints &m) {
     v("count", m.count);
     v.list("target_um", m.target_um, m.count);

@@ -15,6 +15,13 @@ namespace {
 
 const int32_t kTargets[pcr::kActuatorCount] = {2500, 7500, 5000, 9000, 1234, 6000, 10000, 40000, 25000, 45000};
 
+/// Readings per tick of actuator i in the built-in configuration.
+int before_reads(uint8_t i) {
+    pcr::Config c;
+    pcr::default_config(&c);
+    return c.positioning[i].oversample;
+}
+
 bool all_within_accuracy(const Sim &sim, const pcr::Telemetry &t) {
     bool ok = t.count == pcr::kActuatorCount;
     for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) {
@@ -318,6 +325,69 @@ TEST(configuration_is_validated_and_refused_while_running) {
     sim.send_config(c);  // while running
     sim.run_ms(5);
     CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadState);
+}
+
+TEST(positioning_config_is_validated_applied_refused_while_running_and_saved) {
+    Sim sim;
+    sim.boot();
+    sim.take_frames();
+    pcr::PositioningConfig p = sim.board.config().positioning[7];
+    p.oversample = 3;
+    p.filter_ticks = 5;
+    p.hysteresis_um = 40;
+    sim.send_positioning(p);
+    sim.run_ms(5);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    CHECK_EQ(int(sim.board.config().positioning[7].oversample), 3);
+    CHECK_EQ(int(sim.board.config().positioning[7].filter_ticks), 5);
+    CHECK_EQ(sim.board.config().positioning[7].hysteresis_um, 40);
+    pcr::PositioningConfig bad = p;
+    bad.filter_ticks = uint8_t(pcr::kMaxFilterTicks + 1);
+    sim.send_positioning(bad);
+    sim.run_ms(5);
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadValue);
+    CHECK_EQ(int(sim.board.config().positioning[7].filter_ticks), 5);
+    uint8_t short_body[pcr::kConfigPositioningLen - 1] = {7, 1, 1, 0};
+    sim.send(pcr::kMsgConfigPositioning, short_body, sizeof short_body);
+    sim.run_ms(5);
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadLength);
+    // Oversampling costs ADC time: every extra reading shows in the measured tick length.
+    sim.hw.adc_cost_us = 50;
+    sim.stream_setpoints(kTargets, 25.0, 400);
+    pcr::Telemetry before;
+    CHECK(last_telemetry(sim.take_frames(), &before));
+    CHECK_EQ(int(before.state), pcr::kStateRunning);
+    sim.send_positioning(p);  // while running
+    sim.run_ms(5);
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadState);
+    sim.send(pcr::kMsgHello, 0, 0);  // brake, then oversample every pot 4x
+    sim.run_ms(5);
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) {
+        pcr::PositioningConfig q = sim.board.config().positioning[i];
+        q.oversample = 4;
+        sim.send_positioning(q);
+    }
+    sim.run_ms(20);
+    sim.take_frames();
+    sim.host_seq = 0;
+    sim.stream_setpoints(kTargets, 25.0, 400);
+    pcr::Telemetry after;
+    CHECK(last_telemetry(sim.take_frames(), &after));
+    int extra_reads = 0;
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) extra_reads += 4 - before_reads(i);
+    CHECK(extra_reads > 0);
+    int grown_us = int(after.loop_us_max) - int(before.loop_us_max);
+    CHECK(grown_us >= 50 * (extra_reads - 1) && grown_us <= 50 * (extra_reads + 1));  // 50 us per reading
+    // Saved with the rest of the configuration, loaded at boot.
+    sim.send(pcr::kMsgHello, 0, 0);
+    sim.send(pcr::kMsgSaveConfig, 0, 0);
+    sim.run_ms(10);
+    CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), 0);
+    sim.boot();
+    CHECK_EQ(int(sim.take_frames()[0].body[6]), pcr::kConfigFromEeprom);
+    CHECK_EQ(int(sim.board.config().positioning[7].oversample), 4);
+    CHECK_EQ(int(sim.board.config().positioning[7].filter_ticks), 5);
+    CHECK_EQ(sim.board.config().positioning[7].hysteresis_um, 40);
 }
 
 TEST(setpoints_are_refused_while_two_actuators_share_a_motor) {

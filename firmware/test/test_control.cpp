@@ -11,6 +11,11 @@ pcr::ActuatorConfig leg() {
     return c.actuators[0];
 }
 
+pcr::PositioningConfig no_hysteresis() {
+    pcr::PositioningConfig p = {0, 1, 1, 0};
+    return p;
+}
+
 }  // namespace
 
 TEST(calibration_is_linear_through_both_points_and_rounds) {
@@ -19,19 +24,51 @@ TEST(calibration_is_linear_through_both_points_and_rounds) {
     c.um_a = 0;
     c.adc_b = 900;
     c.um_b = 10000;  // 12.5 um per count
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 100), 0);
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 900), 10000);
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 500), 5000);
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 101), 13);   // 12.5 rounds away from zero
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 99), -13);
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 1023), 11538);  // 923 counts * 12.5 = 11537.5
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 100), 0);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 900), 10000);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 500), 5000);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 101), 13);   // 12.5 rounds away from zero
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 99), -13);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 1023), 11538);  // 923 counts * 12.5 = 11537.5
     c.adc_a = 1000;  // a pot wired the other way round
     c.um_a = -1500;
     c.adc_b = 20;
     c.um_b = 48500;
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 1000), -1500);
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 20), 48500);
-    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c), 510), 23500);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 1000), -1500);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 20), 48500);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), 510), 23500);
+}
+
+TEST(averaged_readings_resolve_the_position_finer_than_one_count) {
+    pcr::ActuatorConfig c = leg();
+    c.adc_a = 100;
+    c.um_a = 0;
+    c.adc_b = 900;
+    c.um_b = 10000;  // 12.5 um per count
+    const uint8_t oversample = 4, ticks = 8;
+    pcr::Calibration cal = pcr::prepare_calibration(c, oversample * ticks);
+    pcr::PositionFilter f;
+    pcr::filter_reset(&f, ticks);
+    // The rod sits at 500.25 counts: noise dithers the reads between 500 and 501, one in four high.
+    uint32_t sum = 0;
+    for (int tick = 0; tick < 3 * ticks; ++tick) sum = pcr::filter_push(&f, 500 + 500 + 500 + 501);
+    CHECK_EQ(sum, uint32_t(8 * 2001));
+    CHECK_EQ(pcr::adc_to_um(cal, sum), 5003);  // 400.25 counts * 12.5 = 5003.125; one reading says 5000 or 5013
+    // The window starts full at the first tick (no ramp up from zero) ...
+    pcr::filter_reset(&f, ticks);
+    CHECK_EQ(pcr::adc_to_um(cal, pcr::filter_push(&f, 4 * 600)), 6250);
+    // ... and a step needs the whole window to pass: halfway after ticks / 2, all of it after ticks.
+    for (int tick = 0; tick < ticks / 2; ++tick) sum = pcr::filter_push(&f, 4 * 608);
+    CHECK_EQ(pcr::adc_to_um(cal, sum), 6300);
+    for (int tick = 0; tick < ticks / 2; ++tick) sum = pcr::filter_push(&f, 4 * 608);
+    CHECK_EQ(pcr::adc_to_um(cal, sum), 6350);
+    // One tick of one reading is the plain calibration.
+    pcr::filter_reset(&f, 1);
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), pcr::filter_push(&f, 613)), 6413);  // 6412.5 rounds up
+    CHECK_EQ(pcr::adc_to_um(pcr::prepare_calibration(c, 1), pcr::filter_push(&f, 500)), 5000);
+    // Windows beyond the storage are clamped, not overrun.
+    pcr::filter_reset(&f, 200);
+    CHECK_EQ(int(f.ticks), int(pcr::kMaxFilterTicks));
 }
 
 TEST(setpoints_are_clamped_to_the_stroke) {
@@ -50,15 +87,48 @@ TEST(setpoints_are_clamped_to_the_stroke) {
 TEST(pi_output_is_zero_inside_the_deadband_and_holds_the_integral) {
     pcr::ActuatorConfig c = leg();
     c.deadband_um = 30;
-    pcr::PiState s = {400.0f};
-    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &s, 5000, 5030);
+    pcr::PiState s = {400.0f, false};
+    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 5000, 5030);
     CHECK_EQ(out.duty, 0);
     CHECK(out.settled);
     CHECK(s.integral_duty == 400.0f);
-    pcr::PiState fresh = {0.0f};
-    out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &fresh, 5000, 5031);
+    pcr::PiState fresh = {0.0f, false};
+    out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &fresh, 5000, 5031);
     CHECK(!out.settled);
     CHECK(out.duty < 0);
+}
+
+TEST(deadband_hysteresis_settles_at_the_deadband_and_restarts_only_beyond_the_hysteresis) {
+    pcr::ActuatorConfig c = leg();
+    c.deadband_um = 10;
+    pcr::PositioningConfig p = no_hysteresis();
+    p.hysteresis_um = 15;  // restarts beyond 25 um
+    pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
+    pcr::PiState s = {0.0f, false};
+    CHECK(pcr::pi_step(g, &s, 5000, 4980).duty > 0);  // 20 um away and moving: keeps driving
+    CHECK(!s.settled);
+    pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4990);  // reached the deadband: brakes
+    CHECK(out.settled && out.duty == 0);
+    float held = s.integral_duty;
+    for (int32_t at = 4990; at >= 4975; --at) {  // noise or a small setpoint step up to 25 um: stays braked
+        out = pcr::pi_step(g, &s, 5000, at);
+        CHECK(out.settled && out.duty == 0);
+    }
+    CHECK(s.integral_duty == held);
+    CHECK(pcr::pi_step(g, &s, 5000, 5025).duty == 0);  // on either side
+    out = pcr::pi_step(g, &s, 5000, 5026);  // beyond deadband + hysteresis: drives again ...
+    CHECK(!out.settled && out.duty < 0);
+    out = pcr::pi_step(g, &s, 5000, 5011);  // ... all the way back into the deadband, not just inside 25 um
+    CHECK(!out.settled && out.duty < 0);
+    CHECK(pcr::pi_step(g, &s, 5000, 5010).settled);
+    // Without hysteresis the same loop restarts as soon as it leaves the deadband.
+    pcr::PiGains plain = pcr::prepare_pi(c, no_hysteresis(), 0.004f);
+    pcr::PiState t = {0.0f, false};
+    CHECK(pcr::pi_step(plain, &t, 5000, 4990).settled);
+    CHECK(!pcr::pi_step(plain, &t, 5000, 4989).settled);
+    // A reset loop (fresh setpoints, a fault) drives to the deadband, not to the hysteresis band.
+    pcr::pi_reset(&s);
+    CHECK(!pcr::pi_step(g, &s, 5000, 5020).settled);
 }
 
 TEST(pi_is_proportional_plus_integral_with_minimum_duty) {
@@ -68,14 +138,14 @@ TEST(pi_is_proportional_plus_integral_with_minimum_duty) {
     c.integral_limit = 1.0f;
     c.min_duty = 0;
     c.deadband_um = 0;
-    pcr::PiState s = {0.0f};
+    pcr::PiState s = {0.0f, false};
     // e = 1 mm: P = 0.5, I after one 0.1 s step = 0.1 -> 0.6 * 4095 = 2457
-    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, 0.1f), &s, 2000, 1000);
+    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.1f), &s, 2000, 1000);
     CHECK_EQ(out.duty, 2457);
     CHECK(s.integral_duty > 409.4f && s.integral_duty < 409.6f);  // 0.1 of full duty
     c.min_duty = 800;
-    pcr::PiState zero = {0.0f};
-    out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &zero, 1000, 1100);  // tiny output raised to the minimum, sign kept
+    pcr::PiState zero = {0.0f, false};
+    out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &zero, 1000, 1100);  // tiny output raised to the minimum, sign kept
     CHECK_EQ(out.duty, -800);
 }
 
@@ -85,13 +155,13 @@ TEST(pi_saturates_and_does_not_wind_up) {
     c.ki_per_mm_s = 5.0f;
     c.integral_limit = 0.3f;
     c.max_duty = 3000;
-    pcr::PiState s = {0.0f};
+    pcr::PiState s = {0.0f, false};
     pcr::PiOutput out = {0, false};
-    for (int i = 0; i < 1000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &s, 9000, 1000);  // 8 mm for 4 s
+    for (int i = 0; i < 1000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 9000, 1000);  // 8 mm for 4 s
     CHECK_EQ(out.duty, 3000);
     CHECK(s.integral_duty == 0.0f);  // saturated by P alone from the start: never integrated
     // Small error, not saturated: integral grows but stops at its clamp.
-    for (int i = 0; i < 5000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, 0.004f), &s, 1100, 1000);
+    for (int i = 0; i < 5000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 1100, 1000);
     CHECK(s.integral_duty <= 0.3f * 4095 && s.integral_duty > 0.299f * 4095);
     CHECK_EQ(out.duty, 2048);  // P 0.2 + I 0.3 = 0.5 of full duty
 }
@@ -180,6 +250,26 @@ TEST(default_configuration_is_valid_and_validation_rejects_bad_fields) {
     bad = c;
     bad.um_b = 300000;
     CHECK(!pcr::actuator_config_valid(bad));
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) CHECK(pcr::positioning_config_valid(cfg.positioning[i]));
+    pcr::PositioningConfig q = cfg.positioning[9];
+    CHECK_EQ(int(q.index), 9);
+    q.oversample = 0;
+    CHECK(!pcr::positioning_config_valid(q));
+    q = cfg.positioning[9];
+    q.oversample = uint8_t(pcr::kMaxOversample + 1);
+    CHECK(!pcr::positioning_config_valid(q));
+    q = cfg.positioning[9];
+    q.filter_ticks = 0;
+    CHECK(!pcr::positioning_config_valid(q));
+    q = cfg.positioning[9];
+    q.filter_ticks = uint8_t(pcr::kMaxFilterTicks + 1);
+    CHECK(!pcr::positioning_config_valid(q));
+    q = cfg.positioning[9];
+    q.index = pcr::kActuatorCount;
+    CHECK(!pcr::positioning_config_valid(q));
+    q = cfg.positioning[9];
+    q.hysteresis_um = 10001;
+    CHECK(!pcr::positioning_config_valid(q));
     pcr::BoardConfig b = cfg.board;
     b.loop_rate_hz = 2000;
     CHECK(!pcr::board_config_valid(b));

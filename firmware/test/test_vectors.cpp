@@ -37,7 +37,8 @@ namespace {
 int type_byte(const std::string &name) {
     static const struct { const char *name; int type; } kTypes[] = {
         {"HELLO", pcr::kMsgHello},         {"CONFIG_BOARD", pcr::kMsgConfigBoard},
-        {"CONFIG_ACTUATOR", pcr::kMsgConfigActuator}, {"SAVE_CONFIG", pcr::kMsgSaveConfig},
+        {"CONFIG_ACTUATOR", pcr::kMsgConfigActuator}, {"CONFIG_POSITIONING", pcr::kMsgConfigPositioning},
+        {"SAVE_CONFIG", pcr::kMsgSaveConfig},
         {"SETPOINTS", pcr::kMsgSetpoints}, {"FAULT_ACK", pcr::kMsgFaultAck},
         {"READY", pcr::kMsgReady},         {"TELEMETRY", pcr::kMsgTelemetry},
         {"FAULT", pcr::kMsgFault},         {"ACK", pcr::kMsgAck},
@@ -176,6 +177,9 @@ TEST(message_vectors_match_the_firmware_structs) {
         } else if (b.type == "CONFIG_ACTUATOR") {
             check_decoding<pcr::ActuatorConfig>(b, pcr::decode_actuator_config);
             check_encoding<pcr::ActuatorConfig>(b, pcr::encode_actuator_config);
+        } else if (b.type == "CONFIG_POSITIONING") {
+            check_decoding<pcr::PositioningConfig>(b, pcr::decode_positioning_config);
+            check_encoding<pcr::PositioningConfig>(b, pcr::encode_positioning_config);
         } else if (b.type == "SETPOINTS") {
             check_decoding<pcr::Setpoints>(b, pcr::decode_setpoints);
         } else if (b.type == "FAULT_ACK") {
@@ -194,7 +198,7 @@ TEST(message_vectors_match_the_firmware_structs) {
             pcrtest::fail(__FILE__, __LINE__, "unknown type " + b.type);
         }
     }
-    CHECK(checked >= 14);
+    CHECK(checked >= 15);
 }
 
 TEST(frame_level_reject_vectors_are_dropped_for_the_stated_reason) {

@@ -149,8 +149,8 @@ impl LinkSection {
     }
 }
 
-/// `[board]`: CONFIG_BOARD and the per-actuator CONFIG_ACTUATOR values
-/// (docs/protocol.md Sec. 3), sent after every handshake.
+/// `[board]`: CONFIG_BOARD and the per-actuator CONFIG_ACTUATOR and CONFIG_POSITIONING
+/// values (docs/protocol.md Sec. 3), sent after every handshake.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoardSection {
@@ -198,6 +198,12 @@ pub struct ActuatorTuning {
     pub min_duty: u16,
     /// Error at or below this counts as settled, um.
     pub deadband_um: u16,
+    /// A settled loop drives again only beyond `deadband_um` + this, um (CONFIG_POSITIONING).
+    pub hysteresis_um: u16,
+    /// Pot readings averaged per control tick, 1..=16 (CONFIG_POSITIONING).
+    pub oversample: u8,
+    /// Control ticks the pot readings are averaged over, 1..=16 (CONFIG_POSITIONING).
+    pub filter_ticks: u8,
     /// Tracking fault threshold, um.
     pub tracking_limit_um: u16,
     /// ... held for this long, ms (0 disables).
@@ -234,6 +240,24 @@ impl ActuatorTuning {
             return Err(KeyError::new(
                 &format!("{key}.min_duty"),
                 "duties must satisfy min_duty <= max_duty <= 4095",
+            ));
+        }
+        let averaging = [
+            ("oversample", self.oversample),
+            ("filter_ticks", self.filter_ticks),
+        ];
+        for (name, value) in averaging {
+            if !(1..=16).contains(&value) {
+                return Err(KeyError::new(
+                    &format!("{key}.{name}"),
+                    format!("{value} is not in 1..=16"),
+                ));
+            }
+        }
+        if self.hysteresis_um > 10_000 {
+            return Err(KeyError::new(
+                &format!("{key}.hysteresis_um"),
+                "must be <= 10000",
             ));
         }
         Ok(())

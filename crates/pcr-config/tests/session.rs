@@ -93,8 +93,14 @@ fn board_errors_name_the_actuator_and_key() {
     assert_located(&text, "motor = 12", "board.actuators[3].motor");
     let text = gripper().replace("watchdog_ms = 200", "watchdog_ms = 5");
     assert_located(&text, "watchdog_ms = 5", "board.watchdog_ms");
-    let text = gripper().replacen("kp_per_mm = 1.0", "kp_per_mm = -1.0", 1);
+    let text = gripper().replacen("kp_per_mm = 2.0", "kp_per_mm = -1.0", 1);
     assert_located(&text, "kp_per_mm = -1.0", "board.leg.kp_per_mm");
+    let text = gripper().replacen("oversample = 1\n", "oversample = 0\n", 1);
+    assert_located(&text, "oversample = 0", "board.leg.oversample");
+    let text = gripper().replacen("filter_ticks = 8\n", "filter_ticks = 17\n", 2);
+    assert_located(&text, "filter_ticks = 17", "board.leg.filter_ticks");
+    let text = gripper().replacen("hysteresis_um = 15\n", "hysteresis_um = 20000\n", 2);
+    assert_located(&text, "hysteresis_um = 20000", "board.leg.hysteresis_um");
 }
 
 #[test]

@@ -134,6 +134,16 @@ fn messages() -> Vec<(&'static str, u16, Message)> {
             9,
             Message::ConfigActuator(jaw_config()),
         ),
+        (
+            "config_positioning_cable9",
+            10,
+            Message::ConfigPositioning(PositioningConfig {
+                index: 9,
+                oversample: 4,
+                filter_ticks: 8,
+                hysteresis_um: 300,
+            }),
+        ),
         ("save_config", 12, Message::SaveConfig),
         (
             "setpoints_home",

@@ -17,6 +17,8 @@ pub mod msg_type {
     pub const SETPOINTS: u8 = 0x05;
     /// FAULT_ACK, host to board.
     pub const FAULT_ACK: u8 = 0x06;
+    /// CONFIG_POSITIONING, host to board.
+    pub const CONFIG_POSITIONING: u8 = 0x07;
     /// READY, board to host.
     pub const READY: u8 = 0x81;
     /// TELEMETRY, board to host.
@@ -36,6 +38,7 @@ pub const MAX_ACTUATORS: usize = 12;
 const READY_LEN: usize = 8;
 const CONFIG_BOARD_LEN: usize = 6;
 const CONFIG_ACTUATOR_LEN: usize = 53;
+const CONFIG_POSITIONING_LEN: usize = 5;
 const FAULT_ACK_LEN: usize = 2;
 const FAULT_LEN: usize = 12;
 const ACK_LEN: usize = 3;
@@ -261,6 +264,23 @@ impl ActuatorConfig {
     pub const FLAG_ENABLED: u8 = 0x02;
 }
 
+/// CONFIG_POSITIONING body: how finely one actuator is positioned. The board averages
+/// `oversample` pot readings per control tick over the last `filter_ticks` ticks (the wiper
+/// noise dithers the ADC, so the mean resolves less than one count), and a settled loop
+/// drives again only once its error exceeds `deadband_um` + `hysteresis_um`. A board that
+/// never receives it keeps its built-in defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PositioningConfig {
+    /// Actuator 0..n-1.
+    pub index: u8,
+    /// ADC readings summed per control tick, 1..=16.
+    pub oversample: u8,
+    /// Control ticks the position is averaged over (moving average), 1..=16.
+    pub filter_ticks: u8,
+    /// Extra error beyond `deadband_um` before a settled loop drives again.
+    pub hysteresis_um: u16,
+}
+
 /// SETPOINTS body: one target per actuator.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Setpoints {
@@ -359,6 +379,8 @@ pub enum Message {
     ConfigBoard(BoardConfig),
     /// One actuator's settings.
     ConfigActuator(ActuatorConfig),
+    /// One actuator's pot averaging and deadband hysteresis.
+    ConfigPositioning(PositioningConfig),
     /// Persist the running configuration.
     SaveConfig,
     /// Targets for every actuator.
@@ -384,6 +406,7 @@ impl Message {
             Message::Hello => msg_type::HELLO,
             Message::ConfigBoard(_) => msg_type::CONFIG_BOARD,
             Message::ConfigActuator(_) => msg_type::CONFIG_ACTUATOR,
+            Message::ConfigPositioning(_) => msg_type::CONFIG_POSITIONING,
             Message::SaveConfig => msg_type::SAVE_CONFIG,
             Message::Setpoints(_) => msg_type::SETPOINTS,
             Message::FaultAck(_) => msg_type::FAULT_ACK,
@@ -406,6 +429,12 @@ impl Message {
                     .u16(m.idle_telemetry_ms);
             }
             Message::ConfigActuator(m) => write_actuator_config(&mut w, m),
+            Message::ConfigPositioning(m) => {
+                w.u8(m.index)
+                    .u8(m.oversample)
+                    .u8(m.filter_ticks)
+                    .u16(m.hysteresis_um);
+            }
             Message::Setpoints(m) => {
                 let count = checked_count("count", m.target_um.len(), MAX_ACTUATORS)?;
                 w.u8(count);
@@ -472,6 +501,15 @@ impl Message {
             msg_type::CONFIG_ACTUATOR => {
                 expect(CONFIG_ACTUATOR_LEN)?;
                 Message::ConfigActuator(read_actuator_config(&mut r)?)
+            }
+            msg_type::CONFIG_POSITIONING => {
+                expect(CONFIG_POSITIONING_LEN)?;
+                Message::ConfigPositioning(PositioningConfig {
+                    index: r.u8()?,
+                    oversample: r.u8()?,
+                    filter_ticks: r.u8()?,
+                    hysteresis_um: r.u16()?,
+                })
             }
             msg_type::SETPOINTS => {
                 let count = usize::from(*body.first().ok_or(length)?);

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use pcr_config::session::{ActuatorTuning, BoardSection};
-use pcr_link::message::{self, ActuatorConfig, BoardConfig};
+use pcr_link::message::{self, ActuatorConfig, BoardConfig, PositioningConfig};
 use pcr_teleop::board::{ActuatorSettings, CABLES};
 use pcr_teleop::ik::LEGS;
 use pcr_teleop::{Setpoints, Telemetry};
@@ -103,6 +103,26 @@ pub fn actuator_configs(board: &BoardSection, actuators: &ActuatorSettings) -> V
         .collect()
 }
 
+/// CONFIG_POSITIONING for every actuator of `[board]`: pot averaging and deadband
+/// hysteresis of `[board.leg]` for the legs, of `[board.cable]` for the cables.
+pub fn positioning_configs(board: &BoardSection) -> Vec<PositioningConfig> {
+    (0..board.actuators.len())
+        .map(|index| {
+            let tuning = if index < LEGS {
+                &board.leg
+            } else {
+                &board.cable
+            };
+            PositioningConfig {
+                index: u8::try_from(index).unwrap_or(u8::MAX),
+                oversample: tuning.oversample,
+                filter_ticks: tuning.filter_ticks,
+                hysteresis_um: tuning.hysteresis_um,
+            }
+        })
+        .collect()
+}
+
 fn actuator_config(
     index: usize,
     flags: u8,
@@ -187,5 +207,23 @@ mod tests {
         let mut short = telemetry;
         short.actuators.pop();
         assert!(telemetry_sample(&homes, &short, Duration::ZERO).is_none());
+    }
+
+    #[test]
+    fn positioning_comes_from_the_leg_and_cable_tuning_of_the_shipped_config() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (_, session) = pcr_config::load_session(path).unwrap();
+        let board = &session.board;
+        let configs = positioning_configs(board);
+        assert_eq!(configs.len(), LEGS + CABLES);
+        for (i, p) in configs.iter().enumerate() {
+            let tuning = if i < LEGS { &board.leg } else { &board.cable };
+            assert_eq!(usize::from(p.index), i);
+            assert_eq!(p.oversample, tuning.oversample);
+            assert_eq!(p.filter_ticks, tuning.filter_ticks);
+            assert_eq!(p.hysteresis_um, tuning.hysteresis_um);
+        }
+        assert_ne!(configs[0].oversample, configs[9].oversample);
     }
 }

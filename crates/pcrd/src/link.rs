@@ -1,8 +1,8 @@
 //! The serial link to the actuator board, on its own threads (serialport is blocking).
 //!
 //! A session thread owns the port: it opens it (retrying with exponential backoff),
-//! waits for READY after the DTR reset, sends CONFIG_BOARD and one CONFIG_ACTUATOR per
-//! actuator (each ACKed), then reads frames: TELEMETRY becomes the core's
+//! waits for READY after the DTR reset, sends CONFIG_BOARD, one CONFIG_ACTUATOR and one
+//! CONFIG_POSITIONING per actuator (each ACKed), then reads frames: TELEMETRY becomes the core's
 //! [`Telemetry`], an unsolicited READY or board time running backwards is a board
 //! reset (the handshake is repeated), a read error or no frame for
 //! `lost_after_silent_ticks` ticks is link loss. A writer thread sends what the tick
@@ -17,13 +17,15 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use pcr_config::session::{BoardSection, LinkSection};
-use pcr_link::message::{ActuatorConfig, BoardConfig, ErrorReply, FaultAck, Faults, Ready};
+use pcr_link::message::{
+    ActuatorConfig, BoardConfig, ErrorReply, FaultAck, Faults, PositioningConfig, Ready,
+};
 use pcr_link::{encode, Decoder, DropCounts, Frame, Message};
 use pcr_teleop::board::ActuatorSettings;
 use pcr_teleop::{LinkStatus, Setpoints, Telemetry};
 
 use crate::board_frames::{
-    actuator_configs, board_config, setpoints_message, telemetry_sample, Homes,
+    actuator_configs, board_config, positioning_configs, setpoints_message, telemetry_sample, Homes,
 };
 
 /// Protocol version this daemon speaks (docs/protocol.md).
@@ -40,6 +42,8 @@ pub struct LinkOptions {
     pub board: BoardConfig,
     /// CONFIG_ACTUATOR, one per actuator.
     pub actuators: Vec<ActuatorConfig>,
+    /// CONFIG_POSITIONING, one per actuator.
+    pub positioning: Vec<PositioningConfig>,
     /// Where home lies on each stroke.
     pub homes: Homes,
     /// The tick period (link loss is counted in ticks).
@@ -63,6 +67,7 @@ impl LinkOptions {
             link,
             board: board_config(board),
             actuators: actuator_configs(board, actuators),
+            positioning: positioning_configs(board),
             homes: Homes::of(actuators),
             tick,
             origin,
@@ -447,6 +452,12 @@ impl Session {
                 .actuators
                 .iter()
                 .map(|a| Message::ConfigActuator(*a)),
+        );
+        commands.extend(
+            self.options
+                .positioning
+                .iter()
+                .map(|p| Message::ConfigPositioning(*p)),
         );
         for command in commands {
             self.command(port, &command)?;

@@ -11,6 +11,7 @@ pub fn type_name(message: &Message) -> &'static str {
         Message::Hello => "HELLO",
         Message::ConfigBoard(_) => "CONFIG_BOARD",
         Message::ConfigActuator(_) => "CONFIG_ACTUATOR",
+        Message::ConfigPositioning(_) => "CONFIG_POSITIONING",
         Message::SaveConfig => "SAVE_CONFIG",
         Message::Setpoints(_) => "SETPOINTS",
         Message::FaultAck(_) => "FAULT_ACK",
@@ -93,6 +94,12 @@ pub fn fields(message: &Message) -> Vec<(&'static str, String)> {
             ("idle_telemetry_ms", m.idle_telemetry_ms.to_string()),
         ],
         Message::ConfigActuator(m) => actuator_config_fields(m),
+        Message::ConfigPositioning(m) => vec![
+            ("index", m.index.to_string()),
+            ("oversample", m.oversample.to_string()),
+            ("filter_ticks", m.filter_ticks.to_string()),
+            ("hysteresis_um", m.hysteresis_um.to_string()),
+        ],
         Message::Setpoints(m) => vec![
             ("count", m.target_um.len().to_string()),
             ("target_um", list(m.target_um.iter())),
