@@ -7,12 +7,11 @@ use std::time::Duration;
 
 use pcr_board::{Command, FaultOptions, LineFaults};
 use pcr_e2e::{
-    demo_session, emulator, gripper_config, prepared, probed_emulator, run_session, sent, timeline,
-    Collector, ForwardReferee, PlantProbe,
+    board_port, demo_session, emulator, gripper_config, prepared, probed_emulator,
+    run_live_session, run_session, sent, timeline, Collector, ForwardReferee, PlantProbe,
 };
 use pcr_teleop::teleop::{Event, FaultReason};
 use pcr_teleop::{LinkStatus, TeleopState};
-use pcrd::app::BoardPort;
 use pcrd::daemon::{StopReason, TickReport};
 use pcrd::sources::InputSpec;
 
@@ -107,7 +106,7 @@ fn the_demo_session_moves_the_platform_and_both_jaws_within_every_limit() {
     };
     let reason = run_session(
         prepared(script(), Some(demo_session()), None),
-        BoardPort::Port(Some(board.link_path().display().to_string())),
+        board_port(&board),
         &mut collector,
         Duration::from_secs(60),
     );
@@ -242,7 +241,7 @@ fn session_on(
     };
     let reason = run_session(
         prepared(script(), Some(timeline(script_text)), tick_hz),
-        BoardPort::Port(Some(board.link_path().display().to_string())),
+        board_port(board),
         &mut collector,
         Duration::from_secs(40),
     );
@@ -550,20 +549,9 @@ fn losing_the_pose_stream_stops_the_robot_at_once() {
             std::thread::sleep(Duration::from_millis(20));
         }
     });
-    let mut collector = Collector::default();
-    let reason = run_session(
-        prepared(
-            InputSpec::Pose(pcrd::sources::PoseAddr::Tcp(addr)),
-            None,
-            None,
-        ),
-        BoardPort::Port(Some(board.link_path().display().to_string())),
-        &mut collector,
-        Duration::from_secs(6),
-    );
+    let input = InputSpec::Pose(pcrd::sources::PoseAddr::Tcp(addr));
+    let ticks = &run_live_session(&board, prepared(input, None, None), Duration::from_secs(6));
     device.join().unwrap();
-    assert_eq!(reason, StopReason::Signal);
-    let ticks = &collector.ticks;
     let engaged = first_engaged(ticks);
     let lost = (engaged..ticks.len())
         .find(|&i| {

@@ -13,11 +13,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use pcr_board::FaultOptions;
-use pcr_e2e::{emulator, prepared, run_session, Collector};
+use pcr_e2e::{emulator, prepared, run_live_session};
 use pcr_teleop::input::spacemouse::SpnavEvent;
 use pcr_teleop::TeleopState;
-use pcrd::app::BoardPort;
-use pcrd::daemon::{StopReason, TickReport};
+use pcrd::daemon::TickReport;
 use pcrd::sources::{InputSpec, RawInput};
 
 /// Full deflection of the puck along x, in device counts (the config's
@@ -114,16 +113,8 @@ fn a_spacemouse_drives_the_platform_only_under_the_deadman_and_its_loss_stops_it
     let mut prepared = prepared(InputSpec::SpaceMouse, None, None);
     prepared.session.input.spacenav_socket = Some(fake.path.clone());
     let hand = std::thread::spawn(move || operator(fake));
-    let mut collector = Collector::default();
-    let reason = run_session(
-        prepared,
-        BoardPort::Port(Some(board.link_path().display().to_string())),
-        &mut collector,
-        Duration::from_secs(6),
-    );
+    let ticks = &run_live_session(&board, prepared, Duration::from_secs(6));
     hand.join().unwrap();
-    assert_eq!(reason, StopReason::Signal);
-    let ticks = &collector.ticks;
 
     // Deflected without the deadman: the link was up and idle, nothing moved.
     let pressed = tick_with(ticks, 0, deadman(true));

@@ -178,6 +178,20 @@ pub fn run_session(
     })
 }
 
+/// The port `--port` would name for `board`.
+pub fn board_port(board: &Emulator) -> BoardPort {
+    BoardPort::Port(Some(board.link_path().display().to_string()))
+}
+
+/// Runs a live-input session on `board` for `limit`, stops it as SIGINT would, and
+/// returns every tick.
+pub fn run_live_session(board: &Emulator, prepared: Prepared, limit: Duration) -> Vec<TickReport> {
+    let mut collector = Collector::default();
+    let reason = run_session(prepared, board_port(board), &mut collector, limit);
+    assert_eq!(reason, StopReason::Signal);
+    collector.ticks
+}
+
 /// The setpoints sent, in order.
 pub fn sent(ticks: &[TickReport]) -> Vec<Setpoints> {
     ticks.iter().filter_map(|t| t.output.setpoints).collect()

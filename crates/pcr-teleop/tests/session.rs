@@ -8,7 +8,8 @@ use nalgebra::{Isometry3, Vector3};
 use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
-use pcr_teleop::teleop::{Actuator, Event, FaultReason, TeleopState, TickInput};
+use pcr_teleop::teleop::{Actuator, Event, FaultReason, TeleopState, TickInput, TickOutput};
+use pcr_teleop::Setpoints;
 use std::time::Duration;
 
 #[test]
@@ -218,11 +219,20 @@ fn stale_telemetry_latches_a_fault_and_a_clear_waits_the_telemetry_timeout_for_i
     bench.tick(clear());
     bench.telemetry_on = true;
     let out = bench.tick(OperatorCommand::stop());
-    assert!(out
-        .events
-        .contains(&Event::FaultCleared(FaultReason::TelemetryStale)));
+    assert_cleared_holding_then_engages(&mut bench, &out, FaultReason::TelemetryStale, &held);
+}
+
+/// `out` cleared the fault `reason` and holds `held`; nothing moved, and the operator
+/// can engage again.
+fn assert_cleared_holding_then_engages(
+    bench: &mut Bench<StewartGough>,
+    out: &TickOutput,
+    reason: FaultReason,
+    held: &Setpoints,
+) {
+    assert!(out.events.contains(&Event::FaultCleared(reason)));
     assert_eq!(out.state, TeleopState::Idle);
-    assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m);
+    assert_eq!(out.setpoints.map(|s| s.legs_m), Some(held.legs_m));
     assert_eq!(
         bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state,
         TeleopState::Engaged
@@ -300,16 +310,11 @@ fn a_firmware_fault_clears_with_one_press_once_the_board_confirms() {
     bench.fault_flags = 0;
     let out = bench.tick(OperatorCommand::stop());
     assert!(!out.acknowledge_board_faults, "acknowledged once");
-    assert!(out
-        .events
-        .contains(&Event::FaultCleared(FaultReason::FirmwareFault {
-            flags: 4
-        })));
-    assert_eq!(out.state, TeleopState::Idle);
-    assert_eq!(out.setpoints.unwrap().legs_m, held.legs_m);
-    assert_eq!(
-        bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state,
-        TeleopState::Engaged
+    assert_cleared_holding_then_engages(
+        &mut bench,
+        &out,
+        FaultReason::FirmwareFault { flags: 4 },
+        &held,
     );
 }
 
