@@ -102,54 +102,119 @@ impl Householder {
         } else {
             self.qr.copy_from(a);
         }
-        let (m, k) = self.qr.shape();
         let scale = self.qr.amax();
+        let (m, k) = self.qr.shape();
         for j in 0..k {
             let norm = self.qr.view((j, j), (m - j, 1)).norm();
             if !(norm > 1e-13 * scale && norm.is_finite()) {
                 return false;
             }
-            let x0 = self.qr[(j, j)];
-            let alpha = if x0 > 0.0 { -norm } else { norm };
-            // v = x - alpha e1, normalised; stored in column j from row j down.
-            self.qr[(j, j)] = x0 - alpha;
-            let v_norm = self.qr.view((j, j), (m - j, 1)).norm();
-            for r in j..m {
-                self.qr[(r, j)] /= v_norm;
-            }
-            for c in j + 1..k {
-                let dot: f64 = (j..m).map(|r| self.qr[(r, j)] * self.qr[(r, c)]).sum();
-                for r in j..m {
-                    let v = self.qr[(r, j)];
-                    self.qr[(r, c)] -= 2.0 * v * dot;
-                }
-            }
-            self.head[j] = self.qr[(j, j)];
-            self.diag[j] = alpha;
+            self.reflect_column(j, norm);
         }
         true
+    }
+
+    /// Householder QR with column pivoting of the square matrix `a` (`A P = Q R`, column
+    /// `permutation[j]` of `A` is column `j` of `A P`), stopped at the numerical rank: the
+    /// first `j` whose largest remaining column norm is at or below `relative_cutoff` times
+    /// the first. The trailing rows of `R` are treated as zero (their reflectors are
+    /// identities). Returns the rank; `None` if `a` is not finite.
+    fn factor_pivoted(
+        &mut self,
+        a: &DMatrix<f64>,
+        permutation: &mut [usize],
+        relative_cutoff: f64,
+    ) -> Option<usize> {
+        if !a.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        self.qr.copy_from(a);
+        let (m, k) = self.qr.shape();
+        permutation.iter_mut().enumerate().for_each(|(j, p)| *p = j);
+        let mut first = 0.0;
+        for j in 0..k {
+            let (p, norm) = (j..k)
+                .map(|c| (c, self.qr.view((j, c), (m - j, 1)).norm()))
+                .fold((j, -1.0), |best, x| if x.1 > best.1 { x } else { best });
+            if j == 0 {
+                first = norm;
+            }
+            if norm <= relative_cutoff * first {
+                for c in j..k {
+                    self.qr.view_mut((c, c), (m - c, 1)).fill(0.0);
+                    self.head[c] = 0.0;
+                    self.diag[c] = 0.0;
+                }
+                return Some(j);
+            }
+            self.qr.swap_columns(j, p);
+            permutation.swap(j, p);
+            self.reflect_column(j, norm);
+        }
+        Some(k)
+    }
+
+    /// Factor the matrix already in `qr`, giving columns that are exactly zero from the
+    /// diagonal down identity reflectors (a zero-padded matrix factors as its unpadded part).
+    fn factor_skipping_zero_columns(&mut self) {
+        for j in 0..self.qr.ncols() {
+            let norm = self.qr.view((j, j), (self.qr.nrows() - j, 1)).norm();
+            if norm > 0.0 {
+                self.reflect_column(j, norm);
+            } else {
+                self.head[j] = 0.0;
+                self.diag[j] = 0.0;
+            }
+        }
+    }
+
+    /// Reflect column `j` (of norm `norm` from row `j` down, > 0) onto the diagonal and apply
+    /// the reflector to the columns right of it.
+    fn reflect_column(&mut self, j: usize, norm: f64) {
+        let (m, k) = self.qr.shape();
+        let x0 = self.qr[(j, j)];
+        let alpha = if x0 > 0.0 { -norm } else { norm };
+        // v = x - alpha e1, normalised; stored in column j from row j down.
+        self.qr[(j, j)] = x0 - alpha;
+        let (left, right) = self.qr.as_mut_slice().split_at_mut((j + 1) * m);
+        let v = &mut left[j * m + j..];
+        let v_norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        v.iter_mut().for_each(|x| *x /= v_norm);
+        for column in right.chunks_exact_mut(m).take(k - j - 1) {
+            let column = &mut column[j..];
+            let dot: f64 = v.iter().zip(column.iter()).map(|(a, b)| a * b).sum();
+            for (x, a) in column.iter_mut().zip(v.iter()) {
+                *x -= 2.0 * a * dot;
+            }
+        }
+        self.head[j] = self.qr[(j, j)];
+        self.diag[j] = alpha;
     }
 
     /// `y <- Q^T y` (forward) or `y <- Q y` (reverse).
     fn apply_q(&self, y: &mut [f64], transpose: bool) {
         let (m, k) = self.qr.shape();
-        let mut reflect = |j: usize| {
-            let v = |r: usize| {
-                if r == j {
-                    self.head[j]
-                } else {
-                    self.qr[(r, j)]
-                }
-            };
-            let dot: f64 = (j..m).map(|r| v(r) * y[r]).sum();
-            for (r, value) in y.iter_mut().enumerate().take(m).skip(j) {
-                *value -= 2.0 * v(r) * dot;
+        let data = self.qr.as_slice();
+        let reflect = |j: usize, y: &mut [f64]| {
+            // v = [head_j; column j below the diagonal].
+            let below = &data[j * m + j + 1..(j + 1) * m];
+            let (first, rest) = y[j..m].split_at_mut(1);
+            let head = self.head[j];
+            let dot = head * first[0]
+                + below
+                    .iter()
+                    .zip(rest.iter())
+                    .map(|(v, x)| v * x)
+                    .sum::<f64>();
+            first[0] -= 2.0 * head * dot;
+            for (x, v) in rest.iter_mut().zip(below) {
+                *x -= 2.0 * v * dot;
             }
         };
         if transpose {
-            (0..k).for_each(&mut reflect);
+            (0..k).for_each(|j| reflect(j, y));
         } else {
-            (0..k).rev().for_each(&mut reflect);
+            (0..k).rev().for_each(|j| reflect(j, y));
         }
     }
 
@@ -172,7 +237,11 @@ impl Householder {
 
     /// `x <- R^-T x` on the first k entries.
     fn solve_rt(&self, x: &mut [f64]) {
-        let k = self.diag.len();
+        self.solve_leading_rt(self.diag.len(), x);
+    }
+
+    /// `x <- R_kk^-T x` on the first `k` entries (`R_kk` the leading `k x k` block of `R`).
+    fn solve_leading_rt(&self, k: usize, x: &mut [f64]) {
         for r in 0..k {
             let s: f64 = (0..r).map(|c| self.r(c, r) * x[c]).sum();
             x[r] = (x[r] - s) / self.diag[r];
@@ -180,129 +249,15 @@ impl Householder {
     }
 }
 
-/// One-sided (Hestenes) Jacobi SVD of a square matrix on preallocated buffers: plane
-/// rotations orthogonalise the columns of `scaled` (`A V = U S`, column `j` holding
-/// `s_j u_j`) while `v` accumulates them. Accurate for the small singular values that
-/// decide the rank, which is all it is used for.
-#[derive(Debug, Clone)]
-struct JacobiSvd {
-    scaled: DMatrix<f64>,
-    v: DMatrix<f64>,
-}
-
-/// Cosine between two columns below which the Jacobi SVD treats them as orthogonal: the
-/// singular values then carry errors of about this fraction of the largest, far below
-/// [`SINGULAR_VALUE_CUTOFF`], which is all the rank decision needs.
-const JACOBI_ORTHOGONALITY: f64 = 1e-13;
-
-/// Columns `p < q` of a column-major matrix as two mutable slices.
-fn column_pair(m: &mut DMatrix<f64>, p: usize, q: usize) -> (&mut [f64], &mut [f64]) {
-    let rows = m.nrows();
-    let (left, right) = m.as_mut_slice().split_at_mut(q * rows);
-    (&mut left[p * rows..(p + 1) * rows], &mut right[..rows])
-}
-
-/// The plane rotation `(x, y) <- (c x - s y, s x + c y)` of two columns.
-fn rotate(x: &mut [f64], y: &mut [f64], c: f64, s: f64) {
-    for (a, b) in x.iter_mut().zip(y.iter_mut()) {
-        let (u, w) = (*a, *b);
-        *a = c * u - s * w;
-        *b = s * u + c * w;
-    }
-}
-
-/// Sweeps after which the Jacobi SVD stops even if not fully converged (it converges
-/// quadratically; a few sweeps suffice for the solver's matrices).
-const JACOBI_MAX_SWEEPS: usize = 40;
-
-impl JacobiSvd {
-    fn new(n: usize) -> Self {
-        JacobiSvd {
-            scaled: DMatrix::zeros(n, n),
-            v: DMatrix::zeros(n, n),
-        }
-    }
-
-    /// Decompose `a`. False if it holds non-finite values.
-    fn factor(&mut self, a: &DMatrix<f64>) -> bool {
-        if !a.iter().all(|x| x.is_finite()) {
-            return false;
-        }
-        self.scaled.copy_from(a);
-        self.v.fill_with_identity();
-        let n = a.ncols();
-        for _ in 0..JACOBI_MAX_SWEEPS {
-            let mut rotated = false;
-            for p in 0..n {
-                for q in p + 1..n {
-                    rotated |= self.orthogonalise(p, q);
-                }
-            }
-            if !rotated {
-                break;
-            }
-        }
-        true
-    }
-
-    /// Rotate columns `p < q` so that they become orthogonal; false if they already are.
-    fn orthogonalise(&mut self, p: usize, q: usize) -> bool {
-        let (cp, cq) = column_pair(&mut self.scaled, p, q);
-        let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
-        for (x, y) in cp.iter().zip(cq.iter()) {
-            alpha += x * x;
-            beta += y * y;
-            gamma += x * y;
-        }
-        if gamma.abs() <= JACOBI_ORTHOGONALITY * (alpha * beta).sqrt() {
-            return false;
-        }
-        let zeta = (beta - alpha) / (2.0 * gamma);
-        // (1 + zeta^2) may overflow to infinity for nearly orthogonal columns: t -> 0, fine.
-        let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
-        let c = 1.0 / (1.0 + t * t).sqrt();
-        let s = c * t;
-        rotate(cp, cq, c, s);
-        let (vp, vq) = column_pair(&mut self.v, p, q);
-        rotate(vp, vq, c, s);
-        true
-    }
-
-    /// Write the truncated pseudo-inverse `sum_j v_j u_j^T / s_j` over the singular values
-    /// above `relative_cutoff * s_max` into `h`; the number of singular values dropped.
-    fn truncated_inverse(&self, relative_cutoff: f64, h: &mut DMatrix<f64>) -> usize {
-        let n = self.scaled.ncols();
-        let largest = (0..n)
-            .map(|j| self.scaled.column(j).norm())
-            .fold(0.0, f64::max);
-        h.fill(0.0);
-        let mut dropped = 0;
-        for j in 0..n {
-            let s_squared = self.scaled.column(j).norm_squared();
-            if s_squared.sqrt() <= relative_cutoff * largest {
-                dropped += 1;
-                continue;
-            }
-            // v_j u_j^T / s_j = v_j (s_j u_j)^T / s_j^2.
-            h.ger(
-                1.0 / s_squared,
-                &self.v.column(j),
-                &self.scaled.column(j),
-                1.0,
-            );
-        }
-        dropped
-    }
-}
-
 /// Smallest ratio of LU pivots (smallest / largest magnitude) at which a square matrix is
 /// inverted by LU; below it the matrix is treated as rank-deficient and inverted by the
-/// truncated SVD. Exactly rank-deficient Jacobians (e.g. `F_tauw` with a force-free lift)
+/// complete orthogonal decomposition. Exactly rank-deficient Jacobians (e.g. `F_tauw` with a force-free lift)
 /// give ratios at rounding level, well-posed ones far above it.
 const RANK_DEFICIENT_PIVOT_RATIO: f64 = 1e-15;
 
-/// Singular values at or below this fraction of the largest are dropped from the
-/// minimum-norm inverse of a rank-deficient square matrix.
+/// Directions whose pivoted-QR diagonal is at or below this fraction of the largest are
+/// dropped from the minimum-norm inverse of a rank-deficient square matrix (column-pivoted
+/// QR reveals the numerical rank like the singular values do).
 const SINGULAR_VALUE_CUTOFF: f64 = 1e-10;
 
 /// How [`PseudoInverse::compute`] inverted its matrix.
@@ -312,10 +267,10 @@ pub enum Inversion {
     Exact,
     /// Non-square: least-squares or minimum-norm inverse (Householder QR).
     LeastSquares,
-    /// Square but rank-deficient: the minimum-norm inverse with `dropped` singular
-    /// directions removed (truncated SVD), so steps leave the free directions alone.
+    /// Square but rank-deficient: the minimum-norm inverse with `dropped` directions
+    /// removed (complete orthogonal decomposition), so steps leave the free directions alone.
     Truncated {
-        /// Number of singular values treated as zero.
+        /// Number of directions treated as singular (the matrix's rank deficiency).
         dropped: usize,
     },
 }
@@ -326,7 +281,8 @@ pub struct PseudoInverse {
     square: DMatrix<f64>,
     pivots: Vec<usize>,
     householder: Householder,
-    svd: JacobiSvd,
+    right: Householder,
+    permutation: Vec<usize>,
     column: Vec<f64>,
 }
 
@@ -339,7 +295,8 @@ impl PseudoInverse {
             square: DMatrix::zeros(square, square),
             pivots: vec![0; square],
             householder: Householder::new(tall, narrow),
-            svd: JacobiSvd::new(square),
+            right: Householder::new(square, square),
+            permutation: vec![0; square],
             column: vec![0.0; tall],
         }
     }
@@ -358,7 +315,7 @@ impl PseudoInverse {
     }
 
     /// [`Self::compute`], except that a rank-deficient square matrix gets its truncated
-    /// minimum-norm inverse (Jacobi SVD) instead of failing: Newton steps with it are the
+    /// minimum-norm inverse (complete orthogonal decomposition) instead of failing: Newton steps with it are the
     /// smallest that remove the residual's reachable part, so a solve converges to the
     /// solution nearest its start within the family of solutions. `None` if non-finite or
     /// (non-square) rank-deficient.
@@ -379,13 +336,47 @@ impl PseudoInverse {
         {
             return self.lu_inverse(h).then_some(Inversion::Exact);
         }
-        if !self.svd.factor(a) {
-            return None;
-        }
-        let dropped = self.svd.truncated_inverse(SINGULAR_VALUE_CUTOFF, h);
+        let rank = self.complete_orthogonal_inverse(a, h)?;
         h.iter()
             .all(|x| x.is_finite())
-            .then_some(Inversion::Truncated { dropped })
+            .then_some(Inversion::Truncated { dropped: k - rank })
+    }
+
+    /// Minimum-norm inverse of a rank-deficient square `a` by the complete orthogonal
+    /// decomposition (LAPACK's `xGELSY` scheme): `A P = Q [R1; 0]` by column-pivoted QR cut at
+    /// the numerical rank `r`, then `R1^T = Z [S; 0]` by QR, so `A = Q [S^T 0; 0 0] Z^T P^T`
+    /// and `pinv(A) = P Z [S^-T 0; 0 0] Q^T`. Returns the rank.
+    fn complete_orthogonal_inverse(
+        &mut self,
+        a: &DMatrix<f64>,
+        h: &mut DMatrix<f64>,
+    ) -> Option<usize> {
+        let n = a.nrows();
+        let rank =
+            self.householder
+                .factor_pivoted(a, &mut self.permutation, SINGULAR_VALUE_CUTOFF)?;
+        // R1^T (n x r), zero-padded to n x n: the padding columns get identity reflectors.
+        self.square.fill(0.0);
+        for i in 0..rank {
+            for c in i..n {
+                self.square[(c, i)] = self.householder.r(i, c);
+            }
+        }
+        self.right.qr.copy_from(&self.square);
+        self.right.factor_skipping_zero_columns();
+        for j in 0..n {
+            let y = &mut self.column[..n];
+            y.fill(0.0);
+            y[j] = 1.0;
+            self.householder.apply_q(y, true);
+            y[rank..].fill(0.0);
+            self.right.solve_leading_rt(rank, y);
+            self.right.apply_q(y, false);
+            for (&row, x) in self.permutation.iter().zip(y.iter()) {
+                h[(row, j)] = *x;
+            }
+        }
+        Some(rank)
     }
 
     /// Smallest over largest pivot magnitude of the LU factors in `square`.
@@ -480,6 +471,18 @@ mod tests {
         assert!(PseudoInverse::new(3, 6).compute(&wide, &mut h));
         let reference = wide.clone().pseudo_inverse(1e-14).unwrap();
         assert!((&h - &reference).norm() < 1e-10);
+    }
+
+    #[test]
+    fn rank_deficient_square_gets_the_minimum_norm_inverse() {
+        // Rank 3 of 5: the product of a 5x3 and a 3x5 factor.
+        let a = sample(5, 3) * sample(3, 5);
+        let mut h = DMatrix::zeros(5, 5);
+        let inversion = PseudoInverse::new(5, 5).compute_minimum_norm(&a, &mut h);
+        assert_eq!(inversion, Some(Inversion::Truncated { dropped: 2 }));
+        let largest = a.clone().singular_values().max();
+        let reference = a.clone().pseudo_inverse(1e-12 * largest).unwrap();
+        assert!((&h - &reference).norm() < 1e-10 * reference.norm());
     }
 
     #[test]

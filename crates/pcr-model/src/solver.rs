@@ -22,8 +22,9 @@
 //! Gauss-Newton least-squares steps, under-determined ones (e.g. `F_gw` with `n > 6`)
 //! minimum-norm steps in the scaled variables, so the unknowns move as little as possible
 //! from the warm start (the redundancy resolution). Rank-deficient square systems (e.g.
-//! `F_tauw`, whose Jacobian has a free direction) take truncated minimum-norm steps (Jacobi
-//! SVD) and converge to the member of the solution family nearest the warm start.
+//! `F_tauw`, whose Jacobian has a free direction) take truncated minimum-norm steps (complete
+//! orthogonal decomposition, see [`crate::linalg`]) and converge to the member of the
+//! solution family nearest the warm start.
 
 use nalgebra::{DMatrix, DVector, Vector6};
 
