@@ -110,9 +110,12 @@ fn inverse_then_forward_returns_the_pose() {
     assert!((r[0][2].as_f64().unwrap() - 5f64.to_radians().sin()).abs() < 1e-8);
 }
 
-#[test]
-fn actuation_based_sensing_recovers_an_applied_wrench() {
-    let wrench = "0.3,-0.2,-1.0,0,0,0";
+/// The tip load of the sensing tests, N and N*m (global frame).
+const SENSING_WRENCH: &str = "0.3,-0.2,-1.0,0,0,0";
+
+/// The forward solve (F_qw) of sensing-145 at q = (1, 0, -1, 2, 0, 0) mm under
+/// [`SENSING_WRENCH`]: the state whose actuator forces the sensing tests start from.
+fn loaded_sensing_robot() -> Value {
     let loaded = json_of(&pcr(&[
         "solve",
         "--config",
@@ -120,10 +123,16 @@ fn actuation_based_sensing_recovers_an_applied_wrench() {
         "--q-mm",
         "1,0,-1,2,0,0",
         "--wrench",
-        wrench,
+        SENSING_WRENCH,
         "--json",
     ]));
     assert_eq!(loaded["converged"], true, "{loaded}");
+    loaded
+}
+
+#[test]
+fn actuation_based_sensing_recovers_an_applied_wrench() {
+    let loaded = loaded_sensing_robot();
     let tau: Vec<String> = numbers(&loaded["tau_n"])
         .iter()
         .map(|t| format!("{t}"))
@@ -361,18 +370,8 @@ fn force_controlled_forward_returns_a_lifted_member_of_its_family() {
     // The forces of a loaded F_qw solve, then F_tauw with them: on the sensing robot (no
     // base plate) the free direction is a rigid lift, so the answer is the F_qw state moved
     // up by some d: every q and the platform height change by the same d.
-    let wrench = "0.3,-0.2,-1.0,0,0,0";
-    let loaded = json_of(&pcr(&[
-        "solve",
-        "--config",
-        "config/sensing-145.toml",
-        "--q-mm",
-        "1,0,-1,2,0,0",
-        "--wrench",
-        wrench,
-        "--json",
-    ]));
-    assert_eq!(loaded["converged"], true, "{loaded}");
+    let wrench = SENSING_WRENCH;
+    let loaded = loaded_sensing_robot();
     let tau = numbers(&loaded["tau_n"]);
     let tau_text: Vec<String> = tau.iter().map(|t| format!("{t}")).collect();
     let out = pcr(&[
