@@ -390,8 +390,7 @@ void Board::on_fault_ack(const RxFrame &frame) {
     if (!(faults_ & kFaultStall)) stall_mask_ = 0;
     if (!(faults_ & kFaultSensor)) sensor_mask_ = 0;
     if (faults_ == 0 && state_ == kStateFaulted) state_ = kStateIdle;
-    have_setpoint_seq_ = false;
-    send_ack(frame);
+    send_ack(frame);  // the SETPOINTS seq check stays: the host keeps counting across an ack
 }
 
 // ---------------------------------------------------------------- sending

@@ -35,7 +35,7 @@ static int actuator_valid(const pcr_actuator_params *a) {
            finite_at_least(a->initial_position_m, 0.0) &&
            a->initial_position_m <= a->stroke_m && finite_at_least(a->speed_scale, 0.0) &&
            a->speed_scale <= 1.0 && a->shield >= 0 && a->shield < PCR_SHIELD_MAX &&
-           a->motor >= 1 && a->motor <= PCR_SHIELD_MOTORS && a->reserved == 0;
+           a->motor >= 1 && a->motor <= PCR_SHIELD_MOTORS && (a->pot_open == 0 || a->pot_open == 1);
 }
 
 static int leg_valid(int leg, int count) { return leg == -1 || (leg >= 0 && leg < count); }
@@ -155,6 +155,11 @@ void pcr_plant_set_stuck(pcr_plant *plant, int index, int stuck) {
     if (stuck) plant->actuator[index].speed_m_s = 0.0;
 }
 
+void pcr_plant_set_pot_open(pcr_plant *plant, int index, int open) {
+    if (!index_ok(plant, index)) return;
+    plant->params.actuator[index].pot_open = open != 0;
+}
+
 void pcr_plant_set_speed_scale(pcr_plant *plant, int index, double scale) {
     if (!index_ok(plant, index)) return;
     plant->params.actuator[index].speed_scale = isnan(scale) ? 0.0 : clamp(scale, 0.0, 1.0);
@@ -233,6 +238,7 @@ double pcr_plant_position_m(const pcr_plant *plant, int index) {
 double pcr_plant_pot_mv(pcr_plant *plant, int index) {
     if (!index_ok(plant, index)) return 0.0;
     const pcr_actuator_params *p = &plant->params.actuator[index];
+    if (p->pot_open) return 0.0;
     double fraction = plant->actuator[index].rod_m / p->stroke_m;
     double span = p->pot_high_mv - p->pot_low_mv;
     double nonlinear = p->pot_linearity * span * sin(M_PI * fraction);

@@ -55,7 +55,7 @@ typedef struct pcr_actuator_params {
     int32_t stuck;             /**< nonzero: the rod is jammed and never moves */
     int32_t shield;            /**< wiring: index of the Motor Shield driving it (0 = 0x60) */
     int32_t motor;             /**< wiring: motor terminal on that shield, 1..4 (M1..M4) */
-    int32_t reserved;          /**< keeps the layout free of padding; must be 0 */
+    int32_t pot_open;          /**< nonzero: the wiper wire is open, the pot reads 0 V (a rail) */
 } pcr_actuator_params;
 
 /**
@@ -141,6 +141,8 @@ void pcr_plant_set_duty(pcr_plant *plant, int index, double duty);
 void pcr_plant_set_load(pcr_plant *plant, int index, double force_n);
 /** Jam (nonzero) or free (0) an actuator at run time (fault injection). */
 void pcr_plant_set_stuck(pcr_plant *plant, int index, int stuck);
+/** Opens (nonzero) or reconnects the wiper wire of actuator `index`'s pot: open, it reads 0 V. */
+void pcr_plant_set_pot_open(pcr_plant *plant, int index, int open);
 /** Change an actuator's speed scale at run time (fault injection), clamped to 0..1. */
 void pcr_plant_set_speed_scale(pcr_plant *plant, int index, double scale);
 

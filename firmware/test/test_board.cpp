@@ -163,6 +163,40 @@ TEST(after_a_fault_motion_resumes_only_on_fresh_setpoints_after_the_ack) {
     CHECK(all_within_accuracy(sim, t));
 }
 
+TEST(fault_ack_keeps_the_setpoint_sequence_check_and_only_hello_resets_it) {
+    Sim sim;
+    sim.boot();
+    sim.stream_setpoints(kTargets, 25.0, 200);
+    uint16_t last = uint16_t(sim.host_seq - 1);  // the last SETPOINTS sent
+    sim.run_ms(300);                             // watchdog
+    CHECK_EQ(int(sim.board.state()), pcr::kStateFaulted);
+    sim.send_fault_ack(0xFFFF);
+    sim.run_ms(10);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    sim.take_frames();
+    uint16_t next = sim.host_seq;
+    sim.host_seq = uint16_t(last - 2);  // a replayed SETPOINTS from before the fault
+    sim.send_setpoints(kTargets);
+    sim.run_ms(10);
+    std::vector<SentFrame> frames = sim.take_frames();
+    CHECK_EQ(int(error_code_of(first_of(frames, pcr::kMsgError))), pcr::kErrStale);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
+    CHECK(sim.all_braked());
+    sim.host_seq = next;  // the host's own next SETPOINTS is fresh
+    sim.send_setpoints(kTargets);
+    sim.run_ms(10);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+    // A new host session (HELLO) may start counting anywhere.
+    uint8_t none = 0;
+    sim.send(pcr::kMsgHello, &none, 0);
+    sim.run_ms(10);
+    sim.host_seq = 5;
+    sim.send_setpoints(kTargets);
+    sim.run_ms(10);
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgError), 0);
+}
+
 TEST(a_stuck_actuator_latches_a_stall_fault_and_brakes_everything) {
     Sim sim;
     sim.boot();

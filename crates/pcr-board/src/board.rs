@@ -180,6 +180,11 @@ impl EmulatedBoard {
         self.firmware.hardware_mut().plant.set_stuck(i, stuck);
     }
 
+    /// Open (true) or reconnect (false) the wiper wire of actuator i's pot.
+    pub fn set_pot_open(&mut self, i: usize, open: bool) {
+        self.firmware.hardware_mut().plant.set_pot_open(i, open);
+    }
+
     /// Slow actuator i to `scale` of its nominal speed.
     pub fn set_speed_scale(&mut self, i: usize, scale: f64) {
         self.firmware.hardware_mut().plant.set_speed_scale(i, scale);

@@ -27,7 +27,7 @@ pub struct pcr_actuator_params {
     pub stuck: i32,
     pub shield: i32,
     pub motor: i32,
-    pub reserved: i32,
+    pub pot_open: i32,
 }
 
 #[repr(C)]
@@ -95,6 +95,7 @@ unsafe extern "C" {
     pub fn pcr_plant_set_duty(plant: *mut pcr_plant, index: c_int, duty: f64);
     pub fn pcr_plant_set_load(plant: *mut pcr_plant, index: c_int, force_n: f64);
     pub fn pcr_plant_set_stuck(plant: *mut pcr_plant, index: c_int, stuck: c_int);
+    pub fn pcr_plant_set_pot_open(plant: *mut pcr_plant, index: c_int, open: c_int);
     pub fn pcr_plant_set_speed_scale(plant: *mut pcr_plant, index: c_int, scale: f64);
     pub fn pcr_plant_drive_from_shields(plant: *mut pcr_plant, bus: *const pcr_shield_bus);
     pub fn pcr_plant_step(plant: *mut pcr_plant);

@@ -244,7 +244,7 @@ fn actuator_params(model: &ActuatorModel, wiring: &ActuatorWiring) -> ffi::pcr_a
         stuck: 0,
         shield: i32::from(wiring.shield),
         motor: i32::from(wiring.motor),
-        reserved: 0,
+        pot_open: 0,
     }
 }
 
@@ -317,6 +317,13 @@ impl Plant {
     pub fn set_stuck(&mut self, i: usize, stuck: bool) {
         // SAFETY: as above.
         unsafe { ffi::pcr_plant_set_stuck(self.raw(), Self::index(i), c_int::from(stuck)) }
+    }
+
+    /// Open (true) or reconnect (false) the wiper wire of actuator i's pot: open, it
+    /// reads 0 V, the rail an open-wire check must catch.
+    pub fn set_pot_open(&mut self, i: usize, open: bool) {
+        // SAFETY: as above.
+        unsafe { ffi::pcr_plant_set_pot_open(self.raw(), Self::index(i), c_int::from(open)) }
     }
 
     /// Scale actuator i's speed (1 nominal, clamped to 0..1).

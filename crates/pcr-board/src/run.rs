@@ -46,6 +46,8 @@ pub enum Command {
     Stick(usize, bool),
     /// Set an actuator's speed scale (0..1).
     Slow(usize, f64),
+    /// Open (true) or reconnect (false) an actuator's pot wiper wire.
+    OpenPotWire(usize, bool),
     /// Stop (true) or resume (false) sending telemetry.
     MuteTelemetry(bool),
 }
@@ -210,6 +212,7 @@ impl Session {
             Command::Reset => self.board.reset()?,
             Command::Unplug { replug_after } => self.unplug(replug_after),
             Command::Stick(i, stuck) => self.board.set_stuck(i, stuck),
+            Command::OpenPotWire(i, open) => self.board.set_pot_open(i, open),
             Command::Slow(i, scale) => self.board.set_speed_scale(i, scale),
             Command::MuteTelemetry(muted) => self.board.mute_telemetry(muted),
         }

@@ -195,6 +195,45 @@ fn a_stuck_actuator_is_reported_as_a_fault() {
 }
 
 #[test]
+fn an_open_pot_wire_is_a_sensor_fault_and_the_stroke_ends_are_not() {
+    let options = board_options();
+    let mut client = Client::new(InProcess::new(&options));
+    client.handshake(&options.plant);
+    // Just inside both end stops (against them the loop would push and stall): leg 0
+    // retracted, leg 1 extended, 0.1 mm from each end, inside the pot margin's reach.
+    let mut targets = targets_um();
+    targets[0] = 100;
+    targets[1] = 9_900;
+    let ends = client.stream(&targets, 25.0, Duration::from_secs(6), |_| false);
+    assert!(ends.faults.is_empty(), "{:?}", ends.faults);
+    assert!(
+        ends.telemetry.len() > 140,
+        "{} TELEMETRY",
+        ends.telemetry.len()
+    );
+    let plant = &client.transport.board.plant();
+    assert!(plant.position_m(0) < 2e-4, "leg 0 near its end stop");
+    assert!(plant.position_m(1) > 0.01 - 2e-4, "leg 1 near its end stop");
+    client.transport.board.set_pot_open(3, true);
+    let open = client.stream(&targets, 25.0, Duration::from_secs(1), |t| {
+        !t.faults.is_empty()
+    });
+    let (at, faults) = open
+        .faults
+        .first()
+        .copied()
+        .expect("no FAULT for an open wire");
+    assert_eq!(faults, Faults::SENSOR);
+    assert!(at - open.sent[0].0 < Duration::from_millis(50), "{at:?}");
+    let t = &open.telemetry.last().unwrap().1;
+    assert_eq!(t.state, BoardState::Faulted);
+    assert!(
+        t.actuators.iter().all(|a| a.output == 0),
+        "every motor braked"
+    );
+}
+
+#[test]
 fn a_slow_actuator_still_settles_but_later() {
     let time_to_settle = |scale: Option<f64>| {
         let mut options = board_options();

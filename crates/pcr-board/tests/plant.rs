@@ -188,6 +188,40 @@ fn linearity_error_peaks_mid_stroke_and_vanishes_at_the_ends() {
     assert!((plant.pot_mv(LEG) - 100.0).abs() < 1e-9);
 }
 
+/// The open-wire margin of config/gripper-pcr.toml (`pot_margin_counts`).
+const POT_MARGIN_COUNTS: u16 = 10;
+
+#[test]
+fn pots_read_clear_of_the_open_wire_margin_at_both_end_stops_and_a_rail_when_open() {
+    let mut plant = config()
+        .to_params()
+        .map(|p| Plant::new(&p).unwrap())
+        .unwrap();
+    let plausible = POT_MARGIN_COUNTS..=1023 - POT_MARGIN_COUNTS;
+    for (duty, end) in [(-1.0, "retracted"), (1.0, "extended")] {
+        for i in [LEG, CABLE_A] {
+            plant.set_duty(i, duty);
+        }
+        run(&mut plant, 5.0); // a cable's 25 mm at 12 mm/s, and then some
+        for i in [LEG, CABLE_A] {
+            let counts: Vec<u16> = (0..2000).map(|_| plant.adc_counts(i)).collect();
+            let (lo, hi) = (counts.iter().min().unwrap(), counts.iter().max().unwrap());
+            assert!(
+                plausible.contains(lo) && plausible.contains(hi),
+                "actuator {i} {end}: counts {lo}..={hi}"
+            );
+        }
+    }
+    plant.set_pot_open(LEG, true);
+    assert_eq!(plant.adc_counts(LEG), 0);
+    assert!(
+        plausible.contains(&plant.adc_counts(CABLE_A)),
+        "the other pots read on"
+    );
+    plant.set_pot_open(LEG, false);
+    assert!(plausible.contains(&plant.adc_counts(LEG)));
+}
+
 #[test]
 fn stuck_and_slow_actuators() {
     let mut plant = plant_with(without_backlash);

@@ -214,6 +214,9 @@ pub struct ActuatorTuning {
     pub stall_um: u16,
     /// ... within this window, ms (0 disables).
     pub stall_time_ms: u16,
+    /// Sensor fault when a pot reads within this many ADC counts of either rail (an open
+    /// wiper or reference wire reads 0 or 1023), 0..=127 (0 disables).
+    pub pot_margin_counts: u8,
 }
 
 impl ActuatorTuning {
@@ -260,6 +263,12 @@ impl ActuatorTuning {
                 "must be <= 10000",
             ));
         }
+        if self.pot_margin_counts > 127 {
+            return Err(KeyError::new(
+                &format!("{key}.pot_margin_counts"),
+                "must be <= 127",
+            ));
+        }
         Ok(())
     }
 }
@@ -289,6 +298,15 @@ pub struct ActuatorWiring {
 pub const ACTUATORS: usize = 10;
 
 impl BoardSection {
+    /// The tuning of actuator `index`: `[board.leg]` for legs 0-5, `[board.cable]` after.
+    fn tuning_of(&self, index: usize) -> &ActuatorTuning {
+        if index < 6 {
+            &self.leg
+        } else {
+            &self.cable
+        }
+    }
+
     fn validate(&self) -> Result<(), KeyError> {
         if !(20..=10_000).contains(&self.watchdog_ms) {
             return Err(KeyError::new("board.watchdog_ms", "must be in 20..=10000"));
@@ -325,6 +343,18 @@ impl BoardSection {
                 return Err(KeyError::new(
                     &key("adc_b"),
                     "calibration counts must be two different values <= 1023",
+                ));
+            }
+            let margin = u16::from(self.tuning_of(i).pot_margin_counts);
+            let plausible = margin..=1023 - margin;
+            if margin > 0 && !(plausible.contains(&a.adc_a) && plausible.contains(&a.adc_b)) {
+                return Err(KeyError::new(
+                    &key("adc_a"),
+                    format!(
+                        "calibration counts {} and {} must lie inside the pot margin {plausible:?} \
+                         (a reading outside it is a sensor fault)",
+                        a.adc_a, a.adc_b
+                    ),
                 ));
             }
         }

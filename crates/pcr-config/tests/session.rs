@@ -101,6 +101,15 @@ fn board_errors_name_the_actuator_and_key() {
     assert_located(&text, "filter_ticks = 17", "board.leg.filter_ticks");
     let text = gripper().replacen("hysteresis_um = 15\n", "hysteresis_um = 20000\n", 2);
     assert_located(&text, "hysteresis_um = 20000", "board.leg.hysteresis_um");
+    let text = gripper().replacen("pot_margin_counts = 10\n", "pot_margin_counts = 128\n", 2);
+    assert_located(
+        &text,
+        "pot_margin_counts = 128",
+        "board.leg.pot_margin_counts",
+    );
+    // A calibration point inside the margin would itself read as an open wire.
+    let text = gripper().replacen("adc_a = 100\n", "adc_a = 5\n", 1);
+    assert_located(&text, "adc_a = 5", "board.actuators[0].adc_a");
 }
 
 #[test]

@@ -152,7 +152,7 @@ fn actuator_config(
         stall_time_ms: tuning.stall_time_ms,
         adc_channel: wiring.adc_channel,
         motor: wiring.motor,
-        pot_margin_counts: 0,
+        pot_margin_counts: tuning.pot_margin_counts,
     }
 }
 
@@ -225,5 +225,21 @@ mod tests {
             assert_eq!(p.hysteresis_um, tuning.hysteresis_um);
         }
         assert_ne!(configs[0].oversample, configs[9].oversample);
+    }
+
+    #[test]
+    fn the_shipped_config_detects_an_open_pot_wire_on_every_actuator() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (_, session) = pcr_config::load_session(path).unwrap();
+        let configs = actuator_configs(&session.board, &ActuatorSettings::default());
+        assert_eq!(configs.len(), LEGS + CABLES);
+        for c in &configs {
+            // An open wire reads a rail; the calibrated span stays clear of the margin.
+            let margin = u16::from(c.pot_margin_counts);
+            assert!(margin > 0, "actuator {}: open-wire detection off", c.index);
+            assert!((margin..=1023 - margin).contains(&c.adc_a));
+            assert!((margin..=1023 - margin).contains(&c.adc_b));
+        }
     }
 }

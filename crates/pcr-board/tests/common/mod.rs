@@ -212,9 +212,14 @@ pub fn actuator_config(plant: &PlantConfig, index: usize) -> ActuatorConfig {
         stall_time_ms: 500,
         adc_channel: index as u8,
         motor: wiring.shield * 4 + (wiring.motor - 1),
-        pot_margin_counts: 0,
+        // The shipped pots span counts 20-1003 (config/gripper-pcr.toml): an open wire
+        // reads a rail and is a sensor fault, the stroke ends are not.
+        pot_margin_counts: POT_MARGIN_COUNTS,
     }
 }
+
+/// The open-wire margin of config/gripper-pcr.toml's `[board.leg]` and `[board.cable]`.
+pub const POT_MARGIN_COUNTS: u8 = 10;
 
 /// The protocol's defaults: watchdog 200 ms, PI at 250 Hz, idle telemetry 100 ms.
 pub const BOARD_CONFIG: BoardConfig = BoardConfig {
