@@ -4,6 +4,8 @@
 //! What a surgeon relies on here: the puck moves nothing unless the deadman button is
 //! held, releasing the button stops at once, garbage on the socket is dropped without
 //! disturbing motion, and losing the socket stops the robot on the tick it is seen.
+//! And a session configured for a gamepad on a machine without one (CI has no
+//! `/dev/input`) runs, holding still, and stops cleanly.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
@@ -163,4 +165,29 @@ fn a_spacemouse_drives_the_platform_only_under_the_deadman_and_its_loss_stops_it
     assert_ne!(ticks[lost].output.state, TeleopState::Engaged);
     let stopped = legs(&ticks[lost]);
     assert!(ticks[lost..].iter().all(|t| legs(t) == stopped));
+}
+
+#[test]
+fn a_gamepad_session_without_a_gamepad_runs_holding_still_and_stops_cleanly() {
+    let board = emulator(FaultOptions::default());
+    // The real gilrs adapter: it either finds no gamepad support or no pad here.
+    let ticks = &run_live_session(
+        &board,
+        prepared(InputSpec::Gamepad, None, None),
+        Duration::from_millis(1500),
+    );
+    assert!(ticks.iter().any(|t| t.output.state == TeleopState::Idle));
+    assert!(ticks
+        .iter()
+        .all(|t| !t.command.enabled && t.output.state != TeleopState::Engaged));
+    assert!(
+        ticks.iter().all(|t| t.inputs.is_empty()),
+        "a gamepad event here?"
+    );
+    let up: Vec<_> = ticks
+        .iter()
+        .filter(|t| t.output.setpoints.is_some())
+        .collect();
+    assert!(!up.is_empty());
+    assert!(up.iter().all(|t| legs(t) == [0.0; 6]));
 }

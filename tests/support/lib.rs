@@ -161,6 +161,17 @@ pub fn run_session(
     collector: &mut Collector<'_>,
     limit: Duration,
 ) -> StopReason {
+    run_observed(prepared, board, &mut [collector], limit)
+}
+
+/// Runs a session like [`run_session`], every tick going to each of `observers` in
+/// order (a [`Collector`] and observers that act on what they see, say).
+pub fn run_observed(
+    prepared: Prepared,
+    board: BoardPort,
+    observers: &mut [&mut dyn TickObserver],
+    limit: Duration,
+) -> StopReason {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -170,9 +181,7 @@ pub fn run_session(
         let mut daemon = Daemon::start(&gripper_config(), board, prepared)
             .await
             .expect("daemon starts");
-        let reason = daemon
-            .run(&mut [collector], tokio::time::sleep(limit))
-            .await;
+        let reason = daemon.run(observers, tokio::time::sleep(limit)).await;
         daemon.finish().await.expect("daemon finishes");
         reason
     })

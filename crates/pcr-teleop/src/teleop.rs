@@ -41,7 +41,12 @@ pub struct TeleopSettings {
     /// Frame the commanded twist is expressed in. Default `body`.
     #[serde(default)]
     pub twist_frame: TwistFrame,
-    /// Telemetry older than this is a fault, ms. Default 120 (three ticks at 25 Hz).
+    /// How long the board may leave the daemon's setpoints unanswered, ms: the board
+    /// answers every SETPOINTS frame with telemetry, and this long worth of frames at
+    /// the tick rate (rounded up, at least one) without any telemetry is a fault.
+    /// Counting frames rather than time since the last sample keeps the daemon's own
+    /// late ticks from counting against the board. Default 120 (three ticks at 25 Hz).
+    /// A clear request also waits this long for its cause to go.
     #[serde(default = "default_telemetry_timeout_ms")]
     pub telemetry_timeout_ms: u64,
     /// Leg tracking error (measured − commanded) that counts as a strike, mm.
@@ -201,7 +206,7 @@ pub enum Actuator {
 pub enum FaultReason {
     /// The link went down (or back to handshaking) while connected.
     LinkLost,
-    /// No telemetry within `telemetry_timeout_ms`.
+    /// No telemetry for `telemetry_timeout_ms` worth of setpoints.
     TelemetryStale,
     /// An actuator did not follow its setpoint.
     TrackingError {
@@ -321,7 +326,8 @@ pub struct Teleop {
     jaw_limits: JawLimits,
     home: Isometry3<f64>,
     link: LinkStatus,
-    link_up_at: Option<Duration>,
+    /// Setpoints emitted since the last telemetry (or since the link came up).
+    unanswered: u32,
     fault: Option<FaultReason>,
     engaged: bool,
     armed: bool,
@@ -356,7 +362,7 @@ impl Teleop {
             settings,
             home,
             link: LinkStatus::Down,
-            link_up_at: None,
+            unanswered: 0,
             fault: None,
             engaged: false,
             armed: false,
@@ -416,11 +422,11 @@ impl Teleop {
     /// First half of a tick at `now`: state machine, target and jaws.
     pub fn plan(&mut self, now: Duration, input: &TickInput) -> Plan {
         let mut events = Vec::new();
-        self.observe_link(now, input.link, &mut events);
+        self.observe_link(input.link, &mut events);
         if let Some(telemetry) = input.telemetry {
             self.observe_telemetry(telemetry, &mut events);
         }
-        self.check_telemetry_fresh(now, &mut events);
+        self.check_telemetry_fresh(&mut events);
         let acknowledge_board_faults = self.handle_clear(now, &input.command, &mut events);
         self.update_engagement(&input.command);
         let job = if self.engaged {
@@ -454,6 +460,7 @@ impl Teleop {
         let setpoints = (self.link == LinkStatus::Up).then(|| {
             self.cables_m = self.cable_map.cables(&self.legs_m, &self.jaw_rad);
             self.seq += 1;
+            self.unanswered = self.unanswered.saturating_add(1);
             Setpoints {
                 seq: self.seq,
                 legs_m: self.legs_m,
@@ -491,12 +498,12 @@ impl Teleop {
         }
     }
 
-    fn observe_link(&mut self, now: Duration, link: LinkStatus, events: &mut Vec<Event>) {
+    fn observe_link(&mut self, link: LinkStatus, events: &mut Vec<Event>) {
         if self.link == LinkStatus::Up && link != LinkStatus::Up {
             self.latch(FaultReason::LinkLost, events);
         }
         if link == LinkStatus::Up && self.link != LinkStatus::Up {
-            self.link_up_at = Some(now);
+            self.unanswered = 0;
             self.telemetry = None;
             self.tracking_strikes = 0;
         }
@@ -508,6 +515,7 @@ impl Teleop {
             return;
         }
         self.telemetry = Some(telemetry);
+        self.unanswered = 0;
         if telemetry.fault_flags != 0 {
             self.latch(
                 FaultReason::FirmwareFault {
@@ -551,14 +559,17 @@ impl Teleop {
             .map(|(actuator, error_m, _)| FaultReason::TrackingError { actuator, error_m })
     }
 
-    fn telemetry_is_fresh(&self, now: Duration) -> bool {
-        let last = self.telemetry.map(|t| t.received_at).max(self.link_up_at);
-        let timeout = Duration::from_millis(self.settings.telemetry_timeout_ms);
-        last.is_some_and(|t| now.saturating_sub(t) <= timeout)
+    /// False once the board has left `telemetry_timeout_ms` worth of setpoints
+    /// unanswered.
+    fn telemetry_is_fresh(&self) -> bool {
+        let frames = self.settings.telemetry_timeout_ms as f64 * self.settings.tick_hz / 1000.0;
+        // Rounded up, but 120 ms at 25 Hz is three frames, not four.
+        let allowed = ((frames - 1e-9).ceil() as u32).max(1);
+        self.unanswered < allowed
     }
 
-    fn check_telemetry_fresh(&mut self, now: Duration, events: &mut Vec<Event>) {
-        if self.link == LinkStatus::Up && !self.telemetry_is_fresh(now) {
+    fn check_telemetry_fresh(&mut self, events: &mut Vec<Event>) {
+        if self.link == LinkStatus::Up && !self.telemetry_is_fresh() {
             self.latch(FaultReason::TelemetryStale, events);
         }
     }
@@ -591,7 +602,7 @@ impl Teleop {
         let Some(until) = self.clear_pending_until else {
             return false;
         };
-        match self.persisting_cause(now) {
+        match self.persisting_cause() {
             None => {
                 self.fault = None;
                 self.clear_pending_until = None;
@@ -608,8 +619,8 @@ impl Teleop {
         pressed && self.telemetry.is_some_and(|t| t.fault_flags != 0)
     }
 
-    fn persisting_cause(&self, now: Duration) -> Option<FaultReason> {
-        if !self.telemetry_is_fresh(now) {
+    fn persisting_cause(&self) -> Option<FaultReason> {
+        if !self.telemetry_is_fresh() {
             return Some(FaultReason::TelemetryStale);
         }
         let telemetry = self.telemetry?;

@@ -189,9 +189,13 @@ fn stale_telemetry_latches_a_fault_and_a_clear_waits_the_telemetry_timeout_for_i
     for _ in 0..4 {
         states.push(bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0])).state);
     }
-    // Telemetry last arrived at tick 0; 120 ms later (3 ticks) it is still fresh.
+    // Telemetry last arrived at tick 0: the setpoints of ticks 0, 1 and 2 go
+    // unanswered, and the third (120 ms worth at 25 Hz) makes tick 3 stale.
     assert_eq!(states[..2], [TeleopState::Engaged, TeleopState::Engaged]);
-    assert_eq!(states[3], TeleopState::Fault(FaultReason::TelemetryStale));
+    assert_eq!(
+        states[2..],
+        [TeleopState::Fault(FaultReason::TelemetryStale); 2]
+    );
     let held = bench.last.unwrap();
     // A press while the telemetry stays away: refused once the 120 ms wait is over.
     let waits: Vec<_> = (0..4)
@@ -220,6 +224,38 @@ fn stale_telemetry_latches_a_fault_and_a_clear_waits_the_telemetry_timeout_for_i
     bench.telemetry_on = true;
     let out = bench.tick(OperatorCommand::stop());
     assert_cleared_holding_then_engages(&mut bench, &out, FaultReason::TelemetryStale, &held);
+}
+
+#[test]
+fn a_late_tick_is_not_held_against_a_board_that_answered_everything() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let mut tick_at = |now: Duration, answered_at: Option<Duration>| {
+        let mut input = drive_x_with_fresh_telemetry(now);
+        input.telemetry = answered_at
+            .zip(input.telemetry)
+            .map(|(at, t)| pcr_teleop::Telemetry {
+                received_at: at,
+                ..t
+            });
+        bench.core.step(now, &input, &mut bench.solver).state
+    };
+    let t0 = bench.now + TICK;
+    assert_eq!(
+        tick_at(t0, Some(t0 - Duration::from_millis(28))),
+        TeleopState::Engaged
+    );
+    // The daemon stalls for 300 ms: its next tick is late. The board answered the
+    // setpoints it was sent 12 ms after they went out, so it owes nothing, however
+    // old that answer is by now.
+    let late = t0 + Duration::from_millis(300);
+    let answer = Some(t0 + Duration::from_millis(12));
+    assert_eq!(tick_at(late, answer), TeleopState::Engaged);
+    // A board that stops answering is still caught on the third frame it leaves
+    // unanswered (120 ms worth at 25 Hz).
+    let states: Vec<_> = (1..=3).map(|k| tick_at(late + TICK * k, None)).collect();
+    assert_eq!(states[..2], [TeleopState::Engaged; 2]);
+    assert_eq!(states[2], TeleopState::Fault(FaultReason::TelemetryStale));
 }
 
 /// `out` cleared the fault `reason` and holds `held`; nothing moved, and the operator

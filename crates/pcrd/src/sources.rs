@@ -2,9 +2,10 @@
 //! decoders and yields an [`OperatorCommand`] per tick.
 //!
 //! Device I/O runs off the tick: the gamepad on its own OS thread (gilrs is not
-//! async), spacenavd, the pose stream and stdin as tokio tasks. They hand raw events
-//! to the tick through bounded channels that drop and count when full; the tick
-//! drains them, stamps them with its clock and asks the decoder for the command.
+//! async; the loop is in the `gamepad` submodule), spacenavd, the pose stream and
+//! stdin as tokio tasks. They hand raw events to the tick through bounded channels
+//! that drop and count when full; the tick drains them, stamps them with its clock
+//! and asks the decoder for the command.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -13,7 +14,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use pcr_teleop::input::gamepad::{AxisId, ButtonId, Gamepad, GamepadEvent, GamepadMapping};
+use pcr_teleop::input::gamepad::{Gamepad, GamepadEvent, GamepadMapping};
 use pcr_teleop::input::pose_stream::{PoseStream, PoseStreamSettings};
 use pcr_teleop::input::script::{ScriptPlayer, StepCommand, Timeline};
 use pcr_teleop::input::spacemouse::{SpaceMouse, SpaceMouseSettings, SpnavEvent, SpnavFramer};
@@ -22,6 +23,8 @@ use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncReadExt, BufReader};
 use tokio::sync::mpsc;
 
 use crate::replay::{RecordedSource, Replay, ReplayClock};
+
+mod gamepad;
 
 /// Which input drives the robot (`--input`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -249,7 +252,11 @@ impl Source {
                 let stop = source.stop.clone();
                 let thread = std::thread::Builder::new()
                     .name("pcrd-gamepad".into())
-                    .spawn(move || gamepad_thread(&feed, &stop))
+                    .spawn(move || {
+                        gamepad::run(gamepad::GilrsPads::open, &stop, |event| {
+                            feed.send(RawInput::Gamepad(event));
+                        });
+                    })
                     .map_err(SourceError::Spawn)?;
                 source.thread = Some(thread);
             }
@@ -483,100 +490,63 @@ pub fn spacenav_socket(configured: Option<PathBuf>) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("/var/run/spnav.sock"))
 }
 
-/// How often the gamepad thread samples every axis (axis events fire only on change,
-/// and the core needs a full sample each tick).
-const AXIS_SAMPLE: Duration = Duration::from_millis(10);
-
-const AXES: [(AxisId, gilrs::Axis); 8] = [
-    (AxisId::LeftStickX, gilrs::Axis::LeftStickX),
-    (AxisId::LeftStickY, gilrs::Axis::LeftStickY),
-    (AxisId::LeftZ, gilrs::Axis::LeftZ),
-    (AxisId::RightStickX, gilrs::Axis::RightStickX),
-    (AxisId::RightStickY, gilrs::Axis::RightStickY),
-    (AxisId::RightZ, gilrs::Axis::RightZ),
-    (AxisId::DPadX, gilrs::Axis::DPadX),
-    (AxisId::DPadY, gilrs::Axis::DPadY),
-];
-
-fn button_id(button: gilrs::Button) -> Option<ButtonId> {
-    use gilrs::Button as B;
-    Some(match button {
-        B::South => ButtonId::South,
-        B::East => ButtonId::East,
-        B::North => ButtonId::North,
-        B::West => ButtonId::West,
-        B::LeftTrigger => ButtonId::LeftTrigger,
-        B::LeftTrigger2 => ButtonId::LeftTrigger2,
-        B::RightTrigger => ButtonId::RightTrigger,
-        B::RightTrigger2 => ButtonId::RightTrigger2,
-        B::Select => ButtonId::Select,
-        B::Start => ButtonId::Start,
-        B::Mode => ButtonId::Mode,
-        B::LeftThumb => ButtonId::LeftThumb,
-        B::RightThumb => ButtonId::RightThumb,
-        B::DPadUp => ButtonId::DPadUp,
-        B::DPadDown => ButtonId::DPadDown,
-        B::DPadLeft => ButtonId::DPadLeft,
-        B::DPadRight => ButtonId::DPadRight,
-        _ => return None,
-    })
-}
-
-fn gamepad_thread(feed: &Feed, stop: &AtomicBool) {
-    let mut gilrs = match gilrs::Gilrs::new() {
-        Ok(gilrs) => gilrs,
-        Err(e) => {
-            tracing::warn!(%e, "no gamepad support: the command stays at stop");
-            return;
-        }
-    };
-    let mut active = gilrs.gamepads().next().map(|(id, _)| id);
-    if active.is_some() {
-        feed.send(RawInput::Gamepad(GamepadEvent::Connected));
-    } else {
-        tracing::info!("no gamepad connected yet");
-    }
-    while !stop.load(Ordering::Relaxed) {
-        while let Some(event) = gilrs.next_event_blocking(Some(AXIS_SAMPLE)) {
-            if let Some(raw) = translate(&mut active, event) {
-                feed.send(RawInput::Gamepad(raw));
-            }
-        }
-        if let Some(pad) = active.map(|id| gilrs.gamepad(id)) {
-            for (axis, gilrs_axis) in AXES {
-                let value = f64::from(pad.value(gilrs_axis));
-                feed.send(RawInput::Gamepad(GamepadEvent::Axis { axis, value }));
-            }
-        }
-    }
-}
-
-fn translate(active: &mut Option<gilrs::GamepadId>, event: gilrs::Event) -> Option<GamepadEvent> {
-    use gilrs::EventType as E;
-    match event.event {
-        E::Connected if active.is_none() => {
-            *active = Some(event.id);
-            Some(GamepadEvent::Connected)
-        }
-        E::Disconnected if *active == Some(event.id) => {
-            *active = None;
-            Some(GamepadEvent::Disconnected)
-        }
-        E::ButtonPressed(b, _) if *active == Some(event.id) => Some(GamepadEvent::Button {
-            button: button_id(b)?,
-            pressed: true,
-        }),
-        E::ButtonReleased(b, _) if *active == Some(event.id) => Some(GamepadEvent::Button {
-            button: button_id(b)?,
-            pressed: false,
-        }),
-        _ => None,
-    }
-}
-
 #[cfg(test)]
 mod tests {
+    use super::gamepad::fake::{press, wait, FakePads, Turn};
+    use super::gamepad::{follow_pads, PadEvent};
     use super::*;
+
+    #[test]
+    fn a_gamepad_drives_the_command_until_its_disconnect_stops_it() {
+        let mapping: GamepadMapping = toml::from_str(
+            r#"
+deadman = "South"
+[bindings.x]
+axis = "LeftStickX"
+"#,
+        )
+        .unwrap();
+        let (tx, rx) = mpsc::channel(INPUT_QUEUE);
+        let mut source = Source::with(Decoder::Gamepad(Gamepad::new(mapping)), Some(rx));
+        let feed = Feed {
+            tx,
+            counters: source.counters.clone(),
+        };
+        let (hold, waiting, go) = wait(PadEvent::Disconnected(1));
+        let turns = vec![
+            Turn::Stick(1, 0.8),
+            press(1, true),
+            Turn::Quiet,
+            hold,
+            Turn::Quiet,
+        ];
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut pads = FakePads::new(&[1], turns, stop.clone());
+        let thread = std::thread::spawn(move || {
+            follow_pads(&mut pads, &stop, |e| feed.send(RawInput::Gamepad(e)));
+        });
+        // Stick deflected, deadman held: the command moves along +x.
+        waiting.recv().unwrap();
+        let now = Duration::from_secs(1);
+        source.drain(now);
+        let moving = source.command(now);
+        assert!(moving.enabled);
+        assert!(
+            matches!(moving.motion, pcr_teleop::input::Motion::Velocity(v) if v.linear.x > 0.0),
+            "{moving:?}"
+        );
+        // The pad goes away: the very next command is a stop, well before staleness.
+        go.send(()).unwrap();
+        thread.join().unwrap();
+        let then = now + Duration::from_millis(10);
+        source.drain(then);
+        assert!(source
+            .last_events
+            .iter()
+            .any(|e| matches!(e, RawInput::Gamepad(GamepadEvent::Disconnected))));
+        assert_eq!(source.command(then), OperatorCommand::stop());
+        assert_eq!(source.counts(), (0, 0));
+    }
 
     #[test]
     fn input_specs_parse_and_refuse_non_loopback_addresses() {

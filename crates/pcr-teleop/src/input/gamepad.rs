@@ -30,6 +30,21 @@ pub enum AxisId {
 
 const AXIS_COUNT: usize = 8;
 
+impl AxisId {
+    /// Every axis, in declaration order: what a daemon samples each period (axis
+    /// events fire only on change).
+    pub const ALL: [AxisId; AXIS_COUNT] = [
+        AxisId::LeftStickX,
+        AxisId::LeftStickY,
+        AxisId::LeftZ,
+        AxisId::RightStickX,
+        AxisId::RightStickY,
+        AxisId::RightZ,
+        AxisId::DPadX,
+        AxisId::DPadY,
+    ];
+}
+
 /// Buttons of a standard gamepad (gilrs names: South is A on an Xbox pad, East B,
 /// West X, North Y; LeftTrigger/RightTrigger are the bumpers, the *2 variants the
 /// analog triggers read as buttons).
@@ -410,6 +425,13 @@ mod tests {
             !pad.command(T0).enabled,
             "deadman must be pressed again after reconnect"
         );
+    }
+
+    #[test]
+    fn every_axis_is_listed_once_in_its_slot() {
+        for (slot, axis) in AxisId::ALL.iter().enumerate() {
+            assert_eq!(*axis as usize, slot, "{axis:?}");
+        }
     }
 
     #[test]
