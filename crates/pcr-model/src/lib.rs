@@ -28,7 +28,7 @@ pub mod solver;
 pub use matrices::{KinetostaticMatrices, MatrixWorkspace};
 pub use params::*;
 pub use robot::{body_twist, retract_pose, LegState, Quantity, Robot, RobotState};
-pub use rod::{RodModel, RodState};
+pub use rod::{RodModel, RodState, RodTangent};
 pub use solver::{
     FailureKind, Formulation, ResidualSummary, SolveError, SolveStats, Solver, SolverOptions,
 };

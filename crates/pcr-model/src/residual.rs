@@ -5,7 +5,7 @@
 use nalgebra::{DMatrix, Vector6};
 
 use crate::robot::{retract_pose, LegState, Quantity, Robot, RobotState};
-use crate::rod::RodState;
+use crate::rod::{RodState, RodTangent};
 
 /// One scalar variable of the residual.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -112,8 +112,9 @@ fn moved(mut leg: LegState, var: Var, delta: f64) -> LegState {
 }
 
 /// Tip tangents of rod `i` for its variables `cols`: start tangents from central differences
-/// of the (algebraic) proximal conditions, propagated exactly through the integrator, plus
-/// the tip derivative times the change of free length.
+/// of the (algebraic) proximal conditions, propagated through the integrator (see
+/// [`crate::rod::RodModel::integrate_with_tangents`]), plus the tip derivative times the
+/// change of free length.
 ///
 /// `tip` is the rod's integrated tip; `None` takes it from the tangent pass itself (which
 /// then must run on the model's grid, so that it equals [`Robot::rod_tip`]). Returns the tip.
@@ -124,7 +125,7 @@ fn rod_tip_tangents(
     tip: Option<&RodState>,
     cols: &[(usize, Var)],
     steps: usize,
-    tangents: &mut [RodState; MAX_ROD_VARS],
+    tangents: &mut [RodTangent; MAX_ROD_VARS],
 ) -> RodState {
     let (start, length) = robot.rod_start(i, leg);
     let mut dlength = [0.0; MAX_ROD_VARS];
@@ -132,18 +133,19 @@ fn rod_tip_tangents(
         let h = increment(robot, var);
         let (plus, l_plus) = robot.rod_start(i, &moved(*leg, var, h));
         let (minus, l_minus) = robot.rod_start(i, &moved(*leg, var, -h));
-        tangents[t] = RodState::zero()
+        let direction = RodState::zero()
             .add_scaled(&plus, 0.5 / h)
             .add_scaled(&minus, -0.5 / h);
+        tangents[t] = RodTangent::from_direction(&start, &direction);
         dlength[t] = (l_plus - l_minus) / (2.0 * h);
     }
     // Propagate only the tangents that start non-zero (e.g. q with a base plate and
     // torsionless joints moves only the length).
-    let mut moving = [RodState::zero(); MAX_ROD_VARS];
+    let mut moving = [RodTangent::zero(); MAX_ROD_VARS];
     let mut owner = [0; MAX_ROD_VARS];
     let mut count = 0;
     for (t, tangent) in tangents.iter().enumerate().take(cols.len()) {
-        if *tangent != RodState::zero() {
+        if *tangent != RodTangent::zero() {
             moving[count] = *tangent;
             owner[count] = t;
             count += 1;
@@ -178,7 +180,7 @@ fn rod_tip_tangents(
         tangents[t] = *tangent;
     }
     let tip = tip.copied().unwrap_or(pass_tip);
-    let tip_rate = model.derivative(&tip);
+    let tip_rate = model.derivative_as_tangent(&tip);
     for (tangent, dl) in tangents.iter_mut().zip(dlength).take(cols.len()) {
         *tangent = tangent.add_scaled(&tip_rate, dl);
     }
@@ -192,7 +194,7 @@ fn tangent_rows(
     robot: &Robot,
     i: usize,
     tip: &RodState,
-    tangent: &RodState,
+    tangent: &RodTangent,
     pose: &nalgebra::Isometry3<f64>,
     mut column: nalgebra::DVectorViewMut<f64>,
     plus: &mut [f64],
@@ -210,8 +212,8 @@ fn tangent_rows(
         return;
     }
     let eps = 1e-6 / size;
-    let tip_plus = tip.add_scaled(tangent, eps);
-    let tip_minus = tip.add_scaled(tangent, -eps);
+    let tip_plus = tip.add_tangent(tangent, eps);
+    let tip_minus = tip.add_tangent(tangent, -eps);
     robot.distal_residual(i, &tip_plus, pose, plus);
     robot.distal_residual(i, &tip_minus, pose, minus);
     let rows = robot.rows_per_rod();
@@ -258,8 +260,9 @@ fn pose_rows(
 
 /// Jacobian `db/dvar` (unscaled) at `state`, whose rods are integrated in `tips`, into the
 /// columns of `out` (one per entry of `vars`). A rod's columns come from tangents integrated
-/// alongside that rod only (one pass per rod, exact for the discrete integrator); pose
-/// columns from central differences of the distal conditions; wrench columns are exact.
+/// alongside that rod only (one pass per rod; the derivative of the model to the
+/// integrator's order, see [`crate::rod::RodModel::integrate_with_tangents`]); pose columns
+/// from central differences of the distal conditions; wrench columns are exact.
 /// `plus`/`minus` are scratch buffers of one rod's rows.
 pub fn jacobian(
     robot: &Robot,
@@ -275,8 +278,8 @@ pub fn jacobian(
 }
 
 /// [`jacobian`] with the rod tangents integrated on a grid of `steps` steps instead of the
-/// model's: the derivative of a coarser discretisation, which differs from the exact one by
-/// that grid's truncation error. Good enough for Newton directions at a fraction of the cost
+/// model's: tangents on a coarser grid, which differ from the model's by that grid's
+/// truncation error. Good enough for Newton directions at a fraction of the cost
 /// (the solver's use); use [`jacobian`] where the derivative itself is the result.
 #[allow(clippy::too_many_arguments)]
 pub fn jacobian_on_grid(
@@ -359,7 +362,7 @@ fn rod_columns(
         }
     }
     let cols = &cols[..count];
-    let mut tangents = [RodState::zero(); MAX_ROD_VARS];
+    let mut tangents = [RodTangent::zero(); MAX_ROD_VARS];
     let tip = rod_tip_tangents(robot, i, &state.legs[i], tip, cols, steps, &mut tangents);
     for (&(c, _), tangent) in cols.iter().zip(&tangents) {
         tangent_rows(

@@ -1,4 +1,5 @@
-//! One Cosserat rod (eq. 3.7): state, right-hand side and a fixed-step RK4 integrator.
+//! One Cosserat rod (eq. 3.7): state, right-hand side and a fixed-step integrator, with
+//! forward sensitivities (tangents) in minimal coordinates.
 //!
 //! The rod is initially straight (`v* = e_z`, `u* = 0`), with shear and extension
 //! (`Kse = diag(GA, GA, EA)`) and bending and torsion (`Kbt = diag(EI, EI, GJ)`), optionally
@@ -23,7 +24,7 @@ pub struct RodState {
 }
 
 impl RodState {
-    /// All components zero (a zero tangent).
+    /// All components zero (a zero direction).
     pub fn zero() -> RodState {
         RodState {
             position_m: Vector3::zeros(),
@@ -42,6 +43,76 @@ impl RodState {
             moment_nm: self.moment_nm + k.moment_nm * h,
         }
     }
+
+    /// `self` moved by `h` along `tangent` to first order: `p + h dp`, `R + h R theta^`,
+    /// `n + h dn`, `m + h dm` (for finite differences of algebraic maps of a state).
+    pub fn add_tangent(&self, tangent: &RodTangent, h: f64) -> RodState {
+        self.add_scaled(&tangent.to_direction(self), h)
+    }
+}
+
+/// A tangent (first-order perturbation, forward sensitivity) of a [`RodState`] `y` in
+/// minimal coordinates: the rotation perturbation is `dR = R theta^`, `theta` in the body
+/// frame, so a tangent has 12 numbers instead of 15 (and its force never changes along a
+/// rod: `dn' = 0`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RodTangent {
+    /// `dp`, m.
+    pub position_m: Vector3<f64>,
+    /// Body-frame rotation vector `theta` of `dR = R theta^`, rad.
+    pub rotation: Vector3<f64>,
+    /// `dn`, N.
+    pub force_n: Vector3<f64>,
+    /// `dm`, N*m.
+    pub moment_nm: Vector3<f64>,
+}
+
+impl RodTangent {
+    /// All components zero.
+    pub fn zero() -> RodTangent {
+        RodTangent {
+            position_m: Vector3::zeros(),
+            rotation: Vector3::zeros(),
+            force_n: Vector3::zeros(),
+            moment_nm: Vector3::zeros(),
+        }
+    }
+
+    /// The tangent at `y` of a direction `dy` in full coordinates: `theta` from the skew part
+    /// of `R^T dR` (its symmetric part, zero for directions along rotations, is dropped).
+    pub fn from_direction(y: &RodState, dy: &RodState) -> RodTangent {
+        let a = y.rotation.tr_mul(&dy.rotation);
+        RodTangent {
+            position_m: dy.position_m,
+            rotation: Vector3::new(
+                a[(2, 1)] - a[(1, 2)],
+                a[(0, 2)] - a[(2, 0)],
+                a[(1, 0)] - a[(0, 1)],
+            ) * 0.5,
+            force_n: dy.force_n,
+            moment_nm: dy.moment_nm,
+        }
+    }
+
+    /// The direction in full coordinates at `y`: `dR = R theta^`.
+    pub fn to_direction(&self, y: &RodState) -> RodState {
+        RodState {
+            position_m: self.position_m,
+            rotation: times_hat(&y.rotation, &self.rotation),
+            force_n: self.force_n,
+            moment_nm: self.moment_nm,
+        }
+    }
+
+    /// `self + h * k`, component-wise.
+    pub fn add_scaled(&self, k: &RodTangent, h: f64) -> RodTangent {
+        RodTangent {
+            position_m: self.position_m + k.position_m * h,
+            rotation: self.rotation + k.rotation * h,
+            force_n: self.force_n + k.force_n * h,
+            moment_nm: self.moment_nm + k.moment_nm * h,
+        }
+    }
 }
 
 /// Constitutive and loading data of a rod, in the form the integrator needs.
@@ -53,8 +124,12 @@ pub struct RodModel {
     outer_radius_m: f64,
 }
 
-/// Body-frame strains of a rod state.
+/// Body-frame loads and strains of a rod state.
 struct Strains {
+    /// `R^T n`.
+    body_force: Vector3<f64>,
+    /// `R^T m`.
+    body_moment: Vector3<f64>,
     v: Vector3<f64>,
     u: Vector3<f64>,
 }
@@ -96,16 +171,16 @@ impl RodModel {
         self.outer_radius_m * u.x.hypot(u.y)
     }
 
-    /// Body-frame strains `v = Kse^-1 R^T n + e_z` and `u = Kbt^-1 R^T m` (eq. 3.7).
+    /// Body-frame loads and strains `v = Kse^-1 R^T n + e_z`, `u = Kbt^-1 R^T m` (eq. 3.7).
     #[inline]
     fn strains(&self, y: &RodState) -> Strains {
-        let r = &y.rotation;
+        let body_force = y.rotation.tr_mul(&y.force_n);
+        let body_moment = y.rotation.tr_mul(&y.moment_nm);
         Strains {
-            v: r.tr_mul(&y.force_n)
-                .component_mul(&self.shear_extension_compliance)
-                + Vector3::z(),
-            u: r.tr_mul(&y.moment_nm)
-                .component_mul(&self.bending_torsion_compliance),
+            v: body_force.component_mul(&self.shear_extension_compliance) + Vector3::z(),
+            u: body_moment.component_mul(&self.bending_torsion_compliance),
+            body_force,
+            body_moment,
         }
     }
 
@@ -121,26 +196,38 @@ impl RodModel {
         }
     }
 
-    /// Tangent of the rate along `dy`, given the strains and the rate `k` of `y`.
+    /// The variational equation of eq. 3.7 at `y` (strains and rate `k` of `y`) along the
+    /// tangent `dy`. With `dR = R theta^`: `d(R^T n) = R^T dn - theta x R^T n` (likewise for
+    /// `m`), `dp' = R (theta x v + dv)`, `theta' = du + theta x u` (from
+    /// `(R theta^)' = R u^ theta^ + R theta'^ = dR u^ + R du^`), `dn' = 0` and
+    /// `dm' = dn x p' + n x dp'`. `carries_force: false` promises `dn = 0` and skips its terms.
     #[inline(always)]
     fn tangent_rate(
         &self,
         y: &RodState,
         strains: &Strains,
         k: &RodState,
-        dy: &RodState,
-    ) -> RodState {
-        let (r, dr) = (&y.rotation, &dy.rotation);
-        let dv = (dr.tr_mul(&y.force_n) + r.tr_mul(&dy.force_n))
-            .component_mul(&self.shear_extension_compliance);
-        let du = (dr.tr_mul(&y.moment_nm) + r.tr_mul(&dy.moment_nm))
+        dy: &RodTangent,
+        carries_force: bool,
+    ) -> RodTangent {
+        let (r, theta) = (&y.rotation, &dy.rotation);
+        let mut body_force = -theta.cross(&strains.body_force);
+        if carries_force {
+            body_force += r.tr_mul(&dy.force_n);
+        }
+        let dv = body_force.component_mul(&self.shear_extension_compliance);
+        let du = (r.tr_mul(&dy.moment_nm) - theta.cross(&strains.body_moment))
             .component_mul(&self.bending_torsion_compliance);
-        let ddp = dr * strains.v + r * dv;
-        RodState {
+        let ddp = r * (theta.cross(&strains.v) + dv);
+        let mut dm = y.force_n.cross(&ddp);
+        if carries_force {
+            dm += dy.force_n.cross(&k.position_m);
+        }
+        RodTangent {
             position_m: ddp,
-            rotation: times_hat(dr, &strains.u) + times_hat(r, &du),
+            rotation: du + theta.cross(&strains.u),
             force_n: Vector3::zeros(),
-            moment_nm: dy.force_n.cross(&k.position_m) + y.force_n.cross(&ddp),
+            moment_nm: dm,
         }
     }
 
@@ -149,12 +236,25 @@ impl RodModel {
         self.rate(y, &self.strains(y))
     }
 
-    /// Directional derivative of [`Self::derivative`] at `y` along `dy` (the linearised
-    /// eq. 3.7), for integrating tangents (forward sensitivities) alongside a rod.
-    pub fn derivative_tangent(&self, y: &RodState, dy: &RodState) -> RodState {
+    /// `dy/ds` of eq. 3.7 as a tangent at `y` (`R' = R u^` as `theta = u`): the change of a
+    /// tip per unit of extra length.
+    pub fn derivative_as_tangent(&self, y: &RodState) -> RodTangent {
         let strains = self.strains(y);
         let k = self.rate(y, &strains);
-        self.tangent_rate(y, &strains, &k, dy)
+        RodTangent {
+            position_m: k.position_m,
+            rotation: strains.u,
+            force_n: k.force_n,
+            moment_nm: k.moment_nm,
+        }
+    }
+
+    /// Rate of the tangent `dy` at `y` (the linearised eq. 3.7 in the coordinates of
+    /// [`RodTangent`]), for integrating tangents alongside a rod.
+    pub fn derivative_tangent(&self, y: &RodState, dy: &RodTangent) -> RodTangent {
+        let strains = self.strains(y);
+        let k = self.rate(y, &strains);
+        self.tangent_rate(y, &strains, &k, dy, true)
     }
 
     /// Integrate from `start` over `length_m` with `steps` fixed steps of the fifth-order
@@ -173,46 +273,56 @@ impl RodModel {
         self.integrate_with_tangents(start, &mut [], length_m, steps, visit)
     }
 
-    /// [`Self::integrate`] together with `N` tangents: on entry `tangents` hold directions
-    /// `dy(0)`, on return the tip tangents `dy(l)` of the same discrete map (the exact
-    /// derivative of the computed tip with respect to the start, at fixed length).
+    /// [`Self::integrate`] together with `N` tangents: on entry `tangents` hold `dy(0)`, on
+    /// return `dy(l)` (at fixed length). The tangents are the same Dormand-Prince steps
+    /// applied to the variational equation in [`RodTangent`]'s coordinates (see
+    /// [`Self::derivative_tangent`]), so they converge to the derivative of the exact tip at
+    /// the method's fifth order, as the tip does to the exact tip. They are not the exact
+    /// derivative of the computed (discrete) tip: they differ from it by the grid's
+    /// truncation error. Tangents that start with `dn = 0` (moments, angles, positions)
+    /// keep it and skip the force terms.
     pub fn integrate_with_tangents<const N: usize>(
         &self,
         start: &RodState,
-        tangents: &mut [RodState; N],
+        tangents: &mut [RodTangent; N],
         length_m: f64,
         steps: usize,
         mut visit: impl FnMut(f64, &RodState),
     ) -> RodState {
         let steps = steps.max(1);
         let h = length_m / steps as f64;
+        let carries_force: [bool; N] =
+            std::array::from_fn(|t| tangents[t].force_n != Vector3::zeros());
         let mut y = *start;
         visit(0.0, &y);
         let mut k = [RodState::zero(); STAGES];
-        let mut dk = [[RodState::zero(); STAGES]; N];
+        let mut dk = [[RodTangent::zero(); STAGES]; N];
         let strains = self.strains(&y);
         k[0] = self.rate(&y, &strains);
-        for (dk, dy) in dk.iter_mut().zip(tangents.iter()) {
-            dk[0] = self.tangent_rate(&y, &strains, &k[0], dy);
+        for ((dk, dy), &force) in dk.iter_mut().zip(tangents.iter()).zip(&carries_force) {
+            dk[0] = self.tangent_rate(&y, &strains, &k[0], dy, force);
         }
         for step in 0..steps {
             for stage in 1..=STAGES {
                 let coefficients = &TABLEAU[stage];
-                let mut y_stage = combine(&y, h, &k, coefficients, stage);
+                let last = stage == STAGES;
+                let mut y_stage = combine(&y, h, &k, coefficients, stage, last);
                 y_stage.force_n = y.force_n - self.distributed_force_n_per_m * (h * NODES[stage]);
                 let strains = self.strains(&y_stage);
                 let k_stage = self.rate(&y_stage, &strains);
-                for (dk, dy) in dk.iter_mut().zip(tangents.iter_mut()) {
-                    let dy_stage = combine(dy, h, dk, coefficients, stage);
-                    let dk_stage = self.tangent_rate(&y_stage, &strains, &k_stage, &dy_stage);
-                    if stage < STAGES {
+                for ((dk, dy), &force) in dk.iter_mut().zip(tangents.iter_mut()).zip(&carries_force)
+                {
+                    let dy_stage = combine(dy, h, dk, coefficients, stage, last);
+                    let dk_stage =
+                        self.tangent_rate(&y_stage, &strains, &k_stage, &dy_stage, force);
+                    if !last {
                         dk[stage] = dk_stage;
                     } else {
                         *dy = dy_stage;
                         dk[0] = dk_stage;
                     }
                 }
-                if stage < STAGES {
+                if !last {
                     k[stage] = k_stage;
                 } else {
                     // First same as last: the new state's derivative starts the next step.
@@ -265,24 +375,56 @@ const TABLEAU: [[f64; STAGES]; STAGES + 1] = [
     ],
 ];
 
+/// What a Runge-Kutta stage combines: a state or a tangent. Its internal force is left
+/// alone (its rate is the constant `-f` for a state, zero for a tangent, so callers set it
+/// exactly: the base state at stage node `c h` has `n - f c h`), and its position only
+/// matters at the end of a step: no rate depends on it (`p' = R v`, `m' = n x p'`, and
+/// likewise for tangents), so intermediate stages skip it.
+trait Stage: Copy {
+    /// `self += w * rate` for the rotation and the moment.
+    fn add_rate(&mut self, rate: &Self, w: f64);
+    /// `self += w * rate` for the position.
+    fn add_position_rate(&mut self, rate: &Self, w: f64);
+}
+
+/// [`Stage`] for types with the fields of a rod state (the rotation's type differs).
+macro_rules! impl_stage {
+    ($($kind:ty),*) => {$(
+        impl Stage for $kind {
+            #[inline(always)]
+            fn add_rate(&mut self, rate: &Self, w: f64) {
+                self.rotation += rate.rotation * w;
+                self.moment_nm += rate.moment_nm * w;
+            }
+
+            #[inline(always)]
+            fn add_position_rate(&mut self, rate: &Self, w: f64) {
+                self.position_m += rate.position_m * w;
+            }
+        }
+    )*};
+}
+
+impl_stage!(RodState, RodTangent);
+
 /// `y + h * sum(coefficients[j] * k[j])` over the first `count` stage derivatives, except
-/// the internal force: its rate is the constant `-f`, so callers set it exactly (the base
-/// state at stage node `c h` has `n - f c h`; a tangent's force is constant).
+/// the internal force, and the position unless `with_position` (see [`Stage`]).
 #[inline(always)]
-fn combine(
-    y: &RodState,
+fn combine<T: Stage>(
+    y: &T,
     h: f64,
-    k: &[RodState; STAGES],
+    k: &[T; STAGES],
     coefficients: &[f64; STAGES],
     count: usize,
-) -> RodState {
+    with_position: bool,
+) -> T {
     let mut out = *y;
     for (kj, &a) in k.iter().zip(coefficients).take(count) {
         if a != 0.0 {
-            let w = h * a;
-            out.position_m += kj.position_m * w;
-            out.rotation += kj.rotation * w;
-            out.moment_nm += kj.moment_nm * w;
+            out.add_rate(kj, h * a);
+            if with_position {
+                out.add_position_rate(kj, h * a);
+            }
         }
     }
     out
@@ -291,11 +433,6 @@ fn combine(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// `a^` of eq. 3.3.
-    fn hat(a: &Vector3<f64>) -> Matrix3<f64> {
-        Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
-    }
 
     use crate::params::{CrossSection, Material, ShearSpec};
     use approx::assert_relative_eq;
@@ -445,7 +582,74 @@ mod tests {
     }
 
     #[test]
-    fn tangents_are_the_derivative_of_the_discrete_map() {
+    fn tangent_rate_is_the_linearised_rate() {
+        let load = DistributedLoad {
+            density_kg_m3: 8000.0,
+            gravity_m_s2: Vector3::new(0.0, -9.81, 0.0),
+        };
+        let model = RodModel::new(&wire(0.0005), Some(&load));
+        let y = RodState {
+            position_m: Vector3::new(0.01, 0.02, 0.1),
+            rotation: *nalgebra::Rotation3::new(Vector3::new(0.4, -0.2, 0.3)).matrix(),
+            force_n: Vector3::new(0.3, -0.2, -1.0),
+            moment_nm: Vector3::new(0.01, 0.004, -0.002),
+        };
+        let dy = RodTangent {
+            position_m: Vector3::new(0.2, -0.1, 0.3),
+            rotation: Vector3::new(0.3, 0.1, -0.2),
+            force_n: Vector3::new(-0.5, 0.2, 0.7),
+            moment_nm: Vector3::new(0.01, -0.03, 0.02),
+        };
+        let rate = model.derivative_tangent(&y, &dy);
+        let eps = 1e-6;
+        let plus = model.derivative(&y.add_tangent(&dy, eps));
+        let minus = model.derivative(&y.add_tangent(&dy, -eps));
+        let fd = RodState::zero()
+            .add_scaled(&plus, 0.5 / eps)
+            .add_scaled(&minus, -0.5 / eps);
+        assert_relative_eq!(fd.position_m, rate.position_m, max_relative = 1e-7);
+        assert_relative_eq!(fd.moment_nm, rate.moment_nm, max_relative = 1e-7);
+        assert_eq!(rate.force_n, Vector3::zeros());
+        // d(R u^) = (R theta^)' = R u^ theta^ + R theta'^.
+        let r_u = times_hat(&y.rotation, &model.curvature(&y));
+        let rotation_rate = times_hat(&r_u, &dy.rotation) + times_hat(&y.rotation, &rate.rotation);
+        assert_relative_eq!(fd.rotation, rotation_rate, max_relative = 1e-7);
+    }
+
+    /// Largest error of `a` against `reference`, per component relative to its magnitude.
+    fn relative_error(a: &RodState, reference: &RodState) -> f64 {
+        let e = a.add_scaled(reference, -1.0);
+        (e.position_m.amax() / reference.position_m.amax())
+            .max(e.rotation.amax() / reference.rotation.amax())
+            .max(e.moment_nm.amax() / reference.moment_nm.amax())
+    }
+
+    /// Errors of integrated tip tangents (as full-coordinate directions) against central
+    /// differences of the computed tip, on a grid of `steps`.
+    fn tangent_errors(
+        model: &RodModel,
+        start: &RodState,
+        seeds: &[RodTangent; 2],
+        steps: usize,
+    ) -> [f64; 2] {
+        let l = 0.3;
+        let mut tangents = *seeds;
+        let tip = model.integrate_with_tangents(start, &mut tangents, l, steps, |_, _| {});
+        assert_eq!(tip, model.integrate(start, l, steps, |_, _| {}));
+        let eps = 1e-6;
+        std::array::from_fn(|t| {
+            let plus = model.integrate(&start.add_tangent(&seeds[t], eps), l, steps, |_, _| {});
+            let minus = model.integrate(&start.add_tangent(&seeds[t], -eps), l, steps, |_, _| {});
+            let fd = RodState::zero()
+                .add_scaled(&plus, 0.5 / eps)
+                .add_scaled(&minus, -0.5 / eps);
+            assert_eq!(tangents[t].force_n, seeds[t].force_n);
+            relative_error(&tangents[t].to_direction(&tip), &fd)
+        })
+    }
+
+    #[test]
+    fn tangents_are_the_derivative_to_the_truncation_error() {
         let rod = wire(0.0005);
         let load = DistributedLoad {
             density_kg_m3: 8000.0,
@@ -458,28 +662,29 @@ mod tests {
             force_n: Vector3::new(0.3, -0.2, -1.0),
             moment_nm: Vector3::new(0.01, 0.004, -0.002),
         };
-        let direction = RodState {
-            position_m: Vector3::new(0.2, -0.1, 0.3),
-            rotation: start.rotation * hat(&Vector3::new(0.3, 0.1, -0.2)),
-            force_n: Vector3::new(-0.5, 0.2, 0.7),
-            moment_nm: Vector3::new(0.01, -0.03, 0.02),
-        };
-        let mut tangents = [direction];
-        let tip = model.integrate_with_tangents(&start, &mut tangents, 0.3, 14, |_, _| {});
-        assert_eq!(tip, model.integrate(&start, 0.3, 14, |_, _| {}));
-        let eps = 1e-6;
-        let plus = model.integrate(&start.add_scaled(&direction, eps), 0.3, 14, |_, _| {});
-        let minus = model.integrate(&start.add_scaled(&direction, -eps), 0.3, 14, |_, _| {});
-        let fd = plus.add_scaled(&minus, -1.0);
-        let t = &tangents[0];
-        assert_relative_eq!(
-            t.position_m,
-            fd.position_m / (2.0 * eps),
-            max_relative = 1e-6
-        );
-        assert_relative_eq!(t.rotation, fd.rotation / (2.0 * eps), max_relative = 1e-6);
-        assert_relative_eq!(t.moment_nm, fd.moment_nm / (2.0 * eps), max_relative = 1e-6);
-        assert_relative_eq!(t.force_n, direction.force_n, max_relative = 1e-12);
+        // One tangent carrying a force change, one without (which skips the force terms).
+        let seeds = [
+            RodTangent {
+                position_m: Vector3::new(0.2, -0.1, 0.3),
+                rotation: Vector3::new(0.3, 0.1, -0.2),
+                force_n: Vector3::new(-0.5, 0.2, 0.7),
+                moment_nm: Vector3::new(0.01, -0.03, 0.02),
+            },
+            RodTangent {
+                position_m: Vector3::new(-0.1, 0.0, 0.2),
+                rotation: Vector3::new(0.0, 0.4, 0.1),
+                force_n: Vector3::zeros(),
+                moment_nm: Vector3::new(-0.02, 0.01, 0.005),
+            },
+        ];
+        // Not the derivative of the discrete map, but as close to it as the grid is to the
+        // rod: small on the default grid, and falling at the method's (fifth) order.
+        let default_grid = tangent_errors(&model, &start, &seeds, 14);
+        let finer_grid = tangent_errors(&model, &start, &seeds, 28);
+        for (coarse, fine) in default_grid.iter().zip(&finer_grid) {
+            assert!(*coarse < 1e-6, "{default_grid:?}");
+            assert!(*fine < coarse / 16.0, "{default_grid:?} {finer_grid:?}");
+        }
     }
 
     #[test]

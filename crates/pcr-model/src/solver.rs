@@ -14,7 +14,7 @@
 //! known inputs (Lagrange polynomial, up to cubic, through the last solutions; each solution
 //! is refined by one more unverified step for this history, so the predictor extrapolates
 //! solutions, not their convergence noise). Newton directions of square systems use rod
-//! tangents on a coarser grid, exact ones when those do not halve the residual; the residual
+//! tangents on a coarser grid, the model's when those do not halve the residual; the residual
 //! always uses the model's grid, so the solution does not depend on it. Steps are damped by
 //! backtracking, then Levenberg-Marquardt; failed square solves continue from the last
 //! solution (homotopy on the known inputs).
@@ -731,15 +731,15 @@ impl Solver {
     fn build_inverse(&mut self, state: &RobotState) -> bool {
         // Square systems only need a Newton direction: tangents on a coarser grid do (the
         // solution is set by the residual alone). The least-squares point of an
-        // over-determined system depends on the Jacobian itself: exact grid there.
-        let exact = self.robot.params().integration_steps;
+        // over-determined system depends on the Jacobian itself: the model's grid there.
+        let model_steps = self.robot.params().integration_steps;
         let square = self.vars.len() == self.residual.len();
         let steps = if square && self.use_coarse_jacobian {
-            newton_grid_steps(exact)
+            newton_grid_steps(model_steps)
         } else {
-            exact
+            model_steps
         };
-        self.coarse_jacobian = steps != exact;
+        self.coarse_jacobian = steps != model_steps;
         jacobian_on_grid(
             &self.robot,
             state,
@@ -840,7 +840,7 @@ impl Solver {
             }
             if fresh && self.coarse_jacobian && !accepted.is_some_and(|(_, t)| t <= 0.5 * norm) {
                 // The coarse derivative is not good enough here (e.g. an ill-conditioned
-                // system): exact tangents from now on in this solve, retry this step.
+                // system): the model's grid from now on in this solve, retry this step.
                 self.use_coarse_jacobian = false;
                 self.inverse_valid = false;
                 if accepted.is_none() {

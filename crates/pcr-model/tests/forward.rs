@@ -133,7 +133,12 @@ fn assert_close(name: &str, ours: &DMatrix<f64>, reference: &DMatrix<f64>) {
 
 #[test]
 fn matrices_agree_with_resolves_on_every_robot() {
-    for (name, params) in all_robots() {
+    for (name, mut params) in all_robots() {
+        // The rod tangents are the derivative of the rod to the integrator's order, not of
+        // the discrete map that the re-solves differentiate: on the default grid the two
+        // differ by its truncation error (up to 3e-5 of C's scale here). Twice as fine a
+        // grid makes that 30 times smaller, well below the tolerance.
+        params.integration_steps *= 2;
         let robot = Robot::new(params).unwrap();
         // Away from the symmetric home pose: a pushed leg and a side load.
         let home = solve_home(&robot);
