@@ -60,26 +60,6 @@ fn assert_deadman_release_stops_at_once(ticks: &[TickReport]) {
     }
 }
 
-/// The jaw-angle accuracy the board's positioning allows (see the demo test): once
-/// settled, each actuator's PI loop rests anywhere within its deadband plus hysteresis
-/// of the averaged pot reading, and that reading is within one pot step of the rod;
-/// both ends of a cable (its leg and its own actuator), twice per jaw, over the pulley.
-fn jaw_accuracy_rad(map: &pcr_teleop::gripper::CableMap) -> f64 {
-    let (_, session) = pcr_config::load_session(gripper_config()).unwrap();
-    let board = &session.board;
-    let lsb_um = |i: usize| {
-        let a = &board.actuators[i];
-        f64::from(a.um_b - a.um_a) / (f64::from(a.adc_b) - f64::from(a.adc_a))
-    };
-    let band_um = |b: &pcr_config::session::ActuatorTuning| {
-        f64::from(b.deadband_um) + f64::from(b.hysteresis_um)
-    };
-    let pair_um = band_um(&board.leg) + band_um(&board.cable);
-    let pair_m = (pair_um + lsb_um(0) + lsb_um(6)) * 1e-6;
-    let pulley_m = map.pulley_diameter_m[0].min(map.pulley_diameter_m[1]);
-    2.0 * pair_m / pulley_m
-}
-
 fn pair_index(ticks: &[TickReport], report: &TickReport) -> usize {
     (report.tick - ticks[0].tick) as usize
 }
@@ -155,9 +135,8 @@ fn the_demo_session_moves_the_platform_and_both_jaws_within_every_limit() {
     assert_deadman_release_stops_at_once(ticks);
     // The actuators followed: measured positions track the setpoints and settle on
     // them during every rest. The setpoints hold the jaws exactly (cables follow their
-    // legs); the plant's true jaws stay within what the board can position: each
-    // cable-leg pair is off by at most both settle bands (deadband plus hysteresis)
-    // plus one pot LSB of each, twice per jaw, over the pulley diameter.
+    // legs); the plant's true jaws stay within 1 deg while only the platform moves (the
+    // issue's bound: the board holds each cable relative to its leg).
     let map = cable_map();
     let mut worst_jaw_error: f64 = 0.0;
     let mut rests = 0;
@@ -204,7 +183,7 @@ fn the_demo_session_moves_the_platform_and_both_jaws_within_every_limit() {
     assert!(moved_m > 1e-3, "the legs moved {moved_m} m");
     assert!(rests >= 5, "{rests} rests checked");
     assert!(
-        worst_jaw_error < jaw_accuracy_rad(&map),
+        worst_jaw_error < 1f64.to_radians(),
         "jaw drifted {} deg while only the platform moved",
         worst_jaw_error.to_degrees()
     );

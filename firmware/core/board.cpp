@@ -133,10 +133,12 @@ Board::TickFaults Board::measure_and_control() {
         int32_t error_um = a.target_um - a.position_um;
         if (state_ != kStateRunning || !(c.flags & kFlagEnabled)) {
             a.duty = 0;
+            a.pi_duty = 0;
             a.settled = abs32(error_um) <= int32_t(c.deadband_um);
             continue;
         }
-        PiOutput out = pi_step(a.gains, &a.pi, a.target_um, a.position_um);
+        PiOutput out = step_loop(i);
+        a.pi_duty = out.duty;
         a.settled = out.settled;
         a.duty = (c.flags & kFlagReverseMotor) ? int16_t(-out.duty) : out.duty;
         uint8_t watch = monitor_step(c, &a.monitor, board_ms_, error_um, a.position_um, out.duty);
@@ -150,6 +152,20 @@ Board::TickFaults Board::measure_and_control() {
         }
     }
     return found;
+}
+
+PiOutput Board::step_loop(uint8_t i) {
+    Actuator &a = actuators_[i];
+    uint8_t follows = config_.positioning[i].follows;
+    if (follows == kNoLeader) return pi_step(a.gains, &a.pi, a.target_um, a.position_um, 0);
+    // A follower (a jaw cable) holds its position relative to its leader (the leg its cable
+    // runs through): e = (target - leader target) - (position - leader position), with the
+    // leader's duty of this tick (computed first: lower index) as feedforward.
+    const Actuator &leader = actuators_[follows];
+    int32_t relative_target = a.target_um - leader.target_um + leader.position_um;
+    PiOutput out = pi_step(a.gains, &a.pi, relative_target, a.position_um, leader.pi_duty);
+    out.settled = out.settled && leader.settled;
+    return out;
 }
 
 uint16_t Board::read_pot(uint8_t i, bool *implausible) {
@@ -199,6 +215,7 @@ void Board::latch_faults(const TickFaults &found) {
 void Board::stop_all_loops() {
     for (uint8_t i = 0; i < kActuatorCount; ++i) {
         actuators_[i].duty = 0;
+        actuators_[i].pi_duty = 0;
         pi_reset(&actuators_[i].pi);
         monitor_reset(&actuators_[i].monitor);
     }

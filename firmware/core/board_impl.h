@@ -54,7 +54,8 @@ private:
     struct Actuator {
         int32_t target_um;
         int32_t position_um;
-        int16_t duty;
+        int16_t duty;      ///< to the motor (after kFlagReverseMotor)
+        int16_t pi_duty;   ///< the loop's output this tick (before the reversal): a follower's feedforward
         bool settled;
         bool limited;
         PiState pi;
@@ -103,6 +104,7 @@ private:
     /// Sums the configured number of readings of actuator i's pot; sets *implausible if any
     /// of them sits at a rail.
     uint16_t read_pot(uint8_t i, bool *implausible);
+    PiOutput step_loop(uint8_t i);
 
     void send(uint8_t type, const uint8_t *body, uint16_t len);
     void send_ready();

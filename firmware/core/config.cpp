@@ -8,7 +8,7 @@ namespace {
 
 const uint8_t kMagic0 = 'P';
 const uint8_t kMagic1 = 'C';
-const uint8_t kLayoutVersion = 2;  // 2: CONFIG_POSITIONING after the actuators
+const uint8_t kLayoutVersion = 3;  // 2: CONFIG_POSITIONING after the actuators; 3: its `follows`
 const uint16_t kImageLen =
     4 + kConfigBoardLen + uint16_t(kActuatorCount) * (kConfigActuatorLen + kConfigPositioningLen) + 2;
 const int32_t kPositionLimitUm = 250000;  // 250 mm: beyond any L12 stroke, keeps adc_to_um in 32 bits
@@ -47,6 +47,7 @@ void default_positioning(uint8_t index, PositioningConfig *p) {
     p->oversample = leg ? 1 : 2;  // a cable's count is 5x a leg's in um: twice the reads
     p->filter_ticks = 8;          // 32 ms at 250 Hz, the same on legs and cables (same lag)
     p->hysteresis_um = 15;
+    p->follows = kNoLeader;
 }
 
 bool in_position_range(int32_t um) { return um >= -kPositionLimitUm && um <= kPositionLimitUm; }
@@ -98,7 +99,8 @@ bool actuator_config_valid(const ActuatorConfig &c) {
 
 bool positioning_config_valid(const PositioningConfig &c) {
     return c.index < kActuatorCount && c.oversample >= 1 && c.oversample <= kMaxOversample && c.filter_ticks >= 1 &&
-           c.filter_ticks <= kMaxFilterTicks && c.hysteresis_um <= 10000;
+           c.filter_ticks <= kMaxFilterTicks && c.hysteresis_um <= 10000 &&
+           (c.follows == kNoLeader || c.follows < c.index);
 }
 
 bool load_config(const pcr_hal *hal, Config *config) {

@@ -69,14 +69,15 @@ void pi_reset(PiState *state) {
     state->settled = false;
 }
 
-PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um) {
-    PiOutput out = {0, true};
+PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um,
+                 int16_t feedforward_duty) {
+    PiOutput out = {feedforward_duty, true};
     int32_t error_um = target_um - position_um;
     state->settled = abs32(error_um) <= (state->settled ? g.restart_um : g.deadband_um);
     if (state->settled) return out;
     out.settled = false;
     float e = float(error_um);
-    float p = g.kp_duty_per_um * e;
+    float p = g.kp_duty_per_um * e + float(feedforward_duty);
     float u = p + state->integral_duty;
     bool pushing_into_saturation = (u >= g.max_duty && e > 0.0f) || (u <= -g.max_duty && e < 0.0f);
     if (!pushing_into_saturation) {
@@ -86,8 +87,8 @@ PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t po
     }
     u = clampf(u, -g.max_duty, g.max_duty);
     int16_t duty = int16_t(u < 0.0f ? u - 0.5f : u + 0.5f);
-    if (duty > 0 && duty < g.min_duty) duty = g.min_duty;
-    if (duty < 0 && duty > -g.min_duty) duty = int16_t(-g.min_duty);
+    if (feedforward_duty == 0 && duty > 0 && duty < g.min_duty) duty = g.min_duty;
+    if (feedforward_duty == 0 && duty < 0 && duty > -g.min_duty) duty = int16_t(-g.min_duty);
     out.duty = duty;
     return out;
 }

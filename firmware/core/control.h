@@ -87,7 +87,13 @@ struct PiOutput {
 /// CONFIG_POSITIONING): a moving loop settles once |error| <= deadband_um, a settled one
 /// drives again only when |error| > restart_um, so noise around one threshold cannot make
 /// the motor chatter.
-PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um);
+///
+/// `feedforward_duty` is added to the PI output, settled or not: a follower gets its
+/// leader's duty of this tick, so it moves as its leader does and the PI only corrects
+/// the difference. While it is non-zero the minimum duty does not apply (the feedforward
+/// already drives the motor past its static friction).
+PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um,
+                 int16_t feedforward_duty);
 
 /// Tracking and stall watch of one actuator.
 struct MotionMonitor {

@@ -48,6 +48,7 @@ template <class V, class M> void positioning_config_fields(V &v, M &m) {
     v("oversample", m.oversample);
     v("filter_ticks", m.filter_ticks);
     v("hysteresis_um", m.hysteresis_um);
+    v("follows", m.follows);
 }
 
 /// FAULT_ACK fields in wire order.

@@ -43,7 +43,7 @@ const uint8_t kMaxActuators = 12;
 const uint16_t kReadyLen = 8;
 const uint16_t kConfigBoardLen = 6;
 const uint16_t kConfigActuatorLen = 53;
-const uint16_t kConfigPositioningLen = 5;
+const uint16_t kConfigPositioningLen = 6;
 const uint16_t kFaultAckLen = 2;
 const uint16_t kFaultLen = 12;
 const uint16_t kAckLen = 3;
@@ -88,13 +88,18 @@ struct ActuatorConfig {
 };
 
 /// CONFIG_POSITIONING body: how finely one actuator is positioned: pot oversampling and
-/// averaging (sub-count resolution from the wiper noise) and the deadband's hysteresis.
+/// averaging (sub-count resolution from the wiper noise), the deadband's hysteresis, and
+/// the leader it follows (a jaw cable holds its position relative to its leg's).
 struct PositioningConfig {
     uint8_t index;
     uint8_t oversample;      ///< ADC reads summed per control tick, 1..16
     uint8_t filter_ticks;    ///< ticks the position is averaged over (moving average), 1..16
     uint16_t hysteresis_um;  ///< a settled loop restarts only beyond deadband_um + this
+    uint8_t follows;         ///< leader actuator (lower index) whose motion this one follows, or kNoLeader
 };
+
+/// CONFIG_POSITIONING `follows`: the actuator is positioned on its own.
+const uint8_t kNoLeader = 0xFF;
 
 /// READY body.
 struct Ready {

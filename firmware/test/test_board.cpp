@@ -522,3 +522,74 @@ TEST(slow_ticks_are_reported_as_loop_time_and_overruns) {
     CHECK(last_telemetry(sim.take_frames(), &t));
     CHECK(t.loop_overruns > 0);  // 1.1 ms of ADC cannot run at 1 kHz
 }
+
+namespace {
+
+/// Relative error of cable `cable` against leg `leg` (true plant positions), given the
+/// commanded offset between them.
+double relative_error_um(const Sim &sim, int cable, int leg, double offset_um) {
+    return (sim.hw.plant[cable].position_um - sim.hw.plant[leg].position_um) - offset_um;
+}
+
+}  // namespace
+
+TEST(a_follower_holds_its_position_relative_to_its_leader_while_both_move) {
+    // Cable 7 follows leg 1; cable 8 is positioned on its own against leg 2. Legs 1 and 2
+    // are both 20 % slow (loaded); each cable is commanded its leg's displacement, so the
+    // relative position (what turns a jaw) should not change.
+    Sim sim;
+    sim.boot();
+    pcr::PositioningConfig p = sim.board.config().positioning[7];
+    p.follows = 1;
+    sim.send_positioning(p);
+    sim.run_ms(5);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    CHECK_EQ(int(sim.board.config().positioning[7].follows), 1);
+    sim.hw.plant[1].speed_um_per_s *= 0.8;
+    sim.hw.plant[2].speed_um_per_s *= 0.8;
+    int32_t targets[pcr::kActuatorCount];
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) targets[i] = i < 6 ? 1000 : 5000;
+    const double offset_um = 4000.0;
+    sim.stream_setpoints(targets, 25.0, 1000);
+    double follower = 0.0, alone = 0.0;
+    for (int tick = 0; tick < 100; ++tick) {  // 4 mm at 2 mm/s and back, 25 Hz
+        int32_t d = 80 * (tick < 50 ? tick : 100 - tick);
+        targets[1] = targets[2] = 1000 + d;
+        targets[7] = targets[8] = 5000 + d;
+        sim.send_setpoints(targets);
+        for (int k = 0; k < 10; ++k) {
+            sim.run_ms(4);
+            follower = std::fmax(follower, std::fabs(relative_error_um(sim, 7, 1, offset_um)));
+            alone = std::fmax(alone, std::fabs(relative_error_um(sim, 8, 2, offset_um)));
+        }
+    }
+    // On its own the cable runs ahead of its slow leg (~190 um here); the follower moves
+    // with its leader's duty and corrects only the difference (~110 um).
+    CHECK(alone > 150.0);
+    CHECK(follower < 0.7 * alone);
+    // At rest both are back within their settle bands, and nothing faulted.
+    sim.stream_setpoints(targets, 25.0, 1000);
+    pcr::Telemetry t;
+    CHECK(last_telemetry(sim.take_frames(), &t));
+    CHECK_EQ(int(t.state), pcr::kStateRunning);
+    // The follower settles within its band of the leader's averaged position, which is
+    // within the leader's band of its true one.
+    const pcr::Config &c = sim.board.config();
+    double band_um = c.actuators[7].deadband_um + c.positioning[7].hysteresis_um +
+                     c.actuators[1].deadband_um + c.positioning[1].hysteresis_um;
+    CHECK(std::fabs(relative_error_um(sim, 7, 1, offset_um)) <= band_um);
+}
+
+TEST(a_follower_must_follow_a_lower_index) {
+    Sim sim;
+    sim.boot();
+    sim.take_frames();
+    pcr::PositioningConfig p = sim.board.config().positioning[7];
+    for (uint8_t leader : {uint8_t(7), uint8_t(8), uint8_t(pcr::kActuatorCount)}) {
+        p.follows = leader;  // itself, a later actuator (computed after it), no actuator
+        sim.send_positioning(p);
+        sim.run_ms(5);
+        CHECK_EQ(int(error_code_of(first_of(sim.take_frames(), pcr::kMsgError))), pcr::kErrBadValue);
+        CHECK_EQ(int(sim.board.config().positioning[7].follows), int(pcr::kNoLeader));
+    }
+}

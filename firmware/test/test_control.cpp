@@ -12,7 +12,7 @@ pcr::ActuatorConfig leg() {
 }
 
 pcr::PositioningConfig no_hysteresis() {
-    pcr::PositioningConfig p = {0, 1, 1, 0};
+    pcr::PositioningConfig p = {0, 1, 1, 0, pcr::kNoLeader};
     return p;
 }
 
@@ -88,12 +88,12 @@ TEST(pi_output_is_zero_inside_the_deadband_and_holds_the_integral) {
     pcr::ActuatorConfig c = leg();
     c.deadband_um = 30;
     pcr::PiState s = {400.0f, false};
-    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 5000, 5030);
+    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 5000, 5030, 0);
     CHECK_EQ(out.duty, 0);
     CHECK(out.settled);
     CHECK(s.integral_duty == 400.0f);
     pcr::PiState fresh = {0.0f, false};
-    out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &fresh, 5000, 5031);
+    out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &fresh, 5000, 5031, 0);
     CHECK(!out.settled);
     CHECK(out.duty < 0);
 }
@@ -105,30 +105,30 @@ TEST(deadband_hysteresis_settles_at_the_deadband_and_restarts_only_beyond_the_hy
     p.hysteresis_um = 15;  // restarts beyond 25 um
     pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
     pcr::PiState s = {0.0f, false};
-    CHECK(pcr::pi_step(g, &s, 5000, 4980).duty > 0);  // 20 um away and moving: keeps driving
+    CHECK(pcr::pi_step(g, &s, 5000, 4980, 0).duty > 0);  // 20 um away and moving: keeps driving
     CHECK(!s.settled);
-    pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4990);  // reached the deadband: brakes
+    pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4990, 0);  // reached the deadband: brakes
     CHECK(out.settled && out.duty == 0);
     float held = s.integral_duty;
     for (int32_t at = 4990; at >= 4975; --at) {  // noise or a small setpoint step up to 25 um: stays braked
-        out = pcr::pi_step(g, &s, 5000, at);
+        out = pcr::pi_step(g, &s, 5000, at, 0);
         CHECK(out.settled && out.duty == 0);
     }
     CHECK(s.integral_duty == held);
-    CHECK(pcr::pi_step(g, &s, 5000, 5025).duty == 0);  // on either side
-    out = pcr::pi_step(g, &s, 5000, 5026);  // beyond deadband + hysteresis: drives again ...
+    CHECK(pcr::pi_step(g, &s, 5000, 5025, 0).duty == 0);  // on either side
+    out = pcr::pi_step(g, &s, 5000, 5026, 0);  // beyond deadband + hysteresis: drives again ...
     CHECK(!out.settled && out.duty < 0);
-    out = pcr::pi_step(g, &s, 5000, 5011);  // ... all the way back into the deadband, not just inside 25 um
+    out = pcr::pi_step(g, &s, 5000, 5011, 0);  // ... all the way back into the deadband, not just inside 25 um
     CHECK(!out.settled && out.duty < 0);
-    CHECK(pcr::pi_step(g, &s, 5000, 5010).settled);
+    CHECK(pcr::pi_step(g, &s, 5000, 5010, 0).settled);
     // Without hysteresis the same loop restarts as soon as it leaves the deadband.
     pcr::PiGains plain = pcr::prepare_pi(c, no_hysteresis(), 0.004f);
     pcr::PiState t = {0.0f, false};
-    CHECK(pcr::pi_step(plain, &t, 5000, 4990).settled);
-    CHECK(!pcr::pi_step(plain, &t, 5000, 4989).settled);
+    CHECK(pcr::pi_step(plain, &t, 5000, 4990, 0).settled);
+    CHECK(!pcr::pi_step(plain, &t, 5000, 4989, 0).settled);
     // A reset loop (fresh setpoints, a fault) drives to the deadband, not to the hysteresis band.
     pcr::pi_reset(&s);
-    CHECK(!pcr::pi_step(g, &s, 5000, 5020).settled);
+    CHECK(!pcr::pi_step(g, &s, 5000, 5020, 0).settled);
 }
 
 TEST(pi_is_proportional_plus_integral_with_minimum_duty) {
@@ -140,12 +140,12 @@ TEST(pi_is_proportional_plus_integral_with_minimum_duty) {
     c.deadband_um = 0;
     pcr::PiState s = {0.0f, false};
     // e = 1 mm: P = 0.5, I after one 0.1 s step = 0.1 -> 0.6 * 4095 = 2457
-    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.1f), &s, 2000, 1000);
+    pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.1f), &s, 2000, 1000, 0);
     CHECK_EQ(out.duty, 2457);
     CHECK(s.integral_duty > 409.4f && s.integral_duty < 409.6f);  // 0.1 of full duty
     c.min_duty = 800;
     pcr::PiState zero = {0.0f, false};
-    out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &zero, 1000, 1100);  // tiny output raised to the minimum, sign kept
+    out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &zero, 1000, 1100, 0);  // tiny output raised to the minimum, sign kept
     CHECK_EQ(out.duty, -800);
 }
 
@@ -157,11 +157,11 @@ TEST(pi_saturates_and_does_not_wind_up) {
     c.max_duty = 3000;
     pcr::PiState s = {0.0f, false};
     pcr::PiOutput out = {0, false};
-    for (int i = 0; i < 1000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 9000, 1000);  // 8 mm for 4 s
+    for (int i = 0; i < 1000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 9000, 1000, 0);  // 8 mm for 4 s
     CHECK_EQ(out.duty, 3000);
     CHECK(s.integral_duty == 0.0f);  // saturated by P alone from the start: never integrated
     // Small error, not saturated: integral grows but stops at its clamp.
-    for (int i = 0; i < 5000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 1100, 1000);
+    for (int i = 0; i < 5000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 1100, 1000, 0);
     CHECK(s.integral_duty <= 0.3f * 4095 && s.integral_duty > 0.299f * 4095);
     CHECK_EQ(out.duty, 2048);  // P 0.2 + I 0.3 = 0.5 of full duty
 }

@@ -142,6 +142,7 @@ fn messages() -> Vec<(&'static str, u16, Message)> {
                 oversample: 4,
                 filter_ticks: 8,
                 hysteresis_um: 300,
+                follows: 4,
             }),
         ),
         ("save_config", 12, Message::SaveConfig),

@@ -38,7 +38,7 @@ pub const MAX_ACTUATORS: usize = 12;
 const READY_LEN: usize = 8;
 const CONFIG_BOARD_LEN: usize = 6;
 const CONFIG_ACTUATOR_LEN: usize = 53;
-const CONFIG_POSITIONING_LEN: usize = 5;
+const CONFIG_POSITIONING_LEN: usize = 6;
 const FAULT_ACK_LEN: usize = 2;
 const FAULT_LEN: usize = 12;
 const ACK_LEN: usize = 3;
@@ -267,8 +267,9 @@ impl ActuatorConfig {
 /// CONFIG_POSITIONING body: how finely one actuator is positioned. The board averages
 /// `oversample` pot readings per control tick over the last `filter_ticks` ticks (the wiper
 /// noise dithers the ADC, so the mean resolves less than one count), and a settled loop
-/// drives again only once its error exceeds `deadband_um` + `hysteresis_um`. A board that
-/// never receives it keeps its built-in defaults.
+/// drives again only once its error exceeds `deadband_um` + `hysteresis_um`. A follower
+/// (a jaw cable, `follows` its leg) is positioned relative to its leader with the leader's
+/// duty as feedforward. A board that never receives it keeps its built-in defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PositioningConfig {
     /// Actuator 0..n-1.
@@ -279,7 +280,12 @@ pub struct PositioningConfig {
     pub filter_ticks: u8,
     /// Extra error beyond `deadband_um` before a settled loop drives again.
     pub hysteresis_um: u16,
+    /// The actuator (a lower index) whose motion this one follows, or [`NO_LEADER`].
+    pub follows: u8,
 }
+
+/// [`PositioningConfig::follows`] of an actuator positioned on its own.
+pub const NO_LEADER: u8 = 0xFF;
 
 /// SETPOINTS body: one target per actuator.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -433,7 +439,8 @@ impl Message {
                 w.u8(m.index)
                     .u8(m.oversample)
                     .u8(m.filter_ticks)
-                    .u16(m.hysteresis_um);
+                    .u16(m.hysteresis_um)
+                    .u8(m.follows);
             }
             Message::Setpoints(m) => {
                 let count = checked_count("count", m.target_um.len(), MAX_ACTUATORS)?;
@@ -509,6 +516,7 @@ impl Message {
                     oversample: r.u8()?,
                     filter_ticks: r.u8()?,
                     hysteresis_um: r.u16()?,
+                    follows: r.u8()?,
                 })
             }
             msg_type::SETPOINTS => {

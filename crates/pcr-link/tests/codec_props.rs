@@ -108,12 +108,13 @@ fn message() -> impl Strategy<Value = Message> {
             idle_telemetry_ms: w[2]
         })),
         actuator_config().prop_map(Message::ConfigActuator),
-        (any::<[u8; 3]>(), any::<u16>()).prop_map(|(b, hysteresis_um)| {
+        (any::<[u8; 4]>(), any::<u16>()).prop_map(|(b, hysteresis_um)| {
             Message::ConfigPositioning(PositioningConfig {
                 index: b[0],
                 oversample: b[1],
                 filter_ticks: b[2],
                 hysteresis_um,
+                follows: b[3],
             })
         }),
         vec(any::<i32>(), 0..=MAX_ACTUATORS)

@@ -218,6 +218,7 @@ impl Daemon {
             link_section,
             &session.board,
             &session.teleop.actuators,
+            &session.teleop.gripper.cable_legs,
             period,
             origin,
         ))

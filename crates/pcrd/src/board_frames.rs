@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use pcr_config::session::{ActuatorTuning, BoardSection};
-use pcr_link::message::{self, ActuatorConfig, BoardConfig, PositioningConfig};
+use pcr_link::message::{self, ActuatorConfig, BoardConfig, PositioningConfig, NO_LEADER};
 use pcr_teleop::board::{ActuatorSettings, CABLES};
 use pcr_teleop::ik::LEGS;
 use pcr_teleop::{Setpoints, Telemetry};
@@ -104,20 +104,28 @@ pub fn actuator_configs(board: &BoardSection, actuators: &ActuatorSettings) -> V
 }
 
 /// CONFIG_POSITIONING for every actuator of `[board]`: pot averaging and deadband
-/// hysteresis of `[board.leg]` for the legs, of `[board.cable]` for the cables.
-pub fn positioning_configs(board: &BoardSection) -> Vec<PositioningConfig> {
+/// hysteresis of `[board.leg]` for the legs, of `[board.cable]` for the cables; and each
+/// cable follows the leg its cable runs through (`cable_legs`, from `[teleop.gripper]`), so
+/// the board holds the cable's position relative to that leg's and the jaw keeps its
+/// angle while the platform moves.
+pub fn positioning_configs(
+    board: &BoardSection,
+    cable_legs: &[usize; CABLES],
+) -> Vec<PositioningConfig> {
     (0..board.actuators.len())
         .map(|index| {
-            let tuning = if index < LEGS {
-                &board.leg
-            } else {
-                &board.cable
+            let (tuning, follows) = match index.checked_sub(LEGS) {
+                None => (&board.leg, None),
+                Some(cable) => (&board.cable, cable_legs.get(cable)),
             };
             PositioningConfig {
                 index: u8::try_from(index).unwrap_or(u8::MAX),
                 oversample: tuning.oversample,
                 filter_ticks: tuning.filter_ticks,
                 hysteresis_um: tuning.hysteresis_um,
+                follows: follows
+                    .and_then(|&leg| u8::try_from(leg).ok())
+                    .unwrap_or(NO_LEADER),
             }
         })
         .collect()
@@ -215,7 +223,8 @@ mod tests {
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
         let (_, session) = pcr_config::load_session(path).unwrap();
         let board = &session.board;
-        let configs = positioning_configs(board);
+        let cable_legs = session.teleop.gripper.cable_legs;
+        let configs = positioning_configs(board, &cable_legs);
         assert_eq!(configs.len(), LEGS + CABLES);
         for (i, p) in configs.iter().enumerate() {
             let tuning = if i < LEGS { &board.leg } else { &board.cable };
@@ -223,8 +232,16 @@ mod tests {
             assert_eq!(p.oversample, tuning.oversample);
             assert_eq!(p.filter_ticks, tuning.filter_ticks);
             assert_eq!(p.hysteresis_um, tuning.hysteresis_um);
+            // Legs stand alone; cable k follows the leg it runs through.
+            let follows = i.checked_sub(LEGS).map(|k| cable_legs[k]);
+            assert_eq!(p.follows, follows.map_or(NO_LEADER, |leg| leg as u8));
         }
         assert_ne!(configs[0].oversample, configs[9].oversample);
+        assert_ne!(
+            cable_legs,
+            [0, 1, 2, 3],
+            "a test that would see a mixed-up pairing"
+        );
     }
 
     #[test]

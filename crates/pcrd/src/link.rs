@@ -21,7 +21,7 @@ use pcr_link::message::{
     ActuatorConfig, BoardConfig, ErrorReply, FaultAck, Faults, PositioningConfig, Ready,
 };
 use pcr_link::{encode, Decoder, DropCounts, Frame, Message};
-use pcr_teleop::board::ActuatorSettings;
+use pcr_teleop::board::{ActuatorSettings, CABLES};
 use pcr_teleop::{LinkStatus, Setpoints, Telemetry};
 
 use crate::board_frames::{
@@ -59,6 +59,7 @@ impl LinkOptions {
         link: LinkSection,
         board: &BoardSection,
         actuators: &ActuatorSettings,
+        cable_legs: &[usize; CABLES],
         tick: Duration,
         origin: Instant,
     ) -> Self {
@@ -67,7 +68,7 @@ impl LinkOptions {
             link,
             board: board_config(board),
             actuators: actuator_configs(board, actuators),
-            positioning: positioning_configs(board),
+            positioning: positioning_configs(board, cable_legs),
             homes: Homes::of(actuators),
             tick,
             origin,

@@ -99,6 +99,7 @@ pub fn fields(message: &Message) -> Vec<(&'static str, String)> {
             ("oversample", m.oversample.to_string()),
             ("filter_ticks", m.filter_ticks.to_string()),
             ("hysteresis_um", m.hysteresis_um.to_string()),
+            ("follows", m.follows.to_string()),
         ],
         Message::Setpoints(m) => vec![
             ("count", m.target_um.len().to_string()),
