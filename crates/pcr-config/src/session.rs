@@ -297,10 +297,14 @@ pub struct ActuatorWiring {
 /// Number of actuators the board drives: six legs, four jaw cables.
 pub const ACTUATORS: usize = 10;
 
+/// The board's first actuators are the legs (tuned by `[board.leg]`); the rest are the jaw
+/// cables (`[board.cable]`).
+const LEG_ACTUATORS: usize = 6;
+
 impl BoardSection {
     /// The tuning of actuator `index`: `[board.leg]` for legs 0-5, `[board.cable]` after.
     fn tuning_of(&self, index: usize) -> &ActuatorTuning {
-        if index < 6 {
+        if index < LEG_ACTUATORS {
             &self.leg
         } else {
             &self.cable
