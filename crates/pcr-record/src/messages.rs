@@ -521,4 +521,13 @@ pub enum InputEvent {
     /// The device or its connection went away (gamepad thread, spacenavd socket,
     /// pose-stream client, stdin): the source's command is stop from here.
     SourceLost,
+    /// Input refused at the edge or by its decoder (an over-long or non-UTF-8 line,
+    /// bad JSON, a non-finite number, a stretched quaternion, an old timestamp): it
+    /// changed nothing.
+    Rejected {
+        /// Why it was refused.
+        reason: String,
+        /// The first characters of what was received (empty for binary input).
+        excerpt: String,
+    },
 }

@@ -393,5 +393,9 @@ fn input_event(raw: &RawInput) -> Option<InputEvent> {
             go_home: step.go_home,
         },
         RawInput::Lost => InputEvent::SourceLost,
+        RawInput::Rejected(r) => InputEvent::Rejected {
+            reason: r.reason.clone(),
+            excerpt: r.excerpt.clone(),
+        },
     })
 }

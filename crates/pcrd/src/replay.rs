@@ -23,7 +23,7 @@ use pcr_teleop::input::script::StepCommand;
 use pcr_teleop::input::spacemouse::SpnavEvent;
 use pcr_teleop::motion::Twist;
 
-use crate::sources::RawInput;
+use crate::sources::{RawInput, RejectedInput};
 
 /// The session key holding the tick rate of a recording (Hz).
 pub const TICK_HZ_KEY: &str = "tick_hz";
@@ -245,6 +245,13 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
             )
         }
         InputEvent::SourceLost => (None, RawInput::Lost),
+        InputEvent::Rejected { reason, excerpt } => (
+            None,
+            RawInput::Rejected(RejectedInput {
+                reason: reason.clone(),
+                excerpt: excerpt.clone(),
+            }),
+        ),
     })
 }
 

@@ -15,11 +15,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use pcr_teleop::input::gamepad::{Gamepad, GamepadEvent, GamepadMapping};
-use pcr_teleop::input::pose_stream::{PoseStream, PoseStreamSettings};
+use pcr_teleop::input::pose_stream::{LineError, LineFramer, PoseStream, PoseStreamSettings};
 use pcr_teleop::input::script::{ScriptPlayer, StepCommand, Timeline};
 use pcr_teleop::input::spacemouse::{SpaceMouse, SpaceMouseSettings, SpnavEvent, SpnavFramer};
 use pcr_teleop::OperatorCommand;
-use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncReadExt, BufReader};
+use tokio::io::{AsyncRead, AsyncReadExt};
 use tokio::sync::mpsc;
 
 use crate::replay::{RecordedSource, Replay, ReplayClock};
@@ -105,41 +105,145 @@ pub enum RawInput {
     Line(String),
     /// A script step took effect.
     Script(StepCommand),
+    /// Input refused at the edge or by the decoder (recorded so an auditor sees it).
+    Rejected(RejectedInput),
+}
+
+/// A refused line or packet: why, and the start of what was received.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RejectedInput {
+    /// Why it was refused (the decoder's or the framer's words).
+    pub reason: String,
+    /// The first [`EXCERPT_CHARS`] characters of it (empty for binary or over-long input).
+    pub excerpt: String,
+}
+
+/// How much of a refused line is kept for the log and the record.
+pub const EXCERPT_CHARS: usize = 120;
+
+impl RejectedInput {
+    /// A refusal of `text` for `reason`.
+    pub fn new(reason: impl ToString, text: &str) -> Self {
+        Self {
+            reason: reason.to_string(),
+            excerpt: text.chars().take(EXCERPT_CHARS).collect(),
+        }
+    }
 }
 
 /// Raw events that may queue between two ticks before new ones are dropped.
 const INPUT_QUEUE: usize = 1024;
 
-/// Counters of an input source.
+/// How often at most a refused input is logged (the others are counted and summed up
+/// in the next log line).
+const REJECTION_LOG_PERIOD: Duration = Duration::from_secs(1);
+
+/// Counters of an input source, shared with its device task.
 #[derive(Debug, Default)]
-pub struct InputCounters {
-    /// Raw events dropped because the tick's queue was full.
-    pub dropped: AtomicU64,
-    /// Lines or packets the decoder refused.
-    pub rejected: AtomicU64,
+struct InputCounters {
+    events: AtomicU64,
+    dropped: AtomicU64,
+    rejected: AtomicU64,
+    losses: AtomicU64,
 }
 
-/// The decoder of the active source.
+/// What an input source has seen so far: for the status line, the record and the
+/// closing log line.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct InputStats {
+    /// Raw events the decoder accepted.
+    pub events: u64,
+    /// Raw events dropped because the tick's queue was full.
+    pub dropped: u64,
+    /// Lines or packets refused (framing, UTF-8, JSON, NaN, quaternion, order).
+    pub rejected: u64,
+    /// Times the device or its connection went away.
+    pub losses: u64,
+}
+
+/// The decoder of a live device.
 #[derive(Debug)]
-enum Decoder {
-    Script(ScriptPlayer),
-    /// Replayed script steps: the step in force.
-    Steps(Option<StepCommand>),
+enum DeviceDecoder {
     Gamepad(Gamepad),
     SpaceMouse(SpaceMouse),
     Pose(PoseStream),
 }
 
-/// The active input source: its decoder and the queue its device task fills.
+impl DeviceDecoder {
+    /// Feeds one raw event; why not, when it does not fit this device.
+    fn decode(&mut self, now: Duration, event: &RawInput) -> Result<(), String> {
+        match (self, event) {
+            (Self::Gamepad(pad), RawInput::Gamepad(e)) => pad.handle(now, *e),
+            (Self::Gamepad(pad), RawInput::Lost) => pad.handle(now, GamepadEvent::Disconnected),
+            (Self::SpaceMouse(mouse), RawInput::Spnav(e)) => mouse.handle(now, *e),
+            (Self::SpaceMouse(mouse), RawInput::Lost) => mouse.disconnect(),
+            (Self::Pose(stream), RawInput::Line(line)) => {
+                stream.handle_line(now, line).map_err(|e| e.to_string())?;
+            }
+            (Self::Pose(stream), RawInput::Lost) => stream.disconnect(),
+            (_, RawInput::Rejected(r)) => return Err(r.reason.clone()),
+            (_, other) => return Err(format!("not an event of this device: {other:?}")),
+        }
+        Ok(())
+    }
+
+    fn command(&mut self, now: Duration) -> OperatorCommand {
+        match self {
+            Self::Gamepad(pad) => pad.command(now),
+            Self::SpaceMouse(mouse) => mouse.command(now),
+            Self::Pose(stream) => stream.command(now),
+        }
+    }
+}
+
+/// A device's task or thread, stopped when the source is dropped.
 #[derive(Debug)]
-pub struct Source {
-    decoder: Decoder,
-    events: Option<mpsc::Receiver<RawInput>>,
-    replay: Option<ReplayClock>,
-    counters: Arc<InputCounters>,
+struct DeviceTask {
+    events: mpsc::Receiver<RawInput>,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
-    /// Raw events of the last drain, for the record.
+}
+
+impl Drop for DeviceTask {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// A replayed recording's decoder: script steps, or the recorded device's.
+#[derive(Debug)]
+enum ReplayDecoder {
+    /// The script step in force.
+    Steps(Option<StepCommand>),
+    Device(DeviceDecoder),
+}
+
+/// What drives the robot: a live device, a script, or a recording's input.
+#[derive(Debug)]
+enum Kind {
+    Live {
+        decoder: DeviceDecoder,
+        task: DeviceTask,
+    },
+    Script(ScriptPlayer),
+    Replay {
+        decoder: ReplayDecoder,
+        clock: ReplayClock,
+    },
+}
+
+/// The active input source: what it is, its counters and its raw events of the last
+/// drain.
+#[derive(Debug)]
+pub struct Source {
+    kind: Kind,
+    counters: Arc<InputCounters>,
+    rejections_log: RateLimited,
+    /// Raw events of the last drain, for the record (refused ones as
+    /// [`RawInput::Rejected`]).
     pub last_events: Vec<RawInput>,
 }
 
@@ -182,7 +286,7 @@ pub enum SourceError {
 impl Source {
     /// A scripted session.
     pub fn script(timeline: Timeline) -> Self {
-        Self::with(Decoder::Script(ScriptPlayer::new(timeline)), None)
+        Self::of(Kind::Script(ScriptPlayer::new(timeline)))
     }
 
     /// The replay of a recording's input on ticks of `period`, decoded as its
@@ -193,113 +297,68 @@ impl Source {
         settings: &SourceSettings,
     ) -> Result<Self, SourceError> {
         let decoder = match replay.source {
-            RecordedSource::Script => Decoder::Steps(None),
-            RecordedSource::Gamepad => Decoder::Gamepad(Gamepad::new(
-                settings
-                    .gamepad
-                    .clone()
-                    .ok_or(SourceError::NoGamepadMapping)?,
+            RecordedSource::Script => ReplayDecoder::Steps(None),
+            RecordedSource::Gamepad => ReplayDecoder::Device(DeviceDecoder::Gamepad(Gamepad::new(
+                gamepad_mapping(settings)?,
+            ))),
+            RecordedSource::SpaceMouse => ReplayDecoder::Device(DeviceDecoder::SpaceMouse(
+                SpaceMouse::new(settings.spacemouse.clone()),
             )),
-            RecordedSource::SpaceMouse => {
-                Decoder::SpaceMouse(SpaceMouse::new(settings.spacemouse.clone()))
-            }
-            RecordedSource::Pose => Decoder::Pose(PoseStream::new(settings.pose_stream.clone())),
+            RecordedSource::Pose => ReplayDecoder::Device(DeviceDecoder::Pose(PoseStream::new(
+                settings.pose_stream.clone(),
+            ))),
         };
-        let mut source = Self::with(decoder, None);
-        source.replay = Some(ReplayClock::new(replay, period));
-        Ok(source)
+        let clock = ReplayClock::new(replay, period);
+        Ok(Self::of(Kind::Replay { decoder, clock }))
     }
 
-    fn with(decoder: Decoder, events: Option<mpsc::Receiver<RawInput>>) -> Self {
+    fn of(kind: Kind) -> Self {
+        Self::with_counters(kind, Arc::default())
+    }
+
+    fn with_counters(kind: Kind, counters: Arc<InputCounters>) -> Self {
         Self {
-            decoder,
-            events,
-            replay: None,
-            counters: Arc::new(InputCounters::default()),
-            stop: Arc::new(AtomicBool::new(false)),
-            thread: None,
+            kind,
+            counters,
+            rejections_log: RateLimited::new(REJECTION_LOG_PERIOD),
             last_events: Vec::new(),
         }
     }
 
     /// Starts the device side of a live source (needs a tokio runtime).
     pub async fn live(spec: &InputSpec, settings: &SourceSettings) -> Result<Self, SourceError> {
-        let (tx, rx) = mpsc::channel(INPUT_QUEUE);
-        let mut source = match spec {
+        let decoder = match spec {
             InputSpec::Script(_) | InputSpec::Replay(_) => return Err(SourceError::NotLive),
-            InputSpec::Gamepad => {
-                let mapping = settings
-                    .gamepad
-                    .clone()
-                    .ok_or(SourceError::NoGamepadMapping)?;
-                Self::with(Decoder::Gamepad(Gamepad::new(mapping)), Some(rx))
+            InputSpec::Gamepad => DeviceDecoder::Gamepad(Gamepad::new(gamepad_mapping(settings)?)),
+            InputSpec::SpaceMouse => {
+                DeviceDecoder::SpaceMouse(SpaceMouse::new(settings.spacemouse.clone()))
             }
-            InputSpec::SpaceMouse => Self::with(
-                Decoder::SpaceMouse(SpaceMouse::new(settings.spacemouse.clone())),
-                Some(rx),
-            ),
-            InputSpec::Pose(_) | InputSpec::Stdin => Self::with(
-                Decoder::Pose(PoseStream::new(settings.pose_stream.clone())),
-                Some(rx),
-            ),
+            InputSpec::Pose(_) | InputSpec::Stdin => {
+                DeviceDecoder::Pose(PoseStream::new(settings.pose_stream.clone()))
+            }
         };
+        let (tx, events) = mpsc::channel(INPUT_QUEUE);
+        let counters = Arc::new(InputCounters::default());
         let feed = Feed {
             tx,
-            counters: source.counters.clone(),
+            counters: counters.clone(),
         };
-        match spec {
-            InputSpec::Gamepad => {
-                let stop = source.stop.clone();
-                let thread = std::thread::Builder::new()
-                    .name("pcrd-gamepad".into())
-                    .spawn(move || {
-                        gamepad::run(gamepad::GilrsPads::open, &stop, |event| {
-                            feed.send(RawInput::Gamepad(event));
-                        });
-                    })
-                    .map_err(SourceError::Spawn)?;
-                source.thread = Some(thread);
-            }
-            InputSpec::SpaceMouse => {
-                tokio::spawn(spacenav_task(settings.spacenav_socket.clone(), feed));
-            }
-            InputSpec::Pose(PoseAddr::Tcp(addr)) => {
-                let listener = tokio::net::TcpListener::bind(addr)
-                    .await
-                    .map_err(|source| SourceError::Bind {
-                        addr: *addr,
-                        source,
-                    })?;
-                tokio::spawn(tcp_task(listener, feed));
-            }
-            InputSpec::Pose(PoseAddr::Udp(addr)) => {
-                let socket = tokio::net::UdpSocket::bind(addr).await.map_err(|source| {
-                    SourceError::Bind {
-                        addr: *addr,
-                        source,
-                    }
-                })?;
-                tokio::spawn(udp_task(socket, feed));
-            }
-            InputSpec::Stdin => {
-                tokio::spawn(async move {
-                    lines_task(tokio::io::stdin(), &feed).await;
-                    feed.send(RawInput::Lost);
-                });
-            }
-            InputSpec::Script(_) | InputSpec::Replay(_) => {}
-        }
-        Ok(source)
+        let mut task = DeviceTask {
+            events,
+            stop: Arc::new(AtomicBool::new(false)),
+            thread: None,
+        };
+        start_device(spec, settings, feed, &mut task).await?;
+        Ok(Self::with_counters(Kind::Live { decoder, task }, counters))
     }
 
     /// Starts a scripted or replayed session's timeline at `now` (once; nothing for
     /// a live device).
     pub fn start(&mut self, now: Duration) {
-        if let Decoder::Script(player) = &mut self.decoder {
-            player.start(now);
-        }
-        if let Some(replay) = &mut self.replay {
-            replay.start();
+        match &mut self.kind {
+            Kind::Script(player) => player.start(now),
+            Kind::Replay { clock, .. } => clock.start(),
+            Kind::Live { .. } => {}
         }
     }
 
@@ -307,55 +366,86 @@ impl Source {
     /// the decoder, stamped `now`; they are kept in [`Self::last_events`].
     pub fn drain(&mut self, now: Duration) {
         self.last_events.clear();
-        if let Decoder::Script(player) = &mut self.decoder {
-            if let Some(step) = player.newly_in_force(now) {
-                self.last_events.push(RawInput::Script(step));
+        let mut due = Vec::new();
+        match &mut self.kind {
+            Kind::Script(player) => due.extend(player.newly_in_force(now).map(RawInput::Script)),
+            Kind::Replay { clock, .. } => {
+                clock.advance();
+                due.extend(std::iter::from_fn(|| clock.next_due()));
+            }
+            Kind::Live { task, .. } => {
+                due.extend(std::iter::from_fn(|| task.events.try_recv().ok()))
             }
         }
-        if let Some(replay) = &mut self.replay {
-            replay.advance();
-        }
-        while let Some(event) = self.replay.as_mut().and_then(ReplayClock::next_due) {
-            self.decode(now, event);
-        }
-        while let Some(event) = self.events.as_mut().and_then(|e| e.try_recv().ok()) {
+        for event in due {
             self.decode(now, event);
         }
     }
 
     fn decode(&mut self, now: Duration, event: RawInput) {
-        let accepted = match (&mut self.decoder, &event) {
-            (Decoder::Steps(in_force), RawInput::Script(step)) => {
+        let decoded = match (&mut self.kind, &event) {
+            (Kind::Script(_), RawInput::Script(_)) => Ok(()),
+            (
+                Kind::Replay {
+                    decoder: ReplayDecoder::Steps(in_force),
+                    ..
+                },
+                RawInput::Script(step),
+            ) => {
                 *in_force = Some(*step);
-                true
+                Ok(())
             }
-            (Decoder::Gamepad(pad), RawInput::Gamepad(e)) => {
-                pad.handle(now, *e);
-                true
-            }
-            (Decoder::Gamepad(pad), RawInput::Lost) => {
-                pad.handle(now, GamepadEvent::Disconnected);
-                true
-            }
-            (Decoder::SpaceMouse(mouse), RawInput::Spnav(e)) => {
-                mouse.handle(now, *e);
-                true
-            }
-            (Decoder::SpaceMouse(mouse), RawInput::Lost) => {
-                mouse.disconnect();
-                true
-            }
-            (Decoder::Pose(stream), RawInput::Line(line)) => stream.handle_line(now, line).is_ok(),
-            (Decoder::Pose(stream), RawInput::Lost) => {
-                stream.disconnect();
-                true
-            }
-            _ => false,
+            (
+                Kind::Replay {
+                    decoder: ReplayDecoder::Steps(_),
+                    ..
+                },
+                RawInput::Lost,
+            ) => Ok(()),
+            (
+                Kind::Live { decoder, .. }
+                | Kind::Replay {
+                    decoder: ReplayDecoder::Device(decoder),
+                    ..
+                },
+                event,
+            ) => decoder.decode(now, event),
+            (_, RawInput::Rejected(r)) => Err(r.reason.clone()),
+            (_, other) => Err(format!("not an event of this source: {other:?}")),
         };
-        if !accepted {
-            self.counters.rejected.fetch_add(1, Ordering::Relaxed);
-        }
+        let counters = &self.counters;
+        let event = match decoded {
+            Ok(()) if matches!(event, RawInput::Lost) => {
+                counters.losses.fetch_add(1, Ordering::Relaxed);
+                event
+            }
+            Ok(()) => {
+                counters.events.fetch_add(1, Ordering::Relaxed);
+                event
+            }
+            Err(reason) => {
+                counters.rejected.fetch_add(1, Ordering::Relaxed);
+                let rejected = match event {
+                    RawInput::Rejected(r) => r,
+                    RawInput::Line(line) => RejectedInput::new(reason, &line),
+                    other => RejectedInput::new(reason, &format!("{other:?}")),
+                };
+                self.log_rejection(now, &rejected);
+                RawInput::Rejected(rejected)
+            }
+        };
         self.last_events.push(event);
+    }
+
+    fn log_rejection(&mut self, now: Duration, rejected: &RejectedInput) {
+        if let Some(suppressed) = self.rejections_log.admit(now) {
+            tracing::warn!(
+                reason = %rejected.reason,
+                input = %rejected.excerpt,
+                also_rejected_since_last_warning = suppressed,
+                "input refused"
+            );
+        }
     }
 
     /// The source's command at `now` (stop once a script or replay has ended).
@@ -363,47 +453,138 @@ impl Source {
         if self.is_finished(now) {
             return OperatorCommand::stop();
         }
-        match &mut self.decoder {
-            Decoder::Script(player) => player.command(now),
-            Decoder::Steps(in_force) => {
-                in_force.map_or_else(OperatorCommand::stop, |s| s.command())
+        match &mut self.kind {
+            Kind::Script(player) => player.command(now),
+            Kind::Replay {
+                decoder: ReplayDecoder::Steps(in_force),
+                ..
+            } => in_force.map_or_else(OperatorCommand::stop, |s| s.command()),
+            Kind::Replay {
+                decoder: ReplayDecoder::Device(decoder),
+                ..
             }
-            Decoder::Gamepad(pad) => pad.command(now),
-            Decoder::SpaceMouse(mouse) => mouse.command(now),
-            Decoder::Pose(stream) => stream.command(now),
+            | Kind::Live { decoder, .. } => decoder.command(now),
         }
     }
 
     /// True when a scripted or replayed session has run to its end (never for live
     /// devices).
     pub fn is_finished(&self, now: Duration) -> bool {
-        match (&self.decoder, &self.replay) {
-            (_, Some(replay)) => replay.is_finished(),
-            (Decoder::Script(player), None) => player.is_finished(now),
-            _ => false,
+        match &self.kind {
+            Kind::Replay { clock, .. } => clock.is_finished(),
+            Kind::Script(player) => player.is_finished(now),
+            Kind::Live { .. } => false,
         }
     }
 
     /// True for a scripted or replayed session (it starts once the board is up).
     pub fn is_timed(&self) -> bool {
-        matches!(self.decoder, Decoder::Script(_)) || self.replay.is_some()
+        !matches!(self.kind, Kind::Live { .. })
     }
 
-    /// Raw events dropped and decoder rejections so far.
-    pub fn counts(&self) -> (u64, u64) {
-        (
-            self.counters.dropped.load(Ordering::Relaxed),
-            self.counters.rejected.load(Ordering::Relaxed),
-        )
+    /// The counters so far.
+    pub fn stats(&self) -> InputStats {
+        let c = &self.counters;
+        InputStats {
+            events: c.events.load(Ordering::Relaxed),
+            dropped: c.dropped.load(Ordering::Relaxed),
+            rejected: c.rejected.load(Ordering::Relaxed),
+            losses: c.losses.load(Ordering::Relaxed),
+        }
     }
 }
 
-impl Drop for Source {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
+fn gamepad_mapping(settings: &SourceSettings) -> Result<GamepadMapping, SourceError> {
+    settings
+        .gamepad
+        .clone()
+        .ok_or(SourceError::NoGamepadMapping)
+}
+
+/// Starts the task or thread that reads the device of `spec` into `feed`.
+async fn start_device(
+    spec: &InputSpec,
+    settings: &SourceSettings,
+    feed: Feed,
+    task: &mut DeviceTask,
+) -> Result<(), SourceError> {
+    match spec {
+        InputSpec::Gamepad => {
+            let stop = task.stop.clone();
+            let thread = std::thread::Builder::new()
+                .name("pcrd-gamepad".into())
+                .spawn(move || {
+                    gamepad::run(gamepad::GilrsPads::open, &stop, |event| {
+                        feed.send(RawInput::Gamepad(event));
+                    });
+                })
+                .map_err(SourceError::Spawn)?;
+            task.thread = Some(thread);
         }
+        InputSpec::SpaceMouse => {
+            tokio::spawn(spacenav_task(settings.spacenav_socket.clone(), feed));
+        }
+        InputSpec::Pose(PoseAddr::Tcp(addr)) => {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .map_err(|source| SourceError::Bind {
+                    addr: *addr,
+                    source,
+                })?;
+            tokio::spawn(tcp_task(listener, feed));
+        }
+        InputSpec::Pose(PoseAddr::Udp(addr)) => {
+            let socket =
+                tokio::net::UdpSocket::bind(addr)
+                    .await
+                    .map_err(|source| SourceError::Bind {
+                        addr: *addr,
+                        source,
+                    })?;
+            tokio::spawn(udp_task(socket, feed));
+        }
+        InputSpec::Stdin => {
+            tokio::spawn(async move {
+                if let Err(e) = lines_task(tokio::io::stdin(), &feed).await {
+                    tracing::warn!(%e, "stdin pose stream: read failed");
+                }
+                tracing::warn!("stdin pose stream ended");
+                feed.send(RawInput::Lost);
+            });
+        }
+        InputSpec::Script(_) | InputSpec::Replay(_) => return Err(SourceError::NotLive),
+    }
+    Ok(())
+}
+
+/// Admits one event per period and counts the ones in between.
+#[derive(Debug, Clone, Copy)]
+struct RateLimited {
+    period: Duration,
+    last: Option<Duration>,
+    suppressed: u64,
+}
+
+impl RateLimited {
+    fn new(period: Duration) -> Self {
+        Self {
+            period,
+            last: None,
+            suppressed: 0,
+        }
+    }
+
+    /// `Some(suppressed since the last admitted)` when an event at `now` may be logged.
+    fn admit(&mut self, now: Duration) -> Option<u64> {
+        if self
+            .last
+            .is_some_and(|last| now.saturating_sub(last) < self.period)
+        {
+            self.suppressed += 1;
+            return None;
+        }
+        self.last = Some(now);
+        Some(std::mem::take(&mut self.suppressed))
     }
 }
 
@@ -420,32 +601,68 @@ impl Feed {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
+
+    /// Hands over one line of the framer, refused ones as [`RawInput::Rejected`].
+    fn line(&self, line: Result<&str, LineError>) {
+        self.send(match line {
+            Ok(text) => RawInput::Line(text.to_owned()),
+            Err(e) => RawInput::Rejected(RejectedInput::new(e, "")),
+        });
+    }
 }
 
-async fn lines_task(reader: impl AsyncRead + Unpin, feed: &Feed) {
-    let mut lines = BufReader::new(reader).lines();
-    while let Ok(Some(line)) = lines.next_line().await {
-        if !line.trim().is_empty() {
-            feed.send(RawInput::Line(line));
+/// Reads newline-delimited lines until the end of the stream (or a read error, which
+/// is returned), each bounded in length and checked for UTF-8 ([`LineFramer`]).
+async fn lines_task(mut reader: impl AsyncRead + Unpin, feed: &Feed) -> std::io::Result<()> {
+    let mut framer = LineFramer::default();
+    let mut buffer = [0u8; 4096];
+    loop {
+        let n = reader.read(&mut buffer).await?;
+        if n == 0 {
+            framer.finish(|line| feed.line(line));
+            return Ok(());
         }
+        framer.push(&buffer[..n], |line| feed.line(line));
     }
 }
 
 async fn tcp_task(listener: tokio::net::TcpListener, feed: Feed) {
-    while let Ok((stream, peer)) = listener.accept().await {
+    loop {
+        let (stream, peer) = match listener.accept().await {
+            Ok(accepted) => accepted,
+            Err(e) => {
+                // Out of file descriptors and the like: wait, then accept again.
+                tracing::warn!(%e, "pose stream: accept failed");
+                tokio::time::sleep(ACCEPT_RETRY).await;
+                continue;
+            }
+        };
         tracing::info!(%peer, "pose stream connected");
-        lines_task(stream, &feed).await;
-        tracing::warn!(%peer, "pose stream lost");
+        match lines_task(stream, &feed).await {
+            Ok(()) => tracing::warn!(%peer, "pose stream lost: the client closed the connection"),
+            Err(e) => tracing::warn!(%peer, %e, "pose stream lost: read failed"),
+        }
         feed.send(RawInput::Lost);
     }
 }
 
+/// How long the pose stream waits after a failed accept.
+const ACCEPT_RETRY: Duration = Duration::from_millis(100);
+
 async fn udp_task(socket: tokio::net::UdpSocket, feed: Feed) {
     let mut buffer = vec![0u8; 64 * 1024];
-    while let Ok(n) = socket.recv(&mut buffer).await {
-        let text = String::from_utf8_lossy(&buffer[..n]);
-        for line in text.lines().filter(|l| !l.trim().is_empty()) {
-            feed.send(RawInput::Line(line.to_owned()));
+    loop {
+        match socket.recv(&mut buffer).await {
+            Ok(n) => {
+                // A datagram is whole: a last line without a newline still counts.
+                let mut framer = LineFramer::default();
+                framer.push(&buffer[..n], |line| feed.line(line));
+                framer.finish(|line| feed.line(line));
+            }
+            Err(e) => {
+                tracing::warn!(%e, "pose stream: receive failed");
+                tokio::time::sleep(ACCEPT_RETRY).await;
+            }
         }
     }
 }
@@ -467,9 +684,10 @@ async fn spacenav_task(socket: PathBuf, feed: Feed) {
                     for event in framer.push(&buffer[..n]) {
                         match event {
                             Ok(e) => feed.send(RawInput::Spnav(e)),
-                            Err(_) => {
-                                feed.counters.rejected.fetch_add(1, Ordering::Relaxed);
-                            }
+                            Err(e) => feed.send(RawInput::Rejected(RejectedInput::new(
+                                format!("spacenavd: {e}"),
+                                "",
+                            ))),
                         }
                     }
                 }
@@ -506,12 +724,7 @@ axis = "LeftStickX"
 "#,
         )
         .unwrap();
-        let (tx, rx) = mpsc::channel(INPUT_QUEUE);
-        let mut source = Source::with(Decoder::Gamepad(Gamepad::new(mapping)), Some(rx));
-        let feed = Feed {
-            tx,
-            counters: source.counters.clone(),
-        };
+        let (mut source, feed) = live_source(DeviceDecoder::Gamepad(Gamepad::new(mapping)));
         let (hold, waiting, go) = wait(PadEvent::Disconnected(1));
         let turns = vec![
             Turn::Stick(1, 0.8),
@@ -545,7 +758,84 @@ axis = "LeftStickX"
             .iter()
             .any(|e| matches!(e, RawInput::Gamepad(GamepadEvent::Disconnected))));
         assert_eq!(source.command(then), OperatorCommand::stop());
-        assert_eq!(source.counts(), (0, 0));
+        let stats = source.stats();
+        assert_eq!((stats.dropped, stats.rejected, stats.losses), (0, 0, 0));
+        assert!(stats.events >= 3, "{stats:?}");
+    }
+
+    /// A source around `decoder` fed by hand.
+    fn live_source(decoder: DeviceDecoder) -> (Source, Feed) {
+        let (tx, events) = mpsc::channel(INPUT_QUEUE);
+        let task = DeviceTask {
+            events,
+            stop: Arc::new(AtomicBool::new(false)),
+            thread: None,
+        };
+        let source = Source::of(Kind::Live { decoder, task });
+        let feed = Feed {
+            tx,
+            counters: source.counters.clone(),
+        };
+        (source, feed)
+    }
+
+    const SAMPLE: &str = r#"{"t_s": 1.0, "position_m": [0.0, 0.0, 0.0], "orientation_xyzw": [0, 0, 0, 1], "clutch": false}"#;
+
+    /// Hostile pose-stream bytes: an endless line, binary, NaN, a stretched quaternion
+    /// and garbage are each refused (counted, kept as `Rejected` for the record) while
+    /// the connection goes on and a good line after them is still read.
+    #[tokio::test]
+    async fn hostile_pose_stream_input_is_refused_counted_and_recorded_and_the_stream_goes_on() {
+        let (mut source, feed) = live_source(DeviceDecoder::Pose(PoseStream::new(
+            PoseStreamSettings::default(),
+        )));
+        let (mut client, server) = tokio::io::duplex(64 * 1024);
+        let reader = tokio::spawn(async move { lines_task(server, &feed).await });
+        use tokio::io::AsyncWriteExt;
+        let endless = vec![b'{'; 1 << 20];
+        client.write_all(&endless).await.unwrap();
+        client.write_all(b"\n\xff\xfe{}\n").await.unwrap();
+        client
+            .write_all(SAMPLE.replace("0.0, 0.0, 0.0", "NaN, 0, 0").as_bytes())
+            .await
+            .unwrap();
+        client.write_all(b"\n").await.unwrap();
+        client
+            .write_all(SAMPLE.replace("0, 0, 0, 1", "0, 0, 0, 3").as_bytes())
+            .await
+            .unwrap();
+        client.write_all(b"\ngarbage\n").await.unwrap();
+        client.write_all(SAMPLE.as_bytes()).await.unwrap();
+        client.write_all(b"\n").await.unwrap();
+        drop(client);
+        reader.await.unwrap().unwrap();
+        source.drain(Duration::from_secs(1));
+        let stats = source.stats();
+        assert_eq!(stats.rejected, 5, "{:?}", source.last_events);
+        assert_eq!(stats.events, 1);
+        let reasons: Vec<&str> = source
+            .last_events
+            .iter()
+            .filter_map(|e| match e {
+                RawInput::Rejected(r) => Some(r.reason.as_str()),
+                _ => None,
+            })
+            .collect();
+        assert!(reasons[0].contains("longer than"), "{reasons:?}");
+        assert!(reasons[1].contains("not UTF-8"), "{reasons:?}");
+        assert!(reasons[3].contains("norm"), "{reasons:?}");
+        assert!(matches!(source.last_events.last(), Some(RawInput::Line(_))));
+    }
+
+    #[test]
+    fn rejections_are_logged_at_most_once_a_period_with_the_count_in_between() {
+        let mut limit = RateLimited::new(Duration::from_secs(1));
+        let at = Duration::from_millis;
+        assert_eq!(limit.admit(at(0)), Some(0));
+        assert_eq!(limit.admit(at(10)), None);
+        assert_eq!(limit.admit(at(999)), None);
+        assert_eq!(limit.admit(at(1000)), Some(2));
+        assert_eq!(limit.admit(at(3000)), Some(0));
     }
 
     #[test]

@@ -5,7 +5,14 @@
 //! `{"t_s": 12.5, "position_m": [x, y, z], "orientation_xyzw": [x, y, z, w],
 //!   "clutch": true, "buttons": [false, true]}`.
 //! `t_s` is the device's own clock (samples not newer than the last are dropped);
-//! freshness is judged by arrival time. The clutch flag is this device's deadman.
+//! freshness is judged by arrival time. The clutch flag is this device's deadman, and
+//! like every deadman it must be *pressed* to drive: a stream that (re)connects or
+//! resumes after a stall with the clutch already held stays disabled until the clutch
+//! has been seen released.
+//!
+//! [`LineFramer`] splits the byte stream into lines at the edge: bounded in length
+//! ([`MAX_LINE_BYTES`]) and checked for UTF-8, so a client that never sends a newline,
+//! or sends binary, costs a counted rejection and never memory or the tick's time.
 
 use std::time::Duration;
 
@@ -141,6 +148,9 @@ pub struct PoseStream {
     settings: PoseStreamSettings,
     last: Option<PoseSample>,
     freshness: Freshness,
+    /// The clutch has been seen released since the stream (re)connected or resumed
+    /// after a stall: only then may a held clutch drive.
+    armed: bool,
 }
 
 impl PoseStream {
@@ -151,10 +161,12 @@ impl PoseStream {
             settings,
             last: None,
             freshness: Freshness::new(timeout),
+            armed: false,
         }
     }
 
-    /// Parses one line received at `now`; a bad line changes nothing.
+    /// Parses one line received at `now`; a bad line changes nothing. A good line after
+    /// a stall (no good line for `stale_after_ms`) disarms the clutch like a reconnect.
     pub fn handle_line(&mut self, now: Duration, line: &str) -> Result<(), PoseStreamError> {
         let sample = PoseSample::parse(line)?;
         if let Some(last) = &self.last {
@@ -165,15 +177,20 @@ impl PoseStream {
                 });
             }
         }
+        if !self.freshness.is_fresh(now) {
+            self.armed = false;
+        }
+        self.armed |= !sample.clutch;
         self.last = Some(sample);
         self.freshness.touch(now);
         Ok(())
     }
 
-    /// The stream closed: stop.
+    /// The stream closed: stop, and need a fresh clutch press after it reconnects.
     pub fn disconnect(&mut self) {
         self.last = None;
         self.freshness.reset();
+        self.armed = false;
     }
 
     /// The command at `now`: the device pose, enabled while the clutch is held.
@@ -188,7 +205,7 @@ impl PoseStream {
                 .copied()
                 .unwrap_or(false)
         });
-        if !sample.clutch {
+        if !sample.clutch || !self.armed {
             return OperatorCommand {
                 clear_fault: roles.clear_fault,
                 ..OperatorCommand::stop()
@@ -201,6 +218,82 @@ impl PoseStream {
             clear_fault: false,
             go_home: roles.go_home,
         }
+    }
+}
+
+/// Longest pose-stream line accepted, in bytes (newline excluded). A sample is about
+/// 150 bytes; the bound leaves room for many buttons and pretty-printed numbers.
+pub const MAX_LINE_BYTES: usize = 4096;
+
+/// Why [`LineFramer`] refused a line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum LineError {
+    /// Longer than [`MAX_LINE_BYTES`]: dropped up to its newline, reported once.
+    #[error("line longer than {MAX_LINE_BYTES} bytes")]
+    TooLong,
+    /// Not valid UTF-8.
+    #[error("line is not UTF-8 (byte {at} is invalid)")]
+    NotUtf8 {
+        /// Offset of the first invalid byte.
+        at: usize,
+    },
+}
+
+/// Splits a byte stream into newline-terminated lines (`\n`, an optional `\r` before it
+/// removed), sans-IO: feed chunks as they arrive. Holds at most [`MAX_LINE_BYTES`] of
+/// an unfinished line; a longer one is reported as [`LineError::TooLong`] as soon as it
+/// overflows and its rest skipped up to the next newline. Blank lines are skipped.
+#[derive(Debug, Clone, Default)]
+pub struct LineFramer {
+    pending: Vec<u8>,
+    skipping: bool,
+}
+
+impl LineFramer {
+    /// Feeds `bytes`; `each` gets every completed line (or why it was refused) in order.
+    pub fn push(&mut self, bytes: &[u8], mut each: impl FnMut(Result<&str, LineError>)) {
+        for piece in bytes.split_inclusive(|&b| b == b'\n') {
+            let (body, ended) = match piece.strip_suffix(b"\n") {
+                Some(body) => (body, true),
+                None => (piece, false),
+            };
+            self.take(body, &mut each);
+            if ended {
+                self.end_line(&mut each);
+            }
+        }
+    }
+
+    /// The stream ended: a last line without a newline still counts.
+    pub fn finish(&mut self, mut each: impl FnMut(Result<&str, LineError>)) {
+        self.end_line(&mut each);
+    }
+
+    fn take(&mut self, body: &[u8], each: &mut impl FnMut(Result<&str, LineError>)) {
+        if self.skipping {
+            return;
+        }
+        if self.pending.len() + body.len() > MAX_LINE_BYTES {
+            self.pending.clear();
+            self.skipping = true;
+            each(Err(LineError::TooLong));
+            return;
+        }
+        self.pending.extend_from_slice(body);
+    }
+
+    fn end_line(&mut self, each: &mut impl FnMut(Result<&str, LineError>)) {
+        let line = self.pending.strip_suffix(b"\r").unwrap_or(&self.pending);
+        if !self.skipping && !line.iter().all(u8::is_ascii_whitespace) {
+            match std::str::from_utf8(line) {
+                Ok(text) => each(Ok(text)),
+                Err(e) => each(Err(LineError::NotUtf8 {
+                    at: e.valid_up_to(),
+                })),
+            }
+        }
+        self.pending.clear();
+        self.skipping = false;
     }
 }
 
@@ -328,10 +421,20 @@ mod tests {
         assert!(PoseSample::parse(&huge).is_err());
     }
 
+    fn at(t_s: f64, clutch: bool) -> String {
+        LINE.replace("\"t_s\": 1.0", &format!("\"t_s\": {t_s}"))
+            .replace("\"clutch\": true", &format!("\"clutch\": {clutch}"))
+    }
+
+    fn ms(ms: u64) -> Duration {
+        Duration::from_millis(ms)
+    }
+
     #[test]
     fn stream_drops_old_samples_and_goes_stale() {
         let mut stream = PoseStream::new(PoseStreamSettings::default());
         let t = Duration::from_secs(5);
+        stream.handle_line(t, &at(0.5, false)).unwrap();
         stream.handle_line(t, LINE).unwrap();
         assert!(matches!(
             stream.handle_line(t, LINE),
@@ -341,6 +444,111 @@ mod tests {
         assert_eq!(
             stream.command(t + Duration::from_millis(101)),
             OperatorCommand::stop()
+        );
+    }
+
+    #[test]
+    fn a_clutch_held_at_connect_after_a_reconnect_or_a_stall_needs_a_fresh_press() {
+        let mut stream = PoseStream::new(PoseStreamSettings::default());
+        // Connected with the clutch already held: nothing drives.
+        stream.handle_line(ms(0), &at(1.0, true)).unwrap();
+        assert!(!stream.command(ms(0)).enabled);
+        stream.handle_line(ms(10), &at(1.01, false)).unwrap();
+        stream.handle_line(ms(20), &at(1.02, true)).unwrap();
+        assert!(stream.command(ms(20)).enabled, "released, then pressed");
+        // The client reconnects with the clutch held: a release is needed again.
+        stream.disconnect();
+        stream.handle_line(ms(30), &at(1.03, true)).unwrap();
+        assert!(!stream.command(ms(30)).enabled);
+        stream.handle_line(ms(40), &at(1.04, false)).unwrap();
+        stream.handle_line(ms(50), &at(1.05, true)).unwrap();
+        assert!(stream.command(ms(50)).enabled);
+        // A stall longer than stale_after_ms with the clutch held all along.
+        stream.handle_line(ms(251), &at(1.06, true)).unwrap();
+        assert!(!stream.command(ms(251)).enabled, "resumed after a stall");
+        stream.handle_line(ms(260), &at(1.07, false)).unwrap();
+        stream.handle_line(ms(270), &at(1.08, true)).unwrap();
+        assert!(stream.command(ms(270)).enabled);
+        // Rejected lines change nothing, a gap within stale_after_ms is no stall.
+        assert!(stream.handle_line(ms(300), "garbage").is_err());
+        stream.handle_line(ms(360), &at(1.09, true)).unwrap();
+        assert!(stream.command(ms(360)).enabled);
+    }
+
+    #[test]
+    fn a_released_clutch_still_clears_faults() {
+        let settings = PoseStreamSettings {
+            buttons: vec![ButtonAssignment {
+                button: 0,
+                role: super::super::buttons::ButtonRole::ClearFault,
+            }],
+            ..PoseStreamSettings::default()
+        };
+        let mut stream = PoseStream::new(settings);
+        stream.handle_line(ms(0), &at(1.0, false)).unwrap();
+        let command = stream.command(ms(0));
+        assert!(command.clear_fault && !command.enabled);
+        stream.handle_line(ms(10), &at(1.01, true)).unwrap();
+        assert!(!stream.command(ms(10)).clear_fault, "never while clutched");
+    }
+
+    fn frame(framer: &mut LineFramer, bytes: &[u8]) -> Vec<Result<String, LineError>> {
+        let mut out = Vec::new();
+        framer.push(bytes, |l| out.push(l.map(str::to_owned)));
+        out
+    }
+
+    #[test]
+    fn lines_are_split_across_chunks_and_crlf_and_blank_lines_handled() {
+        let mut framer = LineFramer::default();
+        assert!(frame(&mut framer, b"ab").is_empty());
+        assert_eq!(
+            frame(&mut framer, b"c\r\n\n  \nde\nf"),
+            vec![Ok("abc".to_owned()), Ok("de".to_owned())]
+        );
+        let mut last = Vec::new();
+        framer.finish(|l| last.push(l.map(str::to_owned)));
+        assert_eq!(last, vec![Ok("f".to_owned())]);
+    }
+
+    #[test]
+    fn an_endless_line_is_refused_once_without_growing_and_the_next_line_is_read() {
+        let mut framer = LineFramer::default();
+        let chunk = vec![b'x'; 1000];
+        let mut refusals = 0;
+        for _ in 0..10_000 {
+            for line in frame(&mut framer, &chunk) {
+                assert_eq!(line, Err(LineError::TooLong));
+                refusals += 1;
+            }
+            assert!(framer.pending.capacity() <= 2 * MAX_LINE_BYTES);
+        }
+        assert_eq!(refusals, 1, "10 MB without a newline: one refusal");
+        assert_eq!(
+            frame(&mut framer, b"tail\nnext\n"),
+            vec![Ok("next".to_owned())]
+        );
+        let exactly = vec![b'y'; MAX_LINE_BYTES];
+        let mut line = exactly.clone();
+        line.push(b'\n');
+        assert_eq!(frame(&mut framer, &line).len(), 1);
+        assert!(frame(
+            &mut LineFramer::default(),
+            &[exactly.as_slice(), b"y\n"].concat()
+        )[0]
+        .is_err());
+    }
+
+    #[test]
+    fn invalid_utf8_refuses_that_line_only() {
+        let mut framer = LineFramer::default();
+        assert_eq!(
+            frame(&mut framer, b"ok\n\xffbad\nok again\n"),
+            vec![
+                Ok("ok".to_owned()),
+                Err(LineError::NotUtf8 { at: 0 }),
+                Ok("ok again".to_owned())
+            ]
         );
     }
 
