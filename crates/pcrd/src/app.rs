@@ -14,6 +14,7 @@ use crate::cli::{Args, EXIT_CONFIG, EXIT_OK, EXIT_RUNTIME};
 use crate::daemon::{StopReason, TickLoop, TickObserver, TickStats};
 use crate::ik::{IkThread, ModelIk, Rods};
 use crate::link::{Link, LinkOptions};
+use crate::outcome::SessionOutcome;
 use crate::record::{RecordOptions, TickRecorder};
 use crate::replay::{RecordedSource, Replay, TICK_HZ_KEY};
 use crate::sources::{spacenav_socket, InputSpec, Source, SourceSettings};
@@ -285,8 +286,9 @@ impl Daemon {
     }
 }
 
-/// Runs the session of `args` to its end.
-pub async fn run(args: &Args, prepared: Prepared) -> Result<StopReason, AppError> {
+/// Runs the session of `args` to its end; the exit code of how it went
+/// ([`SessionOutcome::exit_code`]).
+pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     let board = if args.emulate {
         BoardPort::Emulate
     } else {
@@ -305,13 +307,19 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<StopReason, AppError
         tracing::info!(port, "live view on ws://127.0.0.1:{port}");
     }
     let mut stats = TickStats::new(daemon.tick.period);
+    let mut outcome = SessionOutcome::default();
+    let timed = daemon.tick.source.is_timed();
     let reason = match recorder.as_mut() {
         Some(recorder) => {
             daemon
-                .run(&mut [&mut stats, recorder], shutdown_signal())
+                .run(&mut [&mut stats, &mut outcome, recorder], shutdown_signal())
                 .await
         }
-        None => daemon.run(&mut [&mut stats], shutdown_signal()).await,
+        None => {
+            daemon
+                .run(&mut [&mut stats, &mut outcome], shutdown_signal())
+                .await
+        }
     };
     let (jitter, compute, ik) = (stats.jitter(), stats.compute(), stats.ik());
     tracing::info!(
@@ -333,7 +341,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<StopReason, AppError
             "recording finished"
         );
     }
-    Ok(reason)
+    Ok(outcome.exit_code(reason, timed))
 }
 
 fn record_options(args: &Args, session: &Session) -> RecordOptions {
@@ -451,7 +459,7 @@ pub fn main_with(args: &Args) -> u8 {
         }
     };
     match runtime.block_on(run(args, prepared)) {
-        Ok(_) => EXIT_OK,
+        Ok(code) => code,
         Err(e) => {
             tracing::error!(%e, "pcrd failed");
             eprintln!("pcrd: {e}");

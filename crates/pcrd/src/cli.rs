@@ -13,12 +13,19 @@ pub const EXIT_OK: u8 = 0;
 pub const EXIT_RUNTIME: u8 = 1;
 /// Exit code: bad configuration or command line (the message names file, line, key).
 pub const EXIT_CONFIG: u8 = 2;
+/// Exit code: a scripted or replayed session latched a fault (link loss included) at
+/// some point; the log names the first.
+pub const EXIT_SESSION_FAULTED: u8 = 3;
+/// Exit code: a scripted or replayed session never started: the board was not up within
+/// [`crate::daemon::START_DEADLINE`] (no port, no board, a start-up refused by the gate).
+pub const EXIT_SESSION_NOT_STARTED: u8 = 4;
 
 /// The teleoperation daemon of the gripper PCR.
 ///
 /// Exit codes: 0 the session ended (script or replay finished, SIGINT/SIGTERM: motion
 /// stopped); 1 runtime failure; 2 bad configuration or command line (file, line and
-/// key named).
+/// key named); 3 a scripted or replayed session faulted or lost its link; 4 a scripted
+/// or replayed session never started (the board not up within 30 s).
 #[derive(Debug, Clone, Parser)]
 #[command(name = "pcrd", version)]
 pub struct Args {

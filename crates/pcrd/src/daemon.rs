@@ -25,6 +25,11 @@ pub const IK_DEADLINE_FRACTION: f64 = 0.6;
 /// takes longer still is tried again.
 pub const SEED_DEADLINE: Duration = Duration::from_millis(500);
 
+/// How long a scripted or replayed session waits for the board to come up (link up,
+/// start-up state seeded) before it gives up ([`StopReason::NeverStarted`]): a Mega's
+/// bootloader, five handshake timeouts and their back-off fit well within it.
+pub const START_DEADLINE: Duration = Duration::from_secs(30);
+
 /// One tick's facts, handed to observers (recorder, tests, measurements).
 #[derive(Debug, Clone)]
 pub struct TickReport {
@@ -66,6 +71,8 @@ pub enum StopReason {
     ScriptFinished,
     /// SIGINT or SIGTERM.
     Signal,
+    /// A scripted or replayed session whose board was not up within [`START_DEADLINE`].
+    NeverStarted,
 }
 
 /// The pieces the tick drives.
@@ -187,6 +194,9 @@ impl TickLoop {
             tick += 1;
             if script_started && self.source.is_finished(now) {
                 return StopReason::ScriptFinished;
+            }
+            if self.source.is_timed() && !script_started && now > START_DEADLINE {
+                return StopReason::NeverStarted;
             }
         }
     }

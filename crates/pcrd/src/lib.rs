@@ -22,6 +22,7 @@ pub mod daemon;
 pub mod emulate;
 pub mod ik;
 pub mod link;
+pub mod outcome;
 pub mod record;
 pub mod replay;
 pub mod sources;

@@ -190,3 +190,28 @@ fn sigterm_brakes_the_board_at_once_rather_than_at_its_watchdog() {
     );
     board.stop().unwrap();
 }
+
+/// CI reads a scripted session's exit code: one whose board reset under it (a link
+/// loss, latched as a fault) exits 3, one whose board never comes up exits 4 (after
+/// `pcrd::daemon::START_DEADLINE`); both exited 0 before.
+#[test]
+fn a_scripted_session_that_lost_its_link_exits_3_and_one_that_never_started_exits_4() {
+    let link = scratch().join("board-reset");
+    let (board, samples) = board(&link);
+    std::thread::sleep(Duration::from_millis(100));
+    let home = latest(&samples);
+    let mut faulted = daemon(&link, &script("climb.toml"));
+    until_moved(&samples, &home, 0.5e-3, Duration::from_secs(30));
+    board.send(pcr_board::Command::Reset);
+    let status = wait(&mut faulted, Duration::from_secs(30));
+    assert_eq!(status.code(), Some(3), "{status:?}");
+    board.stop().unwrap();
+
+    let nowhere = scratch().join("no-board-behind-this-path");
+    let mut never = daemon(&nowhere, &script("climb.toml"));
+    let status = wait(
+        &mut never,
+        pcrd::daemon::START_DEADLINE + Duration::from_secs(30),
+    );
+    assert_eq!(status.code(), Some(4), "{status:?}");
+}
