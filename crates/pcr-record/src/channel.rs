@@ -5,7 +5,8 @@ use schemars::{JsonSchema, Schema};
 use serde::Serialize;
 
 use crate::messages::{
-    CommandMsg, FaultMsg, GateMsg, IkMsg, InputMsg, SetpointsMsg, StateMsg, TargetMsg, TelemetryMsg,
+    CommandMsg, FaultMsg, GateMsg, IkMsg, InputMsg, InputStatsMsg, LinkStatsMsg, SetpointsMsg,
+    StateMsg, TargetMsg, TelemetryMsg,
 };
 use crate::wellknown::{FrameTransforms, SceneUpdate};
 
@@ -40,11 +41,15 @@ pub enum Channel {
     Transforms,
     /// `/scene`: `foxglove.SceneUpdate` (rods coloured by strain, jaws).
     Scene,
+    /// `/pcr/link`: [`LinkStatsMsg`], the link's counters once a second.
+    LinkStats,
+    /// `/pcr/input_stats`: [`InputStatsMsg`], the input's counters once a second.
+    InputStats,
 }
 
 impl Channel {
     /// Every channel, in channel-id order.
-    pub const ALL: [Channel; 11] = [
+    pub const ALL: [Channel; 13] = [
         Channel::State,
         Channel::Target,
         Channel::Ik,
@@ -56,6 +61,8 @@ impl Channel {
         Channel::Input,
         Channel::Transforms,
         Channel::Scene,
+        Channel::LinkStats,
+        Channel::InputStats,
     ];
 
     /// The topic.
@@ -72,6 +79,8 @@ impl Channel {
             Channel::Input => "/pcr/input",
             Channel::Transforms => "/tf",
             Channel::Scene => "/scene",
+            Channel::LinkStats => "/pcr/link",
+            Channel::InputStats => "/pcr/input_stats",
         }
     }
 
@@ -89,6 +98,8 @@ impl Channel {
             Channel::Input => "pcr.Input",
             Channel::Transforms => "foxglove.FrameTransforms",
             Channel::Scene => "foxglove.SceneUpdate",
+            Channel::LinkStats => "pcr.LinkStats",
+            Channel::InputStats => "pcr.InputStats",
         }
     }
 
@@ -117,6 +128,8 @@ impl Channel {
             Channel::Input => schemars::schema_for!(InputMsg),
             Channel::Transforms => schemars::schema_for!(FrameTransforms),
             Channel::Scene => schemars::schema_for!(SceneUpdate),
+            Channel::LinkStats => schemars::schema_for!(LinkStatsMsg),
+            Channel::InputStats => schemars::schema_for!(InputStatsMsg),
         }
     }
 
@@ -168,6 +181,8 @@ stamped_message! {
     FaultMsg => Channel::Faults,
     CommandMsg => Channel::Command,
     InputMsg => Channel::Input,
+    LinkStatsMsg => Channel::LinkStats,
+    InputStatsMsg => Channel::InputStats,
 }
 
 impl Message for FrameTransforms {

@@ -531,3 +531,84 @@ pub enum InputEvent {
         excerpt: String,
     },
 }
+
+/// Frames the host's decoder dropped, by reason (docs/protocol.md Sec. 1.1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct DecodeDrops {
+    /// Malformed COBS.
+    pub cobs: u64,
+    /// Shorter than header + CRC.
+    pub short: u64,
+    /// Longer than the maximum frame.
+    pub oversize: u64,
+    /// CRC mismatch (corrupted bytes).
+    pub crc: u64,
+    /// Wrong protocol version.
+    pub version: u64,
+    /// Unknown message type.
+    pub msg_type: u64,
+    /// Body length wrong for the type.
+    pub length: u64,
+    /// A field with an undefined value.
+    pub field: u64,
+}
+
+/// The serial link's counters since the daemon started, on `/pcr/link` once a second:
+/// what an auditor needs to judge a line's health.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LinkStatsMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The link's status now.
+    pub link: LinkState,
+    /// The current host session id (0 before the first handshake).
+    pub session_id: u32,
+    /// Completed handshakes.
+    pub handshakes: u64,
+    /// Valid frames received.
+    pub frames_received: u64,
+    /// TELEMETRY frames received while up.
+    pub telemetry: u64,
+    /// Frames dropped by the decoder, by reason.
+    pub decode_drops: DecodeDrops,
+    /// HELLO frames sent.
+    pub hellos_sent: u64,
+    /// CONFIG frames resent for want of an ACK.
+    pub config_retries: u64,
+    /// Link losses (read or write error, silence while up).
+    pub losses: u64,
+    /// Sessions ended by a board reset or another host.
+    pub board_resets: u64,
+    /// ERROR replies from the board.
+    pub board_errors: u64,
+    /// FAULT frames from the board.
+    pub board_faults: u64,
+    /// SETPOINTS written.
+    pub setpoints_sent: u64,
+    /// Setpoints refused before encoding (a target with no micrometre value).
+    pub setpoints_refused: u64,
+    /// Outgoing messages dropped (writer queue full, or the link not in a state for them).
+    pub outgoing_dropped: u64,
+    /// BRAKE frames written.
+    pub brakes_sent: u64,
+}
+
+/// The input source's counters since the daemon started, on `/pcr/input_stats` once
+/// a second.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct InputStatsMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The source (as on `/pcr/input`).
+    pub source: String,
+    /// Raw events the decoder accepted.
+    pub events: u64,
+    /// Lines or packets refused (each is on `/pcr/input` as `rejected`).
+    pub rejected: u64,
+    /// Raw events dropped because the tick's queue was full.
+    pub dropped: u64,
+    /// Times the device or its connection went away.
+    pub losses: u64,
+}

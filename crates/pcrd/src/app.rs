@@ -332,6 +332,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         ik_p99_us = ik.p99.as_micros(),
         "tick timing"
     );
+    log_counters(&daemon.tick.link.snapshot(), daemon.tick.source.stats());
     daemon.finish().await?;
     if let Some(recorder) = recorder {
         let written = recorder.finish().map_err(runtime)?;
@@ -342,6 +343,36 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         );
     }
     Ok(outcome.exit_code(reason, timed))
+}
+
+/// The closing log line of the link's and the input's counters.
+fn log_counters(link: &crate::link::LinkSnapshot, input: crate::sources::InputStats) {
+    let c = &link.counters;
+    tracing::info!(
+        handshakes = c.handshakes,
+        frames_received = c.frames_received,
+        telemetry = c.telemetry,
+        bad_frames = c.decode_drops.total(),
+        crc_drops = c.decode_drops.crc,
+        hellos_sent = c.hellos_sent,
+        config_retries = c.config_retries,
+        losses = c.losses,
+        board_resets = c.board_resets,
+        board_errors = c.board_errors,
+        board_faults = c.board_faults,
+        setpoints_sent = c.setpoints_sent,
+        setpoints_refused = c.setpoints_refused,
+        outgoing_dropped = c.outgoing_dropped,
+        brakes_sent = c.brakes_sent,
+        "link counters"
+    );
+    tracing::info!(
+        events = input.events,
+        rejected = input.rejected,
+        dropped = input.dropped,
+        losses = input.losses,
+        "input counters"
+    );
 }
 
 fn record_options(args: &Args, session: &Session) -> RecordOptions {

@@ -52,6 +52,8 @@ pub struct TickReport {
     pub rods: Rods,
     /// Raw input events drained this tick.
     pub inputs: Vec<crate::sources::RawInput>,
+    /// The input source's counters after this tick.
+    pub input_stats: crate::sources::InputStats,
     /// Tick start relative to its scheduled time.
     pub lateness: Duration,
     /// Tick start to setpoints handed to the link writer.
@@ -178,6 +180,7 @@ impl TickLoop {
                 now,
                 command,
                 inputs: std::mem::take(&mut self.source.last_events),
+                input_stats: self.source.stats(),
                 link,
                 output,
                 ik,

@@ -98,6 +98,10 @@ pub struct LinkCounters {
     /// READY, TELEMETRY of another session id, board time going back); each one is
     /// followed by a new handshake on the same port.
     pub board_resets: u64,
+    /// Valid frames received (any type, any state).
+    pub frames_received: u64,
+    /// HELLO frames sent.
+    pub hellos_sent: u64,
     /// TELEMETRY frames received (and delivered) while up.
     pub telemetry: u64,
     /// SETPOINTS written to the port.
@@ -640,6 +644,7 @@ impl Session {
                 // A leading delimiter ends whatever half frame the board may hold.
                 self.write_raw(&[0])?;
                 self.send(&Message::Hello(Hello { session_id }))?;
+                lock(&self.shared).counters.hellos_sent += 1;
                 said_hello = true;
                 next_hello = now + Duration::from_millis(link.hello_interval_ms);
             }
@@ -810,7 +815,10 @@ impl Session {
             .feed(&buffer[..n])
             .filter_map(Result::ok)
             .collect();
-        lock(&self.shared).counters.decode_drops = self.decoder.drops();
+        let mut shared = lock(&self.shared);
+        shared.counters.decode_drops = self.decoder.drops();
+        shared.counters.frames_received += frames.len() as u64;
+        drop(shared);
         Ok(frames)
     }
 

@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use nalgebra::Isometry3;
 use pcr_record::messages::{
-    AcceptedSolution, ActuatorRef, CommandMsg, Fault, FaultAction, FaultMsg, GateDecision, GateMsg,
-    IkMsg, IkSolution, InputEvent, InputMsg, JawCommandMsg, JawLimitKind, LinkState, MotionCommand,
-    PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
-    TelemetryMsg,
+    AcceptedSolution, ActuatorRef, CommandMsg, DecodeDrops, Fault, FaultAction, FaultMsg,
+    GateDecision, GateMsg, IkMsg, IkSolution, InputEvent, InputMsg, InputStatsMsg, JawCommandMsg,
+    JawLimitKind, LinkState, LinkStatsMsg, MotionCommand, PoseMsg, Rejection as RecRejection,
+    SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg, TelemetryMsg,
 };
 use pcr_record::scene::{RobotView, Rod, SceneStyle};
 use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
@@ -25,6 +25,7 @@ use pcr_teleop::{IkOutcome, IkStatus, LinkStatus, TeleopState};
 
 use crate::daemon::{TickObserver, TickReport};
 use crate::ik::Rods;
+use crate::link::LinkSnapshot;
 use crate::sources::RawInput;
 
 /// Where to record.
@@ -42,11 +43,16 @@ pub struct RecordOptions {
     pub session: BTreeMap<String, String>,
 }
 
+/// How often the link's and the input's counters are recorded.
+pub const STATS_PERIOD: Duration = Duration::from_secs(1);
+
 /// Records every tick.
 pub struct TickRecorder {
     recorder: Recorder,
     strain_limit: f64,
     source: String,
+    /// When the counters were last recorded.
+    stats_at: Option<Duration>,
 }
 
 impl std::fmt::Debug for TickRecorder {
@@ -75,6 +81,7 @@ impl TickRecorder {
             recorder,
             strain_limit,
             source,
+            stats_at: None,
         })
     }
 
@@ -157,6 +164,64 @@ impl TickObserver for TickRecorder {
         };
         rec.record(&view.transforms());
         rec.record(&view.scene());
+        self.record_stats(stamp, report);
+    }
+}
+
+impl TickRecorder {
+    /// The link's and the input's counters, on the first tick and then every
+    /// [`STATS_PERIOD`].
+    fn record_stats(&mut self, stamp: Stamp, report: &TickReport) {
+        if self
+            .stats_at
+            .is_some_and(|at| report.now.saturating_sub(at) < STATS_PERIOD)
+        {
+            return;
+        }
+        self.stats_at = Some(report.now);
+        self.recorder.record(&link_stats(stamp, &report.link));
+        let input = report.input_stats;
+        self.recorder.record(&InputStatsMsg {
+            stamp,
+            source: self.source.clone(),
+            events: input.events,
+            rejected: input.rejected,
+            dropped: input.dropped,
+            losses: input.losses,
+        });
+    }
+}
+
+fn link_stats(stamp: Stamp, link: &LinkSnapshot) -> LinkStatsMsg {
+    let c = &link.counters;
+    let d = &c.decode_drops;
+    LinkStatsMsg {
+        stamp,
+        link: link_state(link.status),
+        session_id: link.session_id,
+        handshakes: c.handshakes,
+        frames_received: c.frames_received,
+        telemetry: c.telemetry,
+        decode_drops: DecodeDrops {
+            cobs: d.cobs,
+            short: d.short,
+            oversize: d.oversize,
+            crc: d.crc,
+            version: d.version,
+            msg_type: d.msg_type,
+            length: d.length,
+            field: d.field,
+        },
+        hellos_sent: c.hellos_sent,
+        config_retries: c.config_retries,
+        losses: c.losses,
+        board_resets: c.board_resets,
+        board_errors: c.board_errors,
+        board_faults: c.board_faults,
+        setpoints_sent: c.setpoints_sent,
+        setpoints_refused: c.setpoints_refused,
+        outgoing_dropped: c.outgoing_dropped,
+        brakes_sent: c.brakes_sent,
     }
 }
 
@@ -184,6 +249,14 @@ fn pose_msg(pose: &Isometry3<f64>) -> PoseMsg {
     }
 }
 
+fn link_state(link: LinkStatus) -> LinkState {
+    match link {
+        LinkStatus::Down => LinkState::Down,
+        LinkStatus::Handshaking => LinkState::Handshaking,
+        LinkStatus::Up => LinkState::Up,
+    }
+}
+
 fn state_msg(stamp: Stamp, state: TeleopState, link: LinkStatus) -> StateMsg {
     let (state, fault) = match state {
         TeleopState::Disconnected => (StateKind::Disconnected, None),
@@ -193,11 +266,7 @@ fn state_msg(stamp: Stamp, state: TeleopState, link: LinkStatus) -> StateMsg {
         TeleopState::Engaged => (StateKind::Engaged, None),
         TeleopState::Fault(reason) => (StateKind::Fault, Some(fault(reason))),
     };
-    let link = match link {
-        LinkStatus::Down => LinkState::Down,
-        LinkStatus::Handshaking => LinkState::Handshaking,
-        LinkStatus::Up => LinkState::Up,
-    };
+    let link = link_state(link);
     StateMsg {
         stamp,
         state,

@@ -10,6 +10,8 @@ use pcr_teleop::TeleopState;
 use tokio::sync::watch;
 
 use crate::daemon::TickReport;
+use crate::link::LinkCounters;
+use crate::sources::InputStats;
 
 /// What the status line shows.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -28,6 +30,9 @@ pub struct StatusLine {
     pub telemetry_frames: u64,
     /// The most recent fault, as text.
     pub last_fault: Option<String>,
+    /// The link's and the input's trouble counters that are not zero, as text (empty
+    /// on a clean line): they appear as soon as they move.
+    pub trouble: String,
 }
 
 impl StatusLine {
@@ -59,6 +64,7 @@ impl StatusLine {
             jaw_deg: report.jaw_rad.map(f64::to_degrees),
             telemetry_frames: report.link.counters.telemetry,
             last_fault,
+            trouble: trouble(&report.link.counters, &report.input_stats),
         }
     }
 
@@ -68,8 +74,12 @@ impl StatusLine {
         let margin = self.max_strain.map_or("  -  ".to_owned(), |e| {
             format!("{:+.2}%", (strain_limit - e) * 100.0)
         });
+        let trouble = match self.trouble.is_empty() {
+            true => String::new(),
+            false => format!(" | {}", self.trouble),
+        };
         format!(
-            "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}",
+            "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}{trouble}",
             self.time_s,
             self.state,
             self.jaw_deg[0],
@@ -77,6 +87,27 @@ impl StatusLine {
             self.last_fault.as_deref().unwrap_or("-"),
         )
     }
+}
+
+/// The non-zero trouble counters of the link and the input, `name count` each.
+fn trouble(link: &LinkCounters, input: &InputStats) -> String {
+    let counts = [
+        ("bad-frames", link.decode_drops.total()),
+        ("retries", link.config_retries),
+        ("losses", link.losses),
+        ("resets", link.board_resets),
+        ("board-errors", link.board_errors),
+        ("tx-dropped", link.outgoing_dropped + link.setpoints_refused),
+        ("input-rejected", input.rejected),
+        ("input-dropped", input.dropped),
+        ("input-lost", input.losses),
+    ];
+    counts
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(name, n)| format!("{name} {n}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn state_name(state: TeleopState) -> String {
@@ -119,4 +150,31 @@ pub async fn print_status(mut status: watch::Receiver<StatusLine>, strain_limit:
         let _ = err.flush();
     }
     let _ = writeln!(std::io::stderr());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trouble_counters_appear_on_the_status_line_once_they_move() {
+        let mut link = LinkCounters::default();
+        let mut input = InputStats::default();
+        assert_eq!(trouble(&link, &input), "");
+        link.decode_drops.crc = 3;
+        link.config_retries = 1;
+        input.rejected = 5;
+        let text = trouble(&link, &input);
+        assert_eq!(text, "bad-frames 3 retries 1 input-rejected 5");
+        let line = StatusLine {
+            trouble: text,
+            ..StatusLine::default()
+        };
+        assert!(line
+            .render(25.0, 0.025)
+            .ends_with("fault - | bad-frames 3 retries 1 input-rejected 5"));
+        assert!(StatusLine::default()
+            .render(25.0, 0.025)
+            .ends_with("fault -"));
+    }
 }

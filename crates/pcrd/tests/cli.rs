@@ -235,6 +235,20 @@ fn sigterm_stops_the_session_finishes_the_record_and_exits_0() {
     let (code, stderr) = terminate(child);
     assert_eq!(code, Some(0), "{stderr}");
     assert!(stderr.contains("SIGTERM"), "{stderr}");
+    // The closing log lines carry the link's and the input's counters.
+    let closing = |line: &str, fields: &[&str]| {
+        stderr
+            .lines()
+            .any(|l| l.contains(line) && fields.iter().all(|f| l.contains(f)))
+    };
+    assert!(
+        closing("link counters", &["telemetry", "crc_drops", "losses"]),
+        "{stderr}"
+    );
+    assert!(
+        closing("input counters", &["events", "rejected"]),
+        "{stderr}"
+    );
     assert_complete_recording(&record);
 }
 
@@ -250,6 +264,8 @@ fn assert_complete_recording(file: &Path) -> pcr_record::RecordingSummary {
         "/pcr/setpoints",
         "/pcr/telemetry",
         "/pcr/command",
+        "/pcr/link",
+        "/pcr/input_stats",
         "/tf",
         "/scene",
     ] {

@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use pcr_record::messages::{InputEvent, InputMsg, StateKind, StateMsg};
+use pcr_record::messages::{
+    InputEvent, InputMsg, InputStatsMsg, LinkStatsMsg, StateKind, StateMsg,
+};
 
 fn config() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml")
@@ -140,6 +142,26 @@ fn hostile_pose_stream_lines_are_refused_recorded_and_cost_no_memory_and_a_held_
     assert!(says("not UTF-8"), "{reasons:?}");
     assert!(says("norm"), "{reasons:?}");
     assert!(reasons.len() >= 5, "{reasons:?}");
+
+    // The counters channels, once a second: the last input counters count every refusal
+    // on /pcr/input; the link's show a clean line.
+    let input_stats: Vec<InputStatsMsg> = pcr_record::read_messages(&record).unwrap();
+    let last = input_stats.last().unwrap();
+    assert_eq!(last.rejected, reasons.len() as u64, "{last:?}");
+    assert!(last.events > 100 && last.losses >= 1, "{last:?}");
+    assert!(
+        input_stats.len() >= 8,
+        "{} input stats in ~10 s",
+        input_stats.len()
+    );
+    let link_stats: Vec<LinkStatsMsg> = pcr_record::read_messages(&record).unwrap();
+    let link = link_stats.last().unwrap();
+    assert!(
+        link.telemetry > 0 && link.frames_received >= link.telemetry,
+        "{link:?}"
+    );
+    assert!(link.setpoints_sent > 0 && link.handshakes == 1, "{link:?}");
+    assert_eq!(link.decode_drops, Default::default(), "{link:?}");
 
     let states: Vec<StateMsg> = pcr_record::read_messages(&record).unwrap();
     assert!(
