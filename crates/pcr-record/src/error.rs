@@ -16,6 +16,15 @@ pub enum RecordError {
     /// The MCAP library refused a record or failed to write it.
     #[error("MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
+    /// Writing the recording failed (a full disk, a removed drive): the file named, and
+    /// the OS error when there is one ("No space left on device").
+    #[error("{}: {}", path.display(), cause(source))]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The MCAP writer's error (the OS error inside it).
+        source: mcap::McapError,
+    },
     /// The file does not start like an MCAP file: nothing to summarize or recover.
     #[error("{}: not an MCAP file", path.display())]
     NotMcap {
@@ -55,6 +64,14 @@ pub enum RecordError {
     /// The writer thread could not be started or panicked.
     #[error("the recorder's writer thread failed: {0}")]
     Writer(String),
+}
+
+/// The OS error inside an MCAP I/O error (whose own text does not include it).
+fn cause(error: &mcap::McapError) -> String {
+    match error {
+        mcap::McapError::Io(e) => format!("write failed: {e}"),
+        other => other.to_string(),
+    }
 }
 
 impl RecordError {

@@ -26,6 +26,6 @@ pub use error::RecordError;
 pub use live::{LiveViewConfig, LOOPBACK};
 pub use messages::Stamp;
 pub use read::{read_messages, read_session};
-pub use recorder::{RecordStats, Recorder, RecorderConfig, SESSION_METADATA};
+pub use recorder::{FailureProbe, RecordStats, Recorder, RecorderConfig, SESSION_METADATA};
 pub use recover::{recover, RecoveryReport};
 pub use summary::{summarize, ChannelSummary, RecordingSummary, TickRange};

@@ -1,5 +1,10 @@
 //! The recorder: the tick hands it messages without blocking; a writer thread writes
 //! them to the MCAP file and the live view, finishing a chunk about once a second.
+//!
+//! Motion matters more than the record: when writing the file fails (a full disk, a
+//! removed drive) the writer stops writing the file, keeps what it wrote, reports the
+//! failure at once ([`Recorder::failure`], naming the file and the cause) and goes on
+//! serving the live view; the session is never stopped by its recording.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -7,7 +12,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -57,6 +62,9 @@ pub struct RecordStats {
     pub written: BTreeMap<&'static str, u64>,
     /// Messages dropped because the queue was full (or the writer had stopped).
     pub dropped: u64,
+    /// Why writing the file stopped before the end (file and cause), if it did: the
+    /// messages counted in `written` up to then are in the file.
+    pub failure: Option<String>,
 }
 
 impl RecordStats {
@@ -91,7 +99,26 @@ pub struct Recorder {
     worker: Option<JoinHandle<Result<RecordStats, RecordError>>>,
     sequences: [AtomicU32; Channel::ALL.len()],
     dropped: Arc<AtomicU64>,
+    failure: Failure,
     live_view_port: Option<u16>,
+}
+
+/// The file's write failure, set once by the writer thread, read by anyone.
+type Failure = Arc<Mutex<Option<String>>>;
+
+/// A handle that tells whether the recorder's file failed, for whoever shows the
+/// operator the session's health (the status line); cheap to clone and to ask.
+#[derive(Debug, Clone, Default)]
+pub struct FailureProbe(Failure);
+
+impl FailureProbe {
+    /// Why writing the file failed (`file: cause`), once it has.
+    pub fn failure(&self) -> Option<String> {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
 }
 
 impl std::fmt::Debug for Recorder {
@@ -115,10 +142,12 @@ impl Recorder {
         let live_view_port = live.as_ref().map(LiveView::port);
         let (sender, receiver) = mpsc::sync_channel(config.queue_capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));
+        let failure = Failure::default();
         let sinks = Sinks {
             file,
             live,
             unencodable: Arc::clone(&dropped),
+            failure: Arc::clone(&failure),
         };
         let interval = config.flush_interval;
         let worker = std::thread::Builder::new()
@@ -130,8 +159,20 @@ impl Recorder {
             worker: Some(worker),
             sequences: std::array::from_fn(|_| AtomicU32::new(0)),
             dropped,
+            failure,
             live_view_port,
         })
+    }
+
+    /// Why writing the file failed (`file: cause`), once it has: the recorder then
+    /// writes no more to the file and still serves the live view.
+    pub fn failure(&self) -> Option<String> {
+        self.failure_probe().failure()
+    }
+
+    /// A handle on [`Recorder::failure`] that outlives borrowing the recorder.
+    pub fn failure_probe(&self) -> FailureProbe {
+        FailureProbe(Arc::clone(&self.failure))
     }
 
     /// Queues a copy of `message` for its channel (the writer thread serialises it).
@@ -184,6 +225,7 @@ impl Recorder {
             None => RecordStats::default(),
         };
         stats.dropped = self.dropped();
+        stats.failure = self.failure();
         Ok(stats)
     }
 }
@@ -198,13 +240,14 @@ impl Drop for Recorder {
     }
 }
 
-/// Where the writer thread puts messages. Dropping it (also on a write error) stops
-/// the live view.
+/// Where the writer thread puts messages. Dropping it stops the live view.
 struct Sinks {
+    /// `None` when no file was asked for, or after writing it failed.
     file: Option<McapFile>,
     live: Option<LiveView>,
     /// The recorder's drop counter: a message serde_json refuses is dropped too.
     unencodable: Arc<AtomicU64>,
+    failure: Failure,
 }
 
 impl Sinks {
@@ -221,8 +264,9 @@ impl Sinks {
             match receiver.recv_timeout(wait) {
                 Ok(entry) => match entry.message.encode() {
                     Ok(data) => {
-                        self.write(&entry, &data)?;
-                        written[entry.channel.index()] += 1;
+                        if self.write(&entry, &data) {
+                            written[entry.channel.index()] += 1;
+                        }
                     }
                     Err(_) => {
                         self.unencodable.fetch_add(1, Ordering::Relaxed);
@@ -232,9 +276,8 @@ impl Sinks {
                 Err(RecvTimeoutError::Disconnected) => break,
             }
             if Instant::now() >= next_flush {
-                if let Some(file) = &mut self.file {
-                    file.flush()?;
-                }
+                let flushed = self.file.as_mut().map_or(Ok(()), McapFile::flush);
+                self.fail_on(flushed);
                 next_flush = Instant::now() + interval;
             }
         }
@@ -249,17 +292,36 @@ impl Sinks {
         Ok(RecordStats {
             written,
             dropped: 0,
+            failure: None,
         })
     }
 
-    fn write(&mut self, entry: &Entry, data: &[u8]) -> Result<(), RecordError> {
+    /// Publishes to the live view and writes to the file; true when it is in the file.
+    fn write(&mut self, entry: &Entry, data: &[u8]) -> bool {
         if let Some(live) = &self.live {
             live.publish(entry.channel, entry.t_ns, data);
         }
-        match &mut self.file {
-            Some(file) => file.write(entry, data),
-            None => Ok(()),
-        }
+        let Some(file) = &mut self.file else {
+            return false;
+        };
+        let result = file.write(entry, data);
+        self.fail_on(result)
+    }
+
+    /// On an error: stop writing the file (keeping what is in it) and report why.
+    /// True when there was none.
+    fn fail_on(&mut self, result: Result<(), RecordError>) -> bool {
+        let Err(e) = result else {
+            return true;
+        };
+        // Dropping the writer tries to finish the file; on a full disk that fails too,
+        // and `recover` restores what the chunks already written hold.
+        self.file = None;
+        *self
+            .failure
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(e.to_string());
+        false
     }
 }
 
@@ -273,32 +335,43 @@ struct McapFile {
 impl McapFile {
     fn create(path: &Path, session: &BTreeMap<String, String>) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|e| RecordError::io(path, e))?;
+        let failed = |source| RecordError::Write {
+            path: path.to_path_buf(),
+            source,
+        };
         let mut writer = mcap::WriteOptions::new()
             .profile(PROFILE)
             .compression(Some(mcap::Compression::Zstd))
             .compression_threads(0)
-            .create(BufWriter::new(file))?;
+            .create(BufWriter::new(file))
+            .map_err(failed)?;
         let mut channel_ids = [0u16; Channel::ALL.len()];
         for channel in Channel::ALL {
-            let schema_id = writer.add_schema(
-                channel.schema_name(),
-                SCHEMA_ENCODING,
-                &channel.schema_json(),
-            )?;
-            channel_ids[channel.index()] = writer.add_channel(
-                schema_id,
-                channel.topic(),
-                MESSAGE_ENCODING,
-                &BTreeMap::new(),
-            )?;
+            let schema_id = writer
+                .add_schema(
+                    channel.schema_name(),
+                    SCHEMA_ENCODING,
+                    &channel.schema_json(),
+                )
+                .map_err(failed)?;
+            channel_ids[channel.index()] = writer
+                .add_channel(
+                    schema_id,
+                    channel.topic(),
+                    MESSAGE_ENCODING,
+                    &BTreeMap::new(),
+                )
+                .map_err(failed)?;
         }
-        writer.write_metadata(&mcap::records::Metadata {
-            name: SESSION_METADATA.into(),
-            metadata: session.clone(),
-        })?;
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: SESSION_METADATA.into(),
+                metadata: session.clone(),
+            })
+            .map_err(failed)?;
         // On disk at once: a crash before the first periodic flush still leaves a file
         // whose channels and schemas `recover` can read.
-        writer.flush()?;
+        writer.flush().map_err(failed)?;
         Ok(Self {
             path: path.to_path_buf(),
             writer,
@@ -313,15 +386,25 @@ impl McapFile {
             log_time: entry.t_ns,
             publish_time: entry.t_ns,
         };
-        Ok(self.writer.write_to_known_channel(&header, data)?)
+        let written = self.writer.write_to_known_channel(&header, data);
+        written.map_err(|source| self.error(source))
     }
 
     fn flush(&mut self) -> Result<(), RecordError> {
-        Ok(self.writer.flush()?)
+        let flushed = self.writer.flush();
+        flushed.map_err(|source| self.error(source))
+    }
+
+    fn error(&self, source: mcap::McapError) -> RecordError {
+        RecordError::Write {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     fn finish(mut self) -> Result<(), RecordError> {
-        self.writer.finish()?;
+        let finished = self.writer.finish();
+        finished.map_err(|source| self.error(source))?;
         self.writer
             .into_inner()
             .into_inner()

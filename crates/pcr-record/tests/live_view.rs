@@ -3,76 +3,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of tests
 
+mod common;
+
 use std::net::TcpStream;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use common::{advertised, connect, next_data, subscribe, DEADLINE};
 use pcr_record::messages::{LinkState, StateKind, StateMsg};
 use pcr_record::{Channel, LiveViewConfig, Recorder, RecorderConfig, Stamp};
-use serde_json::{json, Value};
-use tungstenite::client::IntoClientRequest;
-use tungstenite::Message;
-
-const DEADLINE: Duration = Duration::from_secs(20);
-
-type Socket = tungstenite::WebSocket<TcpStream>;
-
-fn connect(port: u16) -> Socket {
-    let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    stream
-        .set_read_timeout(Some(Duration::from_millis(200)))
-        .unwrap();
-    let mut request = format!("ws://127.0.0.1:{port}")
-        .into_client_request()
-        .unwrap();
-    request
-        .headers_mut()
-        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
-    let (socket, response) = tungstenite::client(request, stream).unwrap();
-    assert_eq!(
-        response.headers()["Sec-WebSocket-Protocol"],
-        "foxglove.sdk.v1"
-    );
-    socket
-}
-
-/// The next message, `None` on a read timeout; panics past the deadline.
-fn next(socket: &mut Socket, start: Instant) -> Option<Message> {
-    assert!(
-        start.elapsed() < DEADLINE,
-        "live view: nothing within {DEADLINE:?}"
-    );
-    match socket.read() {
-        Ok(message) => Some(message),
-        Err(tungstenite::Error::Io(e))
-            if matches!(
-                e.kind(),
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-            ) =>
-        {
-            None
-        }
-        Err(e) => panic!("live view socket: {e}"),
-    }
-}
-
-/// Waits for the advertisement of `topic` and returns that channel's JSON.
-fn advertised(socket: &mut Socket, topic: &str, start: Instant) -> Value {
-    loop {
-        let Some(Message::Text(text)) = next(socket, start) else {
-            continue;
-        };
-        let value: Value = serde_json::from_str(&text).unwrap();
-        if value["op"] != "advertise" {
-            continue;
-        }
-        let channels = value["channels"].as_array().unwrap();
-        if let Some(channel) = channels.iter().find(|c| c["topic"] == topic) {
-            return channel.clone();
-        }
-    }
-}
+use serde_json::Value;
 
 #[test]
 fn a_websocket_client_on_loopback_receives_recorded_messages() {
@@ -97,11 +38,7 @@ fn a_websocket_client_on_loopback_receives_recorded_messages() {
         schema,
         serde_json::to_value(Channel::State.schema()).unwrap()
     );
-    let subscribe =
-        json!({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]});
-    socket
-        .send(Message::Text(subscribe.to_string().into()))
-        .unwrap();
+    subscribe(&mut socket, &channel, 7);
 
     // Publish until the client has seen a message (subscription takes effect
     // asynchronously, so earlier messages may legitimately not reach it).
@@ -125,16 +62,7 @@ fn a_websocket_client_on_loopback_receives_recorded_messages() {
             }
         })
     };
-    let (subscription, log_time, payload) = loop {
-        let Some(Message::Binary(data)) = next(&mut socket, start) else {
-            continue;
-        };
-        // Message data: opcode 1, u32 subscription id, u64 log time, payload.
-        assert_eq!(data[0], 1);
-        let subscription = u32::from_le_bytes(data[1..5].try_into().unwrap());
-        let log_time = u64::from_le_bytes(data[5..13].try_into().unwrap());
-        break (subscription, log_time, data[13..].to_vec());
-    };
+    let (subscription, log_time, payload) = next_data(&mut socket, start);
     running.store(false, Ordering::Relaxed);
     publisher.join().unwrap();
 

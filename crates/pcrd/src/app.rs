@@ -245,6 +245,7 @@ impl Daemon {
                 status,
                 rods,
                 spare_rods: Rods::default(),
+                recording: None,
             },
             emulator,
             printer,
@@ -303,6 +304,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         true => Some(TickRecorder::start(record, strain_limit, source).map_err(runtime)?),
         false => None,
     };
+    daemon.tick.recording = recorder.as_ref().map(TickRecorder::failure_probe);
     if let Some(port) = recorder.as_ref().and_then(TickRecorder::live_view_port) {
         tracing::info!(port, "live view on ws://127.0.0.1:{port}");
     }
@@ -334,6 +336,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     );
     log_counters(&daemon.tick.link.snapshot(), daemon.tick.source.stats());
     daemon.finish().await?;
+    let mut code = outcome.exit_code(reason, timed);
     if let Some(recorder) = recorder {
         let written = recorder.finish().map_err(runtime)?;
         tracing::info!(
@@ -341,8 +344,13 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
             dropped = written.dropped,
             "recording finished"
         );
+        if let Some(why) = written.failure {
+            tracing::error!(%why, "the recording is incomplete");
+            eprintln!("pcrd: the recording is incomplete: {why}");
+            code = code.max(EXIT_RUNTIME);
+        }
     }
-    Ok(outcome.exit_code(reason, timed))
+    Ok(code)
 }
 
 /// The closing log line of the link's and the input's counters.

@@ -97,6 +97,8 @@ pub struct TickLoop {
     pub rods: Rods,
     /// The buffer the IK thread samples the next accepted solution's rods into.
     pub spare_rods: Rods,
+    /// The recorder's file failure, shown on the status line (none when not recording).
+    pub recording: Option<pcr_record::FailureProbe>,
 }
 
 impl std::fmt::Debug for TickLoop {
@@ -189,7 +191,9 @@ impl TickLoop {
                 lateness: started.saturating_duration_since(scheduled),
                 compute,
             };
-            self.status.send_replace(StatusLine::of(&report));
+            let mut status = StatusLine::of(&report);
+            status.recording_failed = self.recording.as_ref().and_then(|r| r.failure());
+            self.status.send_replace(status);
             for observer in observers.iter_mut() {
                 observer.observe(&report);
             }

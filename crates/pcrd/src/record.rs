@@ -53,6 +53,8 @@ pub struct TickRecorder {
     source: String,
     /// When the counters were last recorded.
     stats_at: Option<Duration>,
+    /// The file's write failure, once reported.
+    failure: Option<String>,
 }
 
 impl std::fmt::Debug for TickRecorder {
@@ -82,12 +84,31 @@ impl TickRecorder {
             strain_limit,
             source,
             stats_at: None,
+            failure: None,
         })
     }
 
     /// The live view's bound port, when it runs.
     pub fn live_view_port(&self) -> Option<u16> {
         self.recorder.live_view_port()
+    }
+
+    /// A handle on the file's write failure, for the status line.
+    pub fn failure_probe(&self) -> pcr_record::FailureProbe {
+        self.recorder.failure_probe()
+    }
+
+    /// Logs a write failure of the file (`file: cause`) the first tick it shows: the
+    /// session goes on unrecorded (motion matters more than the record) and the live
+    /// view goes on.
+    fn check_failure(&mut self) {
+        if self.failure.is_some() {
+            return;
+        }
+        self.failure = self.recorder.failure();
+        if let Some(why) = &self.failure {
+            tracing::error!(%why, "recording failed: the session goes on unrecorded");
+        }
     }
 
     /// Drains the queue and finishes the file.
@@ -165,6 +186,7 @@ impl TickObserver for TickRecorder {
         rec.record(&view.transforms());
         rec.record(&view.scene());
         self.record_stats(stamp, report);
+        self.check_failure();
     }
 }
 

@@ -33,6 +33,8 @@ pub struct StatusLine {
     /// The link's and the input's trouble counters that are not zero, as text (empty
     /// on a clean line): they appear as soon as they move.
     pub trouble: String,
+    /// Why the recording's file failed (`file: cause`), once it has.
+    pub recording_failed: Option<String>,
 }
 
 impl StatusLine {
@@ -65,6 +67,7 @@ impl StatusLine {
             telemetry_frames: report.link.counters.telemetry,
             last_fault,
             trouble: trouble(&report.link.counters, &report.input_stats),
+            recording_failed: None,
         }
     }
 
@@ -74,10 +77,13 @@ impl StatusLine {
         let margin = self.max_strain.map_or("  -  ".to_owned(), |e| {
             format!("{:+.2}%", (strain_limit - e) * 100.0)
         });
-        let trouble = match self.trouble.is_empty() {
+        let mut trouble = match self.trouble.is_empty() {
             true => String::new(),
             false => format!(" | {}", self.trouble),
         };
+        if let Some(why) = &self.recording_failed {
+            trouble.push_str(&format!(" | RECORDING FAILED {why}"));
+        }
         format!(
             "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}{trouble}",
             self.time_s,
