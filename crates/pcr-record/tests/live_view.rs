@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::{advertised, connect, next_data, subscribe, DEADLINE};
+use common::live::{advertised, connect, next_data, subscribe, DEADLINE};
 use pcr_record::messages::{LinkState, StateKind, StateMsg};
 use pcr_record::{Channel, LiveViewConfig, Recorder, RecorderConfig, Stamp};
 use serde_json::Value;

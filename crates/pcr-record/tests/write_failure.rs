@@ -10,7 +10,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{advertised, connect, next_data, subscribe, DEADLINE};
+use common::live::{advertised, connect, next_data, subscribe, DEADLINE};
 use nix::sys::resource::{setrlimit, Resource};
 use nix::sys::signal::{signal, SigHandler, Signal};
 use pcr_record::messages::{InputEvent, InputMsg};

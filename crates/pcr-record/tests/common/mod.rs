@@ -1,97 +1,197 @@
-//! A Foxglove WebSocket client for the live-view tests (tungstenite, blocking).
+//! A scripted session recorded with every channel, shared by the integration tests.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, dead_code)] // helpers of tests
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of tests
+#![allow(dead_code)] // each test binary uses its own part
 
-use std::net::TcpStream;
-use std::time::{Duration, Instant};
+pub mod live;
 
-use serde_json::{json, Value};
-use tungstenite::client::IntoClientRequest;
-use tungstenite::Message;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
-pub const DEADLINE: Duration = Duration::from_secs(20);
+use pcr_record::messages::*;
+use pcr_record::scene::{RobotView, Rod, SceneStyle};
+use pcr_record::{RecordStats, Recorder, RecorderConfig};
 
-pub type Socket = tungstenite::WebSocket<TcpStream>;
+/// Tick period at 25 Hz, ns.
+pub const TICK_NS: u64 = 40_000_000;
 
-/// A client of the live view on `port` speaking `foxglove.sdk.v1`.
-pub fn connect(port: u16) -> Socket {
-    connect_with(port, "foxglove.sdk.v1")
+/// A fresh path in a fresh temporary directory (kept alive by the returned guard).
+pub fn temp_path(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join(name);
+    (dir, path)
 }
 
-/// A client of the live view on `port` that offers only `subprotocol`; the server must
-/// accept it.
-pub fn connect_with(port: u16, subprotocol: &str) -> Socket {
-    let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    stream
-        .set_read_timeout(Some(Duration::from_millis(200)))
-        .unwrap();
-    let mut request = format!("ws://127.0.0.1:{port}")
-        .into_client_request()
-        .unwrap();
-    request
-        .headers_mut()
-        .insert("Sec-WebSocket-Protocol", subprotocol.parse().unwrap());
-    let (socket, response) = tungstenite::client(request, stream).unwrap();
-    assert_eq!(response.headers()["Sec-WebSocket-Protocol"], subprotocol);
-    socket
-}
-
-/// The next message, `None` on a read timeout; panics past the deadline.
-pub fn next(socket: &mut Socket, start: Instant) -> Option<Message> {
-    assert!(
-        start.elapsed() < DEADLINE,
-        "live view: nothing within {DEADLINE:?}"
-    );
-    match socket.read() {
-        Ok(message) => Some(message),
-        Err(tungstenite::Error::Io(e))
-            if matches!(
-                e.kind(),
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-            ) =>
-        {
-            None
-        }
-        Err(e) => panic!("live view socket: {e}"),
+fn stamp(tick: u64) -> Stamp {
+    Stamp {
+        tick,
+        t_ns: tick * TICK_NS,
     }
 }
 
-/// Waits for the advertisement of `topic` and returns that channel's JSON.
-pub fn advertised(socket: &mut Socket, topic: &str, start: Instant) -> Value {
-    loop {
-        let Some(Message::Text(text)) = next(socket, start) else {
-            continue;
-        };
-        let value: Value = serde_json::from_str(&text).unwrap();
-        if value["op"] != "advertise" {
-            continue;
-        }
-        let channels = value["channels"].as_array().unwrap();
-        if let Some(channel) = channels.iter().find(|c| c["topic"] == topic) {
-            return channel.clone();
-        }
-    }
+/// Deterministic values for tick `tick`, per leg.
+fn legs(tick: u64, scale: f64) -> [f64; LEGS] {
+    std::array::from_fn(|i| scale * ((tick as f64) * 0.05 + i as f64).sin())
 }
 
-/// Subscribes to `channel` (an advertised channel's JSON) as subscription `id`.
-pub fn subscribe(socket: &mut Socket, channel: &Value, id: u32) {
-    let subscribe =
-        json!({"op": "subscribe", "subscriptions": [{"id": id, "channelId": channel["id"]}]});
-    socket
-        .send(Message::Text(subscribe.to_string().into()))
-        .unwrap();
+/// The leg setpoints recorded on tick `tick`.
+pub fn leg_setpoints(tick: u64) -> [f64; LEGS] {
+    legs(tick, 0.002)
 }
 
-/// The next message data frame: (subscription id, log time, payload).
-pub fn next_data(socket: &mut Socket, start: Instant) -> (u32, u64, Vec<u8>) {
-    loop {
-        let Some(Message::Binary(data)) = next(socket, start) else {
-            continue;
-        };
-        // Message data: opcode 1, u32 subscription id, u64 log time, payload.
-        assert_eq!(data[0], 1);
-        let subscription = u32::from_le_bytes(data[1..5].try_into().unwrap());
-        let log_time = u64::from_le_bytes(data[5..13].try_into().unwrap());
-        return (subscription, log_time, data[13..].to_vec());
+/// Every message of tick `tick`, as the daemon would record them.
+pub fn record_tick(rec: &Recorder, tick: u64) {
+    let stamp = stamp(tick);
+    let engaged = tick % 50 >= 5;
+    rec.record(&StateMsg {
+        stamp,
+        state: if engaged {
+            StateKind::Engaged
+        } else {
+            StateKind::Idle
+        },
+        fault: None,
+        link: LinkState::Up,
+    });
+    rec.record(&CommandMsg {
+        stamp,
+        enabled: engaged,
+        motion: MotionCommand::Velocity {
+            linear_m_s: [0.001, 0.0, 0.0],
+            angular_rad_s: [0.0, 0.0, 0.1],
+        },
+        jaws: [JawCommandMsg::Hold, JawCommandMsg::AngleRad(0.5)],
+        clear_fault: false,
+        go_home: false,
+    });
+    let pose = PoseMsg {
+        position_m: [0.0005 * (tick as f64 * 0.1).sin(), 0.0, 0.042],
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+    };
+    rec.record(&TargetMsg { stamp, pose });
+    let solution = IkSolution {
+        status: SolveStatus::Converged,
+        q_m: legs(tick, 0.002),
+        tau_n: legs(tick, 1.5),
+        strain: legs(tick, 0.01).map(f64::abs),
+        iterations: 3,
+    };
+    rec.record(&IkMsg {
+        stamp,
+        full: solution,
+        accepted: Some(AcceptedSolution {
+            fraction: 1.0,
+            slid_axes: 0,
+            solution,
+        }),
+        solves: 1,
+        solve_time_s: 0.0004,
+    });
+    if tick == 7 {
+        // A failed solve: serde_json writes its NaNs as null.
+        rec.record(&IkMsg {
+            stamp,
+            full: IkSolution {
+                status: SolveStatus::Failed,
+                q_m: [f64::NAN; LEGS],
+                tau_n: [f64::NAN; LEGS],
+                strain: [f64::INFINITY; LEGS],
+                iterations: 30,
+            },
+            accepted: None,
+            solves: 1,
+            solve_time_s: 0.002,
+        });
     }
+    if tick % 10 == 3 {
+        rec.record(&GateMsg {
+            stamp,
+            decision: GateDecision::StepRejected {
+                reason: Rejection::StrainLimit {
+                    tube: 2,
+                    strain: 0.026,
+                },
+            },
+        });
+    }
+    rec.record(&GateMsg {
+        stamp,
+        decision: GateDecision::StepAccepted {
+            fraction: 1.0,
+            slid_axes: 0,
+            solves: 1,
+        },
+    });
+    rec.record(&SetpointsMsg {
+        stamp,
+        seq: tick,
+        legs_m: solution.q_m,
+        cables_m: [0.001, -0.001, 0.002, -0.002],
+        jaw_rad: [0.3, 0.5],
+    });
+    rec.record(&TelemetryMsg {
+        stamp,
+        received_ns: stamp.t_ns.saturating_sub(1_000_000),
+        legs_m: legs(tick.saturating_sub(1), 0.002),
+        cables_m: [0.001, -0.001, 0.002, -0.002],
+        fault_flags: 0,
+    });
+    if tick == 42 {
+        rec.record(&FaultMsg {
+            stamp,
+            action: FaultAction::Latched,
+            fault: Fault::TrackingError {
+                actuator: ActuatorRef::Leg(3),
+                error_m: 0.0012,
+            },
+        });
+        rec.record(&InputMsg {
+            stamp,
+            source: "gamepad".into(),
+            event: InputEvent::GamepadButton {
+                button: "South".into(),
+                pressed: true,
+            },
+        });
+    }
+    let view = RobotView {
+        stamp,
+        ee_pose: pose,
+        rods: (0..LEGS)
+            .map(|leg| Rod {
+                points_m: (0..20)
+                    .map(|k| {
+                        [
+                            0.01 * (leg as f64).cos(),
+                            0.01 * (leg as f64).sin(),
+                            0.002 * k as f64,
+                        ]
+                    })
+                    .collect(),
+                strain: solution.strain[leg],
+            })
+            .collect(),
+        jaw_rad: [0.3, 0.5],
+        strain_limit: 0.025,
+        style: SceneStyle::default(),
+    };
+    rec.record(&view.transforms());
+    rec.record(&view.scene());
+}
+
+/// Records `ticks` ticks to `path`, pausing `pause` after each so the writer
+/// finishes several chunks (flush interval `flush`).
+pub fn record_session(path: &Path, ticks: u64, pause: Duration, flush: Duration) -> RecordStats {
+    let rec = Recorder::start(RecorderConfig {
+        path: Some(path.to_path_buf()),
+        flush_interval: flush,
+        session: [("config".to_string(), "config/gripper-pcr.toml".to_string())].into(),
+        ..RecorderConfig::default()
+    })
+    .expect("recorder starts");
+    for tick in 0..ticks {
+        record_tick(&rec, tick);
+        std::thread::sleep(pause);
+    }
+    rec.finish().expect("recording finishes")
 }
