@@ -329,7 +329,12 @@ fn bad_paths_are_clear_errors() {
         ..RecorderConfig::default()
     })
     .unwrap_err();
-    assert!(matches!(full, RecordError::Mcap(_)), "{full}");
+    assert!(matches!(full, RecordError::Write { .. }), "{full}");
+    let text = full.to_string();
+    assert!(
+        text.starts_with("/dev/full: ") && text.contains("No space left on device"),
+        "{text}"
+    );
 
     let not_mcap = dir.path().join("notes.txt");
     std::fs::write(&not_mcap, b"hello").unwrap();
