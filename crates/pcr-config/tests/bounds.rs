@@ -54,15 +54,12 @@ rule!(telemetry_timeout_at_most_half_a_second:
 rule!(telemetry_timeout_at_least_two_ticks:
     "telemetry_timeout_ms = 120" => "telemetry_timeout_ms = 40";
     "teleop.telemetry_timeout_ms", "2 ticks");
-rule!(tracking_strikes_latch_within_half_a_second:
-    "tracking_strikes = 3" => "tracking_strikes = 4000000000";
-    "teleop.tracking_strikes", "1..=12");
-rule!(tracking_strikes_at_least_one:
-    "tracking_strikes = 3" => "tracking_strikes = 0";
-    "teleop.tracking_strikes", "1..=12");
+rule!(tracking_errors_latch_within_half_a_second:
+    "tracking_error_ms = 80" => "tracking_error_ms = 4000000000";
+    "teleop.tracking_error_ms", "0..=500 ms");
 rule!(ik_failures_latch_within_half_a_second:
-    "max_ik_failures = 5" => "max_ik_failures = 100";
-    "teleop.max_ik_failures", "1..=12");
+    "ik_failure_ms = 160" => "ik_failure_ms = 501";
+    "teleop.ik_failure_ms", "0..=500 ms");
 rule!(bisections_fit_in_a_tick:
     "max_bisections = 4" => "max_bisections = 50";
     "teleop.max_bisections", "0..=8");

@@ -95,14 +95,16 @@ pub struct TeleopSettings {
     /// accuracy is 0.2 mm against the legs' 0.1 mm).
     #[serde(default = "default_cable_tracking_limit_mm")]
     pub cable_tracking_limit_mm: f64,
-    /// Consecutive telemetry samples with a strike that make a tracking fault.
-    /// Default 3.
-    #[serde(default = "default_tracking_strikes")]
-    pub tracking_strikes: u32,
-    /// Consecutive ticks whose solve failed (or missed its deadline) with nothing
-    /// accepted that make a fault. Default 5.
-    #[serde(default = "default_max_ik_failures")]
-    pub max_ik_failures: u32,
+    /// An actuator beyond its tracking limit in every telemetry sample for this long
+    /// makes a tracking fault, ms (0: the first such sample). Default 80 (three samples
+    /// at 25 Hz). Time, not a count of ticks, so it means the same at any tick rate.
+    #[serde(default = "default_tracking_error_ms")]
+    pub tracking_error_ms: u64,
+    /// The solve failing (or missing its deadline) with nothing accepted on every tick
+    /// for this long makes a fault, ms (0: the first failure). Default 160 (five ticks
+    /// at 25 Hz).
+    #[serde(default = "default_ik_failure_ms")]
+    pub ik_failure_ms: u64,
     /// Bisection solves after a rejected step. Default 4 (step resolution 1/16).
     #[serde(default = "default_max_bisections")]
     pub max_bisections: u32,
@@ -142,11 +144,11 @@ fn default_leg_tracking_limit_mm() -> f64 {
 fn default_cable_tracking_limit_mm() -> f64 {
     2.0
 }
-fn default_tracking_strikes() -> u32 {
-    3
+fn default_tracking_error_ms() -> u64 {
+    80
 }
-fn default_max_ik_failures() -> u32 {
-    5
+fn default_ik_failure_ms() -> u64 {
+    160
 }
 fn default_jog_speed_mm_s() -> f64 {
     1.0
@@ -167,8 +169,8 @@ impl TeleopSettings {
             telemetry_timeout_ms: default_telemetry_timeout_ms(),
             leg_tracking_limit_mm: default_leg_tracking_limit_mm(),
             cable_tracking_limit_mm: default_cable_tracking_limit_mm(),
-            tracking_strikes: default_tracking_strikes(),
-            max_ik_failures: default_max_ik_failures(),
+            tracking_error_ms: default_tracking_error_ms(),
+            ik_failure_ms: default_ik_failure_ms(),
             max_bisections: default_max_bisections(),
             jog_speed_mm_s: default_jog_speed_mm_s(),
             jog_speed_deg_s: default_jog_speed_deg_s(),
@@ -204,9 +206,26 @@ impl TeleopSettings {
         ((FAULT_LATCH_MAX_S * self.tick_hz).floor() as u64).max(1)
     }
 
-    /// The telemetry timeout spans two ticks and at most the latch bound; strike and
-    /// failure counts latch within it too (0 would never be reached sensibly, a huge
-    /// count would switch the check off).
+    /// Consecutive samples (one per tick) that span `ms`: the first, then one per tick
+    /// period until `ms` has passed.
+    fn samples_spanning(&self, ms: u64) -> u32 {
+        let periods = (ms as f64 * 1e-3 * self.tick_hz).ceil();
+        (periods as u32).saturating_add(1)
+    }
+
+    /// Consecutive telemetry samples beyond the tracking limit that make a fault
+    /// (`tracking_error_ms` at the tick rate).
+    pub fn tracking_samples(&self) -> u32 {
+        self.samples_spanning(self.tracking_error_ms)
+    }
+
+    /// Consecutive failed solves that make a fault (`ik_failure_ms` at the tick rate).
+    pub fn ik_failure_ticks(&self) -> u32 {
+        self.samples_spanning(self.ik_failure_ms)
+    }
+
+    /// The telemetry timeout spans two ticks and at most the latch bound; tracking and
+    /// solver failures latch within it too (a huge value would switch the check off).
     fn validate_fault_timing(&self) -> Result<(), SettingsError> {
         let latch_ms = FAULT_LATCH_MAX_S * 1e3;
         let shortest_ms = TIMEOUT_MIN_TICKS * 1e3 / self.tick_hz;
@@ -221,21 +240,17 @@ impl TeleopSettings {
                 self.tick_hz
             ),
         )?;
-        let most = self.ticks_within_latch();
-        let counts = [
-            ("tracking_strikes", self.tracking_strikes),
-            ("max_ik_failures", self.max_ik_failures),
-        ];
-        for (key, count) in counts {
+        let latch = FAULT_LATCH_MAX_S * 1e3;
+        for (key, ms) in [
+            ("tracking_error_ms", self.tracking_error_ms),
+            ("ik_failure_ms", self.ik_failure_ms),
+        ] {
             check_count(
                 key,
-                u64::from(count),
-                1,
-                most,
-                &format!(
-                    "in 1..={most}: that many ticks at {} Hz must fault within {latch_ms} ms",
-                    self.tick_hz
-                ),
+                ms,
+                0,
+                latch as u64,
+                &format!("in 0..={latch} ms: a persisting error must fault within {latch} ms"),
             )?;
         }
         check_count(
@@ -462,5 +477,46 @@ fn stroke_range(stroke_mm: f64, home_mm: f64) -> Range {
     Range {
         min: -home_mm * 1e-3,
         max: (stroke_mm - home_mm) * 1e-3,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The test data's `[teleop]` section (every default, and a gripper).
+    fn shipped() -> TeleopSettings {
+        toml::from_str(include_str!("../tests/data/teleop.toml")).unwrap()
+    }
+
+    /// The fault waits the same time at any tick rate: as many samples as span the
+    /// configured time, one per period.
+    #[test]
+    fn fault_waits_are_times_whatever_the_tick_rate() {
+        for tick_hz in [20.0, 25.0, 50.0, 100.0] {
+            let settings = TeleopSettings {
+                tick_hz,
+                ..shipped()
+            };
+            let period_ms = 1e3 / tick_hz;
+            for (ms, samples) in [
+                (settings.tracking_error_ms, settings.tracking_samples()),
+                (settings.ik_failure_ms, settings.ik_failure_ticks()),
+            ] {
+                let spanned_ms = f64::from(samples - 1) * period_ms;
+                assert!(spanned_ms >= ms as f64 - 1e-9, "{tick_hz} Hz: {samples}");
+                assert!(
+                    spanned_ms < ms as f64 + period_ms,
+                    "{tick_hz} Hz: {samples}"
+                );
+            }
+        }
+        let at_25 = shipped();
+        assert_eq!((at_25.tracking_samples(), at_25.ik_failure_ticks()), (3, 5));
+        let instant = TeleopSettings {
+            tracking_error_ms: 0,
+            ..shipped()
+        };
+        assert_eq!(instant.tracking_samples(), 1);
     }
 }

@@ -511,7 +511,7 @@ impl Teleop {
         match self.worst_tracking_error(&telemetry) {
             Some(fault) => {
                 self.tracking_strikes += 1;
-                if self.tracking_strikes >= self.settings.tracking_strikes {
+                if self.tracking_strikes >= self.settings.tracking_samples() {
                     self.latch(fault, events);
                 }
             }
@@ -878,7 +878,7 @@ impl Teleop {
 
     fn count_ik_failure(&mut self, events: &mut Vec<Event>) {
         self.ik_failures += 1;
-        if self.ik_failures >= self.settings.max_ik_failures {
+        if self.ik_failures >= self.settings.ik_failure_ticks() {
             self.latch(
                 FaultReason::IkFailures {
                     consecutive: self.ik_failures,

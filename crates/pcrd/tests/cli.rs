@@ -143,10 +143,10 @@ fn dangerous_configs_exit_2_naming_file_line_and_key() {
             "teleop.telemetry_timeout_ms",
         ),
         (
-            "tracking_strikes = 3",
-            "tracking_strikes = 4000000000",
+            "tracking_error_ms = 80",
+            "tracking_error_ms = 4000000000",
             1,
-            "teleop.tracking_strikes",
+            "teleop.tracking_error_ms",
         ),
         (
             "leg_speed_mm_s = 5.0",
