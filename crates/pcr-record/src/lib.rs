@@ -18,6 +18,7 @@ mod recover;
 mod scan;
 pub mod scene;
 mod schema;
+pub mod subprotocol;
 mod summary;
 pub mod wellknown;
 

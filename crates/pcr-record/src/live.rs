@@ -1,5 +1,7 @@
 //! The Foxglove live view: a WebSocket server on loopback publishing the recording's
-//! channels, with the same JSON bytes and schemas as the file.
+//! channels, with the same JSON bytes and schemas as the file. The SDK's server listens
+//! on an internal loopback port behind [`crate::subprotocol`]'s gate on the public one,
+//! so that clients of both names of the protocol connect.
 
 use std::sync::Arc;
 
@@ -7,6 +9,7 @@ use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, Web
 
 use crate::channel::{Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::error::RecordError;
+use crate::subprotocol::Gate;
 
 /// The only address the live view binds: it is for the operator's own machine.
 pub const LOOPBACK: &str = "127.0.0.1";
@@ -27,6 +30,8 @@ impl Default for LiveViewConfig {
 
 /// A running live-view server and its channels.
 pub(crate) struct LiveView {
+    /// The public port's gate (stopped first when dropped: no new clients).
+    gate: Option<Gate>,
     /// Owns the channels: they are removed from the server when it is dropped.
     _context: Arc<Context>,
     /// Taken when the view is dropped: the server stops then.
@@ -65,24 +70,28 @@ impl LiveView {
                     .map_err(|e| RecordError::LiveView(format!("{}: {e}", channel.topic())))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let public = std::net::TcpListener::bind((LOOPBACK, config.port))
+            .map_err(|e| RecordError::LiveView(format!("{LOOPBACK}:{}: {e}", config.port)))?;
         let server = WebSocketServer::new()
             .name("pcrd")
-            .bind(LOOPBACK, config.port)
+            .bind(LOOPBACK, 0)
             .context(&context)
             .start_blocking()
+            .map_err(|e| RecordError::LiveView(format!("{LOOPBACK} (internal): {e}")))?;
+        let internal = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let gate = Gate::start(public, internal)
             .map_err(|e| RecordError::LiveView(format!("{LOOPBACK}:{}: {e}", config.port)))?;
         Ok(Self {
+            gate: Some(gate),
             _context: context,
             server: Some(server),
             channels,
         })
     }
 
-    /// The bound port.
+    /// The public port.
     pub(crate) fn port(&self) -> u16 {
-        self.server
-            .as_ref()
-            .map_or(0, foxglove::WebSocketServerHandle::port)
+        self.gate.as_ref().map_or(0, Gate::port)
     }
 
     /// Publishes one message to the clients subscribed to `channel` (never blocks: the
@@ -98,6 +107,7 @@ impl Drop for LiveView {
     /// Stops the server, disconnecting every client (a dropped handle alone would leave
     /// it running).
     fn drop(&mut self) {
+        drop(self.gate.take());
         if let Some(server) = self.server.take() {
             drop(server.stop());
         }

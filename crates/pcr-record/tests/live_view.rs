@@ -101,3 +101,84 @@ fn a_busy_port_is_a_clear_error() {
     assert!(matches!(err, pcr_record::RecordError::LiveView(_)), "{err}");
     assert!(err.to_string().contains(&port.to_string()), "{err}");
 }
+
+/// A client that offers only the protocol's older name, `foxglove.websocket.v1`
+/// (Foxglove Studio before the rename, Lichtblick up to 1.21), is answered in that name
+/// and gets the same advertisements and messages as a current one.
+#[test]
+fn a_client_offering_the_older_subprotocol_name_connects_and_receives_messages() {
+    let start = Instant::now();
+    let rec = Recorder::start(RecorderConfig {
+        live_view: Some(LiveViewConfig { port: 0 }),
+        ..RecorderConfig::default()
+    })
+    .unwrap();
+    let port = rec.live_view_port().unwrap();
+    let mut legacy = common::live::connect_with(port, "foxglove.websocket.v1");
+    let mut current = connect(port);
+    let channel = advertised(&mut legacy, "/pcr/state", start);
+    assert_eq!(channel["schemaName"], "pcr.State");
+    assert_eq!(
+        advertised(&mut current, "/pcr/state", start)["id"],
+        channel["id"]
+    );
+    subscribe(&mut legacy, &channel, 3);
+    // Subscribing takes effect asynchronously: publish until a message arrives.
+    let mut tick = 0;
+    let payload = loop {
+        rec.record(&StateMsg {
+            stamp: Stamp { tick, t_ns: tick },
+            state: StateKind::Idle,
+            fault: None,
+            link: LinkState::Up,
+        });
+        tick += 1;
+        if let Some(tungstenite::Message::Binary(data)) = common::live::next(&mut legacy, start) {
+            assert_eq!(data[0], 1, "message data");
+            assert_eq!(u32::from_le_bytes(data[1..5].try_into().unwrap()), 3);
+            break data[13..].to_vec();
+        }
+    };
+    let message: StateMsg = serde_json::from_slice(&payload).unwrap();
+    assert_eq!(message.state, StateKind::Idle);
+    rec.finish().unwrap();
+}
+
+/// Hostile local clients: garbage, a head that never ends, and more connections than
+/// the gate serves cost bounded resources, and a real client still connects after them.
+#[test]
+fn garbage_endless_heads_and_a_connection_flood_leave_the_live_view_serving() {
+    use std::io::Write;
+    let start = Instant::now();
+    let rec = Recorder::start(RecorderConfig {
+        live_view: Some(LiveViewConfig { port: 0 }),
+        ..RecorderConfig::default()
+    })
+    .unwrap();
+    let port = rec.live_view_port().unwrap();
+    let mut garbage = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    garbage
+        .write_all(b"\x00\xff not http at all\r\n\r\n")
+        .unwrap();
+    let mut endless = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    let _ = endless.write_all(&vec![b'a'; 64 * 1024]);
+    let flood: Vec<TcpStream> = (0..2 * pcr_record::subprotocol::MAX_CLIENTS)
+        .map(|_| TcpStream::connect(("127.0.0.1", port)).unwrap())
+        .collect();
+    drop(flood);
+    drop((garbage, endless));
+    // The flood's connections end when their clients close; then a client is served.
+    let socket = loop {
+        assert!(
+            start.elapsed() < DEADLINE,
+            "no client served after the flood"
+        );
+        let attempt = std::panic::catch_unwind(|| connect(port));
+        if let Ok(socket) = attempt {
+            break socket;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    drop(socket);
+    rec.finish().unwrap();
+}
