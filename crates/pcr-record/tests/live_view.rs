@@ -102,18 +102,24 @@ fn a_busy_port_is_a_clear_error() {
     assert!(err.to_string().contains(&port.to_string()), "{err}");
 }
 
-/// A client that offers only the protocol's older name, `foxglove.websocket.v1`
-/// (Foxglove Studio before the rename, Lichtblick up to 1.21), is answered in that name
-/// and gets the same advertisements and messages as a current one.
-#[test]
-fn a_client_offering_the_older_subprotocol_name_connects_and_receives_messages() {
-    let start = Instant::now();
+/// A recorder with only a live view, on a free port; that port.
+fn live_only() -> (Recorder, u16) {
     let rec = Recorder::start(RecorderConfig {
         live_view: Some(LiveViewConfig { port: 0 }),
         ..RecorderConfig::default()
     })
     .unwrap();
     let port = rec.live_view_port().unwrap();
+    (rec, port)
+}
+
+/// A client that offers only the protocol's older name, `foxglove.websocket.v1`
+/// (Foxglove Studio before the rename, Lichtblick up to 1.21), is answered in that name
+/// and gets the same advertisements and messages as a current one.
+#[test]
+fn a_client_offering_the_older_subprotocol_name_connects_and_receives_messages() {
+    let start = Instant::now();
+    let (rec, port) = live_only();
     let mut legacy = common::live::connect_with(port, "foxglove.websocket.v1");
     let mut current = connect(port);
     let channel = advertised(&mut legacy, "/pcr/state", start);
@@ -150,12 +156,7 @@ fn a_client_offering_the_older_subprotocol_name_connects_and_receives_messages()
 fn garbage_endless_heads_and_a_connection_flood_leave_the_live_view_serving() {
     use std::io::Write;
     let start = Instant::now();
-    let rec = Recorder::start(RecorderConfig {
-        live_view: Some(LiveViewConfig { port: 0 }),
-        ..RecorderConfig::default()
-    })
-    .unwrap();
-    let port = rec.live_view_port().unwrap();
+    let (rec, port) = live_only();
     let mut garbage = TcpStream::connect(("127.0.0.1", port)).unwrap();
     garbage
         .write_all(b"\x00\xff not http at all\r\n\r\n")
