@@ -29,7 +29,7 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 fn start(name: &str) -> Option<SimavrBoard> {
     let firmware = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware");
     let (_, session) = pcr_config::load_session(gripper_config()).unwrap();
-    let plant = pcrd::emulate::plant_for(&session.teleop.gripper).unwrap();
+    let plant = pcr_board::emulate::plant_for(&session.teleop.gripper).unwrap();
     let link = std::env::temp_dir().join(format!("pcr-e2e-simavr-{name}-{}", std::process::id()));
     match SimavrBoard::start(&SimavrOptions::in_firmware_dir(
         &firmware,

@@ -6,10 +6,15 @@
  * emulator (firmware/plant), stepped on a cycle timer.
  *
  *   pcr-simavr --elf FILE --plant FILE [--link PATH] [--mcu NAME] [--freq HZ]
+ *              [--parent-pid PID]
  *
  * Prints "link: <path>" as its first stdout line once the pty is ready, then
- * runs paced to wall time until SIGINT/SIGTERM.  SIGUSR1 resets the AVR (the
- * reset pin: fresh READY, firmware state lost; plant and shields keep theirs).
+ * runs paced to wall time until SIGINT/SIGTERM/SIGHUP, and removes its --link.
+ * SIGUSR1 resets the AVR (the reset pin: fresh READY, firmware state lost;
+ * plant and shields keep theirs).  With --parent-pid (the Rust side always
+ * passes its own pid) it also stops when that parent dies, however it dies:
+ * the kernel sends SIGTERM (PR_SET_PDEATHSIG), and a parent that died before
+ * that was set up is caught by getppid() no longer being PID.
  *
  * The plant file holds "key = value" lines (pcr_plant_load_file); the Rust
  * emulator writes it from the same [plant] configuration it uses natively.
@@ -21,6 +26,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <sys/stat.h>
 #include <termios.h>
 #include <time.h>
@@ -39,6 +45,7 @@ typedef struct options {
     const char *link;
     const char *mcu;
     unsigned long frequency;
+    long parent_pid; /* 0: none given */
 } options;
 
 static volatile sig_atomic_t quit_requested;
@@ -57,7 +64,7 @@ static void on_reset(int sig) {
 static void usage(void) {
     fprintf(stderr,
             "usage: pcr-simavr --elf FILE --plant FILE [--link PATH] [--mcu atmega2560]"
-            " [--freq 16000000]\n");
+            " [--freq 16000000] [--parent-pid PID]\n");
 }
 
 static int parse_args(int argc, char **argv, options *o) {
@@ -78,6 +85,10 @@ static int parse_args(int argc, char **argv, options *o) {
             char *end = NULL;
             o->frequency = strtoul(value, &end, 10);
             if (end == value || *end != '\0' || o->frequency == 0) return -1;
+        } else if (strcmp(argv[i], "--parent-pid") == 0) {
+            char *end = NULL;
+            o->parent_pid = strtol(value, &end, 10);
+            if (end == value || *end != '\0' || o->parent_pid <= 0) return -1;
         } else {
             return -1;
         }
@@ -191,6 +202,26 @@ static void report_watchdog(const board_io *io) {
     }
 }
 
+/* ---- the parent's death ---------------------------------------------------------- */
+
+/*
+ * Ask for SIGTERM (a normal quit) when the parent dies, then check that it has
+ * not died already: a parent killed between fork() and prctl() sends nothing,
+ * and we would have been re-parented (getppid() != parent).  Returns 0 when
+ * the parent is alive and watched.
+ */
+static int follow_parent(pid_t parent) {
+    if (prctl(PR_SET_PDEATHSIG, SIGTERM) != 0) {
+        fprintf(stderr, "pcr-simavr: prctl(PR_SET_PDEATHSIG): %s\n", strerror(errno));
+        return -1;
+    }
+    if (getppid() != parent) {
+        fprintf(stderr, "pcr-simavr: parent %ld is gone: not starting\n", (long)parent);
+        return -1;
+    }
+    return 0;
+}
+
 /* ---- main --------------------------------------------------------------------- */
 
 static avr_t *load_avr(const options *o) {
@@ -220,6 +251,7 @@ static void install_signals(void) {
     quit.sa_handler = on_quit;
     sigaction(SIGINT, &quit, NULL);
     sigaction(SIGTERM, &quit, NULL);
+    sigaction(SIGHUP, &quit, NULL);
     struct sigaction reset = quit;
     reset.sa_handler = on_reset;
     sigaction(SIGUSR1, &reset, NULL);
@@ -232,6 +264,9 @@ int main(int argc, char **argv) {
         usage();
         return 2;
     }
+    /* Before anything that takes time: a quit or the parent's death from here on is seen. */
+    install_signals();
+    if (o.parent_pid != 0 && follow_parent((pid_t)o.parent_pid) != 0) return 1;
     /* simavr and uart_pty chat on stdout; keep stdout for our link line only. */
     FILE *announce = fdopen(dup(STDOUT_FILENO), "w");
     if (announce == NULL || dup2(STDERR_FILENO, STDOUT_FILENO) < 0) {
@@ -262,7 +297,6 @@ int main(int argc, char **argv) {
     fprintf(announce, "link: %s\n", o.link != NULL ? o.link : slave);
     fflush(announce);
 
-    install_signals();
     clock_gettime(CLOCK_MONOTONIC, &wall_start);
     int status = 0;
     for (unsigned long n = 0; !quit_requested; ++n) {

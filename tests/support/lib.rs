@@ -91,7 +91,7 @@ pub fn probed_emulator(faults: FaultOptions, probe: &PlantProbe) -> Emulator {
 
 fn emulator_with(faults: FaultOptions, probe: Option<PlantProbe>) -> Emulator {
     let (_, session) = pcr_config::load_session(gripper_config()).unwrap();
-    let plant: PlantConfig = pcrd::emulate::plant_for(&session.teleop.gripper).unwrap();
+    let plant: PlantConfig = pcr_board::emulate::plant_for(&session.teleop.gripper).unwrap();
     let options = EmulatorOptions {
         board: BoardOptions {
             plant,

@@ -72,8 +72,19 @@ pub struct LineStats {
     pub dropped: u64,
     /// Bytes corrupted.
     pub corrupted: u64,
-    /// Stalls inserted.
+    /// Bytes that stalled the line (each held itself and the bytes behind it).
     pub delayed: u64,
+}
+
+impl std::fmt::Display for LineStats {
+    /// `3 dropped, 0 corrupted, 12 delayed`: what `pcr emulate` prints when it stops.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} dropped, {} corrupted, {} delayed",
+            self.dropped, self.corrupted, self.delayed
+        )
+    }
 }
 
 /// One direction of the serial line with faults applied.

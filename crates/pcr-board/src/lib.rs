@@ -15,6 +15,9 @@
 //!   unplug, reset, stuck or slow actuator, muted telemetry).
 //! * [`SimavrBoard`]: the real Mega ELF in simavr (firmware/simavr) with the
 //!   same plant.
+//! * [`emulate`]: the shipped plant with the jaws wired as a pcr-teleop
+//!   `[teleop.gripper]` says ([`emulate::plant_for`]), and that board started
+//!   behind a pty ([`emulate::start`]): what `pcrd --emulate` and `pcr emulate` run.
 //! * [`LoadCells`]: hook mapping actuator positions to load-cell forces; forces
 //!   reach TELEMETRY and load the plant. [`KinetostaticLoadCells`] computes
 //!   them with the kinetostatics model for an applied tip wrench.
@@ -24,6 +27,7 @@
 //! [`SimavrOptions`]; examples/emulate.rs shows the whole of it.
 
 mod board;
+pub mod emulate;
 mod faults;
 mod ffi;
 mod firmware;

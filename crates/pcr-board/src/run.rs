@@ -9,6 +9,7 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
 use crate::board::{BoardError, BoardOptions, EmulatedBoard, LoadCells};
+use crate::faults::LineStats;
 use crate::pty::{Input, Pty};
 
 /// How board time relates to wall time.
@@ -73,6 +74,10 @@ pub struct RunReport {
     pub connections: u64,
     /// Board steps taken.
     pub steps: u64,
+    /// What the injected faults did to the bytes from the host to the board.
+    pub to_board: LineStats,
+    /// What the injected faults did to the bytes from the board to the host.
+    pub to_host: LineStats,
 }
 
 /// A running emulator thread.
@@ -122,6 +127,12 @@ impl Emulator {
     pub fn stop(self) -> Result<RunReport, RunError> {
         let _ = self.commands.send(Message::Stop);
         self.thread.join().map_err(|_| RunError::Panicked)?
+    }
+
+    /// True once the emulator thread has ended (by itself only on an error), so that
+    /// [`Emulator::wait`] returns at once: lets a caller watch for other events too.
+    pub fn has_stopped(&self) -> bool {
+        self.thread.is_finished()
     }
 
     /// Block until the emulator ends by itself (only on an error).
@@ -175,7 +186,10 @@ impl Session {
         let mut skipped_s = 0.0;
         loop {
             match inbox.try_recv() {
-                Ok(Message::Stop) | Err(TryRecvError::Disconnected) => return Ok(self.report),
+                Ok(Message::Stop) | Err(TryRecvError::Disconnected) => {
+                    (self.report.to_board, self.report.to_host) = self.board.line_stats();
+                    return Ok(self.report);
+                }
                 Ok(Message::Command(command)) => self.apply(command)?,
                 Err(TryRecvError::Empty) => {}
             }

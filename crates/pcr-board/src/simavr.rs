@@ -1,6 +1,8 @@
 //! The real firmware (the Mega 2560 ELF) in simavr: starts the host program
 //! firmware/simavr (`pcr-simavr`) with the same plant parameters the native
-//! emulator uses, and hands back the pty path it prints.
+//! emulator uses, and hands back the pty path it prints. The host is told this
+//! process's id (`--parent-pid`) and exits when it dies, even by `kill -9`: an
+//! orphaned simavr would otherwise run at half a core for ever.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -76,6 +78,10 @@ pub struct SimavrBoard {
 
 impl SimavrBoard {
     /// Write the plant file, start the host and wait for its `link:` line.
+    ///
+    /// The host exits (removing its link) when the thread that called this ends
+    /// (Linux's parent-death signal follows the spawning thread): start it from the
+    /// thread that outlives the board, e.g. `main`, or the test function that uses it.
     pub fn start(options: &SimavrOptions) -> Result<Self, SimavrError> {
         for (what, path) in [
             ("simavr host", &options.host),
@@ -96,7 +102,9 @@ impl SimavrBoard {
             .arg("--elf")
             .arg(&options.elf)
             .arg("--plant")
-            .arg(&plant_file);
+            .arg(&plant_file)
+            .arg("--parent-pid")
+            .arg(std::process::id().to_string());
         if let Some(link) = &options.link {
             command.arg("--link").arg(link);
         }
@@ -140,13 +148,23 @@ impl SimavrBoard {
         self.signal(Signal::SIGUSR1)
     }
 
+    /// The host's exit status once it has exited (reaping it), None while it runs:
+    /// lets a caller watch for other events too.
+    pub fn has_exited(&mut self) -> Result<Option<std::process::ExitStatus>, SimavrError> {
+        Ok(self.child.try_wait()?)
+    }
+
     /// Block until the host exits by itself.
     pub fn wait(mut self) -> Result<std::process::ExitStatus, SimavrError> {
         Ok(self.child.wait()?)
     }
 
-    /// Stop the host (SIGTERM) and reap it.
+    /// Stop the host (SIGTERM: it removes its link and exits) and reap it. A host that
+    /// has already exited and been reaped is not signalled (its pid may be reused).
     pub fn stop(mut self) -> Result<std::process::ExitStatus, SimavrError> {
+        if let Some(status) = self.child.try_wait()? {
+            return Ok(status);
+        }
         self.signal(Signal::SIGTERM)?;
         Ok(self.child.wait()?)
     }

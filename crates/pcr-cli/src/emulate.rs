@@ -1,16 +1,21 @@
 //! `pcr emulate`: the emulated actuator board on a pseudo-terminal, for `pcrd`, the test
 //! clients and anyone without the hardware. The firmware's own C++ logic runs natively
 //! against simulated L12 actuators (or, with `--simavr`, the real Mega ELF runs in
-//! simavr); the first line of stdout is `link: <pty path>`, and it runs until killed.
+//! simavr); the first line of stdout is `link: <pty path>`. It runs until SIGTERM,
+//! SIGINT or SIGHUP, then stops the board (and the simavr host), removes its `--link`
+//! and exits 0 with one closing line on stderr; a board that stops by itself exits 1.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use nalgebra::Vector6;
 use pcr_board::{
-    run, BoardOptions, EmulatorOptions, FaultOptions, KinetostaticLoadCells, LineFaults, LoadCells,
-    Pacing, PlantConfig, SimavrBoard, SimavrOptions, SlowActuator,
+    BoardOptions, Emulator, EmulatorOptions, FaultOptions, KinetostaticLoadCells, LineFaults,
+    LoadCells, Pacing, PlantConfig, RunReport, SimavrBoard, SimavrOptions, SlowActuator,
 };
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+use signal_hook::iterator::Signals;
 
 use crate::{CliError, Outcome};
 
@@ -25,7 +30,8 @@ pub struct EmulateArgs {
     #[arg(long)]
     pub link: Option<PathBuf>,
     /// Run the real firmware ELF in simavr instead of the native core (needs
-    /// `make -C firmware`).
+    /// `make -C firmware`). The simavr host injects no faults: the fault flags and
+    /// `--tip-wrench` are refused with it.
     #[arg(long)]
     pub simavr: bool,
     /// Where `make -C firmware` put the ELF and the simavr host.
@@ -33,38 +39,63 @@ pub struct EmulateArgs {
     pub firmware_dir: PathBuf,
     /// Load cells on the legs reading the forces of this tip wrench `Fx,Fy,Fz,Mx,My,Mz`
     /// (N, N*m, global frame), computed with the kinetostatics model.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        num_args = 1,
+        conflicts_with = "simavr"
+    )]
     pub tip_wrench: Option<Vec<f64>>,
-    /// Probability that a byte is dropped, in each direction.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability (0..=1) that a byte is dropped, in each direction.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_rate, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub drop_rate: f64,
-    /// Probability that a byte has bits flipped, in each direction.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability (0..=1) that a byte has bits flipped, in each direction.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_rate, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub corrupt_rate: f64,
-    /// Probability that the line stalls before a byte, in each direction.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability (0..=1) that the line stalls before a byte, in each direction; later
+    /// bytes wait behind it (order is kept).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_rate, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub delay_rate: f64,
-    /// Length of one stall, ms.
-    #[arg(long, default_value_t = 0.0)]
+    /// Length of one stall, ms (finite, >= 0).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_delay_ms, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub delay_ms: f64,
     /// Seed of the byte faults (a failing run replays exactly).
     #[arg(long, default_value_t = 0)]
     pub fault_seed: u64,
     /// Jam actuator I from the start (repeatable).
-    #[arg(long = "stuck", value_name = "I")]
+    #[arg(long = "stuck", value_name = "I", conflicts_with = "simavr")]
     pub stuck: Vec<usize>,
     /// Slow actuator I to a fraction of its speed, `I:SCALE` (repeatable).
-    #[arg(long = "slow", value_name = "I:SCALE", value_parser = parse_slow)]
+    #[arg(long = "slow", value_name = "I:SCALE", value_parser = parse_slow, conflicts_with = "simavr")]
     pub slow: Vec<SlowActuator>,
     /// Board time (s) at which the board resets itself.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "simavr")]
     pub reset_at_s: Option<f64>,
     /// Board time (s) at which the pty is closed (unplug).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "simavr")]
     pub unplug_at_s: Option<f64>,
     /// Board time (s) from which no telemetry is sent.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "simavr")]
     pub mute_telemetry_at_s: Option<f64>,
+}
+
+/// A probability: a finite number in 0..=1.
+fn parse_rate(text: &str) -> Result<f64, String> {
+    let rate: f64 = text.trim().parse().map_err(|e| format!("{e}"))?;
+    match (0.0..=1.0).contains(&rate) {
+        true => Ok(rate),
+        false => Err(format!("{rate} is not a probability in 0..=1")),
+    }
+}
+
+/// A stall length: a finite number of milliseconds, not negative.
+fn parse_delay_ms(text: &str) -> Result<f64, String> {
+    let ms: f64 = text.trim().parse().map_err(|e| format!("{e}"))?;
+    match ms.is_finite() && ms >= 0.0 {
+        true => Ok(ms),
+        false => Err(format!("{ms} is not a finite number of ms >= 0")),
+    }
 }
 
 fn parse_slow(text: &str) -> Result<SlowActuator, String> {
@@ -81,22 +112,39 @@ fn parse_slow(text: &str) -> Result<SlowActuator, String> {
     })
 }
 
-/// Runs `pcr emulate` until killed (or, natively, until the board stops).
+/// Signals that stop `pcr emulate` cleanly (what a shell, a CI runner or a test
+/// harness sends).
+const STOP_SIGNALS: [i32; 3] = [SIGTERM, SIGINT, SIGHUP];
+/// How often the board and the signals are looked at while the emulator runs.
+const WATCH_PERIOD: Duration = Duration::from_millis(20);
+
+/// Runs `pcr emulate` until a stop signal (exit 0) or until the board stops by
+/// itself (exit 1).
 pub fn run_emulator(args: &EmulateArgs) -> Result<Outcome, CliError> {
+    // Before any pty or child exists: from here on a stop signal is a clean stop.
+    let mut signals = Signals::new(STOP_SIGNALS)
+        .map_err(|e| CliError::Usage(format!("cannot watch for stop signals: {e}")))?;
     let config = pcr_config::load(&args.config)?;
     let plant = plant_of(&config)?;
-    let announce = |link: &std::path::Path| {
-        let mut out = std::io::stdout().lock();
-        // The first line is the contract with scripts; flush it before anything else.
-        let _ = writeln!(out, "link: {}", link.display()).and_then(|()| out.flush());
-    };
-    if args.simavr {
-        let options = SimavrOptions::in_firmware_dir(&args.firmware_dir, plant, args.link.clone());
-        let board = SimavrBoard::start(&options).map_err(|e| CliError::Usage(e.to_string()))?;
-        announce(board.link_path());
-        board.wait().map_err(|e| CliError::Usage(e.to_string()))?;
-        return Ok(Outcome::Success);
+    match args.simavr {
+        true => serve_simavr(args, plant, &mut signals),
+        false => serve_native(args, &config, plant, &mut signals),
     }
+}
+
+/// The first line of stdout, the contract with scripts: flushed before anything else.
+fn announce(link: &Path) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "link: {}", link.display()).and_then(|()| out.flush());
+}
+
+/// The native core until a stop signal; the closing line counts what the faults did.
+fn serve_native(
+    args: &EmulateArgs,
+    config: &pcr_config::Config,
+    plant: PlantConfig,
+    signals: &mut Signals,
+) -> Result<Outcome, CliError> {
     let options = EmulatorOptions {
         board: BoardOptions {
             plant,
@@ -107,25 +155,91 @@ pub fn run_emulator(args: &EmulateArgs) -> Result<Outcome, CliError> {
         link: args.link.clone(),
         pacing: Pacing::WallClock,
     };
-    let load_cells = load_cells_of(args, &config)?;
-    run(&options, load_cells, announce).map_err(|e| CliError::Usage(e.to_string()))?;
+    let load_cells = load_cells_of(args, config)?;
+    let emulator = Emulator::start(&options, load_cells).map_err(usage)?;
+    announce(emulator.link_path());
+    let stopped_by = watch(signals, || Ok(emulator.has_stopped()))?;
+    let Some(signal) = stopped_by else {
+        match emulator.wait() {
+            Ok(report) => eprintln!("pcr emulate: the board stopped; {}", summary(&report)),
+            Err(e) => eprintln!("pcr emulate: the board stopped: {e}"),
+        }
+        return Ok(Outcome::Unsuccessful);
+    };
+    let report = emulator.stop().map_err(usage)?;
+    eprintln!("pcr emulate: {signal}: stopped; {}", summary(&report));
     Ok(Outcome::Success)
+}
+
+/// The closing line's counts.
+fn summary(report: &RunReport) -> String {
+    format!(
+        "{} connection(s); bytes to the board: {}; to the host: {}",
+        report.connections, report.to_board, report.to_host
+    )
+}
+
+/// The firmware ELF in simavr until a stop signal, then the host is stopped and reaped.
+fn serve_simavr(
+    args: &EmulateArgs,
+    plant: PlantConfig,
+    signals: &mut Signals,
+) -> Result<Outcome, CliError> {
+    let options = SimavrOptions::in_firmware_dir(&args.firmware_dir, plant, args.link.clone());
+    let mut board = SimavrBoard::start(&options).map_err(usage)?;
+    announce(board.link_path());
+    let stopped_by = watch(signals, || Ok(board.has_exited().map_err(usage)?.is_some()))?;
+    let status = board.stop().map_err(usage)?;
+    match stopped_by {
+        Some(signal) => {
+            eprintln!("pcr emulate: {signal}: stopped the simavr host ({status})");
+            Ok(Outcome::Success)
+        }
+        None => {
+            eprintln!("pcr emulate: the simavr host stopped by itself ({status})");
+            Ok(Outcome::Unsuccessful)
+        }
+    }
+}
+
+/// Blocks until a stop signal arrives (its name) or `ended` says the board has
+/// stopped by itself (None).
+fn watch(
+    signals: &mut Signals,
+    mut ended: impl FnMut() -> Result<bool, CliError>,
+) -> Result<Option<&'static str>, CliError> {
+    let name = |signal| signal_hook::low_level::signal_name(signal).unwrap_or("signal");
+    loop {
+        if let Some(signal) = signals.pending().next() {
+            return Ok(Some(name(signal)));
+        }
+        if ended()? {
+            // A Ctrl-C reaches the simavr host too: it may end just before our signal is seen.
+            return Ok(signals.pending().next().map(name));
+        }
+        std::thread::sleep(WATCH_PERIOD);
+    }
+}
+
+fn usage(error: impl std::fmt::Display) -> CliError {
+    CliError::Usage(error.to_string())
 }
 
 /// The shipped L12 plant, with the jaws wired as the config's gripper when it has one.
 fn plant_of(config: &pcr_config::Config) -> Result<PlantConfig, CliError> {
     let plant = match &config.session {
-        Some(session) => pcrd::emulate::plant_for(&session.teleop.gripper),
-        None => PlantConfig::shipped().map_err(pcrd::emulate::EmulateError::from),
+        Some(session) => pcr_board::emulate::plant_for(&session.teleop.gripper),
+        None => PlantConfig::shipped().map_err(pcr_board::emulate::EmulateError::from),
     };
-    plant.map_err(|e| CliError::Usage(e.to_string()))
+    plant.map_err(usage)
 }
 
 fn faults_of(args: &EmulateArgs) -> FaultOptions {
     let line = LineFaults {
         drop_rate: args.drop_rate,
         corrupt_rate: args.corrupt_rate,
-        ..LineFaults::default()
+        delay_rate: args.delay_rate,
+        delay_ms: args.delay_ms,
     };
     FaultOptions {
         seed: args.fault_seed,
@@ -153,6 +267,6 @@ fn load_cells_of(
         ))
     })?;
     let cells = KinetostaticLoadCells::new(config.robot.params.clone(), Vector6::from(wrench))
-        .map_err(|e| CliError::Usage(e.to_string()))?;
+        .map_err(usage)?;
     Ok(Some(Box::new(cells)))
 }

@@ -192,7 +192,7 @@ impl Daemon {
         let ik = IkThread::spawn(solver).map_err(runtime)?;
         let mut link_section = session.link.clone();
         let emulator = if board == BoardPort::Emulate {
-            let emulator = crate::emulate::start(&session.teleop.gripper, link_section.baud)
+            let emulator = pcr_board::emulate::start(&session.teleop.gripper, link_section.baud)
                 .map_err(runtime)?;
             // The emulator resets the board when the port is first written (DTR): no
             // bootloader to wait for.

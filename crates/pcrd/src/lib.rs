@@ -19,7 +19,6 @@ pub mod app;
 pub mod board_frames;
 pub mod cli;
 pub mod daemon;
-pub mod emulate;
 pub mod ik;
 pub mod link;
 pub mod record;

@@ -918,7 +918,8 @@ mod tests {
         let path =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
         let (_, session) = pcr_config::load_session(path).unwrap();
-        let emulator = crate::emulate::start(&session.teleop.gripper, session.link.baud).unwrap();
+        let emulator =
+            pcr_board::emulate::start(&session.teleop.gripper, session.link.baud).unwrap();
         let mut link_section = session.link.clone();
         link_section.reset_grace_ms = 0;
         let link = Link::start(LinkOptions::new(

@@ -32,7 +32,7 @@ type Samples = Arc<Mutex<Vec<(Instant, Vec<f64>)>>>;
 /// An emulated board on a pty behind `link` whose true rod positions go to the result.
 fn board(link: &Path) -> (Emulator, Samples) {
     let (_, session) = pcr_config::load_session(config()).unwrap();
-    let plant = pcrd::emulate::plant_for(&session.teleop.gripper).unwrap();
+    let plant = pcr_board::emulate::plant_for(&session.teleop.gripper).unwrap();
     let options = EmulatorOptions {
         board: BoardOptions {
             plant,

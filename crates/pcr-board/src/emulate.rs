@@ -1,10 +1,13 @@
-//! `--emulate`: the emulated actuator board (pcr-board: the firmware's own logic against
-//! simulated L12 actuators) in this process, behind a pseudo-terminal that the link opens
-//! like `/dev/ttyACM0`.
+//! The emulated board wired for a pcr-teleop robot: the shipped L12 plant with its jaws
+//! driven by the cables the configuration's `[teleop.gripper]` names. `pcrd --emulate`
+//! runs it in-process behind a pseudo-terminal that the link opens like `/dev/ttyACM0`;
+//! `pcr emulate` runs the same plant natively or in simavr. It lives with the board (not
+//! the daemon) so that every user of the emulator wires the jaws the same way.
 
-use pcr_board::{
-    BoardOptions, Emulator, EmulatorOptions, FaultOptions, JawConfig, Pacing, PlantConfig, RunError,
-};
+use crate::faults::FaultOptions;
+use crate::plant::{JawConfig, PlantConfig};
+use crate::run::{Emulator, EmulatorOptions, Pacing, RunError};
+use crate::BoardOptions;
 use pcr_teleop::gripper::GripperSettings;
 use pcr_teleop::ik::LEGS;
 
