@@ -55,3 +55,23 @@ pub fn start(gripper: &GripperSettings, baud: u32) -> Result<Emulator, EmulateEr
     };
     Ok(Emulator::start(&options, None)?)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_jaws_take_the_cables_after_the_legs_through_the_legs_the_gripper_names() {
+        let gripper: GripperSettings =
+            toml::from_str("pulley_diameter_mm = [6.0, 7.5]\ncable_legs = [4, 1, 2, 5]").unwrap();
+        let plant = plant_for(&gripper).unwrap();
+        let jaw = |cable_a, leg_a, leg_b, pulley_diameter_mm| JawConfig {
+            cable_a,
+            cable_b: cable_a + 1,
+            leg_a: Some(leg_a),
+            leg_b: Some(leg_b),
+            pulley_diameter_mm,
+        };
+        assert_eq!(plant.jaws, vec![jaw(6, 4, 1, 6.0), jaw(8, 2, 5, 7.5)]);
+    }
+}

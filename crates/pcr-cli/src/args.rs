@@ -6,6 +6,8 @@ use std::path::PathBuf;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use serde::Deserialize;
 
+use pcr_teleop::settings::GateSettings;
+
 use crate::report::{print_human, Report};
 use crate::session::Session;
 use crate::{CliError, Outcome};
@@ -80,6 +82,51 @@ struct BatchLine {
     tau_n: Option<Vec<f64>>,
 }
 
+/// A request that cannot be solved as given (bad input, exit 2): the argument it is
+/// about, when there is one, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RequestError {
+    /// The batch key of the argument (`q_mm`, `pose`, `wrench`, `tau_n`); None for a
+    /// combination of arguments.
+    pub key: Option<&'static str>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl RequestError {
+    /// An error about argument `key`.
+    pub fn new(key: &'static str, message: String) -> Self {
+        Self {
+            key: Some(key),
+            message,
+        }
+    }
+
+    /// An error about the combination of arguments.
+    pub fn combination(message: impl Into<String>) -> Self {
+        Self {
+            key: None,
+            message: message.into(),
+        }
+    }
+
+    /// Named as on the command line: `--q-mm: ...`.
+    fn for_flags(&self) -> String {
+        match self.key {
+            Some(key) => format!("--{}: {}", key.replace('_', "-"), self.message),
+            None => self.message.clone(),
+        }
+    }
+
+    /// Named as in a batch line: `q_mm: ...`.
+    fn for_batch(&self) -> String {
+        match self.key {
+            Some(key) => format!("{key}: {}", self.message),
+            None => self.message.clone(),
+        }
+    }
+}
+
 impl Request {
     /// Builds a request from values in the units of the command line.
     fn from_edge_units(
@@ -87,15 +134,18 @@ impl Request {
         pose: Option<&[f64]>,
         wrench: Option<&[f64]>,
         tau_n: Option<&[f64]>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, RequestError> {
         let pose = pose.map(pose_from_mm_deg).transpose()?;
         let wrench = wrench
             .map(|w| fixed::<6>("wrench", w).map(Vector6::from))
             .transpose()?;
-        let finite = |name: &str, values: &[f64]| -> Result<Vec<f64>, String> {
+        let finite = |name: &'static str, values: &[f64]| -> Result<Vec<f64>, RequestError> {
             match values.iter().all(|v| v.is_finite()) {
                 true => Ok(values.to_vec()),
-                false => Err(format!("{name}: every value must be a finite number")),
+                false => Err(RequestError::new(
+                    name,
+                    "every value must be a finite number".into(),
+                )),
             }
         };
         Ok(Self {
@@ -111,7 +161,7 @@ impl Request {
 }
 
 /// `x,y,z` mm and a rotation vector in deg to a pose.
-fn pose_from_mm_deg(values: &[f64]) -> Result<Isometry3<f64>, String> {
+fn pose_from_mm_deg(values: &[f64]) -> Result<Isometry3<f64>, RequestError> {
     let v = fixed::<6>("pose", values)?;
     let rotation = Vector3::new(v[3], v[4], v[5]).map(f64::to_radians);
     Ok(Isometry3::from_parts(
@@ -120,34 +170,42 @@ fn pose_from_mm_deg(values: &[f64]) -> Result<Isometry3<f64>, String> {
     ))
 }
 
-fn fixed<const N: usize>(name: &str, values: &[f64]) -> Result<[f64; N], String> {
+fn fixed<const N: usize>(name: &'static str, values: &[f64]) -> Result<[f64; N], RequestError> {
     let array: [f64; N] = values.try_into().map_err(|_| {
-        format!(
-            "{name}: expected {N} comma-separated numbers, got {}",
-            values.len()
+        RequestError::new(
+            name,
+            format!("expected {N} comma-separated numbers, got {}", values.len()),
         )
     })?;
     match array.iter().all(|v| v.is_finite()) {
         true => Ok(array),
-        false => Err(format!("{name}: every value must be a finite number")),
+        false => Err(RequestError::new(
+            name,
+            "every value must be a finite number".into(),
+        )),
     }
 }
 
 /// Runs `pcr solve`.
 pub fn run_solve(args: &SolveArgs) -> Result<Outcome, CliError> {
     let config = pcr_config::load(&args.config)?;
-    let mut session = Session::new(config.robot.params)?;
+    let strain_limit = config
+        .session
+        .as_ref()
+        .map_or_else(GateSettings::default, |s| s.teleop.gate)
+        .strain_limit;
+    let mut session = Session::new(config.robot.params, strain_limit)?;
     match &args.batch {
         Some(path) => run_batch(&mut session, path),
         None => {
-            let request = Request::from_edge_units(
+            let report = Request::from_edge_units(
                 args.q_mm.as_deref(),
                 args.pose.as_deref(),
                 args.wrench.as_deref(),
                 args.tau_n.as_deref(),
             )
-            .map_err(CliError::Usage)?;
-            let report = session.solve(&request).map_err(CliError::Usage)?;
+            .and_then(|request| session.solve(&request))
+            .map_err(|e| CliError::Usage(e.for_flags()))?;
             let mut out = std::io::stdout().lock();
             match args.json {
                 true => writeln!(out, "{}", report.to_json())?,
@@ -180,25 +238,25 @@ fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, C
             message,
         };
         let parsed: BatchLine = serde_json::from_str(&line).map_err(|e| bad_line(e.to_string()))?;
-        let request = Request::from_edge_units(
+        let report = Request::from_edge_units(
             parsed.q_mm.as_deref(),
             parsed.pose.as_deref(),
             parsed.wrench.as_deref(),
             parsed.tau_n.as_deref(),
         )
-        .map_err(bad_line)?;
-        let report = session.solve(&request).map_err(bad_line)?;
+        .and_then(|request| session.solve(&request))
+        .map_err(|e| bad_line(e.for_batch()))?;
         writeln!(out, "{}", report.to_json())?;
-        if outcome_of(&report) == Outcome::Unsuccessful {
-            outcome = Outcome::Unsuccessful;
-        }
+        outcome = outcome.max(outcome_of(&report));
     }
     Ok(outcome)
 }
 
+/// Success; a converged solution outside a limit; a failed solve.
 fn outcome_of(report: &Report) -> Outcome {
-    match report.converged {
-        true => Outcome::Success,
-        false => Outcome::Unsuccessful,
+    match (report.converged, report.warnings.is_empty()) {
+        (true, true) => Outcome::Success,
+        (true, false) => Outcome::OutsideLimits,
+        (false, _) => Outcome::Unsuccessful,
     }
 }

@@ -9,13 +9,17 @@
 //! - `pcr emulate` runs the emulated actuator board (native, or the ELF in simavr).
 //!
 //! Exit codes: 0 success; 1 the result is a failure (a solve did not converge, a
-//! recording is incomplete or misses ticks: the output says which); 2 bad usage, bad
-//! configuration or unreadable input.
+//! recording is incomplete or misses ticks, the emulated board stopped by itself: the
+//! output says which); 2 bad usage, bad configuration or unreadable input (including a
+//! number the robot cannot take, e.g. `--q-mm 1e9,...`); 3 a solve converged to a
+//! solution outside an actuator's stroke or over the strain limit (warnings say which
+//! leg, by how much).
 
 mod args;
 mod bench;
 mod calibrate;
 mod emulate;
+mod limits;
 mod record;
 mod report;
 mod session;
@@ -29,12 +33,19 @@ use clap::{Parser, Subcommand};
 const EXIT_UNSUCCESSFUL: u8 = 1;
 /// Exit code for bad usage, configuration or input.
 const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code for a solve that converged outside a stroke or over the strain limit.
+const EXIT_OUTSIDE_LIMITS: u8 = 3;
 
 #[derive(Debug, Parser)]
 #[command(
     name = "pcr",
     version,
-    about = "Kinetostatics, benchmarks and tools for parallel continuum robots"
+    about = "Kinetostatics, benchmarks and tools for parallel continuum robots",
+    after_help = "Exit codes: 0 success; 1 a failed result (a solve did not converge, a \
+                  recording is incomplete, the emulated board stopped by itself); 2 bad \
+                  usage, configuration or input (a number the robot cannot take, e.g. \
+                  --q-mm 1e9,...); 3 a solve converged outside an actuator's stroke or over \
+                  the strain limit (warnings name the leg and by how much)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -67,6 +78,7 @@ fn main() -> ExitCode {
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
         Ok(Outcome::Unsuccessful) => ExitCode::from(EXIT_UNSUCCESSFUL),
+        Ok(Outcome::OutsideLimits) => ExitCode::from(EXIT_OUTSIDE_LIMITS),
         Err(error) => {
             eprintln!("pcr: {error}");
             ExitCode::from(EXIT_BAD_INPUT)
@@ -74,11 +86,15 @@ fn main() -> ExitCode {
     }
 }
 
-/// How a command ended when it did not hit an input error.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How a command ended when it did not hit an input error, from best to worst (a batch
+/// ends with its worst line's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Outcome {
-    /// Everything converged.
+    /// Everything converged within its limits.
     Success,
+    /// A solve converged to a solution outside a stroke or over the strain limit; the
+    /// warnings were printed.
+    OutsideLimits,
     /// The command ran but its result is a failure that was printed: a solve that did
     /// not converge, a recording that is incomplete or misses ticks.
     Unsuccessful,

@@ -33,9 +33,17 @@ pub struct Report {
     pub strain: Option<Vec<f64>>,
     /// Largest of `strain`.
     pub max_strain: Option<f64>,
+    /// The strain limit the solution is checked against: the config's
+    /// `[teleop.gate] strain_limit`, or the seed's 0.025 for a robot-only file.
+    pub strain_limit: f64,
+    /// Whether `max_strain` is within `strain_limit`.
+    pub within_strain_limit: Option<bool>,
     /// Whether every leg's `q` lies inside its actuator's stroke (the model itself does not
     /// limit `q`; the daemon's gate does).
     pub within_stroke: Option<bool>,
+    /// One sentence per leg outside its stroke or over the strain limit, by how much
+    /// (exit 3 when there is any); empty otherwise.
+    pub warnings: Vec<String>,
     /// The kinetostatic matrices at the solution, when they could be computed.
     pub matrices: Option<MatricesReport>,
 }
@@ -111,6 +119,9 @@ pub fn print_human(out: &mut impl Write, robot: &str, report: &Report) -> std::i
         "{robot}: {} {} after {} iterations (residual {:.2e} of tolerance)",
         report.formulation, report.status, report.iterations, report.residual_norm
     )?;
+    for warning in &report.warnings {
+        writeln!(out, "  warning: {warning}")?;
+    }
     let (Some(pose), Some(q), Some(tau), Some(w), Some(strain)) = (
         &report.pose,
         &report.q_m,

@@ -9,13 +9,18 @@ use pcr_model::{
     SolverOptions,
 };
 
-use crate::args::Request;
+use crate::args::{Request, RequestError};
+use crate::limits::{Domain, Limits};
 use crate::report::{MatricesReport, PoseReport, Report};
 use crate::CliError;
 
 /// Solvers and warm-start state for one robot.
 pub struct Session {
     robot: Robot,
+    /// The numbers the robot can take at all.
+    domain: Domain,
+    /// Strokes and strain limit a solution is checked against.
+    limits: Limits,
     solvers: HashMap<Formulation, Solver>,
     matrices: MatrixWorkspace,
     /// The last converged state, the starting point of the next solve.
@@ -23,10 +28,15 @@ pub struct Session {
 }
 
 impl Session {
-    /// A session for a robot whose parameters were validated by the configuration loader.
-    pub fn new(params: RobotParams) -> Result<Self, CliError> {
+    /// A session for a robot whose parameters were validated by the configuration loader;
+    /// solutions are checked against its strokes and `strain_limit`.
+    pub fn new(params: RobotParams, strain_limit: f64) -> Result<Self, CliError> {
+        let domain = Domain::of(&params);
+        let limits = Limits::new(&params, strain_limit);
         let robot = Robot::new(params).map_err(|e| CliError::Usage(e.to_string()))?;
         Ok(Self {
+            domain,
+            limits,
             matrices: MatrixWorkspace::new(robot.clone()),
             robot,
             solvers: HashMap::new(),
@@ -37,11 +47,13 @@ impl Session {
     /// Solves one request, warm-started from the previous converged solution (the first
     /// one, and any whose warm start fails, cold: by the model's homotopy from the
     /// unloaded reference state). `Err` means
-    /// the request itself is malformed (wrong number of values, an impossible combination
-    /// of knowns); a solve that does not converge is an `Ok` report with `converged: false`.
-    pub fn solve(&mut self, request: &Request) -> Result<Report, String> {
+    /// the request itself is malformed (wrong number of values, a number the robot cannot
+    /// take, an impossible combination of knowns); a solve that does not converge is an
+    /// `Ok` report with `converged: false`, one outside a limit has `warnings`.
+    pub fn solve(&mut self, request: &Request) -> Result<Report, RequestError> {
         let formulation = formulation_of(request)?;
         self.check_lengths(request)?;
+        self.domain.check(request)?;
         let mut state = match &self.state {
             Some(previous) => previous.clone(),
             None => self.robot.straight_guess(self.robot.reference_pose(), &[]),
@@ -68,18 +80,18 @@ impl Session {
                 self.state = Some(state);
                 report
             }
-            Err(error) => failed_report(formulation, error.kind, &error.stats),
+            Err(error) => failed_report(formulation, error.kind, &error.stats, &self.limits),
         })
     }
 
     /// Every per-leg list has one value per leg.
-    fn check_lengths(&self, request: &Request) -> Result<(), String> {
+    fn check_lengths(&self, request: &Request) -> Result<(), RequestError> {
         let n = self.robot.leg_count();
         for (name, values) in [("q_mm", &request.q_m), ("tau_n", &request.tau_n)] {
             if let Some(values) = values.as_ref().filter(|v| v.len() != n) {
-                return Err(format!(
-                    "{name}: expected {n} values (one per leg), got {}",
-                    values.len()
+                return Err(RequestError::new(
+                    name,
+                    format!("expected {n} values (one per leg), got {}", values.len()),
                 ));
             }
         }
@@ -94,6 +106,7 @@ impl Session {
     ) -> Report {
         let strain = self.robot.strains(state);
         let max_strain = strain.iter().copied().fold(0.0, f64::max);
+        let warnings = self.limits.warnings(state, &strain);
         let w = state.wrench;
         Report {
             formulation: formulation_name(formulation),
@@ -107,7 +120,10 @@ impl Session {
             wrench: Some([w[0], w[1], w[2], w[3], w[4], w[5]]),
             strain: Some(strain),
             max_strain: Some(max_strain),
+            strain_limit: self.limits.strain_limit,
+            within_strain_limit: Some(max_strain <= self.limits.strain_limit),
             within_stroke: Some(self.within_stroke(state)),
+            warnings,
             matrices: self
                 .matrices
                 .compute(state)
@@ -124,7 +140,12 @@ impl Session {
     }
 }
 
-fn failed_report(formulation: Formulation, kind: FailureKind, stats: &SolveStats) -> Report {
+fn failed_report(
+    formulation: Formulation,
+    kind: FailureKind,
+    stats: &SolveStats,
+    limits: &Limits,
+) -> Report {
     Report {
         formulation: formulation_name(formulation),
         converged: false,
@@ -143,13 +164,16 @@ fn failed_report(formulation: Formulation, kind: FailureKind, stats: &SolveStats
         wrench: None,
         strain: None,
         max_strain: None,
+        strain_limit: limits.strain_limit,
+        within_strain_limit: None,
         within_stroke: None,
+        warnings: Vec::new(),
         matrices: None,
     }
 }
 
 /// Which formulation the given knowns call for (Table 3.3).
-fn formulation_of(request: &Request) -> Result<Formulation, String> {
+fn formulation_of(request: &Request) -> Result<Formulation, RequestError> {
     let known = (
         request.pose.is_some(),
         request.q_m.is_some(),
@@ -163,16 +187,23 @@ fn formulation_of(request: &Request) -> Result<Formulation, String> {
         (true, false, true) => Formulation::DeflectionGTau,
         (false, false, true) => Formulation::ForceTauW,
         (false, false, false) => {
-            return Err("give --q-mm, --pose or --tau-n (or two of them)".into())
+            return Err(RequestError::combination(
+                "give --q-mm, --pose or --tau-n (or two of them)",
+            ))
         }
         (true, true, true) => {
-            return Err("pose, q and tau together over-determine the problem".into())
+            return Err(RequestError::combination(
+                "pose, q and tau together over-determine the problem",
+            ))
         }
     };
     if wrench_is_output(formulation) && request.wrench.is_some() {
-        return Err(format!(
-            "the wrench is an output of {}: do not give it",
-            formulation_name(formulation)
+        return Err(RequestError::new(
+            "wrench",
+            format!(
+                "the wrench is an output of {}: do not give it",
+                formulation_name(formulation)
+            ),
         ));
     }
     Ok(formulation)

@@ -167,6 +167,7 @@ fn a_pose_beyond_the_stroke_is_solved_but_flagged() {
         "0,0,60,0,0,0",
         "--json",
     ]);
+    assert_eq!(out.status.code(), Some(3), "outside the stroke: exit 3");
     let json = json_of(&out);
     assert_eq!(json["converged"], true, "{json}");
     assert_eq!(json["within_stroke"], false);
@@ -405,4 +406,162 @@ fn force_controlled_forward_returns_a_lifted_member_of_its_family() {
         (p[2] - p_loaded[2] - d).abs() < 1e-8,
         "{p:?} vs {p_loaded:?}, d {d}"
     );
+}
+
+#[test]
+fn a_solution_outside_the_stroke_and_over_the_strain_limit_warns_and_exits_3() {
+    // Leg 1 pushed 12 mm on the gripper PCR (stroke +-5 mm): the model converges, but
+    // the leg is 7 mm past its stroke and bent to about 3 % (limit 2.5 %).
+    let args = [
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        "12,0,0,0,0,0",
+    ];
+    let text = pcr(&args);
+    assert_eq!(text.status.code(), Some(3), "{text:?}");
+    let stdout = String::from_utf8_lossy(&text.stdout);
+    assert!(stdout.contains("F_qw converged"), "{stdout}");
+    assert!(
+        stdout.contains(
+            "warning: leg 1: q = 12.000 mm is 7.000 mm outside its stroke [-5.000, 5.000] mm"
+        ),
+        "{stdout}"
+    );
+    let strain_warning = stdout
+        .lines()
+        .find(|l| l.contains("warning: leg 1: strain"))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        strain_warning.contains("over the strain limit 2.500 % by"),
+        "{strain_warning}"
+    );
+    assert_eq!(stdout.matches("warning:").count(), 2, "{stdout}");
+
+    let json = pcr(&[&args[..], &["--json"]].concat());
+    assert_eq!(json.status.code(), Some(3));
+    let json = json_of(&json);
+    assert_eq!(json["converged"], true);
+    assert_eq!(json["within_stroke"], false);
+    assert_eq!(json["within_strain_limit"], false);
+    assert_eq!(json["strain_limit"], 0.025);
+    assert_eq!(json["warnings"].as_array().unwrap().len(), 2);
+    let over = json["max_strain"].as_f64().unwrap() - 0.025;
+    assert!(
+        strain_warning.contains(&format!("by {:.3} percentage points", over * 100.0)),
+        "{strain_warning} vs {over}"
+    );
+}
+
+#[test]
+fn a_solution_within_its_limits_has_no_warnings() {
+    let out = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        "5,0,0,0,0,0",
+        "--json",
+    ]);
+    assert_success(&out);
+    let json = json_of(&out);
+    assert_eq!(json["within_stroke"], true);
+    assert_eq!(json["within_strain_limit"], true);
+    assert_eq!(json["warnings"].as_array().unwrap().len(), 0);
+}
+
+#[test]
+fn numbers_the_robot_cannot_take_are_bad_input_naming_the_argument() {
+    for (flag, value, expected) in [
+        (
+            "--q-mm",
+            "1e9,0,0,0,0,0",
+            "--q-mm: leg 1: 1000000000 mm is outside",
+        ),
+        (
+            "--q-mm",
+            "0,0,-42,0,0,0",
+            "--q-mm: leg 3: -42 mm is outside",
+        ),
+        (
+            "--q-mm",
+            "0,0,0,0,0,NaN",
+            "--q-mm: every value must be a finite number",
+        ),
+        ("--pose", "0,0,1e9,0,0,0", "--pose: the position is"),
+        (
+            "--pose",
+            "0,0,42,0,inf,0",
+            "--pose: every value must be a finite number",
+        ),
+        (
+            "--tau-n",
+            "0,0,0,1e9,0,0",
+            "--tau-n: leg 4: 1000000000 N is not below",
+        ),
+    ] {
+        let out = pcr(&["solve", "--config", "config/gripper-pcr.toml", flag, value]);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {out:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{stderr}");
+    }
+    let wrench = pcr(&[
+        "solve",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--wrench",
+        "0,0,-1e12,0,0,0",
+    ]);
+    assert_eq!(wrench.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&wrench.stderr).contains("--wrench: |F| = 1.000e12 N"));
+}
+
+#[test]
+fn a_batch_exits_with_its_worst_line_and_names_a_bad_number_by_line_and_key() {
+    let dir = std::env::temp_dir().join(format!("pcr-cli-limits-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |name: &str, lines: &[&str]| {
+        let batch = dir.join(name);
+        std::fs::write(&batch, lines.join("\n") + "\n").unwrap();
+        pcr(&[
+            "solve",
+            "--config",
+            "config/gripper-pcr.toml",
+            "--batch",
+            batch.to_str().unwrap(),
+        ])
+    };
+    let home = r#"{"q_mm": [0, 0, 0, 0, 0, 0]}"#;
+    let outside = r#"{"q_mm": [12, 0, 0, 0, 0, 0]}"#;
+    let failing = r#"{"pose": [0, 0, -10, 0, 0, 0]}"#;
+    assert_eq!(
+        run("outside.jsonl", &[home, outside, home]).status.code(),
+        Some(3)
+    );
+    assert_eq!(
+        run("failing.jsonl", &[outside, failing]).status.code(),
+        Some(1)
+    );
+    let bad = run("bad.jsonl", &[home, r#"{"q_mm": [0, 0, 0, 0, 0, 1e9]}"#]);
+    assert_eq!(bad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("bad.jsonl:2: q_mm: leg 6:"), "{stderr}");
+}
+
+#[test]
+fn the_help_documents_the_exit_codes() {
+    let out = pcr(&["--help"]);
+    assert_success(&out);
+    let help = String::from_utf8_lossy(&out.stdout);
+    for code in [
+        "0 success",
+        "1 a failed result",
+        "2 bad",
+        "3 a solve converged outside",
+    ] {
+        assert!(help.contains(code), "{code}: {help}");
+    }
 }
