@@ -4,7 +4,7 @@
 use std::fmt;
 use std::path::PathBuf;
 
-use crate::source::{KeyPath, SourceMap};
+use crate::source::{KeyPath, KeySegment, SourceMap};
 
 /// A place in a configuration file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -103,14 +103,19 @@ pub fn locate(file: &std::path::Path, text: &str, error: KeyError) -> ConfigErro
 
 /// Turns a TOML/serde error into a located [`ConfigError`]: the key comes from the span
 /// (the deepest key there), plus the field name for "missing field" errors, whose span is
-/// the table that lacks it.
+/// the table that lacks it; a duplicate key (a file that does not parse) is named by
+/// [`duplicate_key_path`].
 pub fn from_toml(file: &std::path::Path, text: &str, error: &toml::de::Error) -> ConfigError {
     let map = SourceMap::new(text);
-    let offset = error.span().map_or(0, |span| span.start);
+    let span = error.span().unwrap_or(0..0);
+    let offset = span.start;
     let (line, column) = map.line_column(offset);
     let mut key = map.key_path_at(offset);
     if let Some(missing) = quoted_after(error.message(), "missing field ") {
         key = key.child(missing);
+    }
+    if key.0.is_empty() && error.message().contains("duplicate key") {
+        key = duplicate_key_path(text, span);
     }
     ConfigError::Invalid {
         location: Location {
@@ -121,6 +126,30 @@ pub fn from_toml(file: &std::path::Path, text: &str, error: &toml::de::Error) ->
         },
         message: error.message().trim().to_owned(),
     }
+}
+
+/// Placeholder for a duplicated key, so that the rest of the file parses.
+const STAND_IN_KEY: &str = "pcr_config_duplicate_key";
+
+/// The dotted path of the duplicated key at `span` (which covers just its last
+/// segment): the file with that one occurrence renamed parses, so the stand-in's path
+/// there is the duplicate's. A file with further errors falls back to the key alone.
+fn duplicate_key_path(text: &str, span: std::ops::Range<usize>) -> KeyPath {
+    let (Some(before), Some(written), Some(after)) = (
+        text.get(..span.start),
+        text.get(span.clone()),
+        text.get(span.end..),
+    ) else {
+        return KeyPath::default();
+    };
+    let name = written.trim_matches(|c| c == '"' || c == '\'');
+    let renamed = format!("{before}{STAND_IN_KEY}{after}");
+    let mut path = SourceMap::new(&renamed).key_path_at(span.start);
+    match path.0.last_mut() {
+        Some(KeySegment::Key(last)) if last == STAND_IN_KEY => *last = name.to_owned(),
+        _ => path = KeyPath::parse(name),
+    }
+    path
 }
 
 /// The text between backticks right after `prefix` in `message`.

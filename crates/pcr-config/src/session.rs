@@ -309,14 +309,19 @@ pub enum LogFormat {
     Json,
 }
 
-/// The daemon's sections, validated, with the gamepad mapping file loaded.
+/// The daemon's sections, validated. The gamepad mapping file is read only when a
+/// session's input needs it ([`Session::load_gamepad`]): a scripted session runs
+/// without it.
 #[derive(Debug, Clone)]
 pub struct Session {
     /// The teleoperation core's settings.
     pub teleop: TeleopSettings,
     /// Input devices.
     pub input: InputSection,
-    /// The gamepad mapping, when `input.gamepad_mapping` names one.
+    /// The file `input.gamepad_mapping` names, relative to the configuration's directory.
+    pub gamepad_mapping_file: Option<PathBuf>,
+    /// The gamepad mapping once [`Session::load_gamepad`] has read it; None before and
+    /// when the configuration names no mapping file.
     pub gamepad: Option<GamepadMapping>,
     /// The serial link.
     pub link: LinkSection,
@@ -387,8 +392,9 @@ fn join(section: &str, rest: &str) -> String {
 }
 
 impl SessionSections {
-    /// Validates every section and loads the gamepad mapping relative to `path`.
-    /// A file without `[teleop]` describes only a robot: `None`.
+    /// Validates every section and resolves the gamepad mapping file relative to `path`
+    /// (read later, by [`Session::load_gamepad`]). A file without `[teleop]` describes
+    /// only a robot: `None`.
     pub(crate) fn into_session(
         self,
         path: &Path,
@@ -450,20 +456,30 @@ impl SessionSections {
         }
         .check()
         .map_err(located)?;
-        let gamepad = match &input.gamepad_mapping {
-            Some(file) => Some(load_gamepad_mapping(relative_to(path, file))?),
-            None => None,
-        };
+        let gamepad_mapping_file = input.gamepad_mapping.as_ref().map(|f| relative_to(path, f));
         Ok(Some(Session {
             teleop,
             input,
-            gamepad,
+            gamepad_mapping_file,
+            gamepad: None,
             link,
             board,
             log: self.log.unwrap_or_default(),
             record,
             live_view,
         }))
+    }
+}
+
+impl Session {
+    /// Reads and validates the gamepad mapping file into [`Session::gamepad`], for a
+    /// session whose input is the gamepad (live or replayed); leaves it None when the
+    /// configuration names no file. An error names the mapping file, line and key.
+    pub fn load_gamepad(&mut self) -> Result<(), ConfigError> {
+        if let Some(file) = &self.gamepad_mapping_file {
+            self.gamepad = Some(load_gamepad_mapping(file)?);
+        }
+        Ok(())
     }
 }
 
@@ -504,8 +520,25 @@ pub fn load_timeline(path: impl AsRef<Path>) -> Result<Timeline, ConfigError> {
     let text = read(path)?;
     let timeline: Timeline =
         toml::from_str(&text).map_err(|e| error::from_toml(path, &text, &e))?;
-    timeline
-        .validate()
-        .map_err(|e| error::locate(path, &text, settings_key_error(&text, "", &[""], &e)))?;
+    timeline.validate().map_err(|e| {
+        let located = match (e.key.strip_prefix("step"), failing_step(&timeline)) {
+            (Some(rest), Some(index)) => KeyError::new(&format!("step[{index}]{rest}"), e.problem),
+            _ => settings_key_error(&text, "", &[""], &e),
+        };
+        error::locate(path, &text, located)
+    })?;
     Ok(timeline)
+}
+
+/// The step a timeline's `validate()` error is about: the first one whose inclusion
+/// makes the timeline invalid (the steps are checked in order, each against the one
+/// before), None when every step is valid (the error is then about `end_s`).
+fn failing_step(timeline: &Timeline) -> Option<usize> {
+    (0..timeline.steps.len()).find(|&last| {
+        let prefix = Timeline {
+            end_s: f64::MAX,
+            steps: timeline.steps[..=last].to_vec(),
+        };
+        prefix.validate().is_err()
+    })
 }

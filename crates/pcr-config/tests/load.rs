@@ -105,6 +105,32 @@ fn an_unknown_key_names_its_line_and_path() {
 }
 
 #[test]
+fn a_duplicate_key_is_named_with_its_table_at_its_second_line() {
+    let text = shipped("gripper-pcr.toml").replacen(
+        "stroke_mm = 10.0",
+        "stroke_mm = 10.0\nstroke_mm = 11.0",
+        1,
+    );
+    let (line, key, message) = error_of(&text);
+    assert_eq!(key, "robot.actuation.stroke_mm", "{message}");
+    assert_eq!(line, line_of(&text, "stroke_mm = 11.0"));
+    assert!(message.contains("duplicate key"), "{message}");
+}
+
+#[test]
+fn a_duplicate_table_and_a_duplicate_in_an_inline_table_are_named() {
+    let robot = shipped("gripper-pcr.toml");
+    let twice = format!("{robot}\n[robot.actuation]\nstroke_mm = 10.0\n");
+    let (line, key, _) = error_of(&twice);
+    assert_eq!(key, "robot.actuation");
+    assert_eq!(line, robot.matches('\n').count() + 2);
+    let inline = format!("{robot}\n[extra]\nx = 1\ny = {{ a = 1, b = 2, a = 3 }}\n");
+    let (line, key, _) = error_of(&inline);
+    assert_eq!(key, "extra.y.a");
+    assert_eq!(line, robot.matches('\n').count() + 4);
+}
+
+#[test]
 fn an_unknown_section_is_an_error() {
     let text = format!("{}\n[robto]\nx = 1\n", shipped("gripper-pcr.toml"));
     let (line, key, _) = error_of(&text);

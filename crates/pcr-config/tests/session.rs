@@ -19,7 +19,74 @@ fn the_gripper_session_loads_with_every_section() {
     assert_eq!(session.board.actuators.len(), 10);
     assert_eq!(session.link.baud, 115_200);
     assert_eq!(session.log.format, LogFormat::Text);
+    assert_eq!(
+        session.gamepad_mapping_file,
+        Some(config_dir().join("gamepad-xbox-analog.toml"))
+    );
+    assert!(
+        session.gamepad.is_none(),
+        "read only when the input needs it"
+    );
+    let mut session = session;
+    session.load_gamepad().unwrap();
     assert!(session.gamepad.is_some(), "the mapping file was loaded");
+}
+
+#[test]
+fn a_session_loads_without_the_mapping_file_it_names_until_the_gamepad_needs_it() {
+    let dir = std::env::temp_dir().join(format!("pcr-config-nopad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("session.toml");
+    std::fs::write(&config, gripper()).unwrap();
+    let (_, mut session) = load_session(&config).expect("a script session needs no mapping");
+    let err = session.load_gamepad().unwrap_err();
+    assert!(
+        matches!(&err, pcr_config::ConfigError::Read { file, .. }
+            if *file == dir.join("gamepad-xbox-analog.toml")),
+        "{err}"
+    );
+}
+
+/// The error of the script `text`: file, line and key.
+fn script_error(name: &str, text: &str) -> (usize, String, String) {
+    let dir = std::env::temp_dir().join(format!("pcr-config-script-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(name);
+    std::fs::write(&file, text).unwrap();
+    let err = load_timeline(&file).unwrap_err();
+    let location = err.location().unwrap_or_else(|| panic!("{err}"));
+    assert_eq!(location.file, file);
+    (location.line, location.key.clone(), err.to_string())
+}
+
+#[test]
+fn a_bad_script_step_is_reported_at_its_own_line() {
+    let demo = std::fs::read_to_string(config_dir().join("demo-session.toml")).unwrap();
+    // The fifth step (index 4) starts before the fourth.
+    let early = demo.replacen("at_s = 4.0\n", "at_s = 3.0\n", 1);
+    let (line, key, message) = script_error("early.toml", &early);
+    assert_eq!(key, "step[4].at_s", "{message}");
+    assert_eq!(line, line_of(&early, "at_s = 3.0\n"), "{message}");
+    // A number that is not finite: the step's own [[step]] header.
+    let nan = demo.replacen(
+        "linear_mm_s = [0.0, 0.0, 2.0]",
+        "linear_mm_s = [0.0, nan, 2.0]",
+        1,
+    );
+    let (line, key, message) = script_error("nan.toml", &nan);
+    assert_eq!(key, "step[4]", "{message}");
+    let nan_line = line_of(&nan, "nan, 2.0");
+    let header = nan
+        .lines()
+        .take(nan_line)
+        .enumerate()
+        .filter(|(_, l)| *l == "[[step]]");
+    assert_eq!(line, header.last().unwrap().0 + 1, "{message}");
+    // An end before the last step is the end's.
+    let short = demo.replacen("end_s = 30.0", "end_s = 1.0", 1);
+    let (line, key, _) = script_error("short.toml", &short);
+    assert_eq!(key, "end_s");
+    assert_eq!(line, line_of(&short, "end_s = 1.0"));
 }
 
 #[test]
@@ -120,7 +187,8 @@ fn an_error_in_the_gamepad_mapping_file_names_that_file() {
         .replace("deadzone = 0.15", "deadzone = 0.99");
     std::fs::write(dir.join("pad.toml"), &mapping).unwrap();
     let text = gripper().replace("gamepad-xbox-analog.toml", "pad.toml");
-    let err = parse(&dir.join("session.toml"), &text).unwrap_err();
+    let config = parse(&dir.join("session.toml"), &text).unwrap();
+    let err = config.session.unwrap().load_gamepad().unwrap_err();
     let location = err.location().unwrap();
     assert_eq!(location.file, dir.join("pad.toml"));
     assert_eq!(location.key, "deadzone");

@@ -98,7 +98,11 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
     };
     let replays_gamepad =
         matches!(&timed, Some(TimedInput::Replay(r)) if r.source == RecordedSource::Gamepad);
-    if (input == InputSpec::Gamepad || replays_gamepad) && session.gamepad.is_none() {
+    let needs_gamepad = input == InputSpec::Gamepad || replays_gamepad;
+    if needs_gamepad {
+        session.load_gamepad()?;
+    }
+    if needs_gamepad && session.gamepad.is_none() {
         return Err(AppError::Config(format!(
             "{}: key `input.gamepad_mapping`: the gamepad input needs a mapping file",
             args.config.display()

@@ -205,6 +205,40 @@ fn dangerous_configs_exit_2_naming_file_line_and_key() {
 }
 
 #[test]
+fn a_script_session_needs_no_gamepad_mapping_file_a_gamepad_session_does() {
+    // The shipped session next to no mapping file: only the gamepad input needs it.
+    let dir = std::env::temp_dir().join(format!("pcrd-cli-nopad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("gripper-pcr.toml");
+    std::fs::write(&config, gripper()).unwrap();
+    let demo = format!("script:{}", path(&config_dir().join("demo-session.toml")));
+    let script = pcrd(&[
+        "--config",
+        path(&config),
+        "--input",
+        &demo,
+        "--check-config",
+    ]);
+    assert_eq!(
+        script.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&script.stderr)
+    );
+    let gamepad = pcrd(&[
+        "--config",
+        path(&config),
+        "--input",
+        "gamepad",
+        "--check-config",
+    ]);
+    assert_eq!(gamepad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&gamepad.stderr);
+    let missing = dir.join("gamepad-xbox-analog.toml");
+    assert!(stderr.contains(path(&missing)), "{stderr}");
+}
+
+#[test]
 fn a_bad_command_line_exits_2() {
     let gripper = config_dir().join("gripper-pcr.toml");
     let out = pcrd(&["--config", path(&gripper), "--input", "joystick"]);
