@@ -57,7 +57,8 @@ pub struct EmulateArgs {
     /// bytes wait behind it (order is kept).
     #[arg(long, default_value_t = 0.0, value_parser = parse_rate, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub delay_rate: f64,
-    /// Length of one stall, ms (finite, >= 0).
+    /// Length of one stall, ms (finite, >= 0). A rate times this above the time of a
+    /// byte on the line (87 us at 115200 baud) makes the line fall ever further behind.
     #[arg(long, default_value_t = 0.0, value_parser = parse_delay_ms, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub delay_ms: f64,
     /// Seed of the byte faults (a failing run replays exactly).

@@ -194,17 +194,19 @@ impl Limits {
                 )
             })
         });
-        let over = strain.iter().enumerate().filter_map(|(i, &s)| {
-            (s > self.strain_limit).then(|| {
-                format!(
-                    "leg {}: strain {:.3} % is over the strain limit {:.3} % by {:.3} \
-                     percentage points",
-                    i + 1,
-                    s * 100.0,
-                    self.strain_limit * 100.0,
-                    (s - self.strain_limit) * 100.0
-                )
-            })
+        let over = strain
+            .iter()
+            .enumerate()
+            .filter(|&(_, &s)| s > self.strain_limit);
+        let over = over.map(|(i, &s)| {
+            format!(
+                "leg {}: strain {:.3} % is over the strain limit {:.3} % by {:.3} percentage \
+                 points",
+                i + 1,
+                s * 100.0,
+                self.strain_limit * 100.0,
+                (s - self.strain_limit) * 100.0
+            )
         });
         stroke.chain(over).collect()
     }

@@ -60,7 +60,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Fit the jaws' pulley diameters from measured jaw angles (seed Sec. 3.8.2).
     CalibrateJaws(calibrate::CalibrateArgs),
-    /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first).
+    /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first)
+    /// until SIGTERM, SIGINT or SIGHUP: then stop it, remove `--link` and exit 0.
     Emulate(emulate::EmulateArgs),
     /// Summarize or recover an MCAP recording of `pcrd`.
     Record(record::RecordArgs),

@@ -441,6 +441,10 @@ fn delays_hold_back_the_bytes_both_ways_and_are_counted() {
     );
     emulator.signal(Signal::SIGTERM);
     assert_eq!(emulator.exit_status().code(), Some(0));
+    assert!(
+        !emulator.link.exists(),
+        "the link is removed with a client on it"
+    );
     let stderr = emulator.stderr();
     let closing = stderr
         .lines()
