@@ -49,7 +49,8 @@ pub struct Args {
     /// Log as JSON lines instead of text (overrides [log] format).
     #[arg(long)]
     pub log_json: bool,
-    /// Validate the configuration (and the script or mapping it names) and exit.
+    /// Validate the configuration (and the script, replay or gamepad mapping its input
+    /// uses) and exit.
     #[arg(long)]
     pub check_config: bool,
 }
