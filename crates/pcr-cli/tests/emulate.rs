@@ -350,7 +350,7 @@ fn simavr_the_host_exits_by_itself_when_pcr_emulate_is_killed() {
     assert!(!emulator.link.exists(), "the host removed the link");
 }
 
-/// `pcr emulate ARGS`, killed if it is still running after a generous while.
+/// `pcr emulate ARGS`, which must exit by itself within a generous while.
 fn run_to_exit(args: &[&str]) -> (Option<i32>, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
         .arg("emulate")
@@ -364,7 +364,12 @@ fn run_to_exit(args: &[&str]) -> (Option<i32>, String) {
     while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(20));
     }
-    let _ = child.kill();
+    if child.try_wait().unwrap().is_none() {
+        // Not reading its stderr: a simavr host it started would hold the pipe open.
+        let _ = child.kill();
+        let _ = child.wait();
+        panic!("pcr emulate {args:?} still runs after 30 s");
+    }
     let status = child.wait().unwrap();
     let mut stderr = String::new();
     child
