@@ -40,6 +40,7 @@ pub fn timeline(text: &str) -> Timeline {
 /// The shipped config prepared for `input` (a script when `timeline` is given).
 pub fn prepared(input: InputSpec, timeline: Option<Timeline>, tick_hz: Option<f64>) -> Prepared {
     let (config, mut session) = pcr_config::load_session(gripper_config()).expect("config loads");
+    session.load_gamepad().expect("the gamepad mapping loads");
     if let Some(hz) = tick_hz {
         session.teleop.tick_hz = hz;
     }
