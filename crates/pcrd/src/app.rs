@@ -99,7 +99,11 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
     };
     let replays_gamepad =
         matches!(&timed, Some(TimedInput::Replay(r)) if r.source == RecordedSource::Gamepad);
-    if (input == InputSpec::Gamepad || replays_gamepad) && session.gamepad.is_none() {
+    let needs_gamepad = input == InputSpec::Gamepad || replays_gamepad;
+    if needs_gamepad {
+        session.load_gamepad()?;
+    }
+    if needs_gamepad && session.gamepad.is_none() {
         return Err(AppError::Config(format!(
             "{}: key `input.gamepad_mapping`: the gamepad input needs a mapping file",
             args.config.display()
@@ -193,7 +197,7 @@ impl Daemon {
         let ik = IkThread::spawn(solver).map_err(runtime)?;
         let mut link_section = session.link.clone();
         let emulator = if board == BoardPort::Emulate {
-            let emulator = crate::emulate::start(&session.teleop.gripper, link_section.baud)
+            let emulator = pcr_board::emulate::start(&session.teleop.gripper, link_section.baud)
                 .map_err(runtime)?;
             // The emulator resets the board when the port is first written (DTR): no
             // bootloader to wait for.

@@ -1,10 +1,13 @@
-//! `--emulate`: the emulated actuator board (pcr-board: the firmware's own logic against
-//! simulated L12 actuators) in this process, behind a pseudo-terminal that the link opens
-//! like `/dev/ttyACM0`.
+//! The emulated board wired for a pcr-teleop robot: the shipped L12 plant with its jaws
+//! driven by the cables the configuration's `[teleop.gripper]` names. `pcrd --emulate`
+//! runs it in-process behind a pseudo-terminal that the link opens like `/dev/ttyACM0`;
+//! `pcr emulate` runs the same plant natively or in simavr. It lives with the board (not
+//! the daemon) so that every user of the emulator wires the jaws the same way.
 
-use pcr_board::{
-    BoardOptions, Emulator, EmulatorOptions, FaultOptions, JawConfig, Pacing, PlantConfig, RunError,
-};
+use crate::faults::FaultOptions;
+use crate::plant::{JawConfig, PlantConfig};
+use crate::run::{Emulator, EmulatorOptions, Pacing, RunError};
+use crate::BoardOptions;
 use pcr_teleop::gripper::GripperSettings;
 use pcr_teleop::ik::LEGS;
 
@@ -51,4 +54,24 @@ pub fn start(gripper: &GripperSettings, baud: u32) -> Result<Emulator, EmulateEr
         pacing: Pacing::WallClock,
     };
     Ok(Emulator::start(&options, None)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_jaws_take_the_cables_after_the_legs_through_the_legs_the_gripper_names() {
+        let gripper: GripperSettings =
+            toml::from_str("pulley_diameter_mm = [6.0, 7.5]\ncable_legs = [4, 1, 2, 5]").unwrap();
+        let plant = plant_for(&gripper).unwrap();
+        let jaw = |cable_a, leg_a, leg_b, pulley_diameter_mm| JawConfig {
+            cable_a,
+            cable_b: cable_a + 1,
+            leg_a: Some(leg_a),
+            leg_b: Some(leg_b),
+            pulley_diameter_mm,
+        };
+        assert_eq!(plant.jaws, vec![jaw(6, 4, 1, 6.0), jaw(8, 2, 5, 7.5)]);
+    }
 }
