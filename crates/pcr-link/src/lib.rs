@@ -1,4 +1,5 @@
-//! The actuator-board wire protocol (COBS frames with CRC, sans-IO codec) and its serial transport.
+//! The actuator-board wire protocol (COBS frames with CRC, sans-IO codec), the host's
+//! sans-IO link session, and a blocking serial transport driving it.
 //!
 //! The specification is `docs/protocol.md`; `docs/protocol-vectors.txt` holds test vectors
 //! shared with the firmware's host tests.
@@ -9,20 +10,28 @@
 //!   [`Frame`]s or counted [`DecodeError`]s.
 //! * [`reset`]: [`ResetDetector`], which tells from received frames that the board reset
 //!   or serves another host session.
-//! * [`session`]: [`fresh_session_id`], the non-zero id a host puts in HELLO.
-//! * [`transport`]: [`BoardLink`], the blocking serial transport (device or pty) with the
-//!   HELLO/READY session handshake, configuration and commands with ACK, and timeouts.
+//! * [`session`]: [`Session`], the one host session state machine (handshake,
+//!   configuration with ACK and retries, loss and reset detection, [`LinkCounters`]), fed
+//!   bytes and time; [`fresh_session_id`].
+//! * [`port`]: opening a serial device, telling a port that can never be a board from
+//!   one that is only absent for now.
+//! * [`transport`]: [`BoardLink`], the blocking serial transport (device or pty) driving a
+//!   [`Session`], for tools and tests.
 
 mod bytes;
 pub mod codec;
 pub mod frame;
 pub mod message;
+pub mod port;
 pub mod reset;
 pub mod session;
 pub mod transport;
 
 pub use codec::{encode, DecodeError, Decoder, DropCounts, Frame};
 pub use message::Message;
+pub use port::{open_port, OpenError};
 pub use reset::{ResetDetector, ResetEvidence};
-pub use session::fresh_session_id;
+pub use session::{
+    fresh_session_id, Configuration, Event, LinkCounters, Session, SessionSettings, SessionState,
+};
 pub use transport::{BoardLink, LinkError, LinkSettings};

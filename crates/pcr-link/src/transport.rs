@@ -1,17 +1,20 @@
-//! Serial transport on top of the codec: opens a serial device or pseudo-terminal, starts a
-//! host session (HELLO with a fresh session id, answered by a READY carrying it; the Mega
-//! resets when the port opens), sends the configuration the board needs before it obeys
-//! SETPOINTS, sends messages with sequence numbers and returns decoded frames with
-//! timeouts. Blocking I/O, for tools and tests; the daemon has its own threads (pcrd).
+//! Blocking serial transport for tools and tests: opens a serial device or pseudo-terminal
+//! and drives a [`Session`] on it from the calling thread (the daemon drives the same
+//! session from its own threads, pcrd). Frames of the session come back from
+//! [`BoardLink::recv`]; commands wait for their ACK.
 
 use std::collections::VecDeque;
 use std::io::{ErrorKind, Read, Write};
 use std::time::{Duration, Instant};
 
-use crate::codec::{encode, Decoder, DropCounts, Frame};
-use crate::frame::{EncodeError, DELIMITER};
-use crate::message::{ActuatorConfig, BoardConfig, ErrorCode, ErrorReply, Hello, Message, Ready};
-use crate::session::fresh_session_id;
+use crate::codec::{DropCounts, Frame};
+use crate::frame::EncodeError;
+use crate::message::{ActuatorConfig, BoardConfig, ErrorCode, Message, Ready};
+use crate::port::{open_port, OpenError};
+use crate::session::{
+    CommandError, Configuration, Event, HandshakeError, LinkCounters, Loss, Retry, SendError,
+    Session, SessionSettings, SessionState, DEFAULT_COMMAND_TRIES,
+};
 
 /// How the link opens and waits.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -26,16 +29,40 @@ pub struct LinkSettings {
     pub hello_interval: Duration,
     /// Give up waiting for READY after this long (from opening).
     pub ready_timeout: Duration,
+    /// Resend a CONFIG frame of [`BoardLink::configure`] after this long without its ACK.
+    pub command_timeout: Duration,
+    /// Tries of each CONFIG frame of [`BoardLink::configure`].
+    pub command_tries: u32,
+    /// No frame at all for this long is a lost link.
+    pub silent_loss: Duration,
 }
 
 impl Default for LinkSettings {
-    /// Real hardware: 115200 baud, 2 s bootloader grace, HELLO every 250 ms, 5 s timeout.
+    /// Real hardware: 115200 baud, 2 s bootloader grace, HELLO every 250 ms, 5 s timeout,
+    /// CONFIG resent after 100 ms (20 tries), lost after 400 ms of silence.
     fn default() -> Self {
+        let session = SessionSettings::default();
         Self {
             baud_rate: 115_200,
-            reset_grace: Duration::from_secs(2),
-            hello_interval: Duration::from_millis(250),
-            ready_timeout: Duration::from_secs(5),
+            reset_grace: session.reset_grace,
+            hello_interval: session.hello_interval,
+            ready_timeout: session.ready_timeout,
+            command_timeout: session.command_timeout,
+            command_tries: DEFAULT_COMMAND_TRIES,
+            silent_loss: session.silent_loss,
+        }
+    }
+}
+
+impl LinkSettings {
+    fn session(&self) -> SessionSettings {
+        SessionSettings {
+            reset_grace: self.reset_grace,
+            hello_interval: self.hello_interval,
+            ready_timeout: self.ready_timeout,
+            command_timeout: self.command_timeout,
+            command_tries: self.command_tries,
+            silent_loss: self.silent_loss,
         }
     }
 }
@@ -44,12 +71,11 @@ impl Default for LinkSettings {
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
     /// The device could not be opened.
-    #[error("cannot open {path}: {source}")]
+    #[error(transparent)]
     Open {
-        /// Device path.
-        path: String,
-        /// Why.
-        source: serialport::Error,
+        /// Why, and whether it is permanent.
+        #[from]
+        source: OpenError,
     },
     /// Reading or writing failed (e.g. the board was unplugged).
     #[error("serial I/O failed: {0}")]
@@ -57,6 +83,12 @@ pub enum LinkError {
     /// No READY for our session within the timeout.
     #[error("no READY for our session from the board within {0:?}")]
     ReadyTimeout(Duration),
+    /// The handshake failed otherwise (a CONFIG never ACKed, a board that does not match).
+    #[error("handshake failed: {0}")]
+    Handshake(HandshakeError),
+    /// The up link went silent.
+    #[error("link lost: {0}")]
+    Lost(Loss),
     /// No ACK or ERROR for a command within the timeout.
     #[error("no answer to frame {seq} within {waited:?}")]
     NoAnswer {
@@ -73,9 +105,22 @@ pub enum LinkError {
         /// The board's reason.
         code: ErrorCode,
     },
+    /// The session could not send the message now.
+    #[error(transparent)]
+    Send(#[from] SendError),
     /// A message could not be encoded.
     #[error(transparent)]
     Encode(#[from] EncodeError),
+}
+
+impl From<HandshakeError> for LinkError {
+    fn from(e: HandshakeError) -> Self {
+        match e {
+            HandshakeError::NoReady { waited, .. } => Self::ReadyTimeout(waited),
+            HandshakeError::Refused { code, .. } => Self::Refused { seq: 0, code },
+            other => Self::Handshake(other),
+        }
+    }
 }
 
 /// How long one read call may block, so deadlines are kept to within this.
@@ -84,180 +129,186 @@ const READ_SLICE: Duration = Duration::from_millis(5);
 /// An open link to one board.
 pub struct BoardLink {
     port: Box<dyn serialport::SerialPort>,
-    decoder: Decoder,
-    next_seq: u16,
-    pending: VecDeque<Frame>,
-    session_id: u32,
+    session: Session,
+    frames: VecDeque<Frame>,
+    answers: VecDeque<Result<(), CommandError>>,
+    ready: Option<Ready>,
+    config_tries: u32,
 }
 
 impl std::fmt::Debug for BoardLink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("BoardLink")
             .field("port", &self.port.name())
-            .field("next_seq", &self.next_seq)
-            .field("session_id", &self.session_id)
-            .field("drops", &self.decoder.drops())
-            .finish()
+            .field("session", &self.session)
+            .finish_non_exhaustive()
     }
 }
 
 impl BoardLink {
-    /// Opens `path` (a serial device or a pty) and starts a session ([`BoardLink::handshake`]).
-    /// The board obeys no SETPOINTS until [`BoardLink::configure`] has run too.
+    /// Opens `path` (a serial device or a pty) and starts a session: after the reset
+    /// grace, HELLO until the READY of a fresh session id. Nothing is configured: the
+    /// board obeys no SETPOINTS until [`BoardLink::configure`] has run too.
     pub fn open(path: &str, settings: &LinkSettings) -> Result<(Self, Ready), LinkError> {
-        let port = serialport::new(path, settings.baud_rate)
-            .timeout(READ_SLICE)
-            .open()
-            .map_err(|source| LinkError::Open {
-                path: path.to_string(),
-                source,
-            })?;
+        let port = open_port(path, settings.baud_rate, READ_SLICE)?;
         let mut link = Self {
             port,
-            decoder: Decoder::new(),
-            next_seq: 0,
-            pending: VecDeque::new(),
-            session_id: 0,
+            session: Session::new(settings.session(), Configuration::default()),
+            frames: VecDeque::new(),
+            answers: VecDeque::new(),
+            ready: None,
+            config_tries: settings.command_tries.max(1),
         };
-        let ready = link.handshake(settings)?;
+        link.session.connect(Instant::now(), true);
+        let ready = link.until_up()?;
         Ok((link, ready))
     }
 
-    /// Starts a new session with a fresh id (also after a detected board reset): listens
-    /// for the reset grace (or until a boot READY), then sends HELLO every
-    /// `hello_interval` until a READY carrying the new id arrives. Frames that arrive
-    /// meanwhile are discarded. The board then needs [`BoardLink::configure`] again.
-    pub fn handshake(&mut self, settings: &LinkSettings) -> Result<Ready, LinkError> {
-        let start = Instant::now();
-        let mut next_hello = start + settings.reset_grace;
-        self.session_id = fresh_session_id();
-        self.pending.clear();
-        self.decoder.reset();
-        loop {
-            let now = Instant::now();
-            if now >= start + settings.ready_timeout {
-                return Err(LinkError::ReadyTimeout(settings.ready_timeout));
-            }
-            if now >= next_hello {
-                // A leading delimiter ends whatever half frame the board may hold.
-                self.port.write_all(&[DELIMITER])?;
-                self.send(&Message::Hello(Hello {
-                    session_id: self.session_id,
-                }))?;
-                next_hello = now + settings.hello_interval;
-            }
-            let wait = next_hello
-                .min(start + settings.ready_timeout)
-                .saturating_duration_since(now);
-            if let Some(Frame {
-                message: Message::Ready(ready),
-                ..
-            }) = self.recv(wait)?
-            {
-                if ready.session_id == self.session_id {
-                    return Ok(ready);
-                }
-                // A boot READY (or another session's): the firmware runs, say HELLO now.
-                next_hello = next_hello.min(Instant::now());
-            }
-        }
+    /// Starts a new session with a fresh id on the open port (no grace). The board then
+    /// needs [`BoardLink::configure`] again.
+    pub fn handshake(&mut self) -> Result<Ready, LinkError> {
+        self.session.connect(Instant::now(), false);
+        self.frames.clear();
+        self.until_up()
     }
 
-    /// The id of the session the last [`BoardLink::handshake`] started (0 before any).
+    /// The id of the session the last handshake started.
     pub fn session_id(&self) -> u32 {
-        self.session_id
+        self.session.session_id()
     }
 
     /// Sends the configuration the board needs in every session before it obeys SETPOINTS:
-    /// CONFIG_BOARD, then one CONFIG_ACTUATOR per actuator, each waiting for its ACK.
+    /// CONFIG_BOARD, then one CONFIG_ACTUATOR per actuator, each ACKed, each resent on its
+    /// own after `timeout` without an answer (the settings' `command_tries` tries).
     pub fn configure(
         &mut self,
         board: BoardConfig,
         actuators: &[ActuatorConfig],
         timeout: Duration,
     ) -> Result<(), LinkError> {
-        self.command(&Message::ConfigBoard(board), timeout)?;
-        for actuator in actuators {
-            self.command(&Message::ConfigActuator(*actuator), timeout)?;
+        let tries = self.config_tries;
+        let commands = Configuration::new(board, actuators, &[]).commands;
+        for command in commands {
+            self.command_with(command, Retry { timeout, tries })?;
         }
         Ok(())
     }
 
     /// Sends `message` with the next sequence number; returns that number.
     pub fn send(&mut self, message: &Message) -> Result<u16, LinkError> {
-        let seq = self.next_seq;
-        let wire = encode(seq, message)?;
-        self.port.write_all(&wire)?;
-        self.next_seq = seq.wrapping_add(1);
+        let seq = self.session.send(message)?;
+        self.flush()?;
         Ok(seq)
     }
 
-    /// The next valid frame from the board, or `None` if none arrived within `timeout`.
-    /// Invalid frames are dropped and counted (see [`BoardLink::drops`]).
+    /// The next frame of the session from the board, or `None` if none arrived within
+    /// `timeout`. Invalid frames are dropped and counted (see [`BoardLink::drops`]).
     pub fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError> {
         let deadline = Instant::now() + timeout;
         loop {
-            if let Some(frame) = self.pending.pop_front() {
+            if let Some(frame) = self.frames.pop_front() {
                 return Ok(Some(frame));
             }
-            self.read_available()?;
-            if self.pending.is_empty() && Instant::now() >= deadline {
+            if Instant::now() >= deadline {
                 return Ok(None);
             }
+            self.step()?;
         }
     }
 
-    /// Sends a command (CONFIG_*, SAVE_CONFIG, FAULT_ACK) and waits for its ACK. Frames that
-    /// arrive meanwhile stay queued for [`BoardLink::recv`].
+    /// Sends a command (CONFIG_*, SAVE_CONFIG, FAULT_ACK) once and waits up to `timeout`
+    /// for its ACK. Frames that arrive meanwhile stay queued for [`BoardLink::recv`].
     pub fn command(&mut self, message: &Message, timeout: Duration) -> Result<(), LinkError> {
-        let seq = self.send(message)?;
-        let deadline = Instant::now() + timeout;
-        let mut unrelated = VecDeque::new();
-        let result = loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let Some(frame) = self.recv(left)? else {
-                break Err(LinkError::NoAnswer {
-                    seq,
-                    waited: timeout,
-                });
-            };
-            match frame.message {
-                Message::Ack(ack) if ack.acked_seq == seq => break Ok(()),
-                Message::Error(ErrorReply {
-                    rejected_seq, code, ..
-                }) if rejected_seq == seq => break Err(LinkError::Refused { seq, code }),
-                _ => unrelated.push_back(frame),
-            }
-        };
-        unrelated.append(&mut self.pending);
-        self.pending = unrelated;
-        result
+        self.command_with(message.clone(), Retry { timeout, tries: 1 })
     }
 
     /// Frames dropped on the way in, by reason.
     pub fn drops(&self) -> DropCounts {
-        self.decoder.drops()
+        self.session.counters().decode_drops
     }
 
-    /// Reads what the port has (blocking at most [`READ_SLICE`]) into the frame queue.
-    fn read_available(&mut self) -> Result<(), LinkError> {
-        let mut buf = [0u8; 512];
-        match self.port.read(&mut buf) {
-            Ok(0) => Ok(()),
-            Ok(n) => {
-                let frames = self.decoder.feed(&buf[..n]).filter_map(Result::ok);
-                self.pending.extend(frames);
-                Ok(())
+    /// Everything the session counted.
+    pub fn counters(&self) -> LinkCounters {
+        self.session.counters()
+    }
+
+    fn command_with(&mut self, message: Message, retry: Retry) -> Result<(), LinkError> {
+        let seq = self.session.command(Instant::now(), message, retry)?;
+        self.flush()?;
+        let waited = retry.timeout * retry.tries;
+        loop {
+            if let Some(answer) = self.answers.pop_front() {
+                return match answer {
+                    Ok(()) => Ok(()),
+                    Err(CommandError::Refused(code)) => Err(LinkError::Refused { seq, code }),
+                    Err(_) => Err(LinkError::NoAnswer { seq, waited }),
+                };
             }
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(())
-            }
-            Err(e) => Err(LinkError::Io(e)),
+            self.step()?;
         }
     }
+
+    fn until_up(&mut self) -> Result<Ready, LinkError> {
+        self.ready = None;
+        loop {
+            if let Some(ready) = self
+                .ready
+                .filter(|_| self.session.state() == SessionState::Up)
+            {
+                return Ok(ready);
+            }
+            self.step()?;
+        }
+    }
+
+    /// One turn: write what the session has, read for at most a slice, feed the session
+    /// the bytes and the time, take its events.
+    fn step(&mut self) -> Result<(), LinkError> {
+        self.flush()?;
+        let mut buf = [0u8; 512];
+        let n = match self.port.read(&mut buf) {
+            Ok(n) => n,
+            Err(e) if is_timeout(&e) => 0,
+            Err(e) => {
+                self.session.disconnected(&e.to_string());
+                return Err(LinkError::Io(e));
+            }
+        };
+        let now = Instant::now();
+        self.session.receive(now, &buf[..n]);
+        self.session.poll(now);
+        self.flush()?;
+        self.take_events()
+    }
+
+    fn flush(&mut self) -> Result<(), LinkError> {
+        while let Some(bytes) = self.session.poll_transmit() {
+            if let Err(e) = self.port.write_all(&bytes) {
+                self.session.write_failed();
+                return Err(LinkError::Io(e));
+            }
+        }
+        Ok(())
+    }
+
+    fn take_events(&mut self) -> Result<(), LinkError> {
+        while let Some(event) = self.session.poll_event() {
+            match event {
+                Event::Up { ready, .. } => self.ready = Some(ready),
+                Event::Frame(frame) => self.frames.push_back(frame),
+                Event::CommandDone { outcome, .. } => self.answers.push_back(outcome),
+                Event::SessionEnded { .. } => {}
+                Event::Lost(loss) => return Err(LinkError::Lost(loss)),
+                Event::HandshakeFailed(e) => return Err(e.into()),
+            }
+        }
+        Ok(())
+    }
+}
+
+fn is_timeout(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted
+    )
 }

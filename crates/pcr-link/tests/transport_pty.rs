@@ -35,7 +35,7 @@ fn ready(session_id: u32) -> Message {
     })
 }
 
-fn telemetry_for(seq: u16, targets: &[i32]) -> Message {
+fn telemetry_for(seq: u16, targets: &[i32], session_id: u32) -> Message {
     Message::Telemetry(Telemetry {
         setpoint_seq: seq,
         board_time_ms: 1234,
@@ -56,7 +56,7 @@ fn telemetry_for(seq: u16, targets: &[i32]) -> Message {
             })
             .collect(),
         force_mn: vec![],
-        session_id: 1,
+        session_id,
     })
 }
 
@@ -84,6 +84,7 @@ impl FakeBoard {
             };
             let mut decoder = Decoder::new();
             let mut announced = false;
+            let mut session_id = 0;
             let _ = master.write_all(&[0x1B, 0x55, 0xF0, 0x00, 0x42]); // bootloader noise
             let mut buf = [0u8; 256];
             while !stop_flag.load(Ordering::Relaxed) {
@@ -99,6 +100,7 @@ impl FakeBoard {
                 for frame in frames {
                     match frame.message {
                         Message::Hello(h) if behaviour.answer_hello => {
+                            session_id = h.session_id;
                             reply(&mut master, &ready(h.session_id))
                         }
                         Message::ConfigBoard(_) => reply(
@@ -110,7 +112,7 @@ impl FakeBoard {
                         ),
                         Message::ConfigActuator(_) => {
                             // Telemetry first, so the client must keep it while waiting for its answer.
-                            reply(&mut master, &telemetry_for(0, &[0; 10]));
+                            reply(&mut master, &telemetry_for(0, &[0; 10], session_id));
                             reply(
                                 &mut master,
                                 &Message::Error(ErrorReply {
@@ -120,9 +122,10 @@ impl FakeBoard {
                                 }),
                             );
                         }
-                        Message::Setpoints(sp) => {
-                            reply(&mut master, &telemetry_for(frame.seq, &sp.target_um))
-                        }
+                        Message::Setpoints(sp) => reply(
+                            &mut master,
+                            &telemetry_for(frame.seq, &sp.target_um, session_id),
+                        ),
                         _ => {}
                     }
                 }
@@ -152,6 +155,7 @@ fn fast_settings() -> LinkSettings {
         reset_grace: Duration::from_millis(100),
         hello_interval: Duration::from_millis(100),
         ready_timeout: Duration::from_secs(3),
+        ..LinkSettings::default()
     }
 }
 
