@@ -17,8 +17,9 @@ pub const WATCHDOG_FIRMWARE_MIN_MS: i64 = 20;
 /// PI loop rates the firmware accepts, Hz (CONFIG_BOARD `loop_rate_hz`).
 pub const LOOP_RATE_HZ: (i64, i64) = (50, 1000);
 
-/// Idle TELEMETRY periods the firmware accepts, ms (CONFIG_BOARD `idle_telemetry_ms`);
-/// the daemon further bounds it by its link-loss time.
+/// TELEMETRY periods the firmware accepts, ms (CONFIG_BOARD `idle_telemetry_ms`, the
+/// longest gap between two TELEMETRY frames in any state); the daemon further bounds it
+/// by its telemetry timeout and its link-loss time.
 pub const IDLE_TELEMETRY_MS: (i64, i64) = (10, 10_000);
 
 /// Largest |position| of a calibration point or stroke limit, um: the firmware keeps
@@ -111,6 +112,16 @@ pub const READY_TIMEOUT_MAX_MS: i64 = 30_000;
 /// CONFIG ACK waits, ms: a board answers within a frame time; waiting longer only
 /// delays the reconnect.
 pub const COMMAND_TIMEOUT_MS: (i64, i64) = (10, 5000);
+
+/// Silent-link loss times, ms: a silent link is declared lost within the 0.5 s fault
+/// latch bound, and never before 20 ms (0 would declare every link lost at once).
+pub const SILENT_LOSS_MS: (i64, i64) = (20, 500);
+
+/// TELEMETRY frames the board sends at least per `[teleop] telemetry_timeout_ms`
+/// (`[board] idle_telemetry_ms` is the longest gap between two): so that up to three lost
+/// frames in a row (0.1 % byte corruption loses one TELEMETRY in ten) never latch a
+/// stale-telemetry fault.
+pub const TELEMETRY_PER_TIMEOUT: u64 = 4;
 
 /// Shortest and longest reconnect delays, ms.
 pub const RECONNECT_MS: (i64, i64) = (10, 60_000);

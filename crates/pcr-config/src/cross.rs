@@ -7,7 +7,9 @@ use pcr_teleop::settings::TIMEOUT_MIN_TICKS;
 use pcr_teleop::TeleopSettings;
 
 use crate::board::{ActuatorTuning, BoardSection};
-use crate::bounds::{to_um, BITS_PER_BYTE, TELEMETRY_WIRE_BYTES, WATCHDOG_MAX_MS};
+use crate::bounds::{
+    to_um, BITS_PER_BYTE, TELEMETRY_PER_TIMEOUT, TELEMETRY_WIRE_BYTES, WATCHDOG_MAX_MS,
+};
 use crate::error::KeyError;
 use crate::robot::ActuationSection;
 use crate::session::LinkSection;
@@ -118,48 +120,53 @@ impl Sections<'_> {
         Ok(())
     }
 
-    /// Link loss is declared within the fault latch bound, and an idle board (TELEMETRY
-    /// every `idle_telemetry_ms`) is never taken for a lost one, which would reconnect
-    /// forever.
+    /// The board's TELEMETRY stream (at most `idle_telemetry_ms` between two frames, in
+    /// every state) sends [`TELEMETRY_PER_TIMEOUT`] frames per telemetry timeout, so a few
+    /// lost frames never latch a stale-telemetry fault, and at least two per silent-loss
+    /// time, so an idle board is never taken for a lost link (which would reconnect forever).
     fn check_link_timing(&self) -> Result<(), KeyError> {
-        let ticks = u64::from(self.link.lost_after_silent_ticks);
-        let most = self.teleop.ticks_within_latch();
-        if ticks > most {
-            return Err(KeyError::new(
-                "link.lost_after_silent_ticks",
-                format!(
-                    "{ticks} is not in 1..={most}: that many ticks at {} Hz must declare a \
-                     silent link lost within 0.5 s",
-                    self.teleop.tick_hz
-                ),
-            ));
-        }
-        let silent_ms = ticks as f64 * self.tick_s() * 1e3;
-        let idle = f64::from(self.board.idle_telemetry_ms);
-        if idle >= silent_ms {
+        let idle = u64::from(self.board.idle_telemetry_ms);
+        let silent = self.link.silent_loss_ms;
+        if 2 * idle > silent {
             return Err(KeyError::new(
                 "board.idle_telemetry_ms",
                 format!(
-                    "{idle} ms must be shorter than link.lost_after_silent_ticks worth of \
-                     ticks ({silent_ms} ms): an idle board would be taken for a lost link \
-                     and reconnected forever"
+                    "{idle} ms must be at most half of link.silent_loss_ms ({silent} ms): an \
+                     idle board would be taken for a lost link and reconnected forever"
+                ),
+            ));
+        }
+        let timeout = self.teleop.telemetry_timeout_ms;
+        if idle * TELEMETRY_PER_TIMEOUT > timeout {
+            return Err(KeyError::new(
+                "board.idle_telemetry_ms",
+                format!(
+                    "{idle} ms leaves fewer than {TELEMETRY_PER_TIMEOUT} TELEMETRY per \
+                     teleop.telemetry_timeout_ms = {timeout} ms: a few frames lost on a noisy \
+                     line would latch a stale-telemetry fault"
                 ),
             ));
         }
         Ok(())
     }
 
-    /// The uplink carries one TELEMETRY (with six load cells) per tick.
+    /// The uplink carries the TELEMETRY (with six load cells) of a tick: the answer to its
+    /// SETPOINTS and the stream frames the board sends between two SETPOINTS (at most
+    /// one per `idle_telemetry_ms`), i.e. `tick_hz * (1 + floor(T / idle_telemetry_ms))`.
     fn check_baud(&self) -> Result<(), KeyError> {
-        let needed = TELEMETRY_WIRE_BYTES * BITS_PER_BYTE * self.teleop.tick_hz;
+        let tick_ms = self.tick_s() * 1e3;
+        let stream = (tick_ms / f64::from(self.board.idle_telemetry_ms.max(1))).floor();
+        let frames_hz = self.teleop.tick_hz * (1.0 + stream);
+        let needed = TELEMETRY_WIRE_BYTES * BITS_PER_BYTE * frames_hz;
         let baud = f64::from(self.link.baud);
         if needed > baud {
             return Err(KeyError::new(
                 "link.baud",
                 format!(
-                    "{baud} baud cannot carry one TELEMETRY per tick at {} Hz ({needed} \
-                     baud): telemetry would go stale and the link reconnect forever",
-                    self.teleop.tick_hz
+                    "{baud} baud cannot carry {frames_hz} TELEMETRY a second ({needed} baud: \
+                     one per tick at {} Hz and one every board.idle_telemetry_ms = {} ms \
+                     between): telemetry would go stale and the link reconnect forever",
+                    self.teleop.tick_hz, self.board.idle_telemetry_ms
                 ),
             ));
         }

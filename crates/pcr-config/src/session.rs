@@ -19,7 +19,7 @@ use serde::Deserialize;
 pub use crate::board::{ActuatorTuning, ActuatorWiring, BoardSection, ACTUATORS};
 use crate::bounds::{
     int_in, BAUD, COMMAND_TIMEOUT_MS, FLUSH_INTERVAL_MS, HELLO_INTERVAL_MS, LIVE_VIEW_PORT_MIN,
-    QUEUE_CAPACITY_MAX, READY_TIMEOUT_MAX_MS, RECONNECT_MS, RESET_GRACE_MAX_MS,
+    QUEUE_CAPACITY_MAX, READY_TIMEOUT_MAX_MS, RECONNECT_MS, RESET_GRACE_MAX_MS, SILENT_LOSS_MS,
 };
 use crate::cross::Sections;
 use crate::error::{self, ConfigError, KeyError};
@@ -65,7 +65,9 @@ pub struct LinkSection {
     /// Give up waiting for READY after this long, ms. Default 5000.
     #[serde(default = "default_ready_timeout_ms")]
     pub ready_timeout_ms: u64,
-    /// Wait for each CONFIG ACK this long, ms. Default 500.
+    /// Wait this long for the ACK of a CONFIG frame before resending that frame (and only
+    /// it), ms. Default 100 (a CONFIG and its ACK take under 20 ms at 115200 baud; a
+    /// resend costs nothing but a counted retry, an ACK of an earlier try still counts).
     #[serde(default = "default_command_timeout_ms")]
     pub command_timeout_ms: u64,
     /// First reconnect delay after a loss, ms; doubled after each failure. Default 250.
@@ -74,12 +76,13 @@ pub struct LinkSection {
     /// Longest reconnect delay, ms. Default 4000.
     #[serde(default = "default_reconnect_max_ms")]
     pub reconnect_max_ms: u64,
-    /// Link-loss detection for a port that stays open but goes silent: no frame at all
-    /// from the board for this many ticks means the link is lost. Default 10 (an
-    /// unplugged port is an I/O error, seen at once; stale telemetry, a fault of the
-    /// core, latches after `telemetry_timeout_ms` first).
-    #[serde(default = "default_silent_ticks")]
-    pub lost_after_silent_ticks: u32,
+    /// Link-loss detection for a port that stays open but goes silent: no valid frame at
+    /// all from the board for this long (from the moment the link came up, whether or not
+    /// a frame ever arrives) means the link is lost, ms. Default 400 (an unplugged port is
+    /// an I/O error, seen at once; stale telemetry, a fault of the core, latches after
+    /// `telemetry_timeout_ms` first).
+    #[serde(default = "default_silent_loss_ms")]
+    pub silent_loss_ms: u64,
 }
 
 fn default_baud() -> u32 {
@@ -95,7 +98,7 @@ fn default_ready_timeout_ms() -> u64 {
     5000
 }
 fn default_command_timeout_ms() -> u64 {
-    500
+    100
 }
 fn default_reconnect_min_ms() -> u64 {
     250
@@ -103,8 +106,8 @@ fn default_reconnect_min_ms() -> u64 {
 fn default_reconnect_max_ms() -> u64 {
     4000
 }
-fn default_silent_ticks() -> u32 {
-    10
+fn default_silent_loss_ms() -> u64 {
+    400
 }
 
 impl Default for LinkSection {
@@ -118,7 +121,7 @@ impl Default for LinkSection {
             command_timeout_ms: default_command_timeout_ms(),
             reconnect_min_ms: default_reconnect_min_ms(),
             reconnect_max_ms: default_reconnect_max_ms(),
-            lost_after_silent_ticks: default_silent_ticks(),
+            silent_loss_ms: default_silent_loss_ms(),
         }
     }
 }
@@ -168,10 +171,10 @@ impl LinkSection {
                 "from reconnect_min_ms to 60 s",
             ),
             (
-                "lost_after_silent_ticks",
-                i64::from(self.lost_after_silent_ticks),
-                (1, i64::from(u32::MAX)),
-                "at least one tick",
+                "silent_loss_ms",
+                saturating(self.silent_loss_ms),
+                SILENT_LOSS_MS,
+                "a silent link is declared lost within 0.5 s; 0 would declare every link lost",
             ),
         ];
         for (name, value, range, why) in rules {

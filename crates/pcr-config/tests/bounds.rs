@@ -130,10 +130,13 @@ rule!(loop_rate_leaves_time_for_the_pot_readings:
     "loop_rate_hz = 250" => "loop_rate_hz = 1000";
     "board.loop_rate_hz", "overrun");
 rule!(idle_telemetry_in_the_firmwares_range:
-    "idle_telemetry_ms = 100" => "idle_telemetry_ms = 5";
+    "idle_telemetry_ms = 20" => "idle_telemetry_ms = 5";
     "board.idle_telemetry_ms", "10..=10000");
+rule!(telemetry_streams_several_frames_per_telemetry_timeout:
+    "idle_telemetry_ms = 20" => "idle_telemetry_ms = 40";
+    "board.idle_telemetry_ms", "stale-telemetry");
 rule!(idle_board_is_not_a_lost_link:
-    "idle_telemetry_ms = 100" => "idle_telemetry_ms = 450";
+    "idle_telemetry_ms = 20" => "idle_telemetry_ms = 250";
     "board.idle_telemetry_ms", "reconnected forever");
 
 // [board.leg] / [board.cable]: monitors on, thresholds bounded, firmware ranges.
@@ -223,10 +226,13 @@ rule!(baud_is_a_uart_rate:
     "baud = 115200" => "baud = 5000000";
     "link.baud", "9600..=1000000");
 rule!(silent_link_lost_within_half_a_second:
-    "lost_after_silent_ticks = 10" => "lost_after_silent_ticks = 100";
-    "link.lost_after_silent_ticks", "1..=12");
+    "silent_loss_ms = 400" => "silent_loss_ms = 600";
+    "link.silent_loss_ms", "20..=500");
+rule!(silent_link_detection_cannot_be_switched_off:
+    "silent_loss_ms = 400" => "silent_loss_ms = 0";
+    "link.silent_loss_ms", "20..=500");
 rule!(command_timeout_bounded:
-    "command_timeout_ms = 500" => "command_timeout_ms = 100000";
+    "command_timeout_ms = 100" => "command_timeout_ms = 100000";
     "link.command_timeout_ms", "10..=5000");
 rule!(hello_interval_bounded:
     "hello_interval_ms = 250" => "hello_interval_ms = 0";

@@ -846,6 +846,7 @@ impl Session {
     fn fail(&mut self, error: HandshakeError) {
         self.abandon_command();
         self.state = State::Down;
+        self.board_ready = false;
         self.counters.handshake_failures += 1;
         self.events.push_back(Event::HandshakeFailed(error));
     }
@@ -853,6 +854,7 @@ impl Session {
     fn lose(&mut self, loss: Loss) {
         self.abandon_command();
         self.state = State::Down;
+        self.board_ready = false;
         self.counters.losses += 1;
         self.events.push_back(Event::Lost(loss));
     }

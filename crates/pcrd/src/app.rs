@@ -219,7 +219,6 @@ impl Daemon {
             &session.board,
             &session.teleop.actuators,
             &session.teleop.gripper.cable_legs,
-            period,
             origin,
         ))
         .map_err(runtime)?;
