@@ -37,9 +37,8 @@ fn back_and_forth(seconds: u32) -> String {
     let mut sign = 1.0;
     for k in 0..seconds / 2 {
         let at = 0.4 + 2.0 * f64::from(k);
-        text += &format!(
-            "[[step]]\nat_s = {at}\ndeadman = true\nlinear_mm_s = [{sign}, 0.0, 0.0]\n"
-        );
+        text +=
+            &format!("[[step]]\nat_s = {at}\ndeadman = true\nlinear_mm_s = [{sign}, 0.0, 0.0]\n");
         sign = -sign;
     }
     text + &format!("[[step]]\nat_s = {seconds}.0\ndeadman = false\n")
@@ -52,7 +51,11 @@ fn run(board: &pcr_board::Emulator, script: &str, inject: Vec<(u64, Command)>) -
         ..Collector::default()
     };
     let reason = run_session(
-        prepared(InputSpec::Script("noisy".into()), Some(timeline(script)), None),
+        prepared(
+            InputSpec::Script("noisy".into()),
+            Some(timeline(script)),
+            None,
+        ),
         board_port(board),
         &mut collector,
         Duration::from_secs(240),
@@ -140,7 +143,11 @@ fn muted_telemetry_on_a_noisy_line_still_faults_at_once() {
     let fault = (muted..ticks.len())
         .find(|&i| ticks[i].output.state == TeleopState::Fault(FaultReason::TelemetryStale))
         .expect("stale telemetry latched a fault");
-    assert!(fault - muted <= 4, "fault {} ticks after muting", fault - muted);
+    assert!(
+        fault - muted <= 4,
+        "fault {} ticks after muting",
+        fault - muted
+    );
 }
 
 /// An unplug on a 0.1 % line is seen within three ticks and latches a link fault.
@@ -157,5 +164,9 @@ fn an_unplug_on_a_noisy_line_still_faults_at_once() {
     let down = (unplugged..ticks.len())
         .find(|&i| ticks[i].link.status != LinkStatus::Up)
         .expect("the loss was seen");
-    assert!(down - unplugged <= 3, "loss seen {} ticks late", down - unplugged);
+    assert!(
+        down - unplugged <= 3,
+        "loss seen {} ticks late",
+        down - unplugged
+    );
 }

@@ -418,7 +418,7 @@ impl Session {
                     let waited = self.settings.ready_timeout;
                     self.fail(HandshakeError::NoReady { session_id, waited });
                 } else if now >= next_hello {
-                    self.say_hello(now, session_id);
+                    self.say_hello(now);
                 }
                 return;
             }
@@ -533,6 +533,18 @@ impl Session {
         Ok(seq)
     }
 
+    /// Encodes `message` with the session's next seq, bypassing every rule of the
+    /// session (state, outbox, counters): for a client that tests the board's own checks
+    /// (the board tests send SETPOINTS outside a session on purpose). The caller writes
+    /// the bytes; sharing the seq keeps the board's replies to them from being taken for
+    /// answers to the session's own commands.
+    pub fn encode_unchecked(&mut self, message: &Message) -> Result<(u16, Vec<u8>), EncodeError> {
+        let seq = self.next_seq;
+        let wire = encode(seq, message)?;
+        self.next_seq = seq.wrapping_add(1);
+        Ok((seq, wire))
+    }
+
     /// Counts setpoints the driver refused to encode.
     pub fn note_setpoints_refused(&mut self) {
         self.counters.setpoints_refused += 1;
@@ -594,7 +606,12 @@ impl Session {
         self.poll(now);
     }
 
-    fn say_hello(&mut self, now: Instant, session_id: u32) {
+    /// Says HELLO with a fresh session id: a READY that answers an earlier HELLO (one that
+    /// took longer than `hello_interval`) then carries an old id and is ignored, so the
+    /// board never restarts our session behind our back with a late repeated HELLO.
+    fn say_hello(&mut self, now: Instant) {
+        let session_id = fresh_session_id();
+        self.session_id = session_id;
         // A leading delimiter ends whatever half frame the board may hold.
         if self
             .queue_framed(&Message::Hello(Hello { session_id }), true)
@@ -603,11 +620,13 @@ impl Session {
             self.counters.hellos_sent += 1;
         }
         if let State::AwaitReady {
+            session_id: expected,
             next_hello,
             said_hello,
             ..
         } = &mut self.state
         {
+            *expected = session_id;
             *next_hello = now + self.settings.hello_interval;
             *said_hello = true;
         }
@@ -661,7 +680,7 @@ impl Session {
         if ready.session_id != session_id {
             // The boot READY (or another session's): the firmware runs, say HELLO now.
             if !said_hello {
-                self.say_hello(now, session_id);
+                self.say_hello(now);
             }
             return;
         }

@@ -21,8 +21,7 @@ use pcr_config::session::{BoardSection, LinkSection};
 use pcr_link::message::{self, ActuatorConfig, BoardConfig, PositioningConfig};
 use pcr_link::session::DEFAULT_COMMAND_TRIES;
 use pcr_link::{
-    open_port, Configuration, Event, Message, ResetEvidence, Session, SessionSettings,
-    SessionState,
+    open_port, Configuration, Event, Message, ResetEvidence, Session, SessionSettings, SessionState,
 };
 use pcr_teleop::board::CABLES;
 use pcr_teleop::settings::ActuatorSettings;

@@ -1,4 +1,4 @@
-//! A host-side test client of the actuator board, speaking pcr-link's codec
+//! A host-side test client of the actuator board, driving pcr-link's session
 //! over a transport: a pseudo-terminal (native emulator or simavr, wall time)
 //! or the in-process emulated board (board time, free-running).
 
@@ -17,9 +17,12 @@ use std::time::{Duration, Instant};
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 use pcr_board::{BoardOptions, EmulatedBoard, FaultOptions, PlantConfig};
 use pcr_link::message::{
-    ActuatorConfig, BoardConfig, BoardState, ErrorCode, Faults, Hello, Ready, Setpoints, Telemetry,
+    ActuatorConfig, BoardConfig, BoardState, ErrorCode, Faults, Ready, Setpoints, Telemetry,
 };
-use pcr_link::{encode, fresh_session_id, Decoder, Frame, Message};
+use pcr_link::session::{CommandError, Retry};
+use pcr_link::{
+    Configuration, Decoder, Event, Frame, Message, Session, SessionSettings, SessionState,
+};
 
 /// Bytes to and from a board, with a clock.
 pub trait Transport {
@@ -234,11 +237,29 @@ pub const BOARD_CONFIG: BoardConfig = BoardConfig {
     idle_telemetry_ms: 100,
 };
 
-/// A host talking to one board.
+/// The client's session: the handshake and the ACKed commands are pcr-link's own
+/// [`Session`]; the tests judge silence themselves (an hour is never reached).
+fn client_session() -> Session {
+    let settings = SessionSettings {
+        reset_grace: Duration::ZERO,
+        hello_interval: Duration::from_millis(250),
+        ready_timeout: Duration::from_secs(10),
+        command_timeout: Duration::from_millis(500),
+        command_tries: 5,
+        silent_loss: Duration::from_secs(3600),
+    };
+    Session::new(settings, Configuration::default())
+}
+
+/// A host talking to one board: pcr-link's [`Session`] for the handshake and the ACKed
+/// commands, and every frame the board sends kept for the tests (which probe the
+/// board's own rules, so they also send frames outside any session).
 pub struct Client<T: Transport> {
     pub transport: T,
+    session: Session,
+    /// The session's clock: this instant plus the transport's time.
+    origin: Instant,
     decoder: Decoder,
-    seq: u16,
     inbox: VecDeque<(Duration, Frame)>,
     /// Every READY received (time, body).
     pub readies: Vec<(Duration, Ready)>,
@@ -251,8 +272,9 @@ impl<T: Transport> Client<T> {
     pub fn new(transport: T) -> Self {
         Self {
             transport,
+            session: client_session(),
+            origin: Instant::now(),
             decoder: Decoder::new(),
-            seq: 0,
             inbox: VecDeque::new(),
             readies: Vec::new(),
             drops_before_ready: 0,
@@ -266,11 +288,9 @@ impl<T: Transport> Client<T> {
         self.decoder.drops().total() - self.drops_before_ready
     }
 
-    /// Send a message; returns its seq.
+    /// Send a message, whatever the session's state; returns its seq.
     pub fn send(&mut self, message: &Message) -> u16 {
-        let seq = self.seq;
-        self.seq = self.seq.wrapping_add(1);
-        let bytes = encode(seq, message).unwrap();
+        let (seq, bytes) = self.session.encode_unchecked(message).unwrap();
         self.transport.write(&bytes);
         seq
     }
@@ -282,14 +302,18 @@ impl<T: Transport> Client<T> {
 
     /// Encode a message with the next seq without sending it.
     pub fn encode_next(&mut self, message: &Message) -> Vec<u8> {
-        let seq = self.seq;
-        self.seq = self.seq.wrapping_add(1);
-        encode(seq, message).unwrap()
+        self.session.encode_unchecked(message).unwrap().1
     }
 
+    fn instant(&self) -> Instant {
+        self.origin + self.transport.now()
+    }
+
+    /// Reads for up to `wait`; every frame goes to the inbox and to the session.
     fn pump(&mut self, wait: Duration) {
         let bytes = self.transport.read(wait);
         let now = self.transport.now();
+        self.session.receive(self.origin + now, &bytes);
         for byte in bytes {
             let Some(Ok(frame)) = self.decoder.push(byte) else {
                 continue;
@@ -302,6 +326,23 @@ impl<T: Transport> Client<T> {
             }
             self.inbox.push_back((now, frame));
         }
+    }
+
+    /// Writes what the session has, reads a slice, advances the session's clock; the
+    /// session's events, but for command outcomes, are the inbox's frames again.
+    fn drive(&mut self) -> Option<Result<(), CommandError>> {
+        while let Some(bytes) = self.session.poll_transmit() {
+            self.transport.write(&bytes);
+        }
+        self.pump(Duration::from_millis(5));
+        self.session.poll(self.instant());
+        let mut outcome = None;
+        while let Some(event) = self.session.poll_event() {
+            if let Event::CommandDone { outcome: o, .. } = event {
+                outcome = Some(o);
+            }
+        }
+        outcome
     }
 
     /// Next frame within `timeout`, with its arrival time.
@@ -335,40 +376,53 @@ impl<T: Transport> Client<T> {
         }
     }
 
-    /// Starts a new session: HELLO with a fresh session id every 250 ms until the READY
-    /// carrying it arrives (protocol Sec. 2, step 1).
+    /// Starts a new session (protocol Sec. 2, step 1): the session says HELLO with a
+    /// fresh id every 250 ms until the READY carrying it arrives. Frames up to that READY
+    /// are discarded.
     pub fn connect(&mut self) -> Ready {
-        self.session_id = fresh_session_id();
-        let session_id = self.session_id;
-        for _ in 0..40 {
-            self.send(&Message::Hello(Hello { session_id }));
-            if let Some((_, ready)) = self.expect(Duration::from_millis(250), |m| match m {
-                Message::Ready(r) if r.session_id == session_id => Some(*r),
-                _ => None,
-            }) {
-                return ready;
-            }
+        self.session.connect(self.instant(), false);
+        while self.session.state() == SessionState::Handshaking {
+            self.drive();
         }
-        panic!("no READY within 10 s");
+        let ready = self
+            .session
+            .ready()
+            .unwrap_or_else(|| panic!("no READY: {:?}", self.session.counters()));
+        self.session_id = self.session.session_id();
+        let ours = |f: &(Duration, Frame)| {
+            matches!(&f.1.message, Message::Ready(r) if r.session_id == ready.session_id)
+        };
+        if let Some(at) = self.inbox.iter().rposition(ours) {
+            self.inbox.drain(..=at);
+        }
+        ready
     }
 
-    /// Send `message` until it is ACKed (a damaged line may eat a try);
-    /// an ERROR reply fails the test.
+    /// Send `message` until it is ACKed (the session resends it after 500 ms, five tries:
+    /// a damaged line may eat a try); an ERROR reply fails the test. Frames up to the ACK
+    /// are discarded.
     pub fn send_acked(&mut self, message: &Message) {
-        for _ in 0..5 {
-            let seq = self.send(message);
-            let reply = self.expect(Duration::from_millis(500), |m| match m {
-                Message::Ack(a) if a.acked_seq == seq => Some(Ok(())),
-                Message::Error(e) if e.rejected_seq == seq => Some(Err(*e)),
-                _ => None,
-            });
-            match reply {
-                Some((_, Ok(()))) => return,
-                Some((_, Err(e))) => panic!("{message:?} rejected: {e:?}"),
-                None => continue,
-            }
+        let retry = Retry {
+            timeout: Duration::from_millis(500),
+            tries: 5,
+        };
+        let now = self.instant();
+        if let Err(e) = self.session.command(now, message.clone(), retry) {
+            panic!("{message:?} not sent ({e}): connect first");
         }
-        panic!("{message:?} never acknowledged");
+        let outcome = loop {
+            if let Some(outcome) = self.drive() {
+                break outcome;
+            }
+        };
+        if let Err(e) = outcome {
+            panic!("{message:?}: {e}");
+        }
+        let ty = message.msg_type();
+        let answer = |f: &(Duration, Frame)| matches!(&f.1.message, Message::Ack(a) if a.acked_type == ty);
+        if let Some(at) = self.inbox.iter().rposition(answer) {
+            self.inbox.drain(..=at);
+        }
     }
 
     /// Send CONFIG_BOARD and one CONFIG_ACTUATOR per actuator, each ACKed.

@@ -114,7 +114,9 @@ fn an_absent_port_is_retried_until_it_appears() {
     assert_eq!(failing.status, LinkStatus::Down);
     let emulator = crate::emulate::start(&session.teleop.gripper, session.link.baud).unwrap();
     std::os::unix::fs::symlink(emulator.link_path(), &path).unwrap();
-    wait_for(&link, "up once the port exists", |s| s.status == LinkStatus::Up);
+    wait_for(&link, "up once the port exists", |s| {
+        s.status == LinkStatus::Up
+    });
     link.stop();
     emulator.stop().unwrap();
     std::fs::remove_file(&path).unwrap();
