@@ -80,29 +80,62 @@ fn first_engaged(ticks: &[TickReport]) -> usize {
         .expect("the operator engaged")
 }
 
+/// A 0.1 % session of `seconds` on seed `seed`: no fault, nothing lost, one handshake.
+fn tenth_of_a_percent_session(seconds: u32, seed: u64) {
+    let board = emulator(noisy(0.001, seed));
+    let ticks = run(&board, &back_and_forth(seconds), Vec::new());
+    let last = ticks.last().unwrap();
+    let c = last.link.counters;
+    let late = ticks.iter().map(|t| t.lateness).max().unwrap_or_default();
+    let first_fault = ticks
+        .iter()
+        .position(|t| matches!(t.output.state, TeleopState::Fault(_)));
+    let late_before = first_fault.map(|i| {
+        ticks[i.saturating_sub(25)..=i]
+            .iter()
+            .map(|t| t.lateness)
+            .max()
+            .unwrap_or_default()
+    });
+    eprintln!(
+        "{seconds} s at 0.1 %: {} ticks, latest tick {late:?} late, {c:?}, queue dropped {}",
+        ticks.len(),
+        last.link.queue_dropped
+    );
+    assert_eq!(
+        faults(&ticks),
+        vec![],
+        "no fault on a 0.1 % line (the latest tick in the second before it was {late_before:?} late)"
+    );
+    assert!(
+        c.decode_drops.total() > u64::from(seconds / 2),
+        "the line was noisy: {c:?}"
+    );
+    assert_eq!((c.handshakes, c.losses, c.board_resets), (1, 0, 0), "{c:?}");
+    let engaged = ticks
+        .iter()
+        .filter(|t| t.output.state == TeleopState::Engaged)
+        .count() as f64;
+    assert!(
+        engaged / 25.0 > 0.8 * f64::from(seconds),
+        "{engaged} engaged ticks"
+    );
+}
+
 /// On main the board answered only SETPOINTS and sent idle TELEMETRY every 100 ms: a
 /// lost SETPOINTS or TELEMETRY (one tick in seven at 0.1 %) three ticks in a row latched
 /// a stale-telemetry fault within 15-20 s. Now it streams TELEMETRY every 20 ms.
 #[test]
 fn at_a_tenth_of_a_percent_each_way_a_session_runs_with_no_spurious_fault() {
-    let board = emulator(noisy(0.001, 21));
-    let ticks = run(&board, &back_and_forth(75), Vec::new());
-    let last = ticks.last().unwrap();
-    let c = last.link.counters;
-    let late = ticks.iter().map(|t| t.lateness).max().unwrap_or_default();
-    assert_eq!(
-        faults(&ticks),
-        vec![],
-        "no fault on a 0.1 % line; latest tick {late:?} late, {c:?}, {} dropped by the queue",
-        last.link.queue_dropped
-    );
-    assert!(c.decode_drops.total() > 50, "the line was noisy: {c:?}");
-    assert_eq!((c.handshakes, c.losses, c.board_resets), (1, 0, 0), "{c:?}");
-    let engaged = ticks
-        .iter()
-        .filter(|t| t.output.state == TeleopState::Engaged)
-        .count();
-    assert!(engaged * 25 > 60 * 25, "{engaged} engaged ticks");
+    tenth_of_a_percent_session(75, 21);
+}
+
+/// The figure: a 10-minute session at 0.1 % (`cargo test -p pcr-e2e --test
+/// noisy_line -- --ignored`; ten minutes of wall time, so not in the suite).
+#[test]
+#[ignore = "ten minutes of wall time"]
+fn a_ten_minute_session_at_a_tenth_of_a_percent_runs_with_no_spurious_fault() {
+    tenth_of_a_percent_session(600, 11);
 }
 
 /// On main each CONFIG frame was sent once and a lost reply restarted the whole

@@ -555,3 +555,54 @@ TEST(boot_brakes_every_motor_first_even_if_the_shields_were_driving) {
     CHECK(sim.all_braked());
     CHECK_EQ(int(sim.board.state()), pcr::kStateIdle);
 }
+
+// ---------------------------------------------------------------- the TELEMETRY stream
+
+namespace {
+
+/// Runs `ms` in 1 ms steps, sending `targets` every `setpoint_ms` (0: none), and returns
+/// the longest gap between two TELEMETRY frames and how many were sent.
+void telemetry_gaps(Sim &sim, const int32_t *targets, int setpoint_ms, int ms, int *longest_ms, int *count) {
+    int last = -1;
+    *longest_ms = 0;
+    *count = 0;
+    for (int t = 0; t < ms; ++t) {
+        if (setpoint_ms > 0 && t % setpoint_ms == 0) sim.send_setpoints(targets);
+        sim.run_ms(1);
+        int telemetry = count_type(sim.take_frames(), pcr::kMsgTelemetry);
+        if (telemetry == 0) continue;
+        if (last >= 0 && t - last > *longest_ms) *longest_ms = t - last;
+        last = t;
+        *count += telemetry;
+    }
+}
+
+}  // namespace
+
+// The host relies on it on a noisy line (docs/protocol.md Sec. 2.4): TELEMETRY at most
+// idle_telemetry_ms apart in every state, the answers to slower SETPOINTS included, and at
+// most one stream frame per idle_telemetry_ms between two answers.
+TEST(telemetry_streams_every_idle_telemetry_ms_running_or_braked) {
+    Sim sim;
+    sim.boot();
+    sim.start_session(21);
+    pcr::BoardConfig streaming = sim.board.config().board;
+    streaming.idle_telemetry_ms = 20;
+    sim.send_board_config(streaming);
+    sim.run_ms(5);
+    sim.take_frames();
+    int32_t hold[pcr::kActuatorCount];
+    hold_targets(hold);
+    int longest = 0;
+    int count = 0;
+    telemetry_gaps(sim, hold, 40, 1000, &longest, &count);  // SETPOINTS at 25 Hz
+    CHECK_EQ(int(sim.board.state()), pcr::kStateRunning);
+    CHECK(longest <= 21);
+    CHECK(count >= 50);
+    CHECK(count <= 75 + 1);  // tick_hz * (1 + floor(40 / 20)), the budget pcr-config checks
+    sim.send_brake();
+    telemetry_gaps(sim, hold, 0, 1000, &longest, &count);  // braked, no SETPOINTS
+    CHECK(longest <= 21);
+    CHECK(count >= 48);
+    CHECK(count <= 51);
+}

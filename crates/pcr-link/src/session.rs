@@ -582,11 +582,6 @@ impl Session {
         self.counters
     }
 
-    /// The configuration every handshake sends.
-    pub fn configuration(&self) -> &Configuration {
-        &self.configuration
-    }
-
     fn start_handshake(&mut self, now: Instant, grace: bool) {
         self.abandon_command();
         self.session_id = fresh_session_id();

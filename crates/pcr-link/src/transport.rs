@@ -33,13 +33,19 @@ pub struct LinkSettings {
     pub command_timeout: Duration,
     /// Tries of each CONFIG frame of [`BoardLink::configure`].
     pub command_tries: u32,
-    /// No frame at all for this long is a lost link.
+    /// No frame at all for this long is a lost link (a tool decides itself how long it
+    /// waits for a frame: the default is long).
     pub silent_loss: Duration,
 }
 
+/// [`LinkSettings::silent_loss`] by default: an idle board sends TELEMETRY at least every
+/// 100 ms, so ten seconds without any frame is a dead line even at several percent of
+/// corrupted bytes.
+pub const TOOL_SILENT_LOSS: Duration = Duration::from_secs(10);
+
 impl Default for LinkSettings {
     /// Real hardware: 115200 baud, 2 s bootloader grace, HELLO every 250 ms, 5 s timeout,
-    /// CONFIG resent after 100 ms (20 tries), lost after 400 ms of silence.
+    /// CONFIG resent after 100 ms (20 tries), lost after [`TOOL_SILENT_LOSS`] of silence.
     fn default() -> Self {
         let session = SessionSettings::default();
         Self {
@@ -49,7 +55,7 @@ impl Default for LinkSettings {
             ready_timeout: session.ready_timeout,
             command_timeout: session.command_timeout,
             command_tries: DEFAULT_COMMAND_TRIES,
-            silent_loss: session.silent_loss,
+            silent_loss: TOOL_SILENT_LOSS,
         }
     }
 }

@@ -389,9 +389,7 @@ impl<T: Transport> Client<T> {
             .ready()
             .unwrap_or_else(|| panic!("no READY: {:?}", self.session.counters()));
         self.session_id = self.session.session_id();
-        let ours = |f: &(Duration, Frame)| {
-            matches!(&f.1.message, Message::Ready(r) if r.session_id == ready.session_id)
-        };
+        let ours = |f: &(Duration, Frame)| matches!(&f.1.message, Message::Ready(r) if r.session_id == ready.session_id);
         if let Some(at) = self.inbox.iter().rposition(ours) {
             self.inbox.drain(..=at);
         }
@@ -419,7 +417,8 @@ impl<T: Transport> Client<T> {
             panic!("{message:?}: {e}");
         }
         let ty = message.msg_type();
-        let answer = |f: &(Duration, Frame)| matches!(&f.1.message, Message::Ack(a) if a.acked_type == ty);
+        let answer =
+            |f: &(Duration, Frame)| matches!(&f.1.message, Message::Ack(a) if a.acked_type == ty);
         if let Some(at) = self.inbox.iter().rposition(answer) {
             self.inbox.drain(..=at);
         }

@@ -258,7 +258,11 @@ fn a_boot_ready_ends_the_grace_and_hello_is_repeated_until_our_ready() {
     assert_eq!(b.hellos().len(), 2);
     assert_ne!(b.hellos()[0], b.hellos()[1], "a fresh session id per HELLO");
     b.board(&ready(b.hellos()[0])); // the answer to the first HELLO, late
-    assert_eq!(b.session.state(), SessionState::Handshaking, "not ours any more");
+    assert_eq!(
+        b.session.state(),
+        SessionState::Handshaking,
+        "not ours any more"
+    );
     b.board(&ready(b.hellos()[1]));
     assert_eq!(b.session.session_id(), b.hellos()[1]);
     assert_eq!(b.session.counters().config_restarts, 0);
