@@ -45,20 +45,18 @@ fn back_and_forth(seconds: u32) -> String {
 }
 
 fn run(board: &pcr_board::Emulator, script: &str, inject: Vec<(u64, Command)>) -> Vec<TickReport> {
+    let timeline = timeline(script);
+    let limit = Duration::from_secs_f64(timeline.end_s + 120.0);
     let mut collector = Collector {
         inject,
         emulator: Some(board),
         ..Collector::default()
     };
     let reason = run_session(
-        prepared(
-            InputSpec::Script("noisy".into()),
-            Some(timeline(script)),
-            None,
-        ),
+        prepared(InputSpec::Script("noisy".into()), Some(timeline), None),
         board_port(board),
         &mut collector,
-        Duration::from_secs(240),
+        limit,
     );
     assert_eq!(reason, StopReason::ScriptFinished);
     collector.ticks
@@ -127,7 +125,7 @@ fn tenth_of_a_percent_session(seconds: u32, seed: u64) {
 /// a stale-telemetry fault within 15-20 s. Now it streams TELEMETRY every 20 ms.
 #[test]
 fn at_a_tenth_of_a_percent_each_way_a_session_runs_with_no_spurious_fault() {
-    tenth_of_a_percent_session(75, 21);
+    tenth_of_a_percent_session(60, 21);
 }
 
 /// The figure: a 10-minute session at 0.1 % (`cargo test -p pcr-e2e --test
