@@ -523,10 +523,9 @@ impl Reader<'_> {
                 }
             }
         }
-        let mut driver = lock(&self.shares.driver);
-        driver.writer = None;
-        driver.session.disconnected("stopped");
-        publish(&mut driver, self.shares, None);
+        // Stopping is no loss: the session is left as it was, the port closed.
+        lock(&self.shares.driver).writer = None;
+        lock(&self.shares.view).status = LinkStatus::Down;
     }
 
     fn sleep(&self, total: Duration) {

@@ -79,11 +79,9 @@ fn sessions_refused_setpoints_brake_and_reset_against_the_emulated_board() {
     assert_ne!(again.session_id, up.session_id);
     let shares = link.shares.clone();
     link.stop();
-    assert_eq!(
-        lock(&shares.driver).session.counters().brakes_sent,
-        2,
-        "BRAKE at stop"
-    );
+    let counters = lock(&shares.driver).session.counters();
+    assert_eq!(counters.brakes_sent, 2, "BRAKE at stop");
+    assert_eq!(counters.losses, 0, "stopping is no loss");
     emulator.stop().unwrap();
 }
 
