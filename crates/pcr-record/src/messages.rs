@@ -554,7 +554,8 @@ pub struct DecodeDrops {
 }
 
 /// The serial link's counters since the daemon started, on `/pcr/link` once a second:
-/// what an auditor needs to judge a line's health.
+/// what an auditor needs to judge a line's health (docs/protocol.md Sec. 2.4 says what
+/// each counts).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LinkStatsMsg {
     /// When.
@@ -564,18 +565,28 @@ pub struct LinkStatsMsg {
     pub link: LinkState,
     /// The current host session id (0 before the first handshake).
     pub session_id: u32,
+    /// Ports opened.
+    pub connects: u64,
+    /// Failed attempts to open the port.
+    pub open_failures: u64,
+    /// HELLO frames sent.
+    pub hellos_sent: u64,
     /// Completed handshakes.
     pub handshakes: u64,
+    /// Handshakes that failed (no READY in time, a refused configuration).
+    pub handshake_failures: u64,
+    /// CONFIG frames resent for want of an ACK.
+    pub config_retries: u64,
+    /// Configurations started over (a READY of our session in the middle).
+    pub config_restarts: u64,
     /// Valid frames received.
     pub frames_received: u64,
+    /// Valid frames that did not belong where they came (ignored).
+    pub frames_ignored: u64,
     /// TELEMETRY frames received while up.
     pub telemetry: u64,
     /// Frames dropped by the decoder, by reason.
     pub decode_drops: DecodeDrops,
-    /// HELLO frames sent.
-    pub hellos_sent: u64,
-    /// CONFIG frames resent for want of an ACK.
-    pub config_retries: u64,
     /// Link losses (read or write error, silence while up).
     pub losses: u64,
     /// Sessions ended by a board reset or another host.
@@ -588,10 +599,15 @@ pub struct LinkStatsMsg {
     pub setpoints_sent: u64,
     /// Setpoints refused before encoding (a target with no micrometre value).
     pub setpoints_refused: u64,
-    /// Outgoing messages dropped (writer queue full, or the link not in a state for them).
-    pub outgoing_dropped: u64,
     /// BRAKE frames written.
     pub brakes_sent: u64,
+    /// FAULT_ACK frames written.
+    pub fault_acks_sent: u64,
+    /// Outgoing messages dropped (the writer queue full, or the link not in a state
+    /// for them).
+    pub outgoing_dropped: u64,
+    /// Writes to the port that failed.
+    pub write_failures: u64,
 }
 
 /// The input source's counters since the daemon started, on `/pcr/input_stats` once

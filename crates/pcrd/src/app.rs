@@ -224,7 +224,6 @@ impl Daemon {
             &session.board,
             &session.teleop.actuators,
             &session.teleop.gripper.cable_legs,
-            period,
             origin,
         ))
         .map_err(runtime)?;
@@ -338,7 +337,11 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         ik_p99_us = ik.p99.as_micros(),
         "tick timing"
     );
-    log_counters(&daemon.tick.link.snapshot(), daemon.tick.source.stats());
+    let link = daemon.tick.link.snapshot();
+    if let Some(why) = &link.fatal {
+        eprintln!("pcrd: {why}");
+    }
+    log_counters(&link, daemon.tick.source.stats());
     daemon.finish().await?;
     let mut code = outcome.exit_code(reason, timed);
     if let Some(recorder) = recorder {
@@ -361,7 +364,10 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
 fn log_counters(link: &crate::link::LinkSnapshot, input: crate::sources::InputStats) {
     let c = &link.counters;
     tracing::info!(
+        connects = c.connects,
+        open_failures = link.open_failures,
         handshakes = c.handshakes,
+        handshake_failures = c.handshake_failures,
         frames_received = c.frames_received,
         telemetry = c.telemetry,
         bad_frames = c.decode_drops.total(),
@@ -374,8 +380,9 @@ fn log_counters(link: &crate::link::LinkSnapshot, input: crate::sources::InputSt
         board_faults = c.board_faults,
         setpoints_sent = c.setpoints_sent,
         setpoints_refused = c.setpoints_refused,
-        outgoing_dropped = c.outgoing_dropped,
         brakes_sent = c.brakes_sent,
+        outgoing_dropped = c.outgoing_dropped + link.queue_dropped,
+        write_failures = c.write_failures,
         "link counters"
     );
     tracing::info!(

@@ -75,6 +75,9 @@ pub enum StopReason {
     Signal,
     /// A scripted or replayed session whose board was not up within [`START_DEADLINE`].
     NeverStarted,
+    /// The port turned out to be something that can never be a board (a directory, a
+    /// plain file, `/dev/null`): the link stopped retrying ([`LinkSnapshot::fatal`]).
+    PortUnusable,
 }
 
 /// The pieces the tick drives.
@@ -137,6 +140,7 @@ impl TickLoop {
             }
             self.source.drain(now);
             let link = self.link.snapshot();
+            let report_fatal = link.fatal.clone();
             let command = if self.source.is_timed() && !script_started {
                 OperatorCommand::stop()
             } else {
@@ -204,6 +208,9 @@ impl TickLoop {
             }
             if self.source.is_timed() && !script_started && now > START_DEADLINE {
                 return StopReason::NeverStarted;
+            }
+            if report_fatal.is_some() {
+                return StopReason::PortUnusable;
             }
         }
     }

@@ -5,7 +5,7 @@
 
 use pcr_teleop::teleop::{Event, FaultReason};
 
-use crate::cli::{EXIT_OK, EXIT_SESSION_FAULTED, EXIT_SESSION_NOT_STARTED};
+use crate::cli::{EXIT_OK, EXIT_RUNTIME, EXIT_SESSION_FAULTED, EXIT_SESSION_NOT_STARTED};
 use crate::daemon::{StopReason, TickObserver, TickReport};
 
 /// Faults a session latched, by kind, as an observer of every tick.
@@ -35,6 +35,10 @@ impl SessionOutcome {
     /// The exit code of a session that ended for `reason`; `timed` for a scripted or
     /// replayed one. Also logs why it is not 0.
     pub fn exit_code(&self, reason: StopReason, timed: bool) -> u8 {
+        if reason == StopReason::PortUnusable {
+            tracing::error!("the port can never be a board: stopped");
+            return EXIT_RUNTIME;
+        }
         if reason == StopReason::NeverStarted {
             tracing::error!("the scripted session never started: the board never came up");
             return EXIT_SESSION_NOT_STARTED;
@@ -79,6 +83,10 @@ mod tests {
         assert_eq!(
             clean.exit_code(StopReason::NeverStarted, true),
             EXIT_SESSION_NOT_STARTED
+        );
+        assert_eq!(
+            clean.exit_code(StopReason::PortUnusable, false),
+            EXIT_RUNTIME
         );
     }
 }

@@ -66,7 +66,11 @@ impl StatusLine {
             jaw_deg: report.jaw_rad.map(f64::to_degrees),
             telemetry_frames: report.link.counters.telemetry,
             last_fault,
-            trouble: trouble(&report.link.counters, &report.input_stats),
+            trouble: trouble(
+                &report.link.counters,
+                report.link.queue_dropped,
+                &report.input_stats,
+            ),
             recording_failed: None,
         }
     }
@@ -96,14 +100,18 @@ impl StatusLine {
 }
 
 /// The non-zero trouble counters of the link and the input, `name count` each.
-fn trouble(link: &LinkCounters, input: &InputStats) -> String {
+fn trouble(link: &LinkCounters, queue_dropped: u64, input: &InputStats) -> String {
     let counts = [
         ("bad-frames", link.decode_drops.total()),
         ("retries", link.config_retries),
         ("losses", link.losses),
         ("resets", link.board_resets),
         ("board-errors", link.board_errors),
-        ("tx-dropped", link.outgoing_dropped + link.setpoints_refused),
+        (
+            "tx-dropped",
+            link.outgoing_dropped + queue_dropped + link.setpoints_refused,
+        ),
+        ("write-failures", link.write_failures),
         ("input-rejected", input.rejected),
         ("input-dropped", input.dropped),
         ("input-lost", input.losses),
@@ -166,11 +174,11 @@ mod tests {
     fn trouble_counters_appear_on_the_status_line_once_they_move() {
         let mut link = LinkCounters::default();
         let mut input = InputStats::default();
-        assert_eq!(trouble(&link, &input), "");
+        assert_eq!(trouble(&link, 0, &input), "");
         link.decode_drops.crc = 3;
         link.config_retries = 1;
         input.rejected = 5;
-        let text = trouble(&link, &input);
+        let text = trouble(&link, 0, &input);
         assert_eq!(text, "bad-frames 3 retries 1 input-rejected 5");
         let line = StatusLine {
             trouble: text,

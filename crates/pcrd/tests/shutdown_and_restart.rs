@@ -215,3 +215,41 @@ fn a_scripted_session_that_lost_its_link_exits_3_and_one_that_never_started_exit
     );
     assert_eq!(status.code(), Some(4), "{status:?}");
 }
+
+/// A port that turns into something that can never be a board while the daemon runs
+/// (the board unplugged and a plain file left at its path) ends the session with exit 1
+/// and the reason, instead of being retried forever.
+#[test]
+fn a_port_that_becomes_a_plain_file_on_reconnect_exits_1_with_the_reason() {
+    use std::io::Read;
+    let link = scratch().join("board-then-file");
+    let (board, samples) = board(&link);
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/demo-session.toml");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_pcrd"))
+        .args(["--config", config().to_str().unwrap()])
+        .args(["--port", link.to_str().unwrap()])
+        .args(["--input", &format!("script:{}", demo.display())])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Up and running: the plant has been sampled for a while with the daemon attached.
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(!samples.lock().unwrap().is_empty());
+    board.stop().unwrap();
+    let _ = std::fs::remove_file(&link);
+    std::fs::write(&link, b"not a board").unwrap();
+    let status = wait(&mut daemon, Duration::from_secs(30));
+    let mut stderr = String::new();
+    daemon
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("not a character device") && stderr.contains(link.to_str().unwrap()),
+        "{stderr}"
+    );
+}
