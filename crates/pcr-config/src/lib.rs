@@ -76,12 +76,29 @@ pub fn load(path: impl AsRef<Path>) -> Result<Config, ConfigError> {
 /// Reads a configuration that must describe a bench session (what `pcrd` runs): a file
 /// without `[teleop]` is an error located at the top of the file.
 pub fn load_session(path: impl AsRef<Path>) -> Result<(Config, Session), ConfigError> {
+    load_session_with(path, &Overrides::default())
+}
+
+/// Command-line values that replace the file's before anything is validated, so that
+/// every bound and cross-section check holds for the values the session runs with.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Overrides {
+    /// `[teleop] tick_hz` (`pcrd --tick-hz`).
+    pub tick_hz: Option<f64>,
+}
+
+/// [`load_session`] with `overrides` applied to the file's values first; an error they
+/// cause is reported at the key it concerns, like any other.
+pub fn load_session_with(
+    path: impl AsRef<Path>,
+    overrides: &Overrides,
+) -> Result<(Config, Session), ConfigError> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
         file: path.to_owned(),
         source,
     })?;
-    let mut config = parse(path, &text)?;
+    let mut config = parse_with(path, &text, overrides)?;
     match config.session.take() {
         Some(session) => Ok((config, session)),
         None => Err(error::locate(
@@ -97,7 +114,15 @@ pub fn load_session(path: impl AsRef<Path>) -> Result<(Config, Session), ConfigE
 
 /// Validates configuration `text`; `path` is only used to name the file in errors.
 pub fn parse(path: &Path, text: &str) -> Result<Config, ConfigError> {
-    let file: ConfigFile = toml::from_str(text).map_err(|e| error::from_toml(path, text, &e))?;
+    parse_with(path, text, &Overrides::default())
+}
+
+fn parse_with(path: &Path, text: &str, overrides: &Overrides) -> Result<Config, ConfigError> {
+    let mut file: ConfigFile =
+        toml::from_str(text).map_err(|e| error::from_toml(path, text, &e))?;
+    if let (Some(teleop), Some(hz)) = (file.teleop.as_mut(), overrides.tick_hz) {
+        teleop.tick_hz = hz;
+    }
     let located = |e| error::locate(path, text, e);
     let params = file.robot.to_params().map_err(located)?;
     let session = session::SessionSections {

@@ -75,14 +75,16 @@ pub struct Prepared {
 
 /// Loads the config, applies the command line and validates the result.
 pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
-    let (config, mut session) = pcr_config::load_session(&args.config)?;
-    if let Some(hz) = args.tick_hz {
-        session.teleop.tick_hz = hz;
-        session
-            .teleop
-            .validate()
-            .map_err(|e| AppError::Config(format!("--tick-hz: {e}")))?;
-    }
+    let overrides = pcr_config::Overrides {
+        tick_hz: args.tick_hz,
+    };
+    let (config, mut session) =
+        pcr_config::load_session_with(&args.config, &overrides).map_err(|e| {
+            match args.tick_hz {
+                Some(hz) => AppError::Config(format!("with --tick-hz {hz}: {e}")),
+                None => e.into(),
+            }
+        })?;
     if args.log_json {
         session.log.format = pcr_config::session::LogFormat::Json;
     }

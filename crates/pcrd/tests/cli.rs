@@ -658,3 +658,30 @@ fn assert_scene_draws_the_solved_rods(file: &Path) {
     // The drawing followed the platform.
     assert!(moved_m > 3e-3, "the rods' tips moved {moved_m} m");
 }
+
+/// `--tick-hz` goes through every check the file's rate does, cross-section ones
+/// included: 100 Hz needs more uplink than 100000 baud carries, though 25 Hz does not
+/// (the override skipped the cross checks before).
+#[test]
+fn a_tick_rate_the_link_cannot_carry_is_refused_from_the_command_line_too() {
+    let slow = scratch(
+        "slow-link.toml",
+        &gripper().replace("baud = 115200", "baud = 100000"),
+    );
+    let at_25 = pcrd(&["--config", path(&slow), "--check-config"]);
+    assert_eq!(at_25.status.code(), Some(0), "{at_25:?}");
+    let at_100 = pcrd(&[
+        "--config",
+        path(&slow),
+        "--tick-hz",
+        "100",
+        "--check-config",
+    ]);
+    let stderr = String::from_utf8_lossy(&at_100.stderr);
+    assert_eq!(at_100.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--tick-hz 100") && stderr.contains("link.baud"),
+        "{stderr}"
+    );
+    assert!(stderr.contains(path(&slow)), "{stderr}");
+}
