@@ -1,8 +1,9 @@
 //! When the file cannot be written (a full disk), the recorder says so at once, naming
 //! the file and the cause, stops writing the file and keeps serving the live view:
-//! the live view does not depend on the file. The full disk is a file-size limit on
-//! this test process (RLIMIT_FSIZE with SIGXFSZ ignored: writes past it fail with
-//! EFBIG), which is why this test has a binary of its own.
+//! the live view does not depend on the file. The full disk is a file-size limit
+//! (RLIMIT_FSIZE with SIGXFSZ ignored: writes past it fail with EFBIG) on a child
+//! process running this test's body with its output on pipes, which the limit does not
+//! touch (the test's own stdout may be a file, a CI log).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of tests
 
@@ -38,8 +39,34 @@ fn noisy(tick: u64) -> InputMsg {
     }
 }
 
+/// Set in the child that runs [`file_fails_and_the_live_view_goes_on`].
+const CHILD: &str = "PCR_RECORD_WRITE_FAILURE_CHILD";
+
 #[test]
 fn a_file_that_fails_is_reported_and_the_live_view_goes_on() {
+    if std::env::var_os(CHILD).is_some() {
+        return file_fails_and_the_live_view_goes_on();
+    }
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "a_file_that_fails_is_reported_and_the_live_view_goes_on",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CHILD, "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("1 passed"));
+}
+
+fn file_fails_and_the_live_view_goes_on() {
     let start = Instant::now();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("full.mcap");
