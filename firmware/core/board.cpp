@@ -168,9 +168,13 @@ PiOutput Board::step_loop(uint8_t i) {
     // A follower (a jaw cable) holds its position relative to its leader (the leg its cable
     // runs through): e = (target - leader target) - (position - leader position), with the
     // leader's duty of this tick (computed first: lower index) as feedforward.
+    // The leader's duty is clamped to this actuator's max_duty: settled, a follower's output
+    // is the feedforward alone, and no output may exceed its own saturation.
     const Actuator &leader = actuators_[follows];
+    int16_t limit = int16_t(config_.actuators[i].max_duty);
+    int16_t feedforward = leader.pi_duty > limit ? limit : (leader.pi_duty < -limit ? int16_t(-limit) : leader.pi_duty);
     int32_t relative_target = a.target_um - leader.target_um + leader.position_um;
-    PiOutput out = pi_step(a.gains, &a.pi, relative_target, a.position_um, leader.pi_duty);
+    PiOutput out = pi_step(a.gains, &a.pi, relative_target, a.position_um, feedforward);
     out.settled = out.settled && leader.settled;
     return out;
 }

@@ -17,7 +17,8 @@
 // Checks after each operation: no memory error or undefined behaviour; every byte the board
 // sends decodes as a whole frame of a board-to-host type with the right body length (one
 // cut frame allowed per reset); once a control tick has passed, a board that is not running
-// has every motor braked (while its shields acknowledge); and at the end, with no more
+// has every motor braked (while its shields acknowledge); no motor is driven harder than its
+// actuator's max_duty; and at the end, with no more
 // SETPOINTS, the watchdog leaves it not running and braked.
 #include <stddef.h>
 #include <stdint.h>
@@ -116,6 +117,19 @@ private:
         bool shields_ack = sim_.hw.shield_acks[0] && sim_.hw.shield_acks[1] && sim_.hw.shield_acks[2];
         if (since_tick_ms_ >= kTickMs && shields_ack && sim_.board.state() != pcr::kStateRunning) {
             FUZZ_CHECK(sim_.all_braked());
+        }
+        check_duty_limits();
+    }
+
+    /// No motor is driven harder than its actuator's max_duty (one actuator per motor slot).
+    void check_duty_limits() {
+        const pcr::Config &c = sim_.board.config();
+        uint16_t slots = 0;
+        for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) slots = uint16_t(slots | (1u << c.actuators[i].motor));
+        if (__builtin_popcount(slots) != pcr::kActuatorCount) return;
+        for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) {
+            int duty = sim_.hw.motor_duty(c.actuators[i].motor);
+            FUZZ_CHECK((duty < 0 ? -duty : duty) <= int(c.actuators[i].max_duty));
         }
     }
 
