@@ -5,7 +5,7 @@
 // and a session can be configured; each operation is one byte and its operands:
 //   0 raw n bytes     n (0..63) raw bytes onto the line (garbage, half frames, delimiters)
 //   1 frame t n body  a frame of type t with an n-byte body (0..kMaxBody), valid CRC
-//   2 wait ms         run the board for 1..64 ms of simulated time
+//   2 wait ms         run the board for 1..64 ms of simulated time (10 s in all at most)
 //   3 session s       HELLO, CONFIG_BOARD and every CONFIG_ACTUATOR of the running
 //                     configuration, with max_step_um from 2 bytes (0 becomes 1)
 //   4 setpoints       10 targets of 2 bytes each (signed, 8 um per count)
@@ -57,6 +57,10 @@ private:
 /// the longest control-tick period (CONFIG_BOARD loop_rate_hz >= 50), plus the slack of one poll.
 const double kTickMs = 21.0;
 
+/// Simulated time after which a script's further waits are skipped: a script of nothing
+/// but long waits would otherwise run for seconds and be reported as a hang.
+const double kMaxScriptMs = 10000.0;
+
 bool body_length_right(const SentFrame &f) {
     switch (f.type) {
     case pcr::kMsgReady: return f.body.size() == pcr::kReadyLen;
@@ -73,7 +77,7 @@ bool body_length_right(const SentFrame &f) {
 
 class Harness {
 public:
-    Harness() : resets_(0), since_tick_ms_(0) { sim_.boot(); }
+    Harness() : resets_(0), elapsed_ms_(0), since_tick_ms_(0) { sim_.boot(); }
 
     void step(Script &s) {
         switch (s.u8() % 8) {
@@ -92,8 +96,10 @@ public:
     /// With no more SETPOINTS the watchdog (at most 200 ms) stops a running board.
     void finish() {
         if (sim_.board.state() != pcr::kStateRunning) return;
-        wait(250);
+        sim_.run_ms(250);
+        since_tick_ms_ += 250;
         FUZZ_CHECK(sim_.board.state() != pcr::kStateRunning);
+        check_motors();
         check_output();
     }
 
@@ -112,8 +118,15 @@ private:
     }
 
     void wait(double ms) {
+        if (elapsed_ms_ >= kMaxScriptMs) return;
         sim_.run_ms(ms);
+        elapsed_ms_ += ms;
         since_tick_ms_ += ms;
+        check_motors();
+    }
+
+    /// Braked unless running (once a tick has passed), and within every max_duty.
+    void check_motors() {
         bool shields_ack = sim_.hw.shield_acks[0] && sim_.hw.shield_acks[1] && sim_.hw.shield_acks[2];
         if (since_tick_ms_ >= kTickMs && shields_ack && sim_.board.state() != pcr::kStateRunning) {
             FUZZ_CHECK(sim_.all_braked());
@@ -190,6 +203,7 @@ private:
 
     Sim sim_;
     int resets_;
+    double elapsed_ms_;     ///< simulated time the script's waits took
     double since_tick_ms_;  ///< simulated time since the last reset or shield change
 };
 
