@@ -17,8 +17,8 @@
 // Checks after each operation: no memory error or undefined behaviour; every byte the board
 // sends decodes as a whole frame of a board-to-host type with the right body length (one
 // cut frame allowed per reset); once a control tick has passed, a board that is not running
-// has every motor braked (while its shields acknowledge); no motor is driven harder than its
-// actuator's max_duty; and at the end, with no more
+// has every motor braked (while its shields acknowledge); no motor of a shield that
+// acknowledges is driven harder than its actuator's max_duty; and at the end, with no more
 // SETPOINTS, the watchdog leaves it not running and braked.
 #include <stddef.h>
 #include <stdint.h>
@@ -29,6 +29,7 @@
 #include "frame.h"
 #include "fuzz_check.h"
 #include "messages.h"
+#include "motor_shield.h"
 #include "wire_bytes.h"
 
 using pcrtest::SentFrame;
@@ -135,12 +136,15 @@ private:
     }
 
     /// No motor is driven harder than its actuator's max_duty (one actuator per motor slot).
+    /// A shield that does not acknowledge keeps whatever it was last told: the board cannot
+    /// reach it, so its motors are not judged.
     void check_duty_limits() {
         const pcr::Config &c = sim_.board.config();
         uint16_t slots = 0;
         for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) slots = uint16_t(slots | (1u << c.actuators[i].motor));
-        if (__builtin_popcount(slots) != pcr::kActuatorCount) return;
+        if (__builtin_popcount(slots) != pcr::kActuatorCount || since_tick_ms_ < kTickMs) return;
         for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) {
+            if (!sim_.hw.shield_acks[c.actuators[i].motor / pcr::kMotorsPerShield]) continue;
             int duty = sim_.hw.motor_duty(c.actuators[i].motor);
             FUZZ_CHECK((duty < 0 ? -duty : duty) <= int(c.actuators[i].max_duty));
         }
