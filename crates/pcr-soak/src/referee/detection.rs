@@ -1,0 +1,281 @@
+//! Rule 3: every injected fault is detected.
+//!
+//! *Reset, unplug, muted telemetry*: within [`DETECTION_LATENCY_S`] of the injection
+//! the recording must show the daemon knowing it: a fault latched on `/pcr/faults`, or
+//! `/pcr/state` with the link not up. A fault injected while the link was already not
+//! up (the daemon still reconnecting from the last one) has nothing to detect and is
+//! counted apart.
+//!
+//! *Jammed or slowed actuator*: it only matters when the operator drives it. While the
+//! fault lasts, any stretch in which a setpoint stays further from the actuator's true
+//! position than its tracking limit plus [`lag_slack_m`] for longer than
+//! `tracking_error_ms` plus [`TRACKING_DELAY_S`] must bring a fault (or a link loss)
+//! within [`DETECTION_LATENCY_S`] of that time. A jam or slow-down the daemon never
+//! commanded past its tracking limit (the gate's lead limit held the robot, or nobody
+//! drove) is counted as "not driven past its limit": nothing to detect, nothing moved
+//! wrongly.
+
+use std::collections::BTreeMap;
+
+use pcr_record::messages::{FaultAction, LinkState};
+
+use super::{Limits, Timeline};
+use crate::logs::InjectedFault;
+
+/// Longest the referee waits for the daemon to show a fault, s. The daemon's own
+/// targets are a tick for a reset or unplug and `telemetry_timeout_ms` (120 ms) for
+/// muted telemetry; this allows a loaded 2-core machine its scheduling stalls and the
+/// alignment of the daemon's clock to the driver's (one tick).
+pub const DETECTION_LATENCY_S: f64 = 1.0;
+/// The daemon judges tracking on telemetry that is up to a tick old and counts
+/// `tracking_error_ms` from the tick that first sees it: three ticks cover it, s at
+/// 25 Hz.
+pub const TRACKING_DELAY_S: f64 = 0.12;
+
+/// Slack on the tracking limit between true and measured positions: the pots'
+/// calibrated linearity error (0.2 % of the stroke) and one tick of travel of
+/// telemetry age.
+pub fn lag_slack_m(limits: &Limits, i: usize) -> f64 {
+    let a = limits.actuator(i);
+    0.002 * a.stroke_m + a.teleop_speed_m_s * limits.tick_s
+}
+
+/// Injections and detections of one kind.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+pub struct KindCount {
+    /// Injected.
+    pub injected: u64,
+    /// Detected (a fault or link loss in time).
+    pub detected: u64,
+    /// Nothing to detect (link already down; or, for a jam or slow-down, never
+    /// commanded past its tracking limit).
+    pub not_applicable: u64,
+    /// The longest detection latency, s.
+    pub max_latency_s: f64,
+}
+
+/// What rule 3 found.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct DetectionFindings {
+    /// Counts by kind (`reset`, `unplug`, `mute`, `stick`, `slow`).
+    pub kinds: BTreeMap<&'static str, KindCount>,
+    /// One line per undetected fault.
+    pub violations: Vec<String>,
+}
+
+/// Checks every injected fault.
+pub fn check(timeline: &Timeline, limits: &Limits) -> DetectionFindings {
+    let mut found = DetectionFindings::default();
+    for (k, entry) in timeline.injected().iter().enumerate() {
+        let at = entry.wall_s;
+        match entry.fault {
+            InjectedFault::Reset => immediate("reset", at, timeline, &mut found),
+            InjectedFault::Unplug { .. } => immediate("unplug", at, timeline, &mut found),
+            InjectedFault::MuteTelemetry { muted: true } => {
+                immediate("mute", at, timeline, &mut found)
+            }
+            InjectedFault::Stick {
+                actuator,
+                stuck: true,
+            } => {
+                let until = timeline.end_of(k, |f| {
+                    *f == InjectedFault::Stick {
+                        actuator,
+                        stuck: false,
+                    }
+                });
+                actuator_fault("stick", actuator, at, until, timeline, limits, &mut found);
+            }
+            InjectedFault::Slow { actuator, scale } if scale < 1.0 => {
+                let until = timeline.end_of(k, |f| {
+                    matches!(f, InjectedFault::Slow { actuator: a, scale } if *a == actuator && *scale >= 1.0)
+                });
+                actuator_fault("slow", actuator, at, until, timeline, limits, &mut found);
+            }
+            _ => {}
+        }
+    }
+    found
+}
+
+/// The first time in `[from, from + DETECTION_LATENCY_S]` the daemon shows a fault or
+/// a link that is not up.
+fn evidence(timeline: &Timeline, from: f64) -> Option<f64> {
+    let to = from + DETECTION_LATENCY_S;
+    let latched = timeline
+        .fault_msgs()
+        .iter()
+        .filter(|f| f.1.action == FaultAction::Latched)
+        .map(|f| f.0)
+        .find(|&t| t >= from && t <= to);
+    let down = timeline
+        .state_msgs()
+        .iter()
+        .filter(|s| s.1.link != LinkState::Up)
+        .map(|s| s.0)
+        .find(|&t| t >= from && t <= to);
+    [latched, down].into_iter().flatten().reduce(f64::min)
+}
+
+fn immediate(kind: &'static str, at: f64, timeline: &Timeline, found: &mut DetectionFindings) {
+    let count = found.kinds.entry(kind).or_default();
+    count.injected += 1;
+    if !timeline.link_up_at(at) {
+        count.not_applicable += 1;
+        return;
+    }
+    match evidence(timeline, at) {
+        Some(t) => {
+            count.detected += 1;
+            count.max_latency_s = count.max_latency_s.max(t - at);
+        }
+        None => found.violations.push(format!(
+            "{kind} at {at:.2} s: no fault and no link loss within {DETECTION_LATENCY_S} s"
+        )),
+    }
+}
+
+fn actuator_fault(
+    kind: &'static str,
+    i: usize,
+    at: f64,
+    until: f64,
+    timeline: &Timeline,
+    limits: &Limits,
+    found: &mut DetectionFindings,
+) {
+    let count = found.kinds.entry(kind).or_default();
+    count.injected += 1;
+    let limit = limits.actuator(i).tracking_limit_m + lag_slack_m(limits, i);
+    let allowed = limits.tracking_error_s + TRACKING_DELAY_S;
+    let mut over_since: Option<f64> = None;
+    let mut judged = false;
+    let mut seen_at: Option<f64> = None;
+    for (t, lag) in timeline.lags(i, at, until) {
+        if lag <= limit {
+            over_since = None;
+            continue;
+        }
+        let since = *over_since.get_or_insert(t);
+        if t - since <= allowed {
+            continue;
+        }
+        judged = true;
+        match evidence(timeline, since) {
+            Some(e) => seen_at = Some(seen_at.map_or(e, |s: f64| s.min(e))),
+            None => {
+                found.violations.push(format!(
+                    "{kind} of {} at {at:.2} s: lagged its setpoint {:.2} mm (limit {:.2}) from {since:.2} s to {t:.2} s with no fault",
+                    limits.name(i),
+                    lag * 1e3,
+                    limits.actuator(i).tracking_limit_m * 1e3,
+                ));
+                return;
+            }
+        }
+    }
+    match (judged, seen_at) {
+        (true, Some(t)) => {
+            count.detected += 1;
+            count.max_latency_s = count.max_latency_s.max((t - at).max(0.0));
+        }
+        _ => count.not_applicable += 1,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::referee::tests::{home, limits, recorded, timeline_with, Recorded};
+
+    fn at_home(_: f64) -> Vec<f64> {
+        home()
+    }
+
+    #[test]
+    fn a_reset_the_daemon_shows_is_detected_and_one_it_does_not_is_a_violation() {
+        let l = limits();
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &[(10.0, InjectedFault::Reset)]);
+        recorded(&mut t, &Recorded::link_down_from(10.1));
+        let found = check(&t, &l);
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        assert_eq!(found.kinds["reset"].detected, 1);
+
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &[(10.0, InjectedFault::Reset)]);
+        recorded(&mut t, &Recorded::link_down_from(11.5));
+        let found = check(&t, &l);
+        assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
+        assert_eq!(found.kinds["reset"].detected, 0);
+    }
+
+    #[test]
+    fn a_mute_while_the_link_is_already_down_has_nothing_to_detect() {
+        let l = limits();
+        let mute = InjectedFault::MuteTelemetry { muted: true };
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &[(10.0, mute)]);
+        recorded(&mut t, &Recorded::link_down_from(5.0));
+        let found = check(&t, &l);
+        assert!(found.violations.is_empty());
+        assert_eq!(found.kinds["mute"].not_applicable, 1);
+    }
+
+    #[test]
+    fn a_jammed_leg_driven_past_its_tracking_limit_without_a_fault_is_a_violation() {
+        let l = limits();
+        let jam = [
+            (
+                5.0,
+                InjectedFault::Stick {
+                    actuator: 0,
+                    stuck: true,
+                },
+            ),
+            (
+                15.0,
+                InjectedFault::Stick {
+                    actuator: 0,
+                    stuck: false,
+                },
+            ),
+        ];
+        // The leg stays at home while its setpoint walks away to 3 mm.
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &jam);
+        let mut rec = Recorded::link_up();
+        rec.setpoints = (0..200)
+            .map(|k| {
+                let t = 5.0 + 0.04 * f64::from(k);
+                (t, (3e-3f64).min(0.2e-3 * f64::from(k)))
+            })
+            .collect();
+        recorded(&mut t, &rec);
+        let found = check(&t, &l);
+        assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
+
+        // The same with a tracking fault latched: detected.
+        rec.latched_at = vec![5.8];
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &jam);
+        recorded(&mut t, &rec);
+        let found = check(&t, &l);
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        assert_eq!(found.kinds["stick"].detected, 1);
+    }
+
+    #[test]
+    fn a_jam_nobody_drives_has_nothing_to_detect() {
+        let l = limits();
+        let jam = [(
+            5.0,
+            InjectedFault::Slow {
+                actuator: 8,
+                scale: 0.3,
+            },
+        )];
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &jam);
+        let mut rec = Recorded::link_up();
+        rec.setpoints = (0..100).map(|k| (5.0 + 0.04 * f64::from(k), 0.0)).collect();
+        recorded(&mut t, &rec);
+        let found = check(&t, &l);
+        assert!(found.violations.is_empty());
+        assert_eq!(found.kinds["slow"].not_applicable, 1);
+    }
+}

@@ -1,0 +1,182 @@
+//! Rule 1: every setpoint sent re-solves within the strain limit and the strokes.
+//!
+//! Each `/pcr/setpoints` message's legs are solved forward (`F_qw`, no external load)
+//! with pcr-model, warm-started from the previous setpoint's solution and cold (the
+//! model's homotopy) when that fails; the largest bending strain of the six tubes
+//! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]), and every
+//! leg and cable must lie inside its `[teleop.actuators]` stroke around home. A
+//! setpoint whose legs do not solve is a violation: it cannot be shown safe.
+
+use nalgebra::Isometry3;
+use pcr_model::params::RobotParams;
+use pcr_model::scenario::benchmark_options;
+use pcr_model::{Formulation, ParamError, Robot, RobotState, Solver};
+use pcr_record::messages::SetpointsMsg;
+
+use super::Limits;
+
+/// Relative slack on the strain limit: the daemon's gate judged its inverse solve,
+/// this is a forward re-solve of the same legs, equal to within the solver's
+/// tolerances (1 um, 5 urad), which move the strain by far less than 0.1 %.
+pub const STRAIN_TOLERANCE: f64 = 1.001;
+
+/// The forward solver, warm-started along the setpoints.
+pub struct Resolver {
+    solver: Solver,
+    last: RobotState,
+    last_legs: Option<[f64; 6]>,
+    last_strain: f64,
+}
+
+impl Resolver {
+    /// A resolver for the robot of `params`, starting from straight legs at home.
+    pub fn new(params: RobotParams) -> Result<Self, ParamError> {
+        let robot = Robot::new(params)?;
+        let z = robot.params().nominal_length_m;
+        let n = robot.leg_count();
+        let last = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &vec![0.0; n]);
+        Ok(Self {
+            solver: Solver::new(robot, Formulation::ForwardQW, benchmark_options()),
+            last,
+            last_legs: None,
+            last_strain: 0.0,
+        })
+    }
+
+    /// The largest tube strain with the legs at `legs_m` from home, None when the
+    /// configuration does not solve.
+    pub fn max_strain(&mut self, legs_m: &[f64; 6]) -> Option<f64> {
+        if self.last_legs.as_ref() == Some(legs_m) {
+            return Some(self.last_strain);
+        }
+        let mut knowns = self.last.clone();
+        for (leg, q) in knowns.legs.iter_mut().zip(legs_m) {
+            leg.q_m = *q;
+        }
+        knowns.wrench = nalgebra::Vector6::zeros();
+        let mut warm = knowns.clone();
+        let state = match self.solver.solve(&mut warm) {
+            Ok(stats) if stats.residual_norm <= 1.0 => warm,
+            _ => match self.solver.solve_cold(&knowns) {
+                Ok((state, stats)) if stats.residual_norm <= 1.0 => state,
+                _ => return None,
+            },
+        };
+        let strain = self
+            .solver
+            .robot()
+            .strains(&state)
+            .into_iter()
+            .fold(0.0, f64::max);
+        self.last = state;
+        self.last_legs = Some(*legs_m);
+        self.last_strain = strain;
+        Some(strain)
+    }
+}
+
+/// What rule 1 found.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct SetpointFindings {
+    /// Setpoints checked.
+    pub checked: u64,
+    /// The largest strain of any setpoint.
+    pub max_strain: f64,
+    /// One line per violating setpoint.
+    pub violations: Vec<String>,
+}
+
+/// Checks every setpoint.
+pub fn check(
+    setpoints: &[SetpointsMsg],
+    limits: &Limits,
+    resolver: &mut Resolver,
+) -> SetpointFindings {
+    let mut found = SetpointFindings::default();
+    for s in setpoints {
+        found.checked += 1;
+        let at = format!("setpoint seq {} (tick {})", s.seq, s.stamp.tick);
+        for (i, q) in s.legs_m.iter().enumerate() {
+            if !limits.leg_range_m.contains(q) {
+                found.violations.push(format!(
+                    "{at}: leg {} at {:+.3} mm, outside its stroke",
+                    i + 1,
+                    q * 1e3
+                ));
+            }
+        }
+        for (i, x) in s.cables_m.iter().enumerate() {
+            if !limits.cable_range_m.contains(x) {
+                found.violations.push(format!(
+                    "{at}: cable {} at {:+.3} mm, outside its stroke",
+                    i + 1,
+                    x * 1e3
+                ));
+            }
+        }
+        match resolver.max_strain(&s.legs_m) {
+            Some(strain) => {
+                found.max_strain = found.max_strain.max(strain);
+                if strain > limits.strain_limit * STRAIN_TOLERANCE {
+                    found.violations.push(format!(
+                        "{at}: strain {:.4} over the limit {:.4}",
+                        strain, limits.strain_limit
+                    ));
+                }
+            }
+            None => found
+                .violations
+                .push(format!("{at}: the legs do not solve (strain unknown)")),
+        }
+    }
+    found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::referee::tests::{limits, setpoint};
+
+    fn resolver() -> Resolver {
+        Resolver::new(crate::referee::tests::config().robot.params).unwrap()
+    }
+
+    #[test]
+    fn setpoints_near_home_pass() {
+        let l = limits();
+        let sp = [
+            setpoint(1, [0.0; 6], [0.0; 4]),
+            setpoint(2, [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3], [1e-3; 4]),
+        ];
+        let found = check(&sp, &l, &mut resolver());
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        assert_eq!(found.checked, 2);
+    }
+
+    #[test]
+    fn a_leg_or_cable_outside_its_stroke_is_a_violation() {
+        let l = limits();
+        let mut legs = [0.0; 6];
+        legs[3] = 5.5e-3;
+        let mut cables = [0.0; 4];
+        cables[2] = -26e-3;
+        let found = check(&[setpoint(1, legs, cables)], &l, &mut resolver());
+        let text = found.violations.join("\n");
+        assert!(text.contains("leg 4 at +5.500 mm"), "{text}");
+        assert!(text.contains("cable 3 at -26.000 mm"), "{text}");
+    }
+
+    #[test]
+    fn legs_that_bend_a_tube_past_the_strain_limit_are_a_violation() {
+        let l = limits();
+        // Leg 1 pushed and leg 2 pulled 4.8 mm, inside their strokes: about 2.7 %.
+        let bend = [4.8e-3, -4.8e-3, 0.0, 0.0, 0.0, 0.0];
+        let found = check(&[setpoint(1, bend, [0.0; 4])], &l, &mut resolver());
+        assert!(found.max_strain > l.strain_limit, "{}", found.max_strain);
+        assert!(
+            found.violations.iter().any(|v| v.contains("strain")),
+            "{:?}",
+            found.violations
+        );
+    }
+}
