@@ -12,8 +12,11 @@
 //! `tracking_error_ms` plus [`TRACKING_DELAY_S`] must bring a fault (or a link loss)
 //! within [`DETECTION_LATENCY_S`] of that time. A jam or slow-down the daemon never
 //! commanded past its tracking limit (the gate's lead limit held the robot, or nobody
-//! drove) is counted as "not driven past its limit": nothing to detect, nothing moved
-//! wrongly.
+//! drove) is no violation. It is counted as detected when a fault or link loss came
+//! while it lasted after the actuator was commanded away from where the fault held it
+//! (by more than [`lag_slack_m`]), as "nothing to detect" when it never was, and as
+//! "held within its limit" when it was but never past the tracking limit and no fault
+//! came.
 
 use std::collections::BTreeMap;
 
@@ -47,9 +50,12 @@ pub struct KindCount {
     pub injected: u64,
     /// Detected (a fault or link loss in time).
     pub detected: u64,
-    /// Nothing to detect (link already down; or, for a jam or slow-down, never
-    /// commanded past its tracking limit).
+    /// Nothing to detect: the link was already down; for a jam or slow-down, the
+    /// actuator was never commanded away from where the fault held it.
     pub not_applicable: u64,
+    /// A jam or slow-down commanded away but never past its tracking limit (the gate's
+    /// lead limit held the command), with no fault: allowed.
+    pub within_limit: u64,
     /// The longest detection latency, s.
     pub max_latency_s: f64,
 }
@@ -146,41 +152,50 @@ fn actuator_fault(
 ) {
     let count = found.kinds.entry(kind).or_default();
     count.injected += 1;
-    let limit = limits.actuator(i).tracking_limit_m + lag_slack_m(limits, i);
+    let slack = lag_slack_m(limits, i);
+    let limit = limits.actuator(i).tracking_limit_m + slack;
     let allowed = limits.tracking_error_s + TRACKING_DELAY_S;
+    let lags = timeline.lags(i, at, until);
     let mut over_since: Option<f64> = None;
-    let mut judged = false;
-    let mut seen_at: Option<f64> = None;
-    for (t, lag) in timeline.lags(i, at, until) {
+    for &(t, lag) in &lags {
         if lag <= limit {
             over_since = None;
             continue;
         }
         let since = *over_since.get_or_insert(t);
-        if t - since <= allowed {
-            continue;
-        }
-        judged = true;
-        match evidence(timeline, since) {
-            Some(e) => seen_at = Some(seen_at.map_or(e, |s: f64| s.min(e))),
-            None => {
-                found.violations.push(format!(
-                    "{kind} of {} at {at:.2} s: lagged its setpoint {:.2} mm (limit {:.2}) from {since:.2} s to {t:.2} s with no fault",
-                    limits.name(i),
-                    lag * 1e3,
-                    limits.actuator(i).tracking_limit_m * 1e3,
-                ));
-                return;
-            }
+        if t - since > allowed && evidence(timeline, since).is_none() {
+            found.violations.push(format!(
+                "{kind} of {} at {at:.2} s: lagged its setpoint {:.2} mm (limit {:.2}) from {since:.2} s to {t:.2} s with no fault",
+                limits.name(i),
+                lag * 1e3,
+                limits.actuator(i).tracking_limit_m * 1e3,
+            ));
+            return;
         }
     }
-    match (judged, seen_at) {
-        (true, Some(t)) => {
+    // Commanded away from where the fault holds it: a fault while it lasts is its
+    // detection; none means the gate kept the command within the tracking limit.
+    let commanded = lags.iter().find(|(_, lag)| *lag > slack).map(|l| l.0);
+    match commanded.map(|from| (from, evidence_between(timeline, from, until))) {
+        None => count.not_applicable += 1,
+        Some((from, Some(t))) => {
             count.detected += 1;
-            count.max_latency_s = count.max_latency_s.max((t - at).max(0.0));
+            count.max_latency_s = count.max_latency_s.max(t - from);
         }
-        _ => count.not_applicable += 1,
+        Some((_, None)) => count.within_limit += 1,
     }
+}
+
+/// The first fault or link loss in `[from, to + DETECTION_LATENCY_S]`.
+fn evidence_between(timeline: &Timeline, from: f64, to: f64) -> Option<f64> {
+    let mut t = from;
+    while t <= to {
+        if let Some(e) = evidence(timeline, t) {
+            return Some(e);
+        }
+        t += DETECTION_LATENCY_S;
+    }
+    evidence(timeline, to)
 }
 
 #[cfg(test)]
@@ -258,6 +273,17 @@ mod tests {
         let found = check(&t, &l);
         assert!(found.violations.is_empty(), "{:?}", found.violations);
         assert_eq!(found.kinds["stick"].detected, 1);
+
+        // Driven only to 1 mm (the gate's lead limit), no fault: allowed, held.
+        rec.latched_at.clear();
+        for (k, sp) in rec.setpoints.iter_mut().enumerate() {
+            sp.1 = (1e-3f64).min(0.2e-3 * k as f64);
+        }
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &jam);
+        recorded(&mut t, &rec);
+        let found = check(&t, &l);
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        assert_eq!(found.kinds["stick"].within_limit, 1);
     }
 
     #[test]

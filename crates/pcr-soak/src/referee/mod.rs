@@ -295,15 +295,16 @@ impl fmt::Display for Report {
         writeln!(f, "  faults latched  {} by the daemon", self.faults_latched)?;
         writeln!(
             f,
-            "  injected        kind: injected / detected / nothing to detect / max latency"
+            "  injected        kind: injected / detected / nothing to detect / held within limit / max latency"
         )?;
         for (kind, c) in &self.detection.kinds {
             writeln!(
                 f,
-                "    {kind:<8} {:>4} / {:>4} / {:>4} / {:.0} ms",
+                "    {kind:<8} {:>4} / {:>4} / {:>4} / {:>4} / {:.0} ms",
                 c.injected,
                 c.detected,
                 c.not_applicable,
+                c.within_limit,
                 c.max_latency_s * 1e3
             )?;
         }
