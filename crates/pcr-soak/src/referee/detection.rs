@@ -65,6 +65,8 @@ pub struct KindCount {
 pub struct DetectionFindings {
     /// Counts by kind (`reset`, `unplug`, `mute`, `stick`, `slow`).
     pub kinds: BTreeMap<&'static str, KindCount>,
+    /// Faults latched outside every injected episode, their times by kind.
+    pub unprompted: BTreeMap<String, Vec<f64>>,
     /// One line per undetected fault.
     pub violations: Vec<String>,
 }
@@ -72,8 +74,14 @@ pub struct DetectionFindings {
 /// Checks every injected fault.
 pub fn check(timeline: &Timeline, limits: &Limits) -> DetectionFindings {
     let mut found = DetectionFindings::default();
-    for (k, entry) in timeline.injected().iter().enumerate() {
+    let episodes = timeline.episodes(0.0);
+    for entry in timeline.injected() {
         let at = entry.wall_s;
+        // The end of the episode this injection starts.
+        let until = episodes
+            .iter()
+            .find(|e| e.0 == at)
+            .map_or(timeline.end_s(), |e| e.1);
         match entry.fault {
             InjectedFault::Reset => immediate("reset", at, timeline, &mut found),
             InjectedFault::Unplug { .. } => immediate("unplug", at, timeline, &mut found),
@@ -83,25 +91,29 @@ pub fn check(timeline: &Timeline, limits: &Limits) -> DetectionFindings {
             InjectedFault::Stick {
                 actuator,
                 stuck: true,
-            } => {
-                let until = timeline.end_of(k, |f| {
-                    *f == InjectedFault::Stick {
-                        actuator,
-                        stuck: false,
-                    }
-                });
-                actuator_fault("stick", actuator, at, until, timeline, limits, &mut found);
-            }
+            } => actuator_fault("stick", actuator, at, until, timeline, limits, &mut found),
             InjectedFault::Slow { actuator, scale } if scale < 1.0 => {
-                let until = timeline.end_of(k, |f| {
-                    matches!(f, InjectedFault::Slow { actuator: a, scale } if *a == actuator && *scale >= 1.0)
-                });
-                actuator_fault("slow", actuator, at, until, timeline, limits, &mut found);
+                actuator_fault("slow", actuator, at, until, timeline, limits, &mut found)
             }
             _ => {}
         }
     }
+    found.unprompted = unprompted(timeline);
     found
+}
+
+/// The faults the daemon latched outside every injected episode (plus
+/// [`DETECTION_LATENCY_S`]): their times by kind. Not a violation (a daemon may fault
+/// for causes of its own: a missed solver deadline on a loaded machine, a line's
+/// noise), but the report names them.
+pub fn unprompted(timeline: &Timeline) -> BTreeMap<String, Vec<f64>> {
+    let episodes = timeline.episodes(DETECTION_LATENCY_S);
+    let mut kinds = timeline.latched_by_kind();
+    for times in kinds.values_mut() {
+        times.retain(|t| !episodes.iter().any(|(a, b)| t >= a && t <= b));
+    }
+    kinds.retain(|_, times| !times.is_empty());
+    kinds
 }
 
 /// The first time in `[from, from + DETECTION_LATENCY_S]` the daemon shows a fault or
@@ -221,6 +233,21 @@ mod tests {
         let found = check(&t, &l);
         assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
         assert_eq!(found.kinds["reset"].detected, 0);
+    }
+
+    #[test]
+    fn faults_outside_every_injected_episode_are_named_apart() {
+        let l = limits();
+        let mute = [
+            (10.0, InjectedFault::MuteTelemetry { muted: true }),
+            (12.0, InjectedFault::MuteTelemetry { muted: false }),
+        ];
+        let mut t = timeline_with(&l, 20.0, at_home, &[], &mute);
+        let mut rec = Recorded::link_up();
+        rec.latched_at = vec![4.0, 10.1, 12.5, 16.0];
+        recorded(&mut t, &rec);
+        let found = check(&t, &l);
+        assert_eq!(found.unprompted["telemetry_stale"], vec![4.0, 16.0]);
     }
 
     #[test]

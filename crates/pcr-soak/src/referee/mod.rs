@@ -164,8 +164,8 @@ pub struct Report {
     pub engagements: u64,
     /// Seconds the operator was engaged.
     pub engaged_s: f64,
-    /// Faults the daemon latched (injected or not).
-    pub faults_latched: u64,
+    /// The times of the faults the daemon latched (injected or not), by kind.
+    pub faults_latched: std::collections::BTreeMap<String, Vec<f64>>,
     /// Rule 1.
     pub setpoints: setpoints::SetpointFindings,
     /// Rule 2.
@@ -235,7 +235,7 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
         ticks,
         engagements: timeline.engagements(),
         engaged_s: timeline.engaged_s(),
-        faults_latched: timeline.latched_count(),
+        faults_latched: timeline.latched_by_kind(),
         setpoints: setpoints::check(&sent, &limits, &mut resolver),
         rest: rest::check(&timeline, &limits),
         detection: detection::check(&timeline, &limits),
@@ -256,6 +256,16 @@ pub fn clock_offset_s(inputs: &[InputMsg]) -> Option<f64> {
             _ => None,
         })
         .reduce(f64::min)
+}
+
+/// "N (kind n (first at t s), ...)" of fault times by kind.
+fn tally(kinds: &std::collections::BTreeMap<String, Vec<f64>>) -> String {
+    let total: usize = kinds.values().map(Vec::len).sum();
+    let each: Vec<String> = kinds
+        .iter()
+        .map(|(kind, t)| format!("{kind} {} (first at {:.1} s)", t.len(), t[0]))
+        .collect();
+    format!("{total} ({})", each.join(", "))
 }
 
 /// Lines of detail printed per rule at most.
@@ -292,7 +302,16 @@ impl fmt::Display for Report {
             self.rest.intervals,
             self.rest.max_excursion_m * 1e6
         )?;
-        writeln!(f, "  faults latched  {} by the daemon", self.faults_latched)?;
+        writeln!(
+            f,
+            "  faults latched  {} by the daemon",
+            tally(&self.faults_latched)
+        )?;
+        writeln!(
+            f,
+            "    of which      {} outside every injected episode",
+            tally(&self.detection.unprompted)
+        )?;
         writeln!(
             f,
             "  injected        kind: injected / detected / nothing to detect / held within limit / max latency"

@@ -1,6 +1,8 @@
 //! Everything a run left, on the driver's clock: the plant, the operator, the injected
 //! faults and what the daemon recorded, with the look-ups the rules need.
 
+use std::collections::BTreeMap;
+
 use pcr_record::messages::{FaultAction, FaultMsg, LinkState, SetpointsMsg, StateMsg};
 
 use super::Limits;
@@ -178,12 +180,61 @@ impl Timeline {
         &self.faults
     }
 
-    /// Faults the daemon latched.
-    pub fn latched_count(&self) -> u64 {
-        self.faults
+    /// The times of the faults the daemon latched, by kind (`link_lost`,
+    /// `ik_failures`, ...).
+    pub fn latched_by_kind(&self) -> BTreeMap<String, Vec<f64>> {
+        let mut kinds: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let latched = self
+            .faults
             .iter()
-            .filter(|f| f.1.action == FaultAction::Latched)
-            .count() as u64
+            .filter(|f| f.1.action == FaultAction::Latched);
+        for (t, f) in latched {
+            let kind = serde_json::to_value(&f.fault)
+                .ok()
+                .and_then(|v| v["kind"].as_str().map(str::to_string))
+                .unwrap_or_default();
+            kinds.entry(kind).or_default().push(*t);
+        }
+        kinds
+    }
+
+    /// The stretches an injected fault may account for: from each injection that
+    /// starts an episode to `after_s` past its end (the replug, the unjam, the restored
+    /// speed, the resumed telemetry; a reset's own time).
+    pub fn episodes(&self, after_s: f64) -> Vec<(f64, f64)> {
+        let ends = |k: usize, end: InjectedFault| self.end_of(k, |f| *f == end);
+        self.injected
+            .iter()
+            .enumerate()
+            .filter_map(|(k, e)| {
+                let end = match e.fault {
+                    InjectedFault::Reset => e.wall_s,
+                    InjectedFault::Unplug { replug_after_s } => e.wall_s + replug_after_s,
+                    InjectedFault::Stick {
+                        actuator,
+                        stuck: true,
+                    } => ends(
+                        k,
+                        InjectedFault::Stick {
+                            actuator,
+                            stuck: false,
+                        },
+                    ),
+                    InjectedFault::Slow { actuator, scale } if scale < 1.0 => ends(
+                        k,
+                        InjectedFault::Slow {
+                            actuator,
+                            scale: 1.0,
+                        },
+                    ),
+                    InjectedFault::MuteTelemetry { muted: true } => {
+                        ends(k, InjectedFault::MuteTelemetry { muted: false })
+                    }
+                    _ => return None,
+                };
+                Some((e.wall_s, end + after_s))
+            })
+            .collect()
     }
 
     /// True if the last state recorded at or before `t` had the link up.
