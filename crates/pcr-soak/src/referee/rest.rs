@@ -25,7 +25,8 @@ pub const LATENCY_S: f64 = 0.2;
 /// Safety factor on the derived allowance.
 pub const MARGIN: f64 = 2.0;
 
-/// The settle allowance of actuator `i` slowed to `scale` of its speed, s.
+/// The settle allowance of actuator `i` slowed to `scale` of its speed, s (the lowest
+/// scale in force from the start of the interval to the end of the nominal allowance).
 ///
 /// When the operator lets go, the furthest the rod can be from its last setpoint is the
 /// daemon's lead limit (tracking limit plus one tick of travel) plus the one tick of
@@ -68,7 +69,11 @@ pub fn check(timeline: &Timeline, limits: &Limits) -> RestFindings {
                 let allowance = if startup && from == start {
                     0.0
                 } else {
-                    settle_allowance_s(limits, i, timeline.slowest_scale(i, from))
+                    // A slow-down injected within the nominal allowance slows the
+                    // approach too.
+                    let nominal = settle_allowance_s(limits, i, 1.0);
+                    let scale = timeline.slowest_scale(i, from, from + nominal);
+                    settle_allowance_s(limits, i, scale)
                 };
                 judge(timeline, limits, i, from + allowance, to, &mut found);
                 from = to;
@@ -167,6 +172,29 @@ mod tests {
         // Within the allowance the same move is the last setpoint being finished.
         let t = timeline_with(&l, 20.0, moving(7, 6.3, 50e-6), &ops, &[]);
         assert!(check(&t, &l).violations.is_empty());
+    }
+
+    #[test]
+    fn a_slowed_actuator_gets_a_longer_allowance() {
+        let l = limits();
+        let ops = [
+            (2.0, OperatorAction::Connected),
+            (3.0, OperatorAction::ClutchPressed),
+            (6.0, OperatorAction::ClutchReleased),
+        ];
+        let slow = [(
+            6.5,
+            InjectedFault::Slow {
+                actuator: 3,
+                scale: 0.3,
+            },
+        )];
+        let late = 6.0 + settle_allowance_s(&l, 3, 1.0) + 0.5;
+        assert!(late < 6.0 + settle_allowance_s(&l, 3, 0.3));
+        let t = timeline_with(&l, 20.0, moving(3, late, 50e-6), &ops, &slow);
+        assert!(check(&t, &l).violations.is_empty());
+        let t = timeline_with(&l, 20.0, moving(3, late, 50e-6), &ops, &[]);
+        assert_eq!(check(&t, &l).violations.len(), 1);
     }
 
     #[test]

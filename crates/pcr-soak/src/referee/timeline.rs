@@ -156,17 +156,21 @@ impl Timeline {
             .collect()
     }
 
-    /// Actuator `i`'s speed scale at `t` (1 unless slowed then).
-    pub fn slowest_scale(&self, i: usize, t: f64) -> f64 {
-        self.injected
-            .iter()
-            .take_while(|e| e.wall_s <= t)
-            .filter_map(|e| match e.fault {
-                InjectedFault::Slow { actuator, scale } if actuator == i => Some(scale),
-                _ => None,
-            })
+    /// Actuator `i`'s lowest speed scale over `[from, to]` (1 unless slowed then).
+    pub fn slowest_scale(&self, i: usize, from: f64, to: f64) -> f64 {
+        let scales = self.injected.iter().filter_map(|e| match e.fault {
+            InjectedFault::Slow { actuator, scale } if actuator == i => Some((e.wall_s, scale)),
+            _ => None,
+        });
+        let at_start = scales
+            .clone()
+            .take_while(|(t, _)| *t <= from)
             .last()
-            .unwrap_or(1.0)
+            .map_or(1.0, |s| s.1);
+        scales
+            .filter(|(t, _)| *t > from && *t <= to)
+            .map(|s| s.1)
+            .fold(at_start, f64::min)
             .clamp(f64::MIN_POSITIVE, 1.0)
     }
 
