@@ -26,7 +26,7 @@ use std::path::Path;
 use pcr_record::messages::{FaultMsg, InputEvent, InputMsg, SetpointsMsg, StateMsg};
 use pcr_record::{read_messages, summarize, RecordError, RecordingSummary};
 
-use crate::logs::{read_lines, LogError, RunFiles, RunInfo};
+use crate::logs::{read_lines, LogError, PlantSample, RunFiles, RunInfo};
 pub use timeline::Timeline;
 
 /// One actuator's limits, SI.
@@ -146,6 +146,16 @@ pub enum RefereeError {
     /// The robot model could not be built.
     #[error("the robot model: {0}")]
     Model(#[from] pcr_model::ParamError),
+    /// A plant sample does not have one position per actuator.
+    #[error("plant sample {index} has {got} positions, the session has {want} actuators")]
+    PlantSample {
+        /// Its index in the file, from 0.
+        index: usize,
+        /// Positions in it.
+        got: usize,
+        /// Actuators in the session.
+        want: usize,
+    },
     /// The recording has no pose sample to align the clocks with.
     #[error("the recording has no pose sample on /pcr/input: the clocks cannot be aligned")]
     NoClock,
@@ -212,8 +222,18 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
     let recording = files.recording();
     let summary = summarize(&recording)?;
     let sent: Vec<SetpointsMsg> = read_messages(&recording)?;
+    let plant: Vec<PlantSample> = read_lines(&files.plant())?;
+    let want = limits.actuators();
+    if let Some((index, s)) = plant
+        .iter()
+        .enumerate()
+        .find(|(_, s)| s.positions_m.len() != want)
+    {
+        let got = s.positions_m.len();
+        return Err(RefereeError::PlantSample { index, got, want });
+    }
     let timeline = Timeline::new(
-        read_lines(&files.plant())?,
+        plant,
         read_lines(&files.operator())?,
         read_lines(&files.faults())?,
         clock_offset_s(&read_messages::<InputMsg>(&recording)?).ok_or(RefereeError::NoClock)?,

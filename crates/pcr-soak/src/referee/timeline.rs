@@ -22,6 +22,7 @@ pub struct Timeline {
 
 impl Timeline {
     /// The run from its files; `offset_s` is the daemon's clock minus the driver's.
+    /// Every plant sample has one position per actuator of `limits`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         mut plant: Vec<PlantSample>,
