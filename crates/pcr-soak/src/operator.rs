@@ -89,7 +89,6 @@ pub struct Step {
 /// The seeded random operator.
 pub struct Operator {
     rng: XorShiftRng,
-    step: u64,
     clutch: bool,
     /// Steps left in the present clutch phase.
     phase_left: u32,
@@ -114,7 +113,6 @@ impl Operator {
         let phase_left = steps(rng.random_range(2.0..8.0));
         Self {
             rng,
-            step: 0,
             clutch: false,
             phase_left,
             lost_left: 0,
@@ -128,14 +126,8 @@ impl Operator {
         }
     }
 
-    /// Steps taken so far.
-    pub fn steps_taken(&self) -> u64 {
-        self.step
-    }
-
     /// Advances one period.
     pub fn step(&mut self) -> Step {
-        self.step += 1;
         let mut actions = Vec::new();
         self.walk();
         if self.lost_left > 0 {

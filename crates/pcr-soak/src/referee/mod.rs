@@ -318,9 +318,10 @@ impl fmt::Display for Report {
         )?;
         writeln!(
             f,
-            "  rest intervals  {} judged, max excursion {:.1} um",
+            "  rest intervals  {} judged, max excursion {:.1} um ({} actuator-stretches shorter than their allowance)",
             self.rest.intervals,
-            self.rest.max_excursion_m * 1e6
+            self.rest.max_excursion_m * 1e6,
+            self.rest.too_short
         )?;
         writeln!(
             f,
