@@ -60,7 +60,7 @@ pub enum SoakError {
     Config(#[from] pcr_config::ConfigError),
     /// The plant could not be built.
     #[error("the plant: {0}")]
-    Plant(#[from] pcrd::emulate::EmulateError),
+    Plant(#[from] pcr_board::emulate::EmulateError),
     /// The emulator did not start or failed.
     #[error("the emulated board: {0}")]
     Board(#[from] pcr_board::RunError),
@@ -143,7 +143,7 @@ fn start_board(
 ) -> Result<Emulator, SoakError> {
     let options = EmulatorOptions {
         board: BoardOptions {
-            plant: pcrd::emulate::plant_for(&session.teleop.gripper)?,
+            plant: pcr_board::emulate::plant_for(&session.teleop.gripper)?,
             baud,
             faults: FaultOptions {
                 seed,
