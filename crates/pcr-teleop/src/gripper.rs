@@ -219,6 +219,42 @@ impl JawLimits {
     }
 }
 
+/// How far beyond a virtual limit a *measured* jaw may lie and still count as at the
+/// limit, rad: the jaws' holding accuracy, 1 deg (issue 4: 70 um of cable differential
+/// over the 4 mm pulley, what the averaged pots resolve). Jaws parked on a limit (the
+/// shipped home is both jaws at the minimum gap) read a hair on either side of it; a
+/// start-up that refused those would lock the robot out until the next session.
+pub const JAW_MEASUREMENT_TOLERANCE_RAD: f64 = std::f64::consts::PI / 180.0;
+
+impl JawLimits {
+    /// Measured jaw angles as the jaws to command: within [`JAW_MEASUREMENT_TOLERANCE_RAD`]
+    /// of the limits (twice that for the gap, a sum of two angles) they are moved onto
+    /// the limits; further outside, the first limit they violate.
+    pub fn settle_measured(&self, jaw_rad: &[f64; 2]) -> Result<[f64; 2], (usize, JawLimit)> {
+        let tol = JAW_MEASUREMENT_TOLERANCE_RAD;
+        let widened = JawLimits {
+            range_rad: self.range_rad.map(|[min, max]| [min - tol, max + tol]),
+            min_gap_rad: self.min_gap_rad - 2.0 * tol,
+            ..*self
+        };
+        if let Some(violation) = widened.violation(jaw_rad) {
+            return Err(violation);
+        }
+        let clamp = |j: usize, a: f64| a.clamp(self.range_rad[j][0], self.range_rad[j][1]);
+        let mut settled = [clamp(0, jaw_rad[0]), clamp(1, jaw_rad[1])];
+        let deficit = self.min_gap_rad - (settled[0] + settled[1]);
+        if deficit > 0.0 {
+            settled[0] = clamp(0, settled[0] + deficit / 2.0);
+            let left = self.min_gap_rad - (settled[0] + settled[1]);
+            settled[1] = clamp(1, settled[1] + left.max(0.0));
+        }
+        match self.violation(&settled) {
+            Some(violation) => Err(violation),
+            None => Ok(settled),
+        }
+    }
+}
+
 /// Which virtual limit stopped a jaw short of its command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -362,6 +398,37 @@ mod tests {
         assert_relative_eq!(next[0], 90f64.to_radians() * 0.04);
         assert_eq!(next[1], 0.0);
         assert_eq!(cut, [None, None]);
+    }
+
+    /// The soak's start-up lock-out: jaws parked on the gap read a hair inside it.
+    #[test]
+    fn measured_jaws_within_the_holding_accuracy_of_a_limit_settle_onto_it() {
+        let limits = JawLimits {
+            range_rad: [[-0.5, 1.5]; 2],
+            min_gap_rad: 0.0,
+            max_rate_rad_s: 1.0,
+        };
+        let tol = JAW_MEASUREMENT_TOLERANCE_RAD;
+        let settled = limits.settle_measured(&[-0.3 * tol, -0.5 * tol]).unwrap();
+        assert!(limits.violation(&settled).is_none(), "{settled:?}");
+        assert!(
+            (settled[0] + settled[1]).abs() < 1e-12,
+            "onto the gap: {settled:?}"
+        );
+        assert_eq!(limits.settle_measured(&[0.2, 0.3]), Ok([0.2, 0.3]));
+        assert_eq!(
+            limits.settle_measured(&[1.5 + 0.5 * tol, 0.0]),
+            Ok([1.5, 0.0])
+        );
+        assert_eq!(
+            limits.settle_measured(&[-1.1 * tol, -1.1 * tol]),
+            Err((0, JawLimit::Gap))
+        );
+        assert_eq!(
+            limits.settle_measured(&[1.5 + 1.1 * tol, 0.0]),
+            Err((0, JawLimit::Range))
+        );
+        assert!(limits.settle_measured(&[f64::NAN, 0.0]).is_err());
     }
 
     #[test]

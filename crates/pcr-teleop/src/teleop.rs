@@ -687,7 +687,7 @@ impl Teleop {
             .cable_map()
             .seeded_at(&measured.legs_m, &measured.cables_m);
         match self.check_seed(result, &measured, &jaw_rad) {
-            Ok(()) => {
+            Ok(jaw_rad) => {
                 self.cable_map = cable_map;
                 self.accepted = result.forward.pose;
                 self.legs_m = measured.legs_m;
@@ -712,13 +712,14 @@ impl Teleop {
 
     /// The gate for a start-up configuration: the forward solve converged to a finite
     /// pose, strain and strokes within limits (steps measured from itself: zero), the
-    /// jaws inside their virtual limits.
+    /// jaws inside their virtual limits to within their holding accuracy; the jaws to
+    /// command (moved onto a limit they read a hair beyond).
     fn check_seed(
         &self,
         result: &SeedResult,
         measured: &Positions,
         jaw_rad: &[f64; 2],
-    ) -> Result<(), Rejection> {
+    ) -> Result<[f64; 2], Rejection> {
         let forward = &result.forward;
         let pose = forward.pose;
         let pose_finite = pose
@@ -740,10 +741,9 @@ impl Teleop {
             measured: *measured,
         };
         check_solution(&self.limits, &outcome, &measured.cables_m, &at_rest)?;
-        match self.jaw_limits.violation(jaw_rad) {
-            Some((jaw, limit)) => Err(Rejection::JawOutside { jaw, limit }),
-            None => Ok(()),
-        }
+        self.jaw_limits
+            .settle_measured(jaw_rad)
+            .map_err(|(jaw, limit)| Rejection::JawOutside { jaw, limit })
     }
 
     fn dt_s(&self) -> f64 {

@@ -239,3 +239,34 @@ fn the_move_home_runs_at_the_jog_speed_only_while_held_with_the_deadman() {
     }
     assert_relative_eq!(bench.core.target(), home(), epsilon = 1e-12);
 }
+
+/// Jaws parked on their minimum gap read a hair inside it: the start seeds them onto
+/// the gap instead of refusing every tick (the soak's start-up lock-out); jaws
+/// further inside are still refused.
+#[test]
+fn jaws_measured_a_hair_inside_their_gap_seed_onto_it_and_further_inside_are_refused() {
+    let map = common::gripper().cable_map();
+    let limits = common::gripper().jaw_limits();
+    let hair = 0.3 * pcr_teleop::gripper::JAW_MEASUREMENT_TOLERANCE_RAD;
+    let closed = limits.min_gap_rad / 2.0 - hair;
+    let mut bench = Bench::new(StewartGough::new());
+    bench.plant_cables_m = map.cables(&bench.plant_legs_m, &[closed, closed]);
+    bench.link = LinkStatus::Up;
+    bench.session = 1;
+    let out = bench.tick(OperatorCommand::stop());
+    assert!(out.events.contains(&Event::Seeded), "{:?}", out.events);
+    let jaws = bench.core.jaw_angles();
+    assert!(limits.violation(&jaws).is_none(), "{jaws:?}");
+
+    let mut far = Bench::new(StewartGough::new());
+    let squeezed = limits.min_gap_rad / 2.0 - 4.0 * hair;
+    far.plant_cables_m = map.cables(&far.plant_legs_m, &[squeezed, squeezed]);
+    far.link = LinkStatus::Up;
+    far.session = 1;
+    let out = far.tick(OperatorCommand::stop());
+    assert_eq!(out.state, TeleopState::Starting);
+    assert!(out
+        .events
+        .iter()
+        .any(|e| matches!(e, Event::StartRefused(Rejection::JawOutside { .. }))));
+}
