@@ -79,8 +79,17 @@ impl LiveView {
             .start_blocking()
             .map_err(|e| RecordError::LiveView(format!("{LOOPBACK} (internal): {e}")))?;
         let internal = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
-        let gate = Gate::start(public, internal)
-            .map_err(|e| RecordError::LiveView(format!("{LOOPBACK}:{}: {e}", config.port)))?;
+        let gate = match Gate::start(public, internal) {
+            Ok(gate) => gate,
+            Err(e) => {
+                // A dropped handle would leave the SDK's server running.
+                drop(server.stop());
+                return Err(RecordError::LiveView(format!(
+                    "{LOOPBACK}:{}: {e}",
+                    config.port
+                )));
+            }
+        };
         Ok(Self {
             gate: Some(gate),
             _context: context,

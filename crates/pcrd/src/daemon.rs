@@ -140,7 +140,7 @@ impl TickLoop {
             }
             self.source.drain(now);
             let link = self.link.snapshot();
-            let report_fatal = link.fatal.clone();
+            let port_unusable = link.fatal.is_some();
             let command = if self.source.is_timed() && !script_started {
                 OperatorCommand::stop()
             } else {
@@ -209,7 +209,7 @@ impl TickLoop {
             if self.source.is_timed() && !script_started && now > START_DEADLINE {
                 return StopReason::NeverStarted;
             }
-            if report_fatal.is_some() {
+            if port_unusable {
                 return StopReason::PortUnusable;
             }
         }

@@ -242,6 +242,8 @@ pub struct Source {
     kind: Kind,
     counters: Arc<InputCounters>,
     rejections_log: RateLimited,
+    /// Raw events due this tick, before decoding (kept to reuse its allocation).
+    due: Vec<RawInput>,
     /// Raw events of the last drain, for the record (refused ones as
     /// [`RawInput::Rejected`]).
     pub last_events: Vec<RawInput>,
@@ -321,6 +323,7 @@ impl Source {
             kind,
             counters,
             rejections_log: RateLimited::new(REJECTION_LOG_PERIOD),
+            due: Vec::new(),
             last_events: Vec::new(),
         }
     }
@@ -366,7 +369,9 @@ impl Source {
     /// the decoder, stamped `now`; they are kept in [`Self::last_events`].
     pub fn drain(&mut self, now: Duration) {
         self.last_events.clear();
-        let mut due = Vec::new();
+        // The buffer is kept between ticks: draining allocates only when a tick brings
+        // more events than any before.
+        let mut due = std::mem::take(&mut self.due);
         match &mut self.kind {
             Kind::Script(player) => due.extend(player.newly_in_force(now).map(RawInput::Script)),
             Kind::Replay { clock, .. } => {
@@ -377,9 +382,10 @@ impl Source {
                 due.extend(std::iter::from_fn(|| task.events.try_recv().ok()))
             }
         }
-        for event in due {
+        for event in due.drain(..) {
             self.decode(now, event);
         }
+        self.due = due;
     }
 
     fn decode(&mut self, now: Duration, event: RawInput) {

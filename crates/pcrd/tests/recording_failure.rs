@@ -88,9 +88,9 @@ fn a_recording_that_fails_mid_session_is_reported_at_once_and_the_session_goes_o
         .find(|l| l.contains("the recording is incomplete"))
         .unwrap_or_else(|| panic!("no closing message: {after:#?}"));
     assert!(closing.contains(record.to_str().unwrap()), "{closing}");
-    let telemetry_after = after.iter().filter(|l| l.contains("link counters")).count();
+    let closing_counter_lines = after.iter().filter(|l| l.contains("link counters")).count();
     assert_eq!(
-        telemetry_after, 1,
+        closing_counter_lines, 1,
         "the session ran to its closing counters"
     );
     let on_disk = std::fs::metadata(&record).unwrap().len();
