@@ -221,6 +221,10 @@ pub struct IkMsg {
     pub solves: u32,
     /// Wall time of the whole search on the IK thread, s.
     pub solve_time_s: f64,
+    /// Earlier jobs that missed their deadline and that the IK thread then dropped
+    /// unsolved, since its previous answer (0 in recordings made before it was kept).
+    #[serde(default)]
+    pub stale_dropped: u32,
 }
 
 /// Why the gate refused a candidate (the first check it failed). Tagged by `kind`.

@@ -73,4 +73,13 @@ pub trait InverseKinetostatics {
     /// daemon samples the rod centrelines of the accepted solution) keeps its copy
     /// here. Default: nothing to keep.
     fn keep_accepted(&mut self) {}
+
+    /// Whether a search may start another solve: the daemon's solver says no once the
+    /// tick's time for the search is spent, so a step whose bisection would outlast
+    /// the deadline is answered with the best fraction found so far (fraction 0, a
+    /// hold, is always valid) instead of not at all. The full step is always solved.
+    /// Default: always.
+    fn may_continue(&self) -> bool {
+        true
+    }
 }

@@ -12,7 +12,8 @@
 //! base-frame axis at a time (x, y, z, rx, ry, rz) and every axis whose remainder
 //! passes is kept: the blocked direction stops while the others carry on, and the
 //! operator slides along the limit. A full search costs at most
-//! `1 + max_bisections + 6` solves.
+//! `1 + max_bisections + 6` solves, fewer when the solver's time runs out
+//! ([`InverseKinetostatics::may_continue`]): the search then answers with what it has.
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
@@ -165,6 +166,9 @@ pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob
 fn bisect<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob, result: &mut StepResult) {
     let (mut lo, mut hi) = (0.0, 1.0);
     for _ in 0..job.max_bisections {
+        if !solver.may_continue() {
+            return;
+        }
         let mid = 0.5 * (lo + hi);
         let attempt = try_fraction(solver, job, mid);
         result.solves += 1;
@@ -199,6 +203,9 @@ fn slide<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob, result: 
         };
         if amount.abs() < SLIDE_EPSILON {
             continue;
+        }
+        if !solver.may_continue() {
+            return;
         }
         let mut candidate = current;
         if axis < 3 {
@@ -273,6 +280,8 @@ mod tests {
         calls: u32,
         last: Option<Isometry3<f64>>,
         kept: Option<Isometry3<f64>>,
+        /// Solves its time allows.
+        budget: u32,
     }
 
     impl Linear {
@@ -281,6 +290,7 @@ mod tests {
                 calls: 0,
                 last: None,
                 kept: None,
+                budget: u32::MAX,
             }
         }
     }
@@ -288,6 +298,10 @@ mod tests {
     impl InverseKinetostatics for Linear {
         fn keep_accepted(&mut self) {
             self.kept = self.last;
+        }
+
+        fn may_continue(&self) -> bool {
+            self.calls < self.budget
         }
 
         fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
@@ -446,5 +460,27 @@ mod tests {
         );
         assert_eq!(r.solves, 1 + 4 + 2);
         assert_eq!(solver.kept, Some(accepted.pose));
+    }
+
+    #[test]
+    fn a_search_out_of_time_answers_with_the_best_fraction_so_far() {
+        let mut solver = Linear {
+            budget: 3,
+            ..Linear::new()
+        };
+        // As in the speed test: 0.25 passes, found by the second bisection.
+        let r = search_step(&mut solver, &job(0.0, 0.0007));
+        assert_eq!((r.solves, solver.calls), (3, 3));
+        assert_eq!(
+            r.accepted.map(|a| (a.fraction, a.slid_axes)),
+            Some((0.25, 0))
+        );
+        // With no time at all the full step is still solved, and held when it fails.
+        let mut broke = Linear {
+            budget: 0,
+            ..Linear::new()
+        };
+        let r = search_step(&mut broke, &job(0.0, 0.0007));
+        assert_eq!((r.solves, r.accepted), (1, None));
     }
 }

@@ -410,6 +410,10 @@ impl Teleop {
             // A seed that missed its deadline is tried again on the next tick.
             _ => {}
         }
+        if self.engaged && !matches!(pending.job, Some(Job::Seed(_))) {
+            // What the robot did not follow of a clutched device is forgotten.
+            self.clutch.slip_to(&self.accepted);
+        }
         let board = (self.link == LinkStatus::Up).then(|| self.board_command(&mut events));
         self.sync_state(&mut events);
         TickOutput {

@@ -663,3 +663,35 @@ fn a_non_finite_device_pose_moves_nothing() {
     let out = bench.tick(device(f64::NAN));
     assert_eq!((out.target, out.search), (home(), None));
 }
+
+#[test]
+fn a_device_faster_than_the_legs_is_followed_without_wind_up() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let device = |x: f64| OperatorCommand {
+        enabled: true,
+        motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
+        jaws: [JawCommand::Hold; 2],
+        clear_fault: false,
+        go_home: false,
+    };
+    bench.tick(device(0.0));
+    // 8 mm of stylus a tick is 2 mm of target a tick: far faster than the legs.
+    for i in 1..=10 {
+        bench.tick(device(0.008 * f64::from(i)));
+    }
+    let reached = bench.core.target().translation.x;
+    assert!(
+        reached > 0.0 && reached < 0.02,
+        "the robot moved, slower than the device: {reached}"
+    );
+    // The device stops: so does the robot, at once (no backlog to catch up on).
+    for _ in 0..10 {
+        let out = bench.tick(device(0.08));
+        assert_eq!(out.search, None, "a still device asks for no step");
+        assert_relative_eq!(out.target.translation.x, reached, epsilon = 1e-15);
+    }
+    // Backing off moves the robot back at once, by the device's motion scaled.
+    let out = bench.tick(device(0.0796));
+    assert_relative_eq!(out.target.translation.x, reached - 0.0001, epsilon = 1e-12);
+}

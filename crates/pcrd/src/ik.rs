@@ -12,6 +12,11 @@
 //! view and the record's `/scene`) into a buffer the tick hands back and forth, so that
 //! the steps' hot loop allocates nothing once the buffers have grown (a seed, once per
 //! start-up or clear, allocates its cold solve).
+//!
+//! Keeping the deadline is the thread's job as much as the tick's: a step's search
+//! stops starting solves once [`SEARCH_BUDGET_FRACTION`] of the deadline is spent and
+//! answers with the best fraction found, and a job the tick has already given up on is
+//! dropped unsolved, so one slow search never makes the next ticks miss theirs too.
 
 use std::sync::mpsc;
 use std::thread::JoinHandle;
@@ -43,9 +48,15 @@ pub enum IkSetupError {
     Spawn(#[from] std::io::Error),
 }
 
+/// Share of a job's deadline in which a search may start solves; the rest covers the
+/// solve under way (at most the iteration cap) and the rod sampling.
+pub const SEARCH_BUDGET_FRACTION: f64 = 0.75;
+
 /// The pcr-model solver behind the teleop core's solver trait.
 #[derive(Debug, Clone)]
 pub struct ModelIk {
+    /// Until when the current search may start solves (None: no limit).
+    budget_until: Option<Instant>,
     solver: Solver,
     /// `F_qw`, for the seed's forward solve.
     forward: Solver,
@@ -80,6 +91,7 @@ impl ModelIk {
         let (state, _) = cold_inverse(&mut solver, home)?;
         Ok((
             Self {
+                budget_until: None,
                 solver,
                 forward,
                 trial: state.clone(),
@@ -122,6 +134,10 @@ pub fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, SolveError> {
 }
 
 impl InverseKinetostatics for ModelIk {
+    fn may_continue(&self) -> bool {
+        self.budget_until.is_none_or(|until| Instant::now() < until)
+    }
+
     fn keep_accepted(&mut self) {
         // The gate passes converged solves only, and a converged solve became `last`.
         self.accepted.clone_from(&self.last);
@@ -200,6 +216,9 @@ pub struct TimedResult {
     pub result: Answer,
     /// Wall time the job took on the IK thread (the search and the rod sampling).
     pub solve_time: Duration,
+    /// Jobs the tick had given up on (missed deadlines) that the thread dropped
+    /// unsolved since its previous answer.
+    pub stale_dropped: u32,
 }
 
 /// The IK thread's answer to one job.
@@ -215,6 +234,8 @@ pub struct IkAnswer {
 struct Request {
     job: Job,
     rods: Rods,
+    /// Until when the search may start solves.
+    budget_until: Instant,
     reply: oneshot::Sender<IkAnswer>,
 }
 
@@ -232,13 +253,20 @@ impl IkThread {
         let thread = std::thread::Builder::new()
             .name("pcrd-ik".into())
             .spawn(move || {
+                let mut stale_dropped = 0;
                 for Request {
                     job,
                     mut rods,
+                    budget_until,
                     reply,
                 } in inbox
                 {
+                    if reply.is_closed() {
+                        stale_dropped += 1;
+                        continue;
+                    }
                     let started = Instant::now();
+                    solver.budget_until = Some(budget_until);
                     let result = run_job(&mut solver, &job);
                     let accepted = match &result {
                         Answer::Step(step) => step.accepted.is_some(),
@@ -252,9 +280,11 @@ impl IkThread {
                         timed: TimedResult {
                             result,
                             solve_time: started.elapsed(),
+                            stale_dropped,
                         },
                         rods,
                     });
+                    stale_dropped = 0;
                 }
             })?;
         Ok(Self {
@@ -268,9 +298,15 @@ impl IkThread {
     /// buffer the accepted solution's rods are sampled into (empty the first time).
     pub async fn run(&self, job: Job, rods: Rods, deadline: Duration) -> Option<IkAnswer> {
         let (reply, answer) = oneshot::channel();
+        let budget_until = Instant::now() + deadline.mul_f64(SEARCH_BUDGET_FRACTION);
         self.jobs
             .as_ref()?
-            .send(Request { job, rods, reply })
+            .send(Request {
+                job,
+                rods,
+                budget_until,
+                reply,
+            })
             .ok()?;
         tokio::time::timeout(deadline, answer).await.ok()?.ok()
     }
@@ -282,5 +318,71 @@ impl Drop for IkThread {
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pcr_teleop::board::CABLES;
+    use pcr_teleop::gate::Positions;
+    use pcr_teleop::search::SeedJob;
+
+    fn thread() -> IkThread {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (config, _) = pcr_config::load_session(path).unwrap();
+        let (solver, _) = ModelIk::at_home(config.robot.params).unwrap();
+        IkThread::spawn(solver).unwrap()
+    }
+
+    fn seed(id: u64, leg_mm: f64) -> Job {
+        Job::Seed(SeedJob {
+            id,
+            measured: Positions {
+                legs_m: [leg_mm * 1e-3, 0.0, -leg_mm * 1e-3, 0.0, leg_mm * 1e-3, 0.0],
+                cables_m: [0.0; CABLES],
+            },
+        })
+    }
+
+    #[tokio::test]
+    async fn a_job_the_tick_gave_up_on_is_dropped_unsolved() {
+        let ik = thread();
+        // Four jobs sent at once and given up on at once: the thread is still solving
+        // the first (a forward solve far from its warm start) when the tick has left
+        // the others, which it must then drop unsolved.
+        let give_up = |id, leg_mm| ik.run(seed(id, leg_mm), Rods::default(), Duration::ZERO);
+        let missed = tokio::join!(
+            give_up(1, 3.0),
+            give_up(2, -3.0),
+            give_up(3, 3.0),
+            give_up(4, -3.0)
+        );
+        assert!(missed.0.is_none() && missed.1.is_none() && missed.2.is_none());
+        assert!(missed.3.is_none());
+        let answer = ik
+            .run(seed(5, 1.0), Rods::default(), Duration::from_secs(10))
+            .await
+            .unwrap();
+        assert_eq!(answer.timed.result.job_id(), 5);
+        assert!(
+            answer.timed.stale_dropped >= 1,
+            "a job given up on was solved: {} dropped",
+            answer.timed.stale_dropped
+        );
+    }
+
+    #[test]
+    fn the_solver_allows_solves_until_its_budget_ends() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (config, _) = pcr_config::load_session(path).unwrap();
+        let (mut solver, _) = ModelIk::at_home(config.robot.params).unwrap();
+        assert!(solver.may_continue(), "no budget, no limit");
+        solver.budget_until = Some(Instant::now() + Duration::from_secs(60));
+        assert!(solver.may_continue());
+        solver.budget_until = Some(Instant::now());
+        assert!(!solver.may_continue());
     }
 }

@@ -151,6 +151,7 @@ impl TickObserver for TickRecorder {
                 }),
                 solves: search.solves,
                 solve_time_s: ik.solve_time.as_secs_f64(),
+                stale_dropped: ik.stale_dropped,
             });
         }
         for event in &out.events {

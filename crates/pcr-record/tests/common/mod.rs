@@ -86,6 +86,7 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
         }),
         solves: 1,
         solve_time_s: 0.0004,
+        stale_dropped: 0,
     });
     if tick == 7 {
         // A failed solve: serde_json writes its NaNs as null.
@@ -101,6 +102,7 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
             accepted: None,
             solves: 1,
             solve_time_s: 0.002,
+            stale_dropped: 2,
         });
     }
     if tick % 10 == 3 {

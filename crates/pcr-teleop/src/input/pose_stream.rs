@@ -350,10 +350,20 @@ impl ClutchSettings {
 /// `p = s·(p_d − p_d0) + p_t0`, `R = (R_d R_d0⁻¹)^k · R_t0` (the device's rotation
 /// since the clutch, in the base frame, its angle scaled by `k`). Engaging returns the
 /// current target exactly, so engaging never jumps.
+///
+/// When the robot cannot follow (a step cut to the actuators' speed, held at the strain
+/// limit or the workspace box, or a missed solver deadline), [`Clutch::slip_to`] moves
+/// the anchor so that the device's last pose maps to where the robot went: like the
+/// velocity inputs, the part of a motion the robot did not make is forgotten, so the
+/// target never runs away from the robot (each step stays one tick of the device's
+/// motion, which the solver answers within its deadline) and backing off a limit moves
+/// the robot at once.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Clutch {
     settings: ClutchSettings,
     anchor: Option<(Isometry3<f64>, Isometry3<f64>)>,
+    /// The device pose and the target of the last [`Clutch::map`] since the anchor.
+    last: Option<(Isometry3<f64>, Isometry3<f64>)>,
 }
 
 impl Clutch {
@@ -362,12 +372,26 @@ impl Clutch {
         Self {
             settings,
             anchor: None,
+            last: None,
         }
     }
 
     /// Releases the clutch; the next [`Clutch::map`] re-anchors.
     pub fn release(&mut self) {
         self.anchor = None;
+        self.last = None;
+    }
+
+    /// Re-anchors at (the device's last pose, `reached`) when the last target was not
+    /// reached, so the next target is `reached` moved by the device's motion since.
+    /// Does nothing while released or when the last target was reached exactly.
+    pub fn slip_to(&mut self, reached: &Isometry3<f64>) {
+        if let Some((device, target)) = self.last {
+            if target != *reached {
+                self.anchor = Some((device, *reached));
+                self.last = Some((device, *reached));
+            }
+        }
     }
 
     /// The robot target for `device`, anchoring at (`device`, `current_target`) on the
@@ -381,10 +405,12 @@ impl Clutch {
         let s = &self.settings;
         let dp = device.translation.vector - device0.translation.vector;
         let dr = (device.rotation * device0.rotation.inverse()).powf(s.rotation_scale);
-        Isometry3::from_parts(
+        let target = Isometry3::from_parts(
             Translation3::from(target0.translation.vector + dp * s.translation_scale),
             dr * target0.rotation,
-        )
+        );
+        self.last = Some((*device, target));
+        target
     }
 }
 
@@ -591,5 +617,38 @@ mod tests {
             re_anchored,
             epsilon = 1e-15
         );
+    }
+
+    #[test]
+    fn a_motion_the_robot_did_not_make_is_forgotten() {
+        let mut clutch = Clutch::new(ClutchSettings {
+            translation_scale: 0.5,
+            rotation_scale: 1.0,
+        });
+        let start = Isometry3::translation(0.0, 0.0, 0.042);
+        let device = |x: f64| Isometry3::translation(x, 0.0, 0.0);
+        clutch.map(&device(0.0), &start);
+        // The device moves 4 mm (2 mm of target); the robot only made 0.5 mm.
+        let wanted = clutch.map(&device(0.004), &start);
+        assert_relative_eq!(wanted.translation.x, 0.002, epsilon = 1e-15);
+        let reached = Isometry3::translation(0.0005, 0.0, 0.042);
+        clutch.slip_to(&reached);
+        // The next target is where the robot went plus the device's motion since:
+        // 1 mm of device is 0.5 mm of target, not the 1.5 mm of backlog as well.
+        let next = clutch.map(&device(0.005), &start);
+        assert_relative_eq!(next.translation.x, 0.001, epsilon = 1e-15);
+        // Backing the device off moves the target back at once (no dead zone).
+        let back = clutch.map(&device(0.004), &start);
+        assert_relative_eq!(back.translation.x, 0.0005, epsilon = 1e-15);
+        // A reached target leaves the anchor alone, and a released clutch has none.
+        clutch.slip_to(&back);
+        assert_relative_eq!(
+            clutch.map(&device(0.006), &start).translation.x,
+            0.0015,
+            epsilon = 1e-15
+        );
+        clutch.release();
+        clutch.slip_to(&reached);
+        assert_relative_eq!(clutch.map(&device(0.009), &start), start, epsilon = 1e-15);
     }
 }
