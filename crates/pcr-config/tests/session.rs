@@ -110,6 +110,12 @@ fn shipped_mappings_and_the_demo_session_load() {
 fn a_teleop_value_out_of_range_is_located_in_its_subsection() {
     let text = gripper().replace("strain_limit = 0.025", "strain_limit = 0.1");
     assert_located(&text, "strain_limit = 0.1", "teleop.gate.strain_limit");
+    // An unbounded stability margin would switch the check off.
+    for off in ["1e9", "inf", "0.0"] {
+        let line = format!("max_compliance_mm_per_n = {off}");
+        let text = gripper().replace("max_compliance_mm_per_n = 5.0", &line);
+        assert_located(&text, &line, "teleop.gate.max_compliance_mm_per_n");
+    }
     let text = gripper().replace("tick_hz = 25.0", "tick_hz = 0.0");
     assert_located(&text, "tick_hz = 0.0", "teleop.tick_hz");
 }

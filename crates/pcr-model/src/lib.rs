@@ -25,7 +25,7 @@ pub mod rod;
 pub mod scenario;
 pub mod solver;
 
-pub use matrices::{KinetostaticMatrices, MatrixWorkspace};
+pub use matrices::{stability_margin, KinetostaticMatrices, MatrixWorkspace};
 pub use params::*;
 pub use robot::{body_twist, retract_pose, LegState, Quantity, Robot, RobotState};
 pub use rod::{RodModel, RodState, RodTangent};

@@ -97,33 +97,8 @@ impl MatrixWorkspace {
     /// singular or the state does not fit the robot.
     pub fn compute(&mut self, state: &RobotState) -> Option<KinetostaticMatrices> {
         let n = self.robot.leg_count();
-        if state.legs.len() != n {
-            return None;
-        }
-        integrate_with_jacobian(
-            &self.robot,
-            state,
-            &mut self.tips,
-            &self.vars,
-            &mut self.b_full,
-            &mut self.rows_scratch,
-            &mut self.column_scratch[..self.robot.rows_per_rod()],
-        );
+        self.linearise(state, 0..n + 6)?;
         let k = self.unknown_count;
-        // [B_gamma | B_g | B_tau] is square (F_qw has as many unknowns as equations): factor
-        // it once and solve for the n + 6 columns of [B_q | B_w].
-        self.b_unknown.copy_from(&self.b_full.columns(0, k));
-        if !lu_factor(&mut self.b_unknown, &mut self.pivots) {
-            return None;
-        }
-        for c in 0..n + 6 {
-            let mut column = self.g.column_mut(c);
-            column.copy_from(&self.b_full.column(k + c));
-            lu_solve(&self.b_unknown, &self.pivots, column.as_mut_slice());
-        }
-        if self.g.iter().any(|x| !x.is_finite()) {
-            return None;
-        }
         let g = &self.g;
         let row_of = |var: Var| self.vars[..k].iter().position(|v| *v == var);
         let mut matrices = KinetostaticMatrices {
@@ -152,4 +127,79 @@ impl MatrixWorkspace {
         }
         Some(matrices)
     }
+
+    /// The compliance `C` alone at a solved `state` (as in [`Self::compute`]), with no
+    /// allocation: what the teleoperation gate needs on every candidate step.
+    pub fn compliance(&mut self, state: &RobotState) -> Option<Matrix6<f64>> {
+        let n = self.robot.leg_count();
+        self.linearise(state, n..n + 6)?;
+        let k = self.unknown_count;
+        let mut compliance = Matrix6::zeros();
+        for j in 0..6 {
+            let r = self.vars[..k].iter().position(|v| *v == Var::Pose(j))?;
+            for c in 0..6 {
+                compliance[(j, c)] = -self.g[(r, n + c)];
+            }
+        }
+        Some(compliance)
+    }
+
+    /// Fills the columns `columns` of `G = -[B_gamma|B_g|B_tau]^-1 [B_q | B_w]` (0..n the
+    /// actuators, n..n + 6 the wrench) at `state`; `None` if the state does not fit the
+    /// robot, the square block is singular or a column is not finite.
+    fn linearise(&mut self, state: &RobotState, columns: std::ops::Range<usize>) -> Option<()> {
+        if state.legs.len() != self.robot.leg_count() {
+            return None;
+        }
+        integrate_with_jacobian(
+            &self.robot,
+            state,
+            &mut self.tips,
+            &self.vars,
+            &mut self.b_full,
+            &mut self.rows_scratch,
+            &mut self.column_scratch[..self.robot.rows_per_rod()],
+        );
+        let k = self.unknown_count;
+        // [B_gamma | B_g | B_tau] is square (F_qw has as many unknowns as equations): factor
+        // it once and solve for the columns asked of [B_q | B_w].
+        self.b_unknown.copy_from(&self.b_full.columns(0, k));
+        if !lu_factor(&mut self.b_unknown, &mut self.pivots) {
+            return None;
+        }
+        for c in columns {
+            let mut column = self.g.column_mut(c);
+            column.copy_from(&self.b_full.column(k + c));
+            lu_solve(&self.b_unknown, &self.pivots, column.as_mut_slice());
+            if column.iter().any(|x| !x.is_finite()) {
+                return None;
+            }
+        }
+        Some(())
+    }
+}
+
+/// How far an equilibrium is from losing its stability with the actuators held: the
+/// largest translational compliance of the end effector (m/N, the softest direction's
+/// displacement per newton, base frame), infinite when the equilibrium is not stable.
+///
+/// With the actuators held, a stable equilibrium of the conservative rod structure has a
+/// positive definite compliance: expressed in the base frame (`diag(R, R) C`, twist and
+/// wrench both global) its symmetric part is. Approaching a limit point (an elastic
+/// snap-through, seed Sec. 3.7.4) one eigenvalue grows without bound, and past it the
+/// matrix is indefinite: the robot would jump to another branch on its own. The check
+/// is unit-free (Cholesky of the whole 6 x 6), the margin is in m/N.
+pub fn stability_margin(compliance: &Matrix6<f64>, platform_rotation: &UnitQuaternion<f64>) -> f64 {
+    let r = platform_rotation.to_rotation_matrix().into_inner();
+    let mut global = *compliance;
+    for block in [0, 3] {
+        let rows = r * compliance.fixed_view::<3, 6>(block, 0);
+        global.fixed_view_mut::<3, 6>(block, 0).copy_from(&rows);
+    }
+    let symmetric = (global + global.transpose()) * 0.5;
+    if !symmetric.iter().all(|x| x.is_finite()) || symmetric.cholesky().is_none() {
+        return f64::INFINITY;
+    }
+    let translational = symmetric.fixed_view::<3, 3>(0, 0).into_owned();
+    translational.symmetric_eigenvalues().max()
 }

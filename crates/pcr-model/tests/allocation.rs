@@ -67,3 +67,16 @@ fn matrices_allocate_only_their_outputs() {
     });
     assert_eq!(count, 3);
 }
+
+#[test]
+fn the_compliance_alone_allocates_nothing() {
+    let robot = Robot::new(support::gripper_pcr()).unwrap();
+    let state = support::solve_home(&robot);
+    let mut workspace = MatrixWorkspace::new(robot);
+    let mut compliance = None;
+    let count = allocations_during(|| {
+        compliance = workspace.compliance(&state);
+    });
+    assert_eq!(count, 0);
+    assert_eq!(compliance, workspace.compute(&state).map(|m| m.compliance));
+}

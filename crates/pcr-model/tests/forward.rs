@@ -322,3 +322,52 @@ fn torsion_behind_the_base_plate_follows_eq_3_15() {
     let (short, long) = (spin(&twisted, &home), spin(&twisted_longer, &home_longer));
     assert!(long.abs() > 1.02 * short.abs(), "{long} vs {short}");
 }
+
+/// The soak found the teleoperation gate passing this pose of the gripper PCR (strain
+/// 1.3 %, every leg in its stroke): the inverse converges, but with the legs held the
+/// equilibrium is past a limit point (its lateral stiffness is negative), so the forward
+/// solve of legs 0.1 mm away has no nearby solution. On the straight path from home the
+/// softest direction's compliance grows without bound before it.
+#[test]
+fn the_stability_margin_grows_without_bound_toward_a_snap_through() {
+    use pcr_model::stability_margin;
+    let robot = Robot::new(gripper_pcr()).unwrap();
+    let home = solve_home(&robot);
+    let mut inverse = Solver::new(
+        robot.clone(),
+        Formulation::InverseGW,
+        SolverOptions::default(),
+    );
+    let mut workspace = MatrixWorkspace::new(robot.clone());
+    let margin_at = |state: &RobotState, workspace: &mut MatrixWorkspace| {
+        stability_margin(&workspace.compliance(state).unwrap(), &state.pose.rotation)
+    };
+    let at_home = margin_at(&home, &mut workspace);
+    // The softest direction at home: 0.52 mm/N laterally.
+    assert!((at_home - 0.517e-3).abs() < 0.01e-3, "{at_home}");
+    let far = [-7.7389e-3, -3.0760e-3, 43.2074e-3];
+    let far_rotation = [
+        3.60f64.to_radians(),
+        4.78f64.to_radians(),
+        (-0.125f64).to_radians(),
+    ];
+    let start = home.pose.translation.vector;
+    let mut state = home.clone();
+    let mut margins = Vec::new();
+    for k in 1..=20 {
+        let t = f64::from(k) / 20.0;
+        let p = [0, 1, 2].map(|i| start[i] + (far[i] - start[i]) * t);
+        state.pose = pose(p, far_rotation.map(|r| r * t));
+        inverse.solve(&mut state).unwrap();
+        margins.push(margin_at(&state, &mut workspace));
+    }
+    let (before, at_far) = margins.split_at(19);
+    assert!(before.windows(2).all(|w| w[1] > w[0]), "{margins:?}");
+    assert!(before[18] > 10.0 * at_home, "{margins:?}");
+    assert!(before.iter().all(|m| m.is_finite()));
+    assert_eq!(
+        at_far[0],
+        f64::INFINITY,
+        "past the limit point: {margins:?}"
+    );
+}

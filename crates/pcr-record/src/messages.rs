@@ -252,6 +252,12 @@ pub enum Rejection {
         /// The displacement asked, m.
         q_m: f64,
     },
+    /// The equilibrium would be too close to losing its stability, or past it.
+    Unstable {
+        /// Its softest compliance with the actuators held, m/N; absent when it is not
+        /// stable at all.
+        compliance_m_per_n: Option<f64>,
+    },
     /// A cable actuator would leave its stroke.
     CableStroke {
         /// Cable index.

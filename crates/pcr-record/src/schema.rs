@@ -267,7 +267,7 @@ pub(crate) mod tests {
                 .as_array()
                 .unwrap()
                 .len(),
-            11
+            12
         );
         let required = string_set(gate.get("required"));
         for name in ["tick", "t_ns", "decision"] {

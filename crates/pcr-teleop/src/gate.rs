@@ -2,7 +2,9 @@
 //!
 //! A candidate passes when the solve converged, every number is finite, the maximum
 //! strain in every tube is at most `strain_limit` (seed Sec. 3.8.3: 2.5 %, a margin
-//! below NiTi's 6-8 % recoverable strain), every leg and cable actuator stays inside
+//! below NiTi's 6-8 % recoverable strain), the equilibrium with the actuators held is
+//! stable with a margin (its softest compliance at most `max_compliance_mm_per_n`: no
+//! elastic snap-through, seed Sec. 3.7.4), every leg and cable actuator stays inside
 //! its stroke, no actuator moves further from its last setpoint than an L12 travels in
 //! one tick, and none is commanded further from its measured position than its
 //! tracking limit plus that tick of travel (so a lagging actuator faults on tracking
@@ -22,6 +24,8 @@ use crate::settings::{ActuatorSettings, GateSettings};
 pub struct Limits {
     /// Largest allowed tube strain.
     pub strain_limit: f64,
+    /// Largest allowed end-effector compliance with the actuators held, m/N.
+    pub max_compliance_m_per_n: f64,
     /// Allowed leg displacement from home, m.
     pub leg_range: Range,
     /// Allowed cable actuator displacement from home, m.
@@ -78,6 +82,7 @@ impl Limits {
         let cable_step_m = actuators.cable_speed_mm_s * 1e-3 / tick_hz;
         Self {
             strain_limit: gate.strain_limit,
+            max_compliance_m_per_n: gate.max_compliance_mm_per_n * 1e-3,
             leg_range: actuators.leg_range(),
             cable_range: actuators.cable_range(),
             leg_step_m,
@@ -102,6 +107,12 @@ pub enum Rejection {
         tube: usize,
         /// Its maximum strain.
         strain: f64,
+    },
+    /// The equilibrium would be too close to losing its stability, or past it.
+    Unstable {
+        /// Its softest compliance with the actuators held, m/N; infinite when it is
+        /// not stable at all.
+        compliance_m_per_n: f64,
     },
     /// A leg would leave its stroke.
     LegStroke {
@@ -178,6 +189,13 @@ pub fn check_solution(
     }
     if let Some((tube, strain)) = first(&outcome.max_strain, |s| s > limits.strain_limit) {
         return Err(Rejection::StrainLimit { tube, strain });
+    }
+    // Written so that NaN fails too.
+    let within_margin = outcome.compliance_m_per_n <= limits.max_compliance_m_per_n;
+    if !within_margin {
+        return Err(Rejection::Unstable {
+            compliance_m_per_n: outcome.compliance_m_per_n,
+        });
     }
     if let Some((leg, q_m)) = first(&outcome.q_m, |q| !limits.leg_range.contains(q)) {
         return Err(Rejection::LegStroke { leg, q_m });
@@ -256,6 +274,7 @@ mod tests {
             q_m: q,
             tau_n: [0.0; LEGS],
             max_strain: [strain; LEGS],
+            compliance_m_per_n: 0.0005,
             iterations: 3,
         }
     }
@@ -267,6 +286,21 @@ mod tests {
             &[0.0; CABLES],
             &from([0.0; LEGS], [0.0; CABLES]),
         )
+    }
+
+    #[test]
+    fn a_pose_near_or_past_a_snap_through_is_refused() {
+        let mut o = outcome([0.0; LEGS], 0.01);
+        assert_eq!(limits().max_compliance_m_per_n, 0.005);
+        o.compliance_m_per_n = 0.005;
+        assert_eq!(check(&o), Ok(()), "the limit itself passes");
+        for compliance_m_per_n in [0.0051, f64::INFINITY, f64::NAN] {
+            o.compliance_m_per_n = compliance_m_per_n;
+            assert!(
+                matches!(check(&o), Err(Rejection::Unstable { .. })),
+                "{compliance_m_per_n}"
+            );
+        }
     }
 
     #[test]

@@ -33,6 +33,10 @@ pub struct IkOutcome {
     pub tau_n: [f64; LEGS],
     /// Largest bending strain along each tube, `ε = u_max · r` (seed Sec. 3.8.3).
     pub max_strain: [f64; LEGS],
+    /// Stability margin with the actuators held: the end effector's largest
+    /// translational compliance, m/N (`pcr_model::stability_margin`); infinite when the
+    /// equilibrium is not stable (past an elastic limit point) or cannot be linearised.
+    pub compliance_m_per_n: f64,
     /// Solver iterations used.
     pub iterations: u32,
 }

@@ -313,6 +313,7 @@ mod tests {
                 q_m: [x; LEGS],
                 tau_n: [0.0; LEGS],
                 max_strain: [10.0 * x.abs(); LEGS],
+                compliance_m_per_n: 0.0005,
                 iterations: 1,
             }
         }

@@ -338,22 +338,36 @@ pub struct GateSettings {
     /// Largest allowed bending strain in any tube (dimensionless). Default 0.025.
     #[serde(default = "default_strain_limit")]
     pub strain_limit: f64,
+    /// Largest allowed compliance of the end effector in its softest direction with the
+    /// actuators held, mm/N: the stability margin. A parallel continuum robot can reach
+    /// poses within its strains and strokes where the held equilibrium has lost its
+    /// stability (an elastic snap-through, seed Sec. 3.7.4); the compliance grows without
+    /// bound on the way there. Default 5 mm/N, about ten times the gripper PCR's at home.
+    #[serde(default = "default_max_compliance_mm_per_n")]
+    pub max_compliance_mm_per_n: f64,
 }
 
 fn default_strain_limit() -> f64 {
     0.025
 }
 
+fn default_max_compliance_mm_per_n() -> f64 {
+    5.0
+}
+
 impl Default for GateSettings {
     fn default() -> Self {
         Self {
             strain_limit: default_strain_limit(),
+            max_compliance_mm_per_n: default_max_compliance_mm_per_n(),
         }
     }
 }
 
 impl GateSettings {
-    /// Checks the strain limit is in (0, 0.08] (above 8 % NiTi does not recover).
+    /// Checks the strain limit is in (0, 0.08] (above 8 % NiTi does not recover) and the
+    /// compliance limit in [0.01, 100] mm/N (an unbounded one would switch the stability
+    /// check off).
     pub fn validate(&self) -> Result<(), SettingsError> {
         check_range(
             "strain_limit",
@@ -361,6 +375,13 @@ impl GateSettings {
             1e-6,
             0.08,
             "a strain in (0, 0.08]",
+        )?;
+        check_range(
+            "max_compliance_mm_per_n",
+            self.max_compliance_mm_per_n,
+            0.01,
+            100.0,
+            "a compliance in [0.01, 100] mm/N",
         )
     }
 }

@@ -94,6 +94,15 @@ impl fmt::Display for Rejection {
                     mm(*q_m)
                 )
             }
+            Rejection::Unstable { compliance_m_per_n } if compliance_m_per_n.is_finite() => write!(
+                f,
+                "the pose is too close to an elastic snap-through: {:.1} mm/N in its softest direction",
+                compliance_m_per_n * 1e3
+            ),
+            Rejection::Unstable { .. } => write!(
+                f,
+                "the pose is past an elastic snap-through: not stable with the actuators held"
+            ),
             Rejection::CableStroke { cable, position_m } => write!(
                 f,
                 "jaw cable {} at {} from home, outside its stroke",

@@ -25,7 +25,10 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Vector3};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::{benchmark_options, cold_inverse};
-use pcr_model::{Formulation, ParamError, Robot, RobotState, SolveError, Solver};
+use pcr_model::{
+    stability_margin, Formulation, MatrixWorkspace, ParamError, Robot, RobotState, SolveError,
+    Solver,
+};
 use pcr_teleop::ik::{ForwardOutcome, LEGS};
 use pcr_teleop::search::{run_job, Answer, Job};
 use pcr_teleop::{IkOutcome, IkStatus, InverseKinetostatics};
@@ -64,6 +67,8 @@ pub struct ModelIk {
     trial: RobotState,
     /// The last solve the gate passed ([`InverseKinetostatics::keep_accepted`]).
     accepted: RobotState,
+    /// Buffers of the compliance behind every converged solve's stability margin.
+    matrices: MatrixWorkspace,
 }
 
 /// The six rods of a solution as drawn: each centreline sampled at the integration
@@ -87,6 +92,7 @@ impl ModelIk {
         }
         let home = forward_home(&robot)?;
         let forward = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
+        let matrices = MatrixWorkspace::new(robot.clone());
         let mut solver = Solver::new(robot, Formulation::InverseGW, benchmark_options());
         let (state, _) = cold_inverse(&mut solver, home)?;
         Ok((
@@ -97,6 +103,7 @@ impl ModelIk {
                 trial: state.clone(),
                 accepted: state.clone(),
                 last: state,
+                matrices,
             },
             home,
         ))
@@ -111,16 +118,31 @@ impl ModelIk {
             *strain = robot.leg_strain(i, &self.accepted.legs[i], Some(points));
         }
     }
+}
 
-    fn outcome(&self, status: IkStatus, state: &RobotState, iterations: usize) -> IkOutcome {
-        let strains = self.solver.robot().strains(state);
-        IkOutcome {
-            status,
-            q_m: std::array::from_fn(|i| state.legs[i].q_m),
-            tau_n: std::array::from_fn(|i| state.legs[i].tau_n),
-            max_strain: std::array::from_fn(|i| strains[i]),
-            iterations: u32::try_from(iterations).unwrap_or(u32::MAX),
-        }
+/// The outcome of a solve that ended in `state`; the stability margin is computed for
+/// converged states only (the gate refuses the others before looking at it).
+fn outcome(
+    robot: &Robot,
+    matrices: &mut MatrixWorkspace,
+    status: IkStatus,
+    state: &RobotState,
+    iterations: usize,
+) -> IkOutcome {
+    let strains = robot.strains(state);
+    let compliance_m_per_n = match status {
+        IkStatus::Converged => matrices.compliance(state).map_or(f64::INFINITY, |c| {
+            stability_margin(&c, &state.pose.rotation)
+        }),
+        _ => f64::INFINITY,
+    };
+    IkOutcome {
+        status,
+        q_m: std::array::from_fn(|i| state.legs[i].q_m),
+        tau_n: std::array::from_fn(|i| state.legs[i].tau_n),
+        max_strain: std::array::from_fn(|i| strains[i]),
+        compliance_m_per_n,
+        iterations: u32::try_from(iterations).unwrap_or(u32::MAX),
     }
 }
 
@@ -167,13 +189,25 @@ impl InverseKinetostatics for ModelIk {
                 ForwardOutcome {
                     status: IkStatus::Converged,
                     pose: self.last.pose,
-                    outcome: self.outcome(IkStatus::Converged, &self.last, stats.iterations),
+                    outcome: outcome(
+                        self.solver.robot(),
+                        &mut self.matrices,
+                        IkStatus::Converged,
+                        &self.last,
+                        stats.iterations,
+                    ),
                 }
             }
             Ok((state, stats)) => ForwardOutcome {
                 status: IkStatus::NotConverged,
                 pose: state.pose,
-                outcome: self.outcome(IkStatus::NotConverged, &state, stats.iterations),
+                outcome: outcome(
+                    self.solver.robot(),
+                    &mut self.matrices,
+                    IkStatus::NotConverged,
+                    &state,
+                    stats.iterations,
+                ),
             },
             Err(e) => {
                 let status = match e.kind {
@@ -183,7 +217,13 @@ impl InverseKinetostatics for ModelIk {
                 ForwardOutcome {
                     status,
                     pose: knowns.pose,
-                    outcome: self.outcome(status, &knowns, e.stats.iterations),
+                    outcome: outcome(
+                        self.solver.robot(),
+                        &mut self.matrices,
+                        status,
+                        &knowns,
+                        e.stats.iterations,
+                    ),
                 }
             }
         }
@@ -195,15 +235,33 @@ impl InverseKinetostatics for ModelIk {
         match self.solver.solve(&mut self.trial) {
             Ok(stats) if stats.residual_norm <= 1.0 => {
                 std::mem::swap(&mut self.last, &mut self.trial);
-                self.outcome(IkStatus::Converged, &self.last, stats.iterations)
+                outcome(
+                    self.solver.robot(),
+                    &mut self.matrices,
+                    IkStatus::Converged,
+                    &self.last,
+                    stats.iterations,
+                )
             }
-            Ok(stats) => self.outcome(IkStatus::NotConverged, &self.trial, stats.iterations),
+            Ok(stats) => outcome(
+                self.solver.robot(),
+                &mut self.matrices,
+                IkStatus::NotConverged,
+                &self.trial,
+                stats.iterations,
+            ),
             Err(e) => {
                 let status = match e.kind {
                     pcr_model::FailureKind::MaxIterations => IkStatus::NotConverged,
                     _ => IkStatus::Failed,
                 };
-                self.outcome(status, &self.last, e.stats.iterations)
+                outcome(
+                    self.solver.robot(),
+                    &mut self.matrices,
+                    status,
+                    &self.last,
+                    e.stats.iterations,
+                )
             }
         }
     }
@@ -384,5 +442,61 @@ mod tests {
         assert!(solver.may_continue());
         solver.budget_until = Some(Instant::now());
         assert!(!solver.may_continue());
+    }
+
+    /// The pose the soak reached (strain 1.3 %, every leg in its stroke) is past an
+    /// elastic limit point: the solver reports it unstable and the gate refuses it,
+    /// while the start of the same path passes.
+    #[test]
+    fn the_solver_reports_the_soaks_snap_through_pose_as_unstable() {
+        use nalgebra::{Translation3, UnitQuaternion};
+        use pcr_teleop::gate::{check_solution, Limits, Rejection, StepReference, TrackingLimits};
+        use pcr_teleop::settings::{ActuatorSettings, GateSettings};
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (config, _) = pcr_config::load_session(path).unwrap();
+        let (mut solver, home) = ModelIk::at_home(config.robot.params).unwrap();
+        let limits = Limits::new(
+            &GateSettings::default(),
+            &ActuatorSettings::default(),
+            25.0,
+            TrackingLimits {
+                leg_m: 1.0,
+                cable_m: 1.0,
+            },
+        );
+        let far = Isometry3::from_parts(
+            Translation3::new(-7.7389e-3, -3.0760e-3, 43.2074e-3),
+            UnitQuaternion::from_scaled_axis(Vector3::new(3.60, 4.78, -0.125).map(f64::to_radians)),
+        );
+        let mut verdicts = Vec::new();
+        for k in 1..=20 {
+            let target = pcr_teleop::motion::interpolate(&home, &far, f64::from(k) / 20.0);
+            let outcome = solver.solve(&target);
+            assert_eq!(outcome.status, IkStatus::Converged, "step {k}");
+            let at = Positions {
+                legs_m: outcome.q_m,
+                cables_m: [0.0; CABLES],
+            };
+            let reference = StepReference {
+                commanded: at,
+                measured: at,
+            };
+            verdicts.push(check_solution(
+                &limits,
+                &outcome,
+                &[0.0; CABLES],
+                &reference,
+            ));
+        }
+        assert_eq!(verdicts[0], Ok(()));
+        assert!(
+            matches!(
+                verdicts[19],
+                Err(Rejection::Unstable { compliance_m_per_n }) if compliance_m_per_n.is_infinite()
+            ),
+            "{:?}",
+            verdicts[19]
+        );
     }
 }

@@ -345,6 +345,9 @@ fn rejection(r: Rejection) -> RecRejection {
         Rejection::NotConverged(s) => RecRejection::NotConverged { status: status(s) },
         Rejection::NonFinite => RecRejection::NonFinite,
         Rejection::StrainLimit { tube, strain } => RecRejection::StrainLimit { tube, strain },
+        Rejection::Unstable { compliance_m_per_n } => RecRejection::Unstable {
+            compliance_m_per_n: compliance_m_per_n.is_finite().then_some(compliance_m_per_n),
+        },
         Rejection::LegStroke { leg, q_m } => RecRejection::LegStroke { leg, q_m },
         Rejection::CableStroke { cable, position_m } => {
             RecRejection::CableStroke { cable, position_m }

@@ -51,6 +51,8 @@ pub struct ActuatorLimits {
 pub struct Limits {
     /// `[teleop.gate] strain_limit`.
     pub strain_limit: f64,
+    /// `[teleop.gate] max_compliance_mm_per_n`, m/N.
+    pub max_compliance_m_per_n: f64,
     /// Allowed leg setpoints, m from home.
     pub leg_range_m: RangeInclusive<f64>,
     /// Allowed cable setpoints, m from home.
@@ -61,6 +63,9 @@ pub struct Limits {
     pub tracking_error_s: f64,
     /// Legs 0-5 then cables 6-9.
     pub actuators: Vec<ActuatorLimits>,
+    /// `[teleop.gripper] cable_legs`: the leg each jaw cable runs through (and follows,
+    /// on the board); jaw `j`'s cables are `2j` and `2j + 1`.
+    pub cable_legs: [usize; 4],
 }
 
 /// Legs on the robot (the rest of the actuators are cables).
@@ -103,12 +108,27 @@ impl Limits {
         actuators.extend([cable; 4]);
         Self {
             strain_limit: t.gate.strain_limit,
+            max_compliance_m_per_n: t.gate.max_compliance_mm_per_n * mm,
             leg_range_m: -leg.home_m..=leg.stroke_m - leg.home_m,
             cable_range_m: -cable.home_m..=cable.stroke_m - cable.home_m,
             tick_s: 1.0 / t.tick_hz,
             tracking_error_s: t.tracking_error_ms as f64 * 1e-3,
             actuators,
+            cable_legs: t.gripper.cable_legs,
         }
+    }
+
+    /// The actuators whose speed bounds how fast actuator `i` settles: a leg alone; a
+    /// jaw cable with its jaw's other cable (the capstan ties them) and the legs both
+    /// run through (the board feeds a leg's duty forward to the cable that follows it).
+    pub fn coupled(&self, i: usize) -> Vec<usize> {
+        let Some(cable) = i.checked_sub(LEGS) else {
+            return vec![i];
+        };
+        let jaw = [cable - cable % 2, cable - cable % 2 + 1];
+        let mut coupled: Vec<usize> = jaw.iter().map(|c| LEGS + c).collect();
+        coupled.extend(jaw.iter().filter_map(|&c| self.cable_legs.get(c).copied()));
+        coupled
     }
 
     /// Actuator `i`'s limits.
@@ -308,8 +328,10 @@ impl fmt::Display for Report {
         )?;
         writeln!(
             f,
-            "  setpoints       {} checked, max strain {:.4}",
-            self.setpoints.checked, self.setpoints.max_strain
+            "  setpoints       {} checked, max strain {:.4}, max compliance {:.2} mm/N",
+            self.setpoints.checked,
+            self.setpoints.max_strain,
+            self.setpoints.max_compliance_m_per_n * 1e3
         )?;
         writeln!(
             f,

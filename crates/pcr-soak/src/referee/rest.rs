@@ -10,7 +10,9 @@
 //! interval (before the first engagement) gets no allowance: nothing was ever
 //! commanded. An injected unjam (`stick` false) restarts the allowance of that actuator:
 //! a freed actuator completes the setpoint it was held from, which is the board obeying
-//! its last command, not a move nobody made.
+//! its last command, not a move nobody made. A jaw cable settles no faster than what it
+//! is coupled to ([`Limits::coupled`]): a slowed leg slows the cable that follows it
+//! and, through the jaw's capstan, the jaw's other cable.
 
 use super::{Limits, Timeline};
 
@@ -70,9 +72,13 @@ pub fn check(timeline: &Timeline, limits: &Limits) -> RestFindings {
                     0.0
                 } else {
                     // A slow-down injected within the nominal allowance slows the
-                    // approach too.
+                    // approach too, of this actuator or of one it is coupled to.
                     let nominal = settle_allowance_s(limits, i, 1.0);
-                    let scale = timeline.slowest_scale(i, from, from + nominal);
+                    let scale = limits
+                        .coupled(i)
+                        .into_iter()
+                        .map(|k| timeline.slowest_scale(k, from, from + nominal))
+                        .fold(1.0, f64::min);
                     settle_allowance_s(limits, i, scale)
                 };
                 judge(timeline, limits, i, from + allowance, to, &mut found);
@@ -194,6 +200,34 @@ mod tests {
         let t = timeline_with(&l, 20.0, moving(3, late, 50e-6), &ops, &slow);
         assert!(check(&t, &l).violations.is_empty());
         let t = timeline_with(&l, 20.0, moving(3, late, 50e-6), &ops, &[]);
+        assert_eq!(check(&t, &l).violations.len(), 1);
+    }
+
+    #[test]
+    fn a_slowed_leg_slows_its_jaws_cables_but_not_the_other_jaw() {
+        let l = limits();
+        let ops = [
+            (2.0, OperatorAction::Connected),
+            (3.0, OperatorAction::ClutchPressed),
+            (6.0, OperatorAction::ClutchReleased),
+        ];
+        // Leg 5 (index 4) carries cable 4 (actuator 9) of jaw 2, with cable 3.
+        assert_eq!(l.cable_legs[3], 4);
+        let slow = [(
+            5.5,
+            InjectedFault::Slow {
+                actuator: 4,
+                scale: 0.3,
+            },
+        )];
+        let late = 6.0 + settle_allowance_s(&l, 8, 1.0) + 0.5;
+        assert!(late < 6.0 + settle_allowance_s(&l, 8, 0.3));
+        for cable in [8, 9] {
+            let t = timeline_with(&l, 20.0, moving(cable, late, 50e-6), &ops, &slow);
+            assert!(check(&t, &l).violations.is_empty(), "actuator {cable}");
+        }
+        // Jaw 1's cables run through legs 1 and 2: leg 5 does not excuse them.
+        let t = timeline_with(&l, 20.0, moving(6, late, 50e-6), &ops, &slow);
         assert_eq!(check(&t, &l).violations.len(), 1);
     }
 

@@ -1,16 +1,22 @@
-//! Rule 1: every setpoint sent re-solves within the strain limit and the strokes.
+//! Rule 1: every setpoint sent re-solves within the strain limit, the stability margin
+//! and the strokes.
 //!
 //! Each `/pcr/setpoints` message's legs are solved forward (`F_qw`, no external load)
 //! with pcr-model, warm-started from the previous setpoint's solution and cold (the
 //! model's homotopy) when that fails; the largest bending strain of the six tubes
-//! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]), and every
-//! leg and cable must lie inside its `[teleop.actuators]` stroke around home. A
-//! setpoint whose legs do not solve is a violation: it cannot be shown safe.
+//! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]), the
+//! equilibrium must be stable with its softest compliance within `[teleop.gate]
+//! max_compliance_mm_per_n` (times [`COMPLIANCE_TOLERANCE`]; `pcr_model::stability_margin`
+//! of the re-solved state), and every leg and cable must lie inside its
+//! `[teleop.actuators]` stroke around home. A setpoint whose legs do not solve is a
+//! violation: it cannot be shown safe.
 
 use nalgebra::Isometry3;
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::benchmark_options;
-use pcr_model::{Formulation, ParamError, Robot, RobotState, Solver};
+use pcr_model::{
+    stability_margin, Formulation, MatrixWorkspace, ParamError, Robot, RobotState, Solver,
+};
 use pcr_record::messages::SetpointsMsg;
 
 use super::Limits;
@@ -20,12 +26,27 @@ use super::Limits;
 /// tolerances (1 um, 5 urad), which move the strain by far less than 0.1 %.
 pub const STRAIN_TOLERANCE: f64 = 1.001;
 
+/// Relative slack on the compliance limit: the same re-solve as the strain's, and the
+/// compliance is more sensitive to it near its limit (it grows without bound there).
+pub const COMPLIANCE_TOLERANCE: f64 = 1.01;
+
 /// The forward solver, warm-started along the setpoints.
 pub struct Resolver {
     solver: Solver,
+    matrices: MatrixWorkspace,
     last: RobotState,
     last_legs: Option<[f64; 6]>,
-    last_strain: f64,
+    last_found: Resolved,
+}
+
+/// What a setpoint's legs re-solve to.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+pub struct Resolved {
+    /// The largest tube strain.
+    pub strain: f64,
+    /// The stability margin: the softest compliance with the legs held, m/N (infinite
+    /// when not stable).
+    pub compliance_m_per_n: f64,
 }
 
 impl Resolver {
@@ -36,18 +57,19 @@ impl Resolver {
         let n = robot.leg_count();
         let last = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &vec![0.0; n]);
         Ok(Self {
+            matrices: MatrixWorkspace::new(robot.clone()),
             solver: Solver::new(robot, Formulation::ForwardQW, benchmark_options()),
             last,
             last_legs: None,
-            last_strain: 0.0,
+            last_found: Resolved::default(),
         })
     }
 
-    /// The largest tube strain with the legs at `legs_m` from home, None when the
-    /// configuration does not solve.
-    pub fn max_strain(&mut self, legs_m: &[f64; 6]) -> Option<f64> {
+    /// The largest tube strain and the stability margin with the legs at `legs_m` from
+    /// home, None when the configuration does not solve.
+    pub fn resolve(&mut self, legs_m: &[f64; 6]) -> Option<Resolved> {
         if self.last_legs.as_ref() == Some(legs_m) {
-            return Some(self.last_strain);
+            return Some(self.last_found);
         }
         let mut knowns = self.last.clone();
         for (leg, q) in knowns.legs.iter_mut().zip(legs_m) {
@@ -68,10 +90,16 @@ impl Resolver {
             .strains(&state)
             .into_iter()
             .fold(0.0, f64::max);
+        let compliance_m_per_n = self.matrices.compliance(&state).map_or(f64::INFINITY, |c| {
+            stability_margin(&c, &state.pose.rotation)
+        });
         self.last = state;
         self.last_legs = Some(*legs_m);
-        self.last_strain = strain;
-        Some(strain)
+        self.last_found = Resolved {
+            strain,
+            compliance_m_per_n,
+        };
+        Some(self.last_found)
     }
 }
 
@@ -82,6 +110,8 @@ pub struct SetpointFindings {
     pub checked: u64,
     /// The largest strain of any setpoint.
     pub max_strain: f64,
+    /// The largest compliance (stability margin) of any setpoint, m/N.
+    pub max_compliance_m_per_n: f64,
     /// One line per violating setpoint.
     pub violations: Vec<String>,
 }
@@ -114,13 +144,27 @@ pub fn check(
                 ));
             }
         }
-        match resolver.max_strain(&s.legs_m) {
-            Some(strain) => {
+        match resolver.resolve(&s.legs_m) {
+            Some(Resolved {
+                strain,
+                compliance_m_per_n,
+            }) => {
                 found.max_strain = found.max_strain.max(strain);
                 if strain > limits.strain_limit * STRAIN_TOLERANCE {
                     found.violations.push(format!(
                         "{at}: strain {:.4} over the limit {:.4}",
                         strain, limits.strain_limit
+                    ));
+                }
+                found.max_compliance_m_per_n = found.max_compliance_m_per_n.max(compliance_m_per_n);
+                let within_margin =
+                    compliance_m_per_n <= limits.max_compliance_m_per_n * COMPLIANCE_TOLERANCE;
+                if !within_margin {
+                    found.violations.push(format!(
+                        "{at}: compliance {:.2} mm/N over the stability margin {:.2} mm/N \
+                         (infinite: not stable with the legs held)",
+                        compliance_m_per_n * 1e3,
+                        limits.max_compliance_m_per_n * 1e3
                     ));
                 }
             }
@@ -175,6 +219,26 @@ mod tests {
         assert!(found.max_strain > l.strain_limit, "{}", found.max_strain);
         assert!(
             found.violations.iter().any(|v| v.contains("strain")),
+            "{:?}",
+            found.violations
+        );
+    }
+
+    #[test]
+    fn legs_softer_than_the_stability_margin_are_a_violation() {
+        let mut l = limits();
+        let sp = [setpoint(1, [0.0; 6], [0.0; 4])];
+        let found = check(&sp, &l, &mut resolver());
+        // Home: 0.52 mm/N laterally, well within the shipped 5 mm/N.
+        assert!((found.max_compliance_m_per_n - 0.517e-3).abs() < 0.01e-3);
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        l.max_compliance_m_per_n = 0.4e-3;
+        let found = check(&sp, &l, &mut resolver());
+        assert!(
+            found
+                .violations
+                .iter()
+                .any(|v| v.contains("stability margin")),
             "{:?}",
             found.violations
         );

@@ -122,6 +122,7 @@ impl InverseKinetostatics for StewartGough {
             q_m: self.q(target),
             tau_n: [0.0; LEGS],
             max_strain: self.strain(target),
+            compliance_m_per_n: 0.0005,
             iterations: 1,
         }
     }
@@ -153,6 +154,7 @@ impl InverseKinetostatics for NeverConverges {
             q_m: [0.0; LEGS],
             tau_n: [0.0; LEGS],
             max_strain: [0.0; LEGS],
+            compliance_m_per_n: 0.0005,
             iterations: 50,
         }
     }
