@@ -1,13 +1,14 @@
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 //! Criterion benches: the published inverse benchmark, the gripper teleoperation step, a
-//! cold inverse solve and J/C/K/W. Robot parameters from the test fixtures (issue 2 table).
+//! cold inverse solve, J/C/K/W and the gate's stability margin. Robot parameters from
+//! the test fixtures (issue 2 table).
 
 #[path = "../tests/support/mod.rs"]
 mod support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use pcr_model::scenario::{benchmark_options, cold_inverse, published_ik_start, Scenario};
-use pcr_model::{Formulation, MatrixWorkspace, Robot, Solver};
+use pcr_model::{stability_margin, Formulation, MatrixWorkspace, Robot, Solver};
 use std::hint::black_box;
 
 fn published_ik(c: &mut Criterion) {
@@ -47,6 +48,20 @@ fn matrices(c: &mut Criterion) {
     });
 }
 
+/// The teleoperation gate's stability margin: the compliance alone and its eigenvalues,
+/// at the gripper's home (once per candidate step).
+fn stability(c: &mut Criterion) {
+    let robot = Robot::new(support::gripper_pcr()).unwrap();
+    let state = support::solve_home(&robot);
+    let mut workspace = MatrixWorkspace::new(robot);
+    c.bench_function("stability_margin_gripper", |b| {
+        b.iter(|| {
+            let compliance = workspace.compliance(&state).unwrap();
+            black_box(stability_margin(&compliance, &state.pose.rotation))
+        })
+    });
+}
+
 fn rod_integration(c: &mut Criterion) {
     let robot = Robot::new(support::prototype_406()).unwrap();
     let state = support::solve_home(&robot);
@@ -61,6 +76,7 @@ criterion_group!(
     published_ik,
     teleop_step,
     cold_solve,
-    matrices
+    matrices,
+    stability
 );
 criterion_main!(benches);
