@@ -17,6 +17,7 @@
 
 mod args;
 mod bench;
+mod buckle;
 mod calibrate;
 mod emulate;
 mod limits;
@@ -65,6 +66,10 @@ enum Command {
     Emulate(emulate::EmulateArgs),
     /// Summarize or recover an MCAP recording of `pcrd`.
     Record(record::RecordArgs),
+    /// Step a load through the end-effector centroid with the actuators held: where the
+    /// structure loses stability, and where the forward solve jumps or stops (seed Sec.
+    /// 3.7.4).
+    Buckle(buckle::BuckleArgs),
 }
 
 fn main() -> ExitCode {
@@ -75,6 +80,7 @@ fn main() -> ExitCode {
         Command::CalibrateJaws(args) => calibrate::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),
+        Command::Buckle(args) => buckle::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

@@ -9,6 +9,7 @@
 //! - [`residual`]: the residual `b` of eq. 3.18 and its block-structured Jacobian;
 //! - [`solver`]: the formulations of Table 3.3 and the allocation-free solver workspace;
 //! - [`matrices`]: J, C, K, W by the B-matrix method (eq. 4.2-4.6);
+//! - [`buckling`]: quasi-static load stepping and where stability is lost (Sec. 3.7.4);
 //! - [`scenario`]: the benchmark definitions shared by the benches and `pcr bench`.
 //!
 //! Conventions: the actuation `q_i` is the displacement of actuator `i` from home, positive
@@ -16,6 +17,7 @@
 //! frame; twists are body-frame `[v; w]`; wrenches are global `[F; M]` at the end-effector
 //! centroid; `tau_i = -n_iz(0)`.
 
+pub mod buckling;
 pub mod linalg;
 pub mod matrices;
 pub mod params;
