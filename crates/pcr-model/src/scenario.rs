@@ -21,6 +21,7 @@ pub fn benchmark_options() -> SolverOptions {
         tolerance_force_n: 1e-6,
         tolerance_moment_nm: 1e-7,
         max_iterations: 60,
+        min_continuation_step: crate::solver::DEFAULT_MIN_CONTINUATION_STEP,
     }
 }
 

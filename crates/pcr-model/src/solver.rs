@@ -109,9 +109,18 @@ pub struct SolverOptions {
     pub tolerance_force_n: f64,
     /// Tolerance on moment rows, N*m.
     pub tolerance_moment_nm: f64,
-    /// Cap on Newton iterations per solve.
+    /// Cap on Newton iterations per solve (per continuation step when a failed direct
+    /// solve continues from the anchor).
     pub max_iterations: usize,
+    /// Smallest fraction of the way from the anchor a continuation step may take before
+    /// the solve gives up (halved from 1/2 after each failed step). 1/1024 by default; a
+    /// caller with a deadline (teleoperation: a failed one-tick step is best answered at
+    /// once) sets it coarser.
+    pub min_continuation_step: f64,
 }
+
+/// The default [`SolverOptions::min_continuation_step`].
+pub const DEFAULT_MIN_CONTINUATION_STEP: f64 = 1.0 / 1024.0;
 
 impl Default for SolverOptions {
     /// Tight tolerances: poses accurate to well below 1e-9 m / 1e-9 rad on the seed robots.
@@ -122,6 +131,7 @@ impl Default for SolverOptions {
             tolerance_force_n: 1e-10,
             tolerance_moment_nm: 1e-12,
             max_iterations: 60,
+            min_continuation_step: DEFAULT_MIN_CONTINUATION_STEP,
         }
     }
 }
@@ -640,7 +650,7 @@ impl Solver {
                 }
                 Err(kind) => {
                     dt *= 0.5;
-                    if dt < 1.0 / 1024.0 {
+                    if dt < self.options.min_continuation_step {
                         outcome = Err(kind);
                         break;
                     }

@@ -523,3 +523,26 @@ fn gripper_forward_warm_started_from_an_inverse_state_nearby() {
     forward.solve(&mut continued).unwrap();
     assert!(body_twist(&home.pose, &continued.pose).amax() < 1e-9);
 }
+
+#[test]
+fn a_coarser_continuation_gives_up_after_fewer_iterations() {
+    let robot = Robot::new(prototype_406()).unwrap();
+    let home = solve_home(&robot);
+    let iterations_to_fail = |min_continuation_step: f64| {
+        let options = SolverOptions {
+            max_iterations: 20,
+            min_continuation_step,
+            ..SolverOptions::default()
+        };
+        let mut s = Solver::new(robot.clone(), Formulation::InverseGW, options);
+        s.set_anchor(&home);
+        let mut state = home.clone();
+        state.pose = pose([1.2, 0.0, 0.0], [0.0, 0.0, 0.0]);
+        s.solve(&mut state).unwrap_err().stats.iterations
+    };
+    let fine = iterations_to_fail(pcr_model::solver::DEFAULT_MIN_CONTINUATION_STEP);
+    let coarse = iterations_to_fail(1.0 / 8.0);
+    // Direct solve, then 0.5, 0.25, 0.125: at most four more tries of 20 iterations.
+    assert!(coarse <= 5 * 20, "{coarse}");
+    assert!(coarse < fine, "{coarse} against {fine}");
+}

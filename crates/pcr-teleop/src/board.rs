@@ -68,7 +68,29 @@ impl Range {
     pub fn contains(&self, value: f64) -> bool {
         (self.min..=self.max).contains(&value)
     }
+
+    /// A *measured* `value` as the value to command: within `tolerance` outside the
+    /// interval it is moved onto the nearer end, otherwise it is left as it is (inside,
+    /// or too far outside to be a measurement's error: the gate then refuses it).
+    pub fn settle(&self, value: f64, tolerance: f64) -> f64 {
+        let widened = Range {
+            min: self.min - tolerance,
+            max: self.max + tolerance,
+        };
+        match widened.contains(value) {
+            true => value.clamp(self.min, self.max),
+            false => value,
+        }
+    }
 }
+
+/// How far outside its stroke a *measured* actuator may lie at start-up and still count
+/// as at the stroke's end, m: the largest position-loop deadband the board configuration
+/// allows (`[board.leg|cable] deadband_um` <= 100 um). The loop stops anywhere within its
+/// deadband of a target, so an actuator parked on a stroke end by the gate can read a
+/// hair beyond it; a start-up that refused it would lock the robot out until someone
+/// moved the leg by hand (the soak found a leg at +5.004 mm of a 5 mm stroke end).
+pub const STROKE_MEASUREMENT_TOLERANCE_M: f64 = 100e-6;
 
 /// What the tick tells the board.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

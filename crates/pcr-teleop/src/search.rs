@@ -14,13 +14,16 @@
 //! operator slides along the limit. A full search costs at most
 //! `1 + max_bisections + 6` solves, fewer when the solver's time runs out
 //! ([`InverseKinetostatics::may_continue`]): the search then answers with what it has.
+//! When nothing passed because the solver did not converge, one more solve of the last
+//! accepted pose tells an unreachable target (a hold at the workspace's edge) from a
+//! solver that has stopped working ([`StepResult::held_pose_solves`]).
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use crate::board::CABLES;
 use crate::gate::{check_solution, Limits, Positions, Rejection, StepReference};
 use crate::gripper::CableMap;
-use crate::ik::{ForwardOutcome, IkOutcome, InverseKinetostatics};
+use crate::ik::{ForwardOutcome, IkOutcome, IkStatus, InverseKinetostatics};
 use crate::motion::interpolate;
 
 /// Work for the IK thread: a step to search, or the forward solve that seeds the
@@ -127,6 +130,11 @@ pub struct StepResult {
     pub accepted: Option<AcceptedStep>,
     /// Solves performed, the full step included.
     pub solves: u32,
+    /// When no fraction passed and the full step did not converge: whether the last
+    /// accepted pose (fraction 0) still solves. `Some(true)` means the target lies where
+    /// the solver does not reach from here (the edge of the workspace, a fold of the
+    /// inverse): a hold, like any other limit, not a solver that has stopped working.
+    pub held_pose_solves: Option<bool>,
 }
 
 /// A step, or a fraction of one, that passed the gate.
@@ -153,12 +161,18 @@ pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob
         full_rejection: full.verdict.err(),
         accepted: full.verdict.ok(),
         solves: 1,
+        held_pose_solves: None,
     };
     if result.accepted.is_some() {
         return result;
     }
     bisect(solver, job, &mut result);
     slide(solver, job, &mut result);
+    if result.accepted.is_none() && result.full_outcome.status != IkStatus::Converged {
+        // Whatever the time left: one warm solve of a solved pose.
+        result.held_pose_solves = Some(solver.solve(&job.from).status == IkStatus::Converged);
+        result.solves += 1;
+    }
     result
 }
 
@@ -269,7 +283,6 @@ fn try_pose<S: InverseKinetostatics + ?Sized>(
 mod tests {
     use super::*;
     use crate::gate::TrackingLimits;
-    use crate::ik::IkStatus;
     use crate::ik::{ForwardOutcome, LEGS};
     use crate::settings::{ActuatorSettings, GateSettings};
     use nalgebra::Vector3;
@@ -282,6 +295,8 @@ mod tests {
         kept: Option<Isometry3<f64>>,
         /// Solves its time allows.
         budget: u32,
+        /// Beyond this |x| (m) the solver does not converge (the workspace's edge).
+        edge_m: f64,
     }
 
     impl Linear {
@@ -291,6 +306,7 @@ mod tests {
                 last: None,
                 kept: None,
                 budget: u32::MAX,
+                edge_m: f64::INFINITY,
             }
         }
     }
@@ -308,8 +324,12 @@ mod tests {
             self.calls += 1;
             self.last = Some(*target);
             let x = target.translation.x;
+            let status = match x.abs() <= self.edge_m {
+                true => IkStatus::Converged,
+                false => IkStatus::NotConverged,
+            };
             IkOutcome {
-                status: IkStatus::Converged,
+                status,
                 q_m: [x; LEGS],
                 tau_n: [0.0; LEGS],
                 max_strain: [10.0 * x.abs(); LEGS],
@@ -483,5 +503,28 @@ mod tests {
         };
         let r = search_step(&mut broke, &job(0.0, 0.0007));
         assert_eq!((r.solves, r.accepted), (1, None));
+    }
+
+    #[test]
+    fn a_target_past_the_solvers_reach_is_a_hold_when_the_last_pose_still_solves() {
+        // The edge at 1 mm: a step from 0.99 to 1.05 mm converges nowhere past it.
+        let mut solver = Linear {
+            edge_m: 0.001,
+            ..Linear::new()
+        };
+        let r = search_step(&mut solver, &job(0.001, 0.00105));
+        assert_eq!(r.accepted, None);
+        assert_eq!(r.full_outcome.status, IkStatus::NotConverged);
+        assert_eq!(r.held_pose_solves, Some(true));
+        // A solver that has stopped working fails at the last pose too.
+        let mut broken = Linear {
+            edge_m: -1.0,
+            ..Linear::new()
+        };
+        let r = search_step(&mut broken, &job(0.001, 0.00105));
+        assert_eq!(r.held_pose_solves, Some(false));
+        // A step that passes needs no such check.
+        let r = search_step(&mut Linear::new(), &job(0.0, 0.0001));
+        assert_eq!(r.held_pose_solves, None);
     }
 }

@@ -36,7 +36,9 @@ use std::time::Duration;
 use nalgebra::Isometry3;
 use serde::Serialize;
 
-use crate::board::{BoardCommand, LinkStatus, Setpoints, Telemetry, CABLES};
+use crate::board::{
+    BoardCommand, LinkStatus, Setpoints, Telemetry, CABLES, STROKE_MEASUREMENT_TOLERANCE_M,
+};
 use crate::gate::{
     check_cables, check_solution, Limits, Positions, Rejection, StepReference, TrackingLimits,
 };
@@ -691,11 +693,11 @@ impl Teleop {
             .cable_map()
             .seeded_at(&measured.legs_m, &measured.cables_m);
         match self.check_seed(result, &measured, &jaw_rad) {
-            Ok(jaw_rad) => {
+            Ok((settled, jaw_rad)) => {
                 self.cable_map = cable_map;
                 self.accepted = result.forward.pose;
-                self.legs_m = measured.legs_m;
-                self.cables_m = measured.cables_m;
+                self.legs_m = settled.legs_m;
+                self.cables_m = settled.cables_m;
                 self.jaw_rad = jaw_rad;
                 self.seeded = true;
                 self.resting = true;
@@ -715,15 +717,16 @@ impl Teleop {
     }
 
     /// The gate for a start-up configuration: the forward solve converged to a finite
-    /// pose, strain and strokes within limits (steps measured from itself: zero), the
-    /// jaws inside their virtual limits to within their holding accuracy; the jaws to
-    /// command (moved onto a limit they read a hair beyond).
+    /// pose, strain and stability within limits, every actuator inside its stroke to
+    /// within [`STROKE_MEASUREMENT_TOLERANCE_M`] (steps measured from itself: zero), the
+    /// jaws inside their virtual limits to within their holding accuracy; the positions
+    /// and jaws to command (moved onto a limit they read a hair beyond).
     fn check_seed(
         &self,
         result: &SeedResult,
         measured: &Positions,
         jaw_rad: &[f64; 2],
-    ) -> Result<[f64; 2], Rejection> {
+    ) -> Result<(Positions, [f64; 2]), Rejection> {
         let forward = &result.forward;
         let pose = forward.pose;
         let pose_finite = pose
@@ -735,19 +738,30 @@ impl Teleop {
         if forward.status == IkStatus::Converged && !pose_finite {
             return Err(Rejection::NonFinite);
         }
+        let tolerance = STROKE_MEASUREMENT_TOLERANCE_M;
+        let settled = Positions {
+            legs_m: measured
+                .legs_m
+                .map(|q| self.limits.leg_range.settle(q, tolerance)),
+            cables_m: measured
+                .cables_m
+                .map(|x| self.limits.cable_range.settle(x, tolerance)),
+        };
         let outcome = IkOutcome {
             status: forward.status,
-            q_m: measured.legs_m,
+            q_m: settled.legs_m,
             ..forward.outcome
         };
         let at_rest = StepReference {
-            commanded: *measured,
-            measured: *measured,
+            commanded: settled,
+            measured: settled,
         };
-        check_solution(&self.limits, &outcome, &measured.cables_m, &at_rest)?;
-        self.jaw_limits
+        check_solution(&self.limits, &outcome, &settled.cables_m, &at_rest)?;
+        let jaws = self
+            .jaw_limits
             .settle_measured(jaw_rad)
-            .map_err(|(jaw, limit)| Rejection::JawOutside { jaw, limit })
+            .map_err(|(jaw, limit)| Rejection::JawOutside { jaw, limit })?;
+        Ok((settled, jaws))
     }
 
     fn dt_s(&self) -> f64 {
@@ -866,7 +880,10 @@ impl Teleop {
                 });
             }
             Some((_, Err(rejection))) => events.push(Event::StepRejected(rejection)),
-            None if result.full_outcome.status != IkStatus::Converged => {
+            // Not converging where the last pose still solves is the workspace's edge.
+            None if result.full_outcome.status != IkStatus::Converged
+                && result.held_pose_solves != Some(true) =>
+            {
                 self.count_ik_failure(events)
             }
             None => self.ik_failures = 0,

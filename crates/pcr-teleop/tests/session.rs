@@ -3,7 +3,9 @@
 mod common;
 
 use approx::assert_relative_eq;
-use common::{clear, drive, home, jaws, Bench, NeverConverges, StewartGough, TICK};
+use common::{
+    clear, drive, home, jaws, Bench, EdgeAtOneMillimetre, NeverConverges, StewartGough, TICK,
+};
 use nalgebra::{Isometry3, Vector3};
 use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
@@ -453,6 +455,25 @@ fn an_actuator_that_does_not_follow_is_a_tracking_fault_after_three_samples() {
         }
         other => panic!("expected a tracking fault, got {other:?}"),
     }
+}
+
+/// Pushing against the edge of what the solver reaches holds there like any other
+/// limit: the last pose still solves, so it is no solver failure and no fault.
+#[test]
+fn pushing_past_the_solvers_reach_holds_at_the_edge_without_a_fault() {
+    let mut bench = Bench::new(EdgeAtOneMillimetre(StewartGough::new()));
+    bench.connect();
+    bench.tick(OperatorCommand::stop());
+    // 2 mm/s along x for 4 s: the edge is reached after half a second.
+    for _ in 0..100 {
+        let out = bench.tick(drive([0.002, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        assert_eq!(out.state, TeleopState::Engaged);
+    }
+    let x = bench.core.target().translation.x;
+    assert!(x <= 0.001 && x > 0.0009, "held at the edge: {x}");
+    // Back off: it moves at once.
+    let out = bench.tick(drive([-0.002, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert!(out.target.translation.x < x);
 }
 
 #[test]

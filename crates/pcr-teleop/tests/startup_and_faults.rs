@@ -125,6 +125,47 @@ fn a_start_outside_a_stroke_is_refused_in_words_and_stays_braked() {
     );
 }
 
+/// A leg parked on its stroke end by the gate reads a hair beyond it (the board's loop
+/// stops anywhere within its deadband): the start seeds it onto the end instead of
+/// refusing every tick (the soak's lock-out with a leg at +5.004 mm); a leg further out
+/// is still refused.
+#[test]
+fn a_leg_measured_a_hair_beyond_its_stroke_seeds_onto_it_and_further_out_is_refused() {
+    let start_at = |beyond_m: f64| {
+        let mut bench = Bench::new(StewartGough::new());
+        // Lifted 4.9 mm (every leg near its +5 mm end), leg 6 then just beyond it.
+        let lifted = Isometry3::translation(0.0, 0.0, 0.0049) * home();
+        bench.plant_legs_m = bench.solver.q(&lifted);
+        bench.plant_legs_m[5] = 0.005 + beyond_m;
+        bench.link = LinkStatus::Up;
+        bench.session = 1;
+        let out = bench.tick(OperatorCommand::stop());
+        (bench, out)
+    };
+    // The soak's 4 um; the tolerance is the largest deadband a board may have, 100 um.
+    let (mut bench, out) = start_at(4e-6);
+    assert!(out.events.contains(&Event::Seeded), "{:?}", out.events);
+    assert_eq!(
+        out.board,
+        Some(BoardCommand::Brake),
+        "resting: braked where it is"
+    );
+    // Engaged and still, the leg is held on its stroke end, not beyond it.
+    bench.tick(OperatorCommand::stop());
+    let out = bench.tick(drive([0.0; 6]));
+    let setpoints = out
+        .setpoints()
+        .expect("engaged, the board holds the setpoints");
+    assert_eq!(setpoints.legs_m[5], 0.005);
+
+    let (_, out) = start_at(300e-6);
+    assert_eq!(out.state, TeleopState::Starting);
+    assert!(out
+        .events
+        .iter()
+        .any(|e| matches!(e, Event::StartRefused(Rejection::LegStroke { leg: 5, .. }))));
+}
+
 #[test]
 fn a_start_that_does_not_converge_is_refused() {
     let mut bench = Bench::new(NeverConverges);

@@ -55,6 +55,21 @@ pub enum IkSetupError {
 /// solve under way (at most the iteration cap) and the rod sampling.
 pub const SEARCH_BUDGET_FRACTION: f64 = 0.75;
 
+/// Smallest continuation step of a teleoperation step's solve: a one-tick step that a
+/// direct Newton solve misses is continued from the last solution in at most three
+/// halvings. Past the edge of the workspace the default (1/1024) spent ~20 ms, most of a
+/// tick's deadline, before failing (the soak), and the step is tried again next tick.
+pub const STEP_MIN_CONTINUATION: f64 = 1.0 / 8.0;
+
+/// The solver options of the steps: the benchmark's tolerances (1 um, 1e-6 N), a coarse
+/// continuation.
+fn step_options() -> pcr_model::SolverOptions {
+    pcr_model::SolverOptions {
+        min_continuation_step: STEP_MIN_CONTINUATION,
+        ..benchmark_options()
+    }
+}
+
 /// The pcr-model solver behind the teleop core's solver trait.
 #[derive(Debug, Clone)]
 pub struct ModelIk {
@@ -93,8 +108,10 @@ impl ModelIk {
         let home = forward_home(&robot)?;
         let forward = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
         let matrices = MatrixWorkspace::new(robot.clone());
-        let mut solver = Solver::new(robot, Formulation::InverseGW, benchmark_options());
-        let (state, _) = cold_inverse(&mut solver, home)?;
+        let mut cold = Solver::new(robot.clone(), Formulation::InverseGW, benchmark_options());
+        let (state, _) = cold_inverse(&mut cold, home)?;
+        let mut solver = Solver::new(robot, Formulation::InverseGW, step_options());
+        solver.set_anchor(&state);
         Ok((
             Self {
                 budget_until: None,

@@ -143,6 +143,27 @@ impl InverseKinetostatics for StewartGough {
     }
 }
 
+/// The fake Stewart-Gough platform whose inverse solves stop converging beyond
+/// `x = 1 mm` (a workspace edge where the solver, not the gate, is the limit).
+pub struct EdgeAtOneMillimetre(pub StewartGough);
+
+impl InverseKinetostatics for EdgeAtOneMillimetre {
+    fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
+        let outcome = self.0.solve(target);
+        match target.translation.x <= 0.001 {
+            true => outcome,
+            false => IkOutcome {
+                status: IkStatus::NotConverged,
+                ..outcome
+            },
+        }
+    }
+
+    fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        self.0.forward(legs_m)
+    }
+}
+
 /// A solver whose inverse solves never converge; its forward solve finds home (the
 /// bench's plant starts there) for legs within 1 um of zero and fails elsewhere.
 pub struct NeverConverges;
