@@ -6,6 +6,7 @@
 
 use std::io::Write;
 use std::net::{Ipv4Addr, TcpListener, TcpStream};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -217,7 +218,18 @@ fn spawn_pcrd(
     port: u16,
 ) -> Result<Child, SoakError> {
     let log = std::fs::File::create(files.pcrd_log()).map_err(io("creating pcrd's log"))?;
-    Command::new(&options.pcrd)
+    let mut command = Command::new(&options.pcrd);
+    // pcrd gets SIGTERM (brake, finish the record, exit) when this driver dies, however
+    // it dies: a soak stopped by a harness or an operator must not leave a daemon
+    // holding the next run's board path.
+    // SAFETY: between fork and exec the closure only makes the prctl system call.
+    unsafe {
+        command.pre_exec(|| {
+            nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM)
+                .map_err(std::io::Error::from)
+        });
+    }
+    command
         .arg("--config")
         .arg(&options.config)
         .arg("--port")

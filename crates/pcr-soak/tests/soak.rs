@@ -63,3 +63,62 @@ fn a_sixty_second_soak_has_no_violation() {
     assert_eq!(judged.run.pcrd_exit_code, Some(0), "{judged}");
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// The processes whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> Vec<i32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return vec![];
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(needle))
+        })
+        .collect()
+}
+
+/// A driver killed outright (as a harness's timeout does) takes its `pcrd` with it: the
+/// daemon must not outlive it holding the next run's board path.
+#[test]
+fn a_killed_driver_does_not_leave_its_daemon_running() {
+    let out = std::env::temp_dir().join(format!("pcr-soak-kill-{}", std::process::id()));
+    let mut driver = Command::new(env!("CARGO_BIN_EXE_pcr-soak"))
+        .args(["--minutes", "1", "--seed", "3"])
+        .arg("--config")
+        .arg(config())
+        .arg("--pcrd")
+        .arg(pcrd())
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let record = out.join("soak.mcap").display().to_string();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let daemon = loop {
+        let found: Vec<i32> = processes_mentioning(&record)
+            .into_iter()
+            .filter(|&pid| pid != std::process::id() as i32)
+            .collect();
+        if let [pid] = found[..] {
+            break pid;
+        }
+        assert!(std::time::Instant::now() < deadline, "pcrd never started");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    driver.kill().unwrap();
+    driver.wait().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while Path::new(&format!("/proc/{daemon}")).exists()
+        && !std::fs::read_to_string(format!("/proc/{daemon}/stat"))
+            .is_ok_and(|s| s.contains(") Z "))
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "pcrd {daemon} still runs 30 s after its driver died"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
