@@ -19,6 +19,7 @@ mod args;
 mod bench;
 mod buckle;
 mod calibrate;
+mod compare_joints;
 mod emulate;
 mod limits;
 mod record;
@@ -70,6 +71,10 @@ enum Command {
     /// structure loses stability, and where the forward solve jumps or stops (seed Sec.
     /// 3.7.4).
     Buckle(buckle::BuckleArgs),
+    /// What the joint model changes: actuations from the robot's own (torsional or
+    /// torsionless) joints, poses from the other, over a set like the seed's accuracy
+    /// poses (Sec. 3.8.4).
+    CompareJoints(compare_joints::CompareJointsArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +86,7 @@ fn main() -> ExitCode {
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),
         Command::Buckle(args) => buckle::run(&args),
+        Command::CompareJoints(args) => compare_joints::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
