@@ -94,15 +94,7 @@ pub fn run(args: &BuckleArgs) -> Result<Outcome, CliError> {
     if let Some(dir) = &args.out {
         write_outputs(dir, &report)?;
     }
-    let mut out = std::io::stdout().lock();
-    match args.json {
-        true => writeln!(
-            out,
-            "{}",
-            serde_json::to_string(&report).map_err(|e| CliError::Usage(e.to_string()))?
-        )?,
-        false => print_table(&mut out, &report)?,
-    }
+    crate::print_report(args.json, &report, print_table)?;
     Ok(Outcome::Success)
 }
 

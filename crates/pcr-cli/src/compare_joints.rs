@@ -79,15 +79,7 @@ pub fn run(args: &CompareJointsArgs) -> Result<Outcome, CliError> {
     let config = pcr_config::load(&args.config)?;
     let own = config.robot.params;
     let report = compare(&config.robot.name, &own, args.scale)?;
-    let mut out = std::io::stdout().lock();
-    match args.json {
-        true => writeln!(
-            out,
-            "{}",
-            serde_json::to_string(&report).map_err(|e| CliError::Usage(e.to_string()))?
-        )?,
-        false => print_table(&mut out, &report)?,
-    }
+    crate::print_report(args.json, &report, print_table)?;
     Ok(match report.not_solved.is_empty() {
         true => Outcome::Success,
         false => Outcome::Unsuccessful,

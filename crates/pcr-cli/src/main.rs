@@ -99,6 +99,25 @@ fn main() -> ExitCode {
     }
 }
 
+/// Prints `report` as one JSON line when `json`, else as `table` writes it: the two
+/// output forms every analysis command has.
+pub fn print_report<R: serde::Serialize>(
+    json: bool,
+    report: &R,
+    table: impl FnOnce(&mut std::io::StdoutLock<'static>, &R) -> std::io::Result<()>,
+) -> Result<(), CliError> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match json {
+        true => {
+            let line = serde_json::to_string(report).map_err(|e| CliError::Usage(e.to_string()))?;
+            writeln!(out, "{line}")?;
+        }
+        false => table(&mut out, report)?,
+    }
+    Ok(())
+}
+
 /// How a command ended when it did not hit an input error, from best to worst (a batch
 /// ends with its worst line's).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]

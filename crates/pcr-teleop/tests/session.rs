@@ -673,13 +673,7 @@ fn decisions_serialize_to_json_for_the_record() {
 fn a_non_finite_device_pose_moves_nothing() {
     let mut bench = Bench::new(StewartGough::new());
     bench.connect();
-    let device = |x: f64| OperatorCommand {
-        enabled: true,
-        motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
-        jaws: [JawCommand::Hold; 2],
-        clear_fault: false,
-        go_home: false,
-    };
+    let device = device_at_x;
     bench.tick(device(0.0));
     let out = bench.tick(device(f64::NAN));
     assert_eq!((out.target, out.search), (home(), None));
@@ -689,13 +683,7 @@ fn a_non_finite_device_pose_moves_nothing() {
 fn a_device_faster_than_the_legs_is_followed_without_wind_up() {
     let mut bench = Bench::new(StewartGough::new());
     bench.connect();
-    let device = |x: f64| OperatorCommand {
-        enabled: true,
-        motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
-        jaws: [JawCommand::Hold; 2],
-        clear_fault: false,
-        go_home: false,
-    };
+    let device = device_at_x;
     bench.tick(device(0.0));
     // 8 mm of stylus a tick is 2 mm of target a tick: far faster than the legs.
     for i in 1..=10 {
@@ -715,4 +703,15 @@ fn a_device_faster_than_the_legs_is_followed_without_wind_up() {
     // Backing off moves the robot back at once, by the device's motion scaled.
     let out = bench.tick(device(0.0796));
     assert_relative_eq!(out.target.translation.x, reached - 0.0001, epsilon = 1e-12);
+}
+
+/// A clutched pose-stream device at `x` (m) on the x axis, orientation fixed.
+fn device_at_x(x: f64) -> OperatorCommand {
+    OperatorCommand {
+        enabled: true,
+        motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
+        jaws: [JawCommand::Hold; 2],
+        clear_fault: false,
+        go_home: false,
+    }
 }
