@@ -198,13 +198,9 @@ pub struct Surrogate {
     pub width: f64,
     /// `a_ij` then `b_ij`, row by row in `i`, `j` fastest.
     pub coefficients: Vec<f64>,
-    /// Coefficient of determination `1 - SS_res / SS_tot` of `Pi_3` (not its log) over the
-    /// sweep; the fit minimises the log's residual, so a poor fit could make it negative.
-    pub r_squared: f64,
-    /// Largest `|fit - Pi_3| / Pi_3` over the sweep, percent.
-    pub max_percent_error: f64,
-    /// Where that largest error is: `[theta_deg, r/L]`.
-    pub max_error_at: [f64; 2],
+    /// How well it reproduces the sweep's `Pi_3` (not its log: the fit minimises the log's
+    /// residual, so a poor fit could even have a negative `R^2`).
+    pub score: Score,
     /// Points fitted.
     pub points: usize,
 }
@@ -255,29 +251,65 @@ impl Surrogate {
         let mut surrogate = Self {
             width,
             coefficients: coefficients.iter().copied().collect(),
-            r_squared: 0.0,
-            max_percent_error: 0.0,
-            max_error_at: [0.0; 2],
+            score: Score::default(),
             points: points.len(),
         };
-        surrogate.score(points);
+        let score = Score::of(points, |theta, rho| surrogate.eval(theta, rho));
+        surrogate.score = score;
         Some(surrogate)
     }
+}
 
-    /// Fills `r_squared` and the largest error against `points`.
-    fn score(&mut self, points: &[StudyPoint]) {
+/// How well a function of `(theta_deg, r/L)` reproduces `Pi_3` over a sweep.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Score {
+    /// `1 - SS_res / SS_tot` of `Pi_3`.
+    pub r_squared: f64,
+    /// Largest `|f - Pi_3| / Pi_3`, percent.
+    pub max_percent_error: f64,
+    /// Where: `[theta_deg, r/L]`.
+    pub max_error_at: [f64; 2],
+}
+
+impl Score {
+    /// The score of `f` against `points`.
+    pub fn of(points: &[StudyPoint], f: impl Fn(f64, f64) -> f64) -> Self {
         let mean = points.iter().map(|p| p.pi3).sum::<f64>() / points.len() as f64;
         let (mut residual, mut total) = (0.0, 0.0);
+        let mut score = Score::default();
         for p in points {
-            let fit = self.eval(p.offset_deg, p.aspect_ratio);
+            let fit = f(p.offset_deg, p.aspect_ratio);
             residual += (fit - p.pi3).powi(2);
             total += (p.pi3 - mean).powi(2);
             let error = 100.0 * (fit - p.pi3).abs() / p.pi3;
-            if error > self.max_percent_error {
-                self.max_percent_error = error;
-                self.max_error_at = [p.offset_deg, p.aspect_ratio];
+            if error > score.max_percent_error {
+                score.max_percent_error = error;
+                score.max_error_at = [p.offset_deg, p.aspect_ratio];
             }
         }
-        self.r_squared = 1.0 - residual / total;
+        score.r_squared = 1.0 - residual / total;
+        score
     }
+}
+
+/// The seed's fitted eq. 4.12 with its printed coefficients, `theta` in radians (the
+/// reading under which it matches the sweep; in degrees it is off by orders of
+/// magnitude). Its denominator `c5 theta r/L + c6 + c7 r/L` vanishes at
+/// `theta = (-c6 - c7 r/L) / (c5 r/L)`, 30.2-31.5 deg over the seed's aspect ratios: a
+/// pole just past the swept range.
+pub fn seed_equation_4_12(offset_deg: f64, aspect_ratio: f64) -> f64 {
+    const C: [f64; 8] = [
+        0.000489911011960653,
+        -7.708585607305636e-4,
+        0.001122924359743,
+        -0.019046236046962,
+        57.295779513082323,
+        -0.0923645619398372,
+        -30.0023461726314,
+        -0.175434258024175,
+    ];
+    let t = offset_deg.to_radians();
+    let rho = aspect_ratio;
+    let denominator = C[4] * t * rho + C[5] + C[6] * rho;
+    C[0] + C[1] * t + C[2] * t * t + C[3] * t.powi(4) / denominator + C[7] * t.powi(7)
 }

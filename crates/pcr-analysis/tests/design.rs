@@ -91,14 +91,14 @@ fn a_small_sweep_fits_with_r_squared_in_the_unit_interval() {
     assert_eq!(ticks.into_inner(), 27);
     let fit = Surrogate::fit(&points).unwrap();
     assert!(
-        fit.r_squared >= 0.0 && fit.r_squared <= 1.0,
+        fit.score.r_squared >= 0.0 && fit.score.r_squared <= 1.0,
         "{}",
-        fit.r_squared
+        fit.score.r_squared
     );
-    assert!(fit.r_squared > 0.9, "{fit:?}");
+    assert!(fit.score.r_squared > 0.9, "{fit:?}");
     for point in &points {
         let error = (fit.eval(point.offset_deg, point.aspect_ratio) / point.pi3 - 1.0).abs();
-        assert!(100.0 * error <= fit.max_percent_error + 1e-9);
+        assert!(100.0 * error <= fit.score.max_percent_error + 1e-9);
     }
     // Too few points for 21 coefficients.
     assert!(Surrogate::fit(&points[..10]).is_none());

@@ -111,7 +111,7 @@ impl RequestError {
     }
 
     /// Named as on the command line: `--q-mm: ...`.
-    fn for_flags(&self) -> String {
+    pub(crate) fn for_flags(&self) -> String {
         match self.key {
             Some(key) => format!("--{}: {}", key.replace('_', "-"), self.message),
             None => self.message.clone(),
@@ -129,7 +129,7 @@ impl RequestError {
 
 impl Request {
     /// Builds a request from values in the units of the command line.
-    fn from_edge_units(
+    pub(crate) fn from_edge_units(
         q_mm: Option<&[f64]>,
         pose: Option<&[f64]>,
         wrench: Option<&[f64]>,
@@ -189,11 +189,7 @@ fn fixed<const N: usize>(name: &'static str, values: &[f64]) -> Result<[f64; N],
 /// Runs `pcr solve`.
 pub fn run_solve(args: &SolveArgs) -> Result<Outcome, CliError> {
     let config = pcr_config::load(&args.config)?;
-    let strain_limit = config
-        .session
-        .as_ref()
-        .map_or_else(GateSettings::default, |s| s.teleop.gate)
-        .strain_limit;
+    let strain_limit = strain_limit_of(&config);
     let mut session = Session::new(config.robot.params, strain_limit)?;
     match &args.batch {
         Some(path) => run_batch(&mut session, path),
@@ -214,6 +210,16 @@ pub fn run_solve(args: &SolveArgs) -> Result<Outcome, CliError> {
             Ok(outcome_of(&report))
         }
     }
+}
+
+/// The strain limit a solution of `config` is checked against: its `[teleop.gate]
+/// strain_limit`, or the seed's 2.5 % for a robot-only file.
+pub(crate) fn strain_limit_of(config: &pcr_config::Config) -> f64 {
+    config
+        .session
+        .as_ref()
+        .map_or_else(GateSettings::default, |s| s.teleop.gate)
+        .strain_limit
 }
 
 fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, CliError> {
@@ -253,7 +259,7 @@ fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, C
 }
 
 /// Success; a converged solution outside a limit; a failed solve.
-fn outcome_of(report: &Report) -> Outcome {
+pub(crate) fn outcome_of(report: &Report) -> Outcome {
     match (report.converged, report.warnings.is_empty()) {
         (true, true) => Outcome::Success,
         (true, false) => Outcome::OutsideLimits,

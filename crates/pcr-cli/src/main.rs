@@ -15,9 +15,11 @@
 //! solution outside an actuator's stroke or over the strain limit (warnings say which
 //! leg, by how much).
 
+mod analyze;
 mod args;
 mod bench;
 mod calibrate;
+mod design_study;
 mod emulate;
 mod limits;
 mod record;
@@ -65,6 +67,10 @@ enum Command {
     Emulate(emulate::EmulateArgs),
     /// Summarize or recover an MCAP recording of `pcrd`.
     Record(record::RecordArgs),
+    /// Kinetostatic analysis at a pose: J, C, K, W, indices, force application, ellipsoids.
+    Analyze(analyze::AnalyzeArgs),
+    /// The non-dimensional compliance study of seed Sec. 4.4 and its surrogate fit.
+    DesignStudy(design_study::DesignStudyArgs),
 }
 
 fn main() -> ExitCode {
@@ -75,6 +81,8 @@ fn main() -> ExitCode {
         Command::CalibrateJaws(args) => calibrate::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),
+        Command::Analyze(args) => analyze::run(&args),
+        Command::DesignStudy(args) => design_study::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

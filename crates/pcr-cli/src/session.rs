@@ -84,6 +84,16 @@ impl Session {
         })
     }
 
+    /// The last converged solution (of the last solve when it converged).
+    pub fn state(&self) -> Option<&RobotState> {
+        self.state.as_ref()
+    }
+
+    /// The robot this session solves.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
     /// Every per-leg list has one value per leg.
     fn check_lengths(&self, request: &Request) -> Result<(), RequestError> {
         let n = self.robot.leg_count();

@@ -1,0 +1,181 @@
+//! `pcr analyze` and `pcr design-study` as a lab script calls them: JSON, figures, the
+//! `--set` overrides and their errors.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use common::{assert_success, pcr, scratch};
+
+use serde_json::Value;
+
+fn last_json_line(out: &std::process::Output) -> Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().last().expect("a line");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))
+}
+
+fn analyze(extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "analyze",
+        "--config",
+        "config/prototype-406.toml",
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    pcr(&args)
+}
+
+fn force_table(json: &Value) -> Vec<Vec<f64>> {
+    json["analysis"]["force_table_n_per_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| {
+            row.as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn analysis_at_nominal_prints_blocks_indices_and_the_force_table() {
+    let out = analyze(&[]);
+    assert_success(&out);
+    let json = last_json_line(&out);
+    assert_eq!(json["solve"]["converged"], true);
+    assert_eq!(json["solve"]["matrices"]["J"].as_array().unwrap().len(), 6);
+    let blocks = json["analysis"]["blocks"].as_array().unwrap();
+    let symbols: Vec<_> = blocks
+        .iter()
+        .map(|b| b["symbol"].as_str().unwrap())
+        .collect();
+    assert_eq!(symbols, ["J_p", "J_r", "C_f", "W_f"]);
+    // J_r's mu in deg/mm is its SI value times (180/pi/1000)^3.
+    let j_r = &blocks[1];
+    let scale = (1f64.to_degrees() * 1e-3).powi(3);
+    let (si, table) = (
+        j_r["mu_si"].as_f64().unwrap(),
+        j_r["mu_table"].as_f64().unwrap(),
+    );
+    assert!((table / (si * scale) - 1.0).abs() < 1e-9, "{si} {table}");
+    assert_eq!(j_r["units_table"], "deg/mm");
+    // Table 4.2 at nominal: x and y symmetric, z far stiffer.
+    let t = force_table(&json);
+    assert!(
+        (t[0][0] - t[1][1]).abs() < 1e-4 * t[0][0] && t[2][2] > 50.0 * t[0][0],
+        "{t:?}"
+    );
+    let capacity = json["analysis"]["force_capacity"]["min_n_per_m"]
+        .as_f64()
+        .unwrap();
+    assert!((capacity - 1e3 * t[0][0]).abs() < 1e-3 * capacity);
+}
+
+#[test]
+fn a_set_override_changes_the_result_and_is_validated() {
+    let base = force_table(&last_json_line(&analyze(&[])));
+    // A thicker wire is stiffer: EI grows with d^4.
+    let out = analyze(&["--set", "robot.rod.wire_diameter_mm=1.4"]);
+    assert_success(&out);
+    let thick = force_table(&last_json_line(&out));
+    let ratio = thick[0][0] / base[0][0];
+    assert!(
+        (ratio / (1.4f64 / 1.3).powi(4) - 1.0).abs() < 0.01,
+        "{ratio}"
+    );
+    // The override passes the loader's checks: a negative modulus is refused by key.
+    let out = analyze(&["--set", "robot.rod.youngs_modulus_gpa=-207"]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("robot.rod.youngs_modulus_gpa"), "{stderr}");
+}
+
+#[test]
+fn an_unknown_key_or_a_bad_value_exits_2_naming_the_key() {
+    for (set, named) in [
+        ("robot.geometry.radius_mm=40", "robot.geometry.radius_mm"),
+        (
+            "robot.rod.wire_diameter_mm=thick",
+            "robot.rod.wire_diameter_mm",
+        ),
+        (
+            "robot.rod.wire_diameter_mm=\"1.4\"",
+            "robot.rod.wire_diameter_mm",
+        ),
+    ] {
+        let out = analyze(&["--set", set]);
+        assert_eq!(out.status.code(), Some(2), "{set}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(named), "{set}: {stderr}");
+    }
+}
+
+#[test]
+fn out_writes_the_ellipsoid_figure() {
+    let dir = scratch("analyze-out");
+    let out = analyze(&["--out", dir.to_str().unwrap()]);
+    assert_success(&out);
+    let svg = std::fs::read_to_string(dir.join("ellipsoids.svg")).unwrap();
+    assert!(svg.starts_with("<svg"));
+    for label in [
+        "J_p",
+        "J_r",
+        "C_f",
+        "W_f",
+        "[mm/N]",
+        "[deg/mm]",
+        "scale factor 1",
+    ] {
+        assert!(svg.contains(label), "{label}");
+    }
+    let json = last_json_line(&out);
+    assert_eq!(json["figures"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn design_study_on_a_small_grid_reports_the_fit_and_plots() {
+    let dir = scratch("design-study");
+    let out = pcr(&[
+        "design-study",
+        "--config",
+        "config/prototype-406.toml",
+        "--offsets",
+        "9",
+        "--aspects",
+        "3",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out);
+    let json = last_json_line(&out);
+    assert_eq!(json["points"].as_array().unwrap().len(), 27);
+    let r2 = json["fit"]["score"]["r_squared"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&r2), "{r2}");
+    assert_eq!(json["seed_r_squared"], 0.966);
+    let pi3_at_30 = json["points"][8]["pi3"].as_f64().unwrap();
+    assert!((pi3_at_30 * 72.0 - 1.0).abs() < 5e-3, "{pi3_at_30}");
+    let svg = std::fs::read_to_string(dir.join("design-study.svg")).unwrap();
+    assert!(svg.contains("angular offset theta [deg]") && svg.contains("r/L = 0.0625"));
+}
+
+#[test]
+fn design_study_refuses_a_robot_that_is_not_a_hexapod() {
+    let out = pcr(&[
+        "design-study",
+        "--config",
+        "config/prototype-406.toml",
+        "--set",
+        "robot.geometry.base_angles_deg=[0,120,240]",
+        "--set",
+        "robot.geometry.platform_angles_deg=[60,180,300]",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("six-leg"));
+}
