@@ -354,6 +354,7 @@ fn plot_ellipsoids(
                 .map_err(plot_error)?;
             chart
                 .configure_mesh()
+                .max_light_lines(0)
                 .x_desc(format!("{} [{}]", shown.axes[plane.0], shown.units))
                 .y_desc(format!("{} [{}]", shown.axes[plane.1], shown.units))
                 .x_labels(5)

@@ -223,6 +223,7 @@ fn plot_study(
         .map_err(plot_error)?;
     chart
         .configure_mesh()
+        .max_light_lines(0)
         .x_desc("angular offset theta [deg]")
         .y_desc("Pi_3 = C_xx EI / L^3 [-] (log scale)")
         .axis_desc_style(("sans-serif", 18))
