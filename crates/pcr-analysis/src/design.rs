@@ -63,7 +63,7 @@ pub fn seed_pattern(
     for (i, leg) in design.legs.iter_mut().enumerate() {
         let sign = if i % 2 == 0 { -1.0 } else { 1.0 };
         let base = third * (i / 2) as f64 + sign * offset_rad;
-        let platform = third * ((i + 1) / 2) as f64 - third / 2.0 - sign * offset_rad;
+        let platform = third * i.div_ceil(2) as f64 - third / 2.0 - sign * offset_rad;
         let placed = LegGeometry::on_circles(radius_m, base, radius_m, platform, leg.stroke);
         leg.base_position_m = placed.base_position_m;
         leg.attachment_m = placed.attachment_m;
@@ -232,7 +232,7 @@ impl Surrogate {
     /// non-positive `Pi_3`.
     pub fn fit(points: &[StudyPoint]) -> Option<Self> {
         let unknowns = Self::basis(0.01, 0.0, 0.1).len();
-        if points.len() < unknowns || points.iter().any(|p| !(p.pi3 > 0.0)) {
+        if points.len() < unknowns || points.iter().any(|p| !p.pi3.is_finite() || p.pi3 <= 0.0) {
             return None;
         }
         let target = DVector::from_iterator(points.len(), points.iter().map(|p| p.pi3.ln()));
@@ -298,6 +298,8 @@ impl Score {
 /// `theta = (-c6 - c7 r/L) / (c5 r/L)`, 30.2-31.5 deg over the seed's aspect ratios: a
 /// pole just past the swept range.
 pub fn seed_equation_4_12(offset_deg: f64, aspect_ratio: f64) -> f64 {
+    // The seed's digits, as printed (c5 is 180/pi).
+    #[allow(clippy::excessive_precision)]
     const C: [f64; 8] = [
         0.000489911011960653,
         -7.708585607305636e-4,

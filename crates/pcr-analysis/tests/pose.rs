@@ -79,6 +79,13 @@ fn a_rotated_pose_expresses_force_and_displacement_in_the_end_effector_frame() {
         .try_inverse()
         .unwrap();
     assert!((k - expected).amax() < 1e-9 * k.amax());
+    // Row i of the force table is the force for 1 mm along axis i: column i of k.
+    for i in 0..3 {
+        for axis in 0..3 {
+            let table = analysis.force_table_n_per_mm[i][axis];
+            assert!((table - k[(axis, i)] * 1e-3).abs() < 1e-12 * k.amax());
+        }
+    }
     // With R = I the same matrices would give a different (non-symmetric) table.
     let unrotated = analyze(&m, &UnitQuaternion::identity()).unwrap();
     let k0 = Matrix3::from_fn(|i, j| unrotated.output_stiffness_n_per_m[i][j]);
