@@ -15,11 +15,13 @@
 //! solution outside an actuator's stroke or over the strain limit (warnings say which
 //! leg, by how much).
 
+mod analyze;
 mod args;
 mod bench;
 mod buckle;
 mod calibrate;
 mod compare_joints;
+mod design_study;
 mod emulate;
 mod limits;
 mod record;
@@ -75,6 +77,10 @@ enum Command {
     /// torsionless) joints, poses from the other, over a set like the seed's accuracy
     /// poses (Sec. 3.8.4).
     CompareJoints(compare_joints::CompareJointsArgs),
+    /// Kinetostatic analysis at a pose: J, C, K, W, indices, force application, ellipsoids.
+    Analyze(analyze::AnalyzeArgs),
+    /// The non-dimensional compliance study of seed Sec. 4.4 and its surrogate fit.
+    DesignStudy(design_study::DesignStudyArgs),
 }
 
 fn main() -> ExitCode {
@@ -87,6 +93,8 @@ fn main() -> ExitCode {
         Command::Emulate(args) => emulate::run_emulator(&args),
         Command::Buckle(args) => buckle::run(&args),
         Command::CompareJoints(args) => compare_joints::run(&args),
+        Command::Analyze(args) => analyze::run(&args),
+        Command::DesignStudy(args) => design_study::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
