@@ -9,6 +9,8 @@
 //! - [`residual`]: the residual `b` of eq. 3.18 and its block-structured Jacobian;
 //! - [`solver`]: the formulations of Table 3.3 and the allocation-free solver workspace;
 //! - [`matrices`]: J, C, K, W by the B-matrix method (eq. 4.2-4.6);
+//! - [`approximate`]: the approximate inverse models of Sec. 4.2.1 (rigid 6- and
+//!   18-link Stewart-Gough platforms, constant Jacobian) for teleoperation;
 //! - [`scenario`]: the benchmark definitions shared by the benches and `pcr bench`.
 //!
 //! Conventions: the actuation `q_i` is the displacement of actuator `i` from home, positive
@@ -16,6 +18,7 @@
 //! frame; twists are body-frame `[v; w]`; wrenches are global `[F; M]` at the end-effector
 //! centroid; `tau_i = -n_iz(0)`.
 
+pub mod approximate;
 pub mod linalg;
 pub mod matrices;
 pub mod params;

@@ -148,6 +148,13 @@ impl Scenario {
         })
     }
 
+    /// The same scenario with the solver's predictor off: every solve starts from the
+    /// previous solution alone, as the published code starts ([`Solver::set_predictor`]).
+    pub fn without_predictor(mut self) -> Self {
+        self.solver.set_predictor(false);
+        self
+    }
+
     /// The current (last converged) state.
     pub fn state(&self) -> &RobotState {
         &self.state

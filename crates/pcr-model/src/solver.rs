@@ -234,6 +234,8 @@ pub struct Solver {
     known_deltas: [Vec<f64>; HISTORY],
     path: RobotState,
     path_trial: RobotState,
+    /// Whether warm starts are moved by the predictor first (see [`Solver::set_predictor`]).
+    predictor: bool,
 }
 
 /// Largest scaled Gauss-Newton step at which a non-square problem counts as solved in the
@@ -315,6 +317,7 @@ impl Solver {
             known_deltas: std::array::from_fn(|_| Vec::with_capacity(12 + 2 * n)),
             path: blank.clone(),
             path_trial: blank,
+            predictor: true,
             vars,
             robot,
         }
@@ -333,6 +336,14 @@ impl Solver {
     /// Number of unknowns and of residual equations.
     pub fn dimensions(&self) -> (usize, usize) {
         (self.vars.len(), self.residual.len())
+    }
+
+    /// Switch the predictor on (the default) or off. Off, a warm start is solved from
+    /// exactly the state it is given (the previous solution, say): how solvers without a
+    /// predictor start, for like-for-like benchmarks. The stored Jacobian is kept either
+    /// way.
+    pub fn set_predictor(&mut self, on: bool) {
+        self.predictor = on;
     }
 
     /// Forget the stored Jacobian (the next solve builds a fresh one).
@@ -425,7 +436,11 @@ impl Solver {
     /// refined history (up to [`HISTORY`] solutions, newest first, as long as they lie on the
     /// line in order): cubic on a long straight path, linear (secant) right after a turn.
     fn predict(&mut self, state: &mut RobotState) {
-        if !(self.has_anchor && self.history_len >= 2 && self.unknowns_match_anchor(state)) {
+        if !(self.predictor
+            && self.has_anchor
+            && self.history_len >= 2
+            && self.unknowns_match_anchor(state))
+        {
             return;
         }
         let mut deltas = std::mem::take(&mut self.known_deltas);

@@ -80,3 +80,18 @@ fn the_compliance_alone_allocates_nothing() {
     assert_eq!(count, 0);
     assert_eq!(compliance, workspace.compute(&state).map(|m| m.compliance));
 }
+
+#[test]
+fn the_approximate_models_allocate_nothing_per_call() {
+    use pcr_model::approximate::{ApproximateKind, ApproximateModel};
+    let robot = Robot::new(support::gripper_pcr()).unwrap();
+    let home = support::solve_home(&robot);
+    let target = support::pose([1e-3, 0.0, 41e-3], [0.02, 0.0, 0.0]);
+    for kind in ApproximateKind::ALL {
+        let mut model = ApproximateModel::new(kind, &robot, &home).unwrap();
+        let mut q = [0.0; 6];
+        let count = allocations_during(|| model.inverse(&target, &mut q));
+        assert_eq!(count, 0, "{kind:?}");
+        assert!(q.iter().any(|x| *x != 0.0), "{kind:?} moved no leg");
+    }
+}

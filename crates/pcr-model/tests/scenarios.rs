@@ -34,3 +34,23 @@ fn gripper_teleop_reaches_its_accuracy() {
     assert_eq!(summary.failures, 0, "{summary:?}");
     assert!(summary.worst_tip_error_m <= 1e-6 && summary.worst_force_balance_n <= 1e-6);
 }
+
+/// Started from the previous solution alone (no predictor), as the published code
+/// starts: the same accuracy, and more Newton iterations per solve than with it.
+#[test]
+fn the_published_benchmark_without_the_predictor_reaches_its_accuracy() {
+    let solves = 2000;
+    let plain = Scenario::published_ik(support::prototype_406())
+        .unwrap()
+        .without_predictor()
+        .run(solves);
+    let predicted = Scenario::published_ik(support::prototype_406())
+        .unwrap()
+        .run(solves);
+    assert_eq!(plain.failures, 0, "{plain:?}");
+    assert!(plain.worst_tip_error_m <= 1e-6 && plain.worst_force_balance_n <= 1e-6);
+    assert!(
+        plain.iterations > predicted.iterations,
+        "{plain:?} {predicted:?}"
+    );
+}
