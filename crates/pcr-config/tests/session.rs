@@ -200,3 +200,32 @@ fn an_error_in_the_gamepad_mapping_file_names_that_file() {
     assert_eq!(location.key, "deadzone");
     assert_eq!(location.line, line_of(&mapping, "deadzone = 0.99"));
 }
+
+#[test]
+fn the_ik_model_is_read_and_an_unknown_one_is_located() {
+    use pcr_teleop::settings::IkModel;
+    let teleop = |text: &str| {
+        let config = parse(&config_dir().join("bad.toml"), text).unwrap();
+        config.session.unwrap().teleop
+    };
+    assert_eq!(
+        teleop(&gripper()).ik_model,
+        IkModel::Cosserat,
+        "the default"
+    );
+    for (name, model) in [
+        ("cosserat", IkModel::Cosserat),
+        ("rigid_6", IkModel::Rigid6),
+        ("rigid_18", IkModel::Rigid18),
+        ("constant_jacobian", IkModel::ConstantJacobian),
+    ] {
+        let text = gripper().replace(
+            "tick_hz = 25.0",
+            &format!("tick_hz = 25.0\nik_model = \"{name}\""),
+        );
+        assert_eq!(teleop(&text).ik_model, model);
+    }
+    let text = gripper().replace("tick_hz = 25.0", "tick_hz = 25.0\nik_model = \"rigid_12\"");
+    let message = assert_located(&text, "ik_model = ", "teleop.ik_model");
+    assert!(message.contains("rigid_12"), "{message}");
+}

@@ -191,6 +191,13 @@ pub struct IkSolution {
     pub strain: [f64; LEGS],
     /// Solver iterations used.
     pub iterations: u32,
+    /// With an approximate IK model: how far the Cosserat solution of these legs puts
+    /// the end effector from the target, m (absent with the Cosserat inverse).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_error_m: Option<f64>,
+    /// The same, the angle between the reached and the target rotation, rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_error_rad: Option<f64>,
 }
 
 /// The step (or fraction of it) that passed the gate.

@@ -276,6 +276,7 @@ mod tests {
             max_strain: [strain; LEGS],
             compliance_m_per_n: 0.0005,
             iterations: 3,
+            model_error: None,
         }
     }
 

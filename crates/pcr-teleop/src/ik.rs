@@ -39,6 +39,20 @@ pub struct IkOutcome {
     pub compliance_m_per_n: f64,
     /// Solver iterations used.
     pub iterations: u32,
+    /// Where the Cosserat model puts the end effector for `q_m` against the target,
+    /// when an approximate model chose `q_m` (`[teleop] ik_model`); `None` for the
+    /// Cosserat inverse, which reaches the target within its tolerance.
+    pub model_error: Option<ModelError>,
+}
+
+/// How far an approximate model's legs put the end effector from its target, by the
+/// Cosserat forward solve of those legs: what the approximation costs the operator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModelError {
+    /// Distance of the end-effector origin from the target's, m.
+    pub position_m: f64,
+    /// Angle of the end-effector rotation from the target's, rad.
+    pub angle_rad: f64,
 }
 
 /// The result of one forward solve: where the end effector is for measured legs.

@@ -315,6 +315,7 @@ mod tests {
                 max_strain: [10.0 * x.abs(); LEGS],
                 compliance_m_per_n: 0.0005,
                 iterations: 1,
+                model_error: None,
             }
         }
 

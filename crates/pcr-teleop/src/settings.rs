@@ -69,6 +69,28 @@ pub const PULLEY_MAX_DIAMETER_MM: f64 = 12.0;
 /// is no faster than the devices' default full deflection (10 deg/s).
 pub const JOG_MAX_DEG_S: f64 = 10.0;
 
+/// Which model turns a target pose into leg displacements (`[teleop] ik_model`).
+///
+/// Whatever the model, the gate checks the Cosserat solution of the legs it sends: an
+/// approximate model's legs are solved forward with the Cosserat model, whose strain,
+/// forces and stability margin the gate checks, and whose pose error against the target
+/// is reported (seed Sec. 4.2.1; docs/approximate-models.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IkModel {
+    /// The Cosserat-rod inverse (`F_gw`): the legs that reach the target.
+    #[default]
+    Cosserat,
+    /// The 6-link rigid Stewart-Gough leg lengths (eq. 4.7).
+    #[serde(rename = "rigid_6")]
+    Rigid6,
+    /// The 18-link rigid Stewart-Gough leg lengths (eq. 4.8).
+    #[serde(rename = "rigid_18")]
+    Rigid18,
+    /// The Cosserat Jacobian at home, held constant (eq. 4.9).
+    ConstantJacobian,
+}
+
 /// Settings of the teleoperation core; one section of the daemon's config file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -116,6 +138,9 @@ pub struct TeleopSettings {
     /// Rotation speed of that move, deg/s. Default 5.
     #[serde(default = "default_jog_speed_deg_s")]
     pub jog_speed_deg_s: f64,
+    /// The model the daemon's inverse solves use. Default `cosserat`.
+    #[serde(default)]
+    pub ik_model: IkModel,
     /// Box and cone around home.
     #[serde(default)]
     pub workspace: WorkspaceSettings,
@@ -174,6 +199,7 @@ impl TeleopSettings {
             max_bisections: default_max_bisections(),
             jog_speed_mm_s: default_jog_speed_mm_s(),
             jog_speed_deg_s: default_jog_speed_deg_s(),
+            ik_model: IkModel::default(),
             workspace: WorkspaceSettings::default(),
             clutch: ClutchSettings::default(),
             gate: GateSettings::default(),

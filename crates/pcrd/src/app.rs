@@ -191,7 +191,8 @@ impl Daemon {
         } = prepared;
         let origin = Instant::now();
         let period = Duration::from_secs_f64(1.0 / session.teleop.tick_hz);
-        let (solver, home) = ModelIk::at_home(params).map_err(runtime)?;
+        let (solver, home) =
+            ModelIk::at_home_with(params, session.teleop.ik_model).map_err(runtime)?;
         let core = Teleop::new(session.teleop.clone(), home)
             .map_err(|e| AppError::Config(format!("[teleop]: {e}")))?;
         let mut rods = Rods::default();

@@ -13,6 +13,11 @@
 //! the steps' hot loop allocates nothing once the buffers have grown (a seed, once per
 //! start-up or clear, allocates its cold solve).
 //!
+//! With an approximate `[teleop] ik_model` (seed Sec. 4.2.1) the inverse is that model's
+//! legs, solved forward with the Cosserat model (`F_qw`, warm-started): the gate checks
+//! the strain, forces and stability margin of the Cosserat solution of the legs it
+//! sends, and the outcome carries the pose error of the approximation.
+//!
 //! Keeping the deadline is the thread's job as much as the tick's: a step's search
 //! stops starting solves once [`SEARCH_BUDGET_FRACTION`] of the deadline is spent and
 //! answers with the best fraction found, and a job the tick has already given up on is
@@ -23,14 +28,16 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Vector3};
+use pcr_model::approximate::{ApproximateError, ApproximateKind, ApproximateModel};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::{benchmark_options, cold_inverse};
 use pcr_model::{
     stability_margin, Formulation, MatrixWorkspace, ParamError, Robot, RobotState, SolveError,
     Solver,
 };
-use pcr_teleop::ik::{ForwardOutcome, LEGS};
+use pcr_teleop::ik::{ForwardOutcome, ModelError, LEGS};
 use pcr_teleop::search::{run_job, Answer, Job};
+use pcr_teleop::settings::IkModel;
 use pcr_teleop::{IkOutcome, IkStatus, InverseKinetostatics};
 use tokio::sync::oneshot;
 
@@ -46,6 +53,9 @@ pub enum IkSetupError {
     /// The home pose (q = 0) or its inverse could not be solved.
     #[error("home pose: {0}")]
     Home(#[from] SolveError),
+    /// The approximate model cannot be built for this robot.
+    #[error("ik_model: {0}")]
+    Approximate(#[from] ApproximateError),
     /// The thread could not be spawned.
     #[error("cannot start the IK thread: {0}")]
     Spawn(#[from] std::io::Error),
@@ -69,6 +79,8 @@ pub struct ModelIk {
     accepted: RobotState,
     /// Buffers of the compliance behind every converged solve's stability margin.
     matrices: MatrixWorkspace,
+    /// The approximate model that chooses the legs (`None`: the Cosserat inverse).
+    approximate: Option<ApproximateModel>,
 }
 
 /// The six rods of a solution as drawn: each centreline sampled at the integration
@@ -86,6 +98,15 @@ impl ModelIk {
     /// A solver for `params`, warm-started at the home pose (q = 0, no load), which
     /// it also returns.
     pub fn at_home(params: RobotParams) -> Result<(Self, Isometry3<f64>), IkSetupError> {
+        Self::at_home_with(params, IkModel::Cosserat)
+    }
+
+    /// A solver for `params` whose inverse is `model` (`[teleop] ik_model`), warm-started
+    /// at the home pose, which it also returns.
+    pub fn at_home_with(
+        params: RobotParams,
+        model: IkModel,
+    ) -> Result<(Self, Isometry3<f64>), IkSetupError> {
         let robot = Robot::new(params)?;
         if robot.leg_count() != LEGS {
             return Err(IkSetupError::LegCount(robot.leg_count()));
@@ -95,6 +116,9 @@ impl ModelIk {
         let matrices = MatrixWorkspace::new(robot.clone());
         let mut solver = Solver::new(robot, Formulation::InverseGW, benchmark_options());
         let (state, _) = cold_inverse(&mut solver, home)?;
+        let approximate = approximate_kind(model)
+            .map(|kind| ApproximateModel::new(kind, solver.robot(), &state))
+            .transpose()?;
         Ok((
             Self {
                 budget_until: None,
@@ -104,6 +128,7 @@ impl ModelIk {
                 accepted: state.clone(),
                 last: state,
                 matrices,
+                approximate,
             },
             home,
         ))
@@ -117,6 +142,24 @@ impl ModelIk {
             points.clear();
             *strain = robot.leg_strain(i, &self.accepted.legs[i], Some(points));
         }
+    }
+}
+
+/// The approximate model of `model`, if it is one.
+fn approximate_kind(model: IkModel) -> Option<ApproximateKind> {
+    match model {
+        IkModel::Cosserat => None,
+        IkModel::Rigid6 => Some(ApproximateKind::Rigid6),
+        IkModel::Rigid18 => Some(ApproximateKind::Rigid18),
+        IkModel::ConstantJacobian => Some(ApproximateKind::ConstantJacobian),
+    }
+}
+
+/// How far `reached` is from `target`.
+fn model_error(reached: &Isometry3<f64>, target: &Isometry3<f64>) -> ModelError {
+    ModelError {
+        position_m: (reached.translation.vector - target.translation.vector).norm(),
+        angle_rad: target.rotation.angle_to(&reached.rotation),
     }
 }
 
@@ -143,6 +186,7 @@ fn outcome(
         max_strain: std::array::from_fn(|i| strains[i]),
         compliance_m_per_n,
         iterations: u32::try_from(iterations).unwrap_or(u32::MAX),
+        model_error: None,
     }
 }
 
@@ -231,8 +275,30 @@ impl InverseKinetostatics for ModelIk {
 
     fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
         self.trial.clone_from(&self.last);
-        self.trial.pose = *target;
-        match self.solver.solve(&mut self.trial) {
+        let Some(model) = self.approximate.as_mut() else {
+            self.trial.pose = *target;
+            let solved = self.solver.solve(&mut self.trial);
+            return self.finish(solved);
+        };
+        let mut q_m = [0.0; LEGS];
+        model.inverse(target, &mut q_m);
+        for (leg, q) in self.trial.legs.iter_mut().zip(q_m) {
+            leg.q_m = q;
+        }
+        let solved = self.forward.solve(&mut self.trial);
+        let mut outcome = self.finish(solved);
+        if outcome.status == IkStatus::Converged {
+            outcome.model_error = Some(model_error(&self.last.pose, target));
+        }
+        outcome
+    }
+}
+
+impl ModelIk {
+    /// The outcome of the solve of `self.trial` that ended in `solved`; a converged
+    /// solve becomes `self.last`.
+    fn finish(&mut self, solved: Result<pcr_model::SolveStats, SolveError>) -> IkOutcome {
+        match solved {
             Ok(stats) if stats.residual_norm <= 1.0 => {
                 std::mem::swap(&mut self.last, &mut self.trial);
                 outcome(
@@ -498,5 +564,87 @@ mod tests {
             "{:?}",
             verdicts[19]
         );
+    }
+
+    /// Every IK back-end drives the robot along a path from home that bends it ever
+    /// harder: the first step passes the gate (the approximate ones with their pose
+    /// error reported, the Cosserat one at its target), and the gate refuses the
+    /// Cosserat strain of each back-end's legs once it is over the limit.
+    #[test]
+    fn every_back_end_drives_and_the_gate_refuses_its_over_strain() {
+        use nalgebra::{Translation3, UnitQuaternion};
+        use pcr_teleop::gate::{check_solution, Limits, Rejection, StepReference, TrackingLimits};
+        use pcr_teleop::settings::{ActuatorSettings, GateSettings};
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (config, _) = pcr_config::load_session(path).unwrap();
+        let mut limits = Limits::new(
+            &GateSettings::default(),
+            &ActuatorSettings::default(),
+            25.0,
+            TrackingLimits {
+                leg_m: 1.0,
+                cable_m: 1.0,
+            },
+        );
+        // Along this path the robot reaches an elastic limit point at about 1.7 %
+        // strain, before NiTi's 2.5 %, and the stability margin (5 mm/N) refuses it
+        // near 1 %: with spring steel's 1 % limit and a margin of 1 m/N (finite, so an
+        // unstable state is still refused) the strain check is the one to show.
+        limits.strain_limit = 0.01;
+        limits.max_compliance_m_per_n = 1.0;
+        for model in [
+            IkModel::Cosserat,
+            IkModel::Rigid6,
+            IkModel::Rigid18,
+            IkModel::ConstantJacobian,
+        ] {
+            let (mut solver, home) =
+                ModelIk::at_home_with(config.robot.params.clone(), model).unwrap();
+            // 8 mm sideways and an 80 deg tilt: far past the strain limit.
+            let far = home
+                * Isometry3::from_parts(
+                    Translation3::new(8e-3, 0.0, 0.0),
+                    UnitQuaternion::from_scaled_axis(Vector3::y() * 80_f64.to_radians()),
+                );
+            let mut first_refusal = None;
+            for k in 1..=80 {
+                let target = pcr_teleop::motion::interpolate(&home, &far, f64::from(k) / 80.0);
+                let outcome = solver.solve(&target);
+                let at = Positions {
+                    legs_m: outcome.q_m,
+                    cables_m: [0.0; CABLES],
+                };
+                let reference = StepReference {
+                    commanded: at,
+                    measured: at,
+                };
+                let verdict = check_solution(&limits, &outcome, &[0.0; CABLES], &reference);
+                if k == 1 {
+                    assert_eq!(verdict, Ok(()), "{model:?}");
+                    let error = outcome.model_error;
+                    match model {
+                        IkModel::Cosserat => assert_eq!(error, None),
+                        _ => {
+                            let e = error.unwrap_or_else(|| panic!("{model:?}: no error"));
+                            assert!(e.position_m > 0.0 && e.position_m < 5e-4, "{model:?} {e:?}");
+                            assert!(e.angle_rad < 1e-2, "{model:?} {e:?}");
+                        }
+                    }
+                }
+                if let Err(rejection) = verdict {
+                    first_refusal = Some((rejection, outcome));
+                    break;
+                }
+            }
+            let (rejection, outcome) =
+                first_refusal.unwrap_or_else(|| panic!("{model:?}: every step passed"));
+            let strain = outcome.max_strain.iter().copied().fold(0.0, f64::max);
+            assert!(
+                matches!(rejection, Rejection::StrainLimit { .. }),
+                "{model:?}: {rejection:?} at strain {strain}"
+            );
+            assert!(strain > limits.strain_limit, "{model:?}: {strain}");
+        }
     }
 }

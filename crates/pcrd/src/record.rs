@@ -337,6 +337,8 @@ fn solution(outcome: &IkOutcome) -> IkSolution {
         tau_n: outcome.tau_n,
         strain: outcome.max_strain,
         iterations: outcome.iterations,
+        model_error_m: outcome.model_error.map(|e| e.position_m),
+        model_error_rad: outcome.model_error.map(|e| e.angle_rad),
     }
 }
 

@@ -75,6 +75,8 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
         tau_n: legs(tick, 1.5),
         strain: legs(tick, 0.01).map(f64::abs),
         iterations: 3,
+        model_error_m: None,
+        model_error_rad: None,
     };
     rec.record(&IkMsg {
         stamp,
@@ -98,6 +100,8 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
                 tau_n: [f64::NAN; LEGS],
                 strain: [f64::INFINITY; LEGS],
                 iterations: 30,
+                model_error_m: None,
+                model_error_rad: None,
             },
             accepted: None,
             solves: 1,

@@ -124,6 +124,7 @@ impl InverseKinetostatics for StewartGough {
             max_strain: self.strain(target),
             compliance_m_per_n: 0.0005,
             iterations: 1,
+            model_error: None,
         }
     }
 
@@ -156,6 +157,7 @@ impl InverseKinetostatics for NeverConverges {
             max_strain: [0.0; LEGS],
             compliance_m_per_n: 0.0005,
             iterations: 50,
+            model_error: None,
         }
     }
 
