@@ -47,8 +47,12 @@ pub struct ScenarioResult {
 /// Both scenarios, as `--json` prints them.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
-    /// The published benchmark (prototype-406, warm-started inverse solves).
+    /// The published benchmark (prototype-406, warm-started inverse solves, the solver's
+    /// polynomial predictor on).
     pub published_ik: ScenarioResult,
+    /// The same benchmark with every solve started from the previous solution alone, the
+    /// way the published code starts: the like-for-like figure beside the published one.
+    pub published_ik_previous_solution: ScenarioResult,
     /// The gripper teleoperation step (0.2 mm and 0.4 deg per 40 ms tick).
     pub teleop_step: ScenarioResult,
 }
@@ -60,7 +64,13 @@ pub fn run(args: &BenchArgs) -> Result<Outcome, CliError> {
     let setup = |e: pcr_model::scenario::ScenarioError| CliError::Usage(e.to_string());
     let report = BenchReport {
         published_ik: measure(
-            Scenario::published_ik(prototype).map_err(setup)?,
+            Scenario::published_ik(prototype.clone()).map_err(setup)?,
+            args.solves,
+        ),
+        published_ik_previous_solution: measure(
+            Scenario::published_ik(prototype)
+                .map_err(setup)?
+                .without_predictor(),
             args.solves,
         ),
         teleop_step: measure(
@@ -78,11 +88,15 @@ pub fn run(args: &BenchArgs) -> Result<Outcome, CliError> {
     } else {
         for (name, result) in [
             ("published_ik", &report.published_ik),
+            (
+                "  previous_solution",
+                &report.published_ik_previous_solution,
+            ),
             ("teleop_step", &report.teleop_step),
         ] {
             writeln!(
                 out,
-                "{name:<13} {:>7} solves {:>9.0} /s  {:>5.2} it/solve  worst tip error {:.2e} m  worst force balance {:.2e} N  failures {}",
+                "{name:<19} {:>7} solves {:>9.0} /s  {:>5.2} it/solve  worst tip error {:.2e} m  worst force balance {:.2e} N  failures {}",
                 result.solves,
                 result.solves_per_second,
                 result.mean_iterations,
@@ -92,7 +106,10 @@ pub fn run(args: &BenchArgs) -> Result<Outcome, CliError> {
             )?;
         }
     }
-    let failed = report.published_ik.failures + report.teleop_step.failures > 0;
+    let failed = report.published_ik.failures
+        + report.published_ik_previous_solution.failures
+        + report.teleop_step.failures
+        > 0;
     Ok(if failed {
         Outcome::Unsuccessful
     } else {

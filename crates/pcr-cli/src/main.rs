@@ -18,6 +18,7 @@
 mod args;
 mod bench;
 mod calibrate;
+mod compare;
 mod emulate;
 mod limits;
 mod record;
@@ -65,6 +66,9 @@ enum Command {
     Emulate(emulate::EmulateArgs),
     /// Summarize or recover an MCAP recording of `pcrd`.
     Record(record::RecordArgs),
+    /// Compare the approximate IK models of seed Sec. 4.2.1 with the Cosserat model along
+    /// test paths: the pose error each causes and its time per solve.
+    CompareModels(compare::CompareArgs),
 }
 
 fn main() -> ExitCode {
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Command::CalibrateJaws(args) => calibrate::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),
+        Command::CompareModels(args) => compare::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

@@ -338,7 +338,11 @@ fn bench_json_has_the_documented_keys() {
     let out = pcr(&["bench", "--solves", "50", "--json"]);
     assert_success(&out);
     let json = json_of(&out);
-    for scenario in ["published_ik", "teleop_step"] {
+    for scenario in [
+        "published_ik",
+        "published_ik_previous_solution",
+        "teleop_step",
+    ] {
         let s = &json[scenario];
         assert_eq!(s["solves"], 50, "{json}");
         assert!(s["solves_per_second"].as_f64().unwrap() > 0.0);
