@@ -22,6 +22,7 @@ mod buckle;
 mod calibrate;
 mod compare_joints;
 mod design_study;
+mod compare;
 mod emulate;
 mod limits;
 mod record;
@@ -81,6 +82,9 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// The non-dimensional compliance study of seed Sec. 4.4 and its surrogate fit.
     DesignStudy(design_study::DesignStudyArgs),
+    /// Compare the approximate IK models of seed Sec. 4.2.1 with the Cosserat model along
+    /// test paths: the pose error each causes and its time per solve.
+    CompareModels(compare::CompareArgs),
 }
 
 fn main() -> ExitCode {
@@ -95,6 +99,7 @@ fn main() -> ExitCode {
         Command::CompareJoints(args) => compare_joints::run(&args),
         Command::Analyze(args) => analyze::run(&args),
         Command::DesignStudy(args) => design_study::run(&args),
+        Command::CompareModels(args) => compare::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

@@ -10,6 +10,8 @@
 //! - [`solver`]: the formulations of Table 3.3 and the allocation-free solver workspace;
 //! - [`matrices`]: J, C, K, W by the B-matrix method (eq. 4.2-4.6);
 //! - [`buckling`]: quasi-static load stepping and where stability is lost (Sec. 3.7.4);
+//! - [`approximate`]: the approximate inverse models of Sec. 4.2.1 (rigid 6- and
+//!   18-link Stewart-Gough platforms, constant Jacobian) for teleoperation;
 //! - [`scenario`]: the benchmark definitions shared by the benches and `pcr bench`.
 //!
 //! Conventions: the actuation `q_i` is the displacement of actuator `i` from home, positive
@@ -18,6 +20,7 @@
 //! centroid; `tau_i = -n_iz(0)`.
 
 pub mod buckling;
+pub mod approximate;
 pub mod linalg;
 pub mod matrices;
 pub mod params;
