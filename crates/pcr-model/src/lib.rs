@@ -19,8 +19,8 @@
 //! frame; twists are body-frame `[v; w]`; wrenches are global `[F; M]` at the end-effector
 //! centroid; `tau_i = -n_iz(0)`.
 
-pub mod buckling;
 pub mod approximate;
+pub mod buckling;
 pub mod linalg;
 pub mod matrices;
 pub mod params;
