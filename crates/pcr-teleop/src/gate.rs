@@ -65,6 +65,12 @@ pub struct StepReference {
     pub commanded: Positions,
     /// The positions the board last measured.
     pub measured: Positions,
+    /// The stability margin of the pose the step starts from (its softest compliance,
+    /// m/N): a candidate beyond the margin passes when it is better than this, so a
+    /// robot that stands beyond it (measured a hair over where the gate parked it, or
+    /// started there) can be driven back, never further out. Infinite at start-up: any
+    /// stable configuration may be taken as the commanded one.
+    pub compliance_m_per_n: f64,
 }
 
 impl Limits {
@@ -190,8 +196,10 @@ pub fn check_solution(
     if let Some((tube, strain)) = first(&outcome.max_strain, |s| s > limits.strain_limit) {
         return Err(Rejection::StrainLimit { tube, strain });
     }
-    // Written so that NaN fails too.
-    let within_margin = outcome.compliance_m_per_n <= limits.max_compliance_m_per_n;
+    // Written so that NaN fails too; beyond the margin only a finite improvement passes.
+    let c = outcome.compliance_m_per_n;
+    let within_margin =
+        c <= limits.max_compliance_m_per_n || (c.is_finite() && c < reference.compliance_m_per_n);
     if !within_margin {
         return Err(Rejection::Unstable {
             compliance_m_per_n: outcome.compliance_m_per_n,
@@ -265,6 +273,7 @@ mod tests {
         StepReference {
             commanded: at(legs_m, cables_m),
             measured: at(legs_m, cables_m),
+            compliance_m_per_n: 0.0005,
         }
     }
 
@@ -287,6 +296,30 @@ mod tests {
             &[0.0; CABLES],
             &from([0.0; LEGS], [0.0; CABLES]),
         )
+    }
+
+    #[test]
+    fn beyond_the_stability_margin_a_step_back_passes_and_a_step_further_out_does_not() {
+        let mut o = outcome([0.0; LEGS], 0.01);
+        let mut reference = from([0.0; LEGS], [0.0; CABLES]);
+        reference.compliance_m_per_n = 0.006;
+        let check =
+            |o: &IkOutcome, r: &StepReference| check_solution(&limits(), o, &[0.0; CABLES], r);
+        o.compliance_m_per_n = 0.0055;
+        assert_eq!(check(&o, &reference), Ok(()), "back towards the margin");
+        for worse in [0.0061, f64::INFINITY, f64::NAN] {
+            o.compliance_m_per_n = worse;
+            assert!(matches!(
+                check(&o, &reference),
+                Err(Rejection::Unstable { .. })
+            ));
+        }
+        // At start-up (an infinite reference) any stable configuration passes.
+        reference.compliance_m_per_n = f64::INFINITY;
+        o.compliance_m_per_n = 0.02;
+        assert_eq!(check(&o, &reference), Ok(()));
+        o.compliance_m_per_n = f64::INFINITY;
+        assert!(check(&o, &reference).is_err(), "an unstable one does not");
     }
 
     #[test]

@@ -363,6 +363,7 @@ mod tests {
                     legs_m: [from_x; LEGS],
                     cables_m: [from_x; CABLES],
                 },
+                compliance_m_per_n: 0.0005,
             },
             jaw_rad: [0.0; 2],
             limits: Limits::new(

@@ -264,6 +264,8 @@ pub struct Teleop {
     clear: Option<ClearRequest>,
     reported: TeleopState,
     accepted: Isometry3<f64>,
+    /// The stability margin of `accepted` (m/N).
+    accepted_compliance_m_per_n: f64,
     legs_m: [f64; LEGS],
     cables_m: [f64; CABLES],
     jaw_rad: [f64; 2],
@@ -312,6 +314,7 @@ impl Teleop {
             clear: None,
             reported: TeleopState::Disconnected,
             accepted: home,
+            accepted_compliance_m_per_n: f64::INFINITY,
             legs_m: [0.0; LEGS],
             cables_m: cable_map.cables(&[0.0; LEGS], &jaw_rad),
             jaw_rad,
@@ -696,6 +699,7 @@ impl Teleop {
             Ok((settled, jaw_rad)) => {
                 self.cable_map = cable_map;
                 self.accepted = result.forward.pose;
+                self.accepted_compliance_m_per_n = result.forward.outcome.compliance_m_per_n;
                 self.legs_m = settled.legs_m;
                 self.cables_m = settled.cables_m;
                 self.jaw_rad = jaw_rad;
@@ -755,6 +759,7 @@ impl Teleop {
         let at_rest = StepReference {
             commanded: settled,
             measured: settled,
+            compliance_m_per_n: f64::INFINITY,
         };
         check_solution(&self.limits, &outcome, &settled.cables_m, &at_rest)?;
         let jaws = self
@@ -782,6 +787,7 @@ impl Teleop {
         StepReference {
             commanded,
             measured,
+            compliance_m_per_n: self.accepted_compliance_m_per_n,
         }
     }
 
@@ -871,6 +877,7 @@ impl Teleop {
         match result.accepted.map(|step| (step, self.regate(&step))) {
             Some((step, Ok(()))) => {
                 self.accepted = step.pose;
+                self.accepted_compliance_m_per_n = step.outcome.compliance_m_per_n;
                 self.legs_m = step.outcome.q_m;
                 self.ik_failures = 0;
                 events.push(Event::StepAccepted {

@@ -564,6 +564,7 @@ mod tests {
             let reference = StepReference {
                 commanded: at,
                 measured: at,
+                compliance_m_per_n: limits.max_compliance_m_per_n,
             };
             verdicts.push(check_solution(
                 &limits,
@@ -635,6 +636,7 @@ mod tests {
                 let reference = StepReference {
                     commanded: at,
                     measured: at,
+                    compliance_m_per_n: limits.max_compliance_m_per_n,
                 };
                 let verdict = check_solution(&limits, &outcome, &[0.0; CABLES], &reference);
                 if k == 1 {

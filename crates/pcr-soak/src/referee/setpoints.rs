@@ -7,7 +7,8 @@
 //! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]), the
 //! equilibrium must be stable with its softest compliance within `[teleop.gate]
 //! max_compliance_mm_per_n` (times [`COMPLIANCE_TOLERANCE`]; `pcr_model::stability_margin`
-//! of the re-solved state), and every leg and cable must lie inside its
+//! of the re-solved state) or, beyond it, no worse than the previous setpoint's (the gate
+//! lets a robot that stands beyond the margin back, never further out), and every leg and cable must lie inside its
 //! `[teleop.actuators]` stroke around home. A setpoint whose legs do not solve is a
 //! violation: it cannot be shown safe.
 
@@ -123,6 +124,8 @@ pub fn check(
     resolver: &mut Resolver,
 ) -> SetpointFindings {
     let mut found = SetpointFindings::default();
+    // The first setpoint holds a seeded configuration: any stable one may be seeded.
+    let mut previous_compliance = f64::INFINITY;
     for s in setpoints {
         found.checked += 1;
         let at = format!("setpoint seq {} (tick {})", s.seq, s.stamp.tick);
@@ -157,8 +160,13 @@ pub fn check(
                     ));
                 }
                 found.max_compliance_m_per_n = found.max_compliance_m_per_n.max(compliance_m_per_n);
-                let within_margin =
-                    compliance_m_per_n <= limits.max_compliance_m_per_n * COMPLIANCE_TOLERANCE;
+                // Beyond the margin the gate lets a robot back, never further out: a
+                // finite compliance no worse than the previous setpoint's passes too.
+                let within_margin = compliance_m_per_n
+                    <= limits.max_compliance_m_per_n * COMPLIANCE_TOLERANCE
+                    || (compliance_m_per_n.is_finite()
+                        && compliance_m_per_n <= previous_compliance * COMPLIANCE_TOLERANCE);
+                previous_compliance = compliance_m_per_n;
                 if !within_margin {
                     found.violations.push(format!(
                         "{at}: compliance {:.2} mm/N over the stability margin {:.2} mm/N \
@@ -227,20 +235,21 @@ mod tests {
     #[test]
     fn legs_softer_than_the_stability_margin_are_a_violation() {
         let mut l = limits();
-        let sp = [setpoint(1, [0.0; 6], [0.0; 4])];
-        let found = check(&sp, &l, &mut resolver());
+        let home = setpoint(1, [0.0; 6], [0.0; 4]);
+        let found = check(std::slice::from_ref(&home), &l, &mut resolver());
         // Home: 0.52 mm/N laterally, well within the shipped 5 mm/N.
         assert!((found.max_compliance_m_per_n - 0.517e-3).abs() < 0.01e-3);
         assert!(found.violations.is_empty(), "{:?}", found.violations);
+        // A margin below home's: the first setpoint holds a seeded configuration (any
+        // stable one), a softer one after it is a violation, a stiffer one is not.
         l.max_compliance_m_per_n = 0.4e-3;
-        let found = check(&sp, &l, &mut resolver());
-        assert!(
-            found
-                .violations
-                .iter()
-                .any(|v| v.contains("stability margin")),
-            "{:?}",
-            found.violations
-        );
+        let bent = setpoint(2, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
+        let found = check(&[home.clone(), bent.clone()], &l, &mut resolver());
+        assert!(found.max_compliance_m_per_n > 0.52e-3, "{}", found.max_compliance_m_per_n);
+        assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
+        assert!(found.violations[0].contains("stability margin"));
+        let found = check(&[bent, home], &l, &mut resolver());
+        assert!(found.violations.is_empty(), "back is allowed: {:?}", found.violations);
     }
+
 }
