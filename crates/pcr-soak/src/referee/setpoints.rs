@@ -245,11 +245,18 @@ mod tests {
         l.max_compliance_m_per_n = 0.4e-3;
         let bent = setpoint(2, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
         let found = check(&[home.clone(), bent.clone()], &l, &mut resolver());
-        assert!(found.max_compliance_m_per_n > 0.52e-3, "{}", found.max_compliance_m_per_n);
+        assert!(
+            found.max_compliance_m_per_n > 0.52e-3,
+            "{}",
+            found.max_compliance_m_per_n
+        );
         assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
         assert!(found.violations[0].contains("stability margin"));
         let found = check(&[bent, home], &l, &mut resolver());
-        assert!(found.violations.is_empty(), "back is allowed: {:?}", found.violations);
+        assert!(
+            found.violations.is_empty(),
+            "back is allowed: {:?}",
+            found.violations
+        );
     }
-
 }
