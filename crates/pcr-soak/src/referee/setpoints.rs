@@ -236,7 +236,7 @@ mod tests {
     fn legs_softer_than_the_stability_margin_are_a_violation() {
         let mut l = limits();
         let home = setpoint(1, [0.0; 6], [0.0; 4]);
-        let found = check(std::slice::from_ref(&home), &l, &mut resolver());
+        let found = check(&[home], &l, &mut resolver());
         // Home: 0.52 mm/N laterally, well within the shipped 5 mm/N.
         assert!((found.max_compliance_m_per_n - 0.517e-3).abs() < 0.01e-3);
         assert!(found.violations.is_empty(), "{:?}", found.violations);
@@ -244,7 +244,7 @@ mod tests {
         // stable one), a softer one after it is a violation, a stiffer one is not.
         l.max_compliance_m_per_n = 0.4e-3;
         let bent = setpoint(2, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
-        let found = check(&[home.clone(), bent.clone()], &l, &mut resolver());
+        let found = check(&[home, bent], &l, &mut resolver());
         assert!(
             found.max_compliance_m_per_n > 0.52e-3,
             "{}",
