@@ -4,9 +4,10 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use pcr_model::buckling::{step_load, LoadPath, LoadStepping, PathEnd};
-use pcr_model::{Formulation, Robot, RobotState, Solver, SolverOptions};
+use pcr_model::scenario::cold_forward;
+use pcr_model::{Robot, RobotState};
 use plotters::prelude::*;
 use serde::Serialize;
 
@@ -89,7 +90,7 @@ pub fn run(args: &BuckleArgs) -> Result<Outcome, CliError> {
         .map_err(|e| CliError::Usage(format!("{}: {e}", args.config.display())))?;
     let q_m = actuation(args, robot.leg_count())?;
     let start = forward(&robot, &q_m)?;
-    let path = step_load(&robot, &start, &stepping);
+    let path = step_load(&robot, &start, &stepping).map_err(|e| CliError::Usage(e.to_string()))?;
     let report = report(&config.robot.name, q_m, &stepping, &path);
     if let Some(dir) = &args.out {
         write_outputs(dir, &report)?;
@@ -138,21 +139,14 @@ fn actuation(args: &BuckleArgs, legs: usize) -> Result<Vec<f64>, CliError> {
 
 /// The unloaded forward solution at `q_m` (cold: straight legs, then continuation).
 fn forward(robot: &Robot, q_m: &[f64]) -> Result<RobotState, CliError> {
-    let z = robot.params().nominal_length_m;
-    let knowns = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), q_m);
-    Solver::new(
-        robot.clone(),
-        Formulation::ForwardQW,
-        SolverOptions::default(),
-    )
-    .solve_cold(&knowns)
-    .map(|(state, _)| state)
-    .map_err(|e| {
-        CliError::Usage(format!(
-            "--q-mm: the unloaded robot does not solve there ({:?})",
-            e.kind
-        ))
-    })
+    cold_forward(robot, q_m)
+        .map(|(state, _)| state)
+        .map_err(|e| {
+            CliError::Usage(format!(
+                "--q-mm: the unloaded robot does not solve there ({:?})",
+                e.kind
+            ))
+        })
 }
 
 fn report(robot: &str, q_m: Vec<f64>, stepping: &LoadStepping, path: &LoadPath) -> BuckleReport {

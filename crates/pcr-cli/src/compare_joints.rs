@@ -13,7 +13,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use pcr_model::scenario::cold_inverse;
+use pcr_model::scenario::{cold_forward, cold_inverse};
 use pcr_model::{body_twist, Formulation, JointKind, Robot, RobotParams, Solver, SolverOptions};
 use serde::Serialize;
 
@@ -174,19 +174,9 @@ fn compare(name: &str, own: &RobotParams, scale: f64) -> Result<CompareJointsRep
 
 /// The end-effector pose at home (every leg at q = 0, no load).
 fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, CliError> {
-    let z = robot.params().nominal_length_m;
-    let knowns = robot.straight_guess(
-        Isometry3::translation(0.0, 0.0, z),
-        &vec![0.0; robot.leg_count()],
-    );
-    Solver::new(
-        robot.clone(),
-        Formulation::ForwardQW,
-        SolverOptions::default(),
-    )
-    .solve_cold(&knowns)
-    .map(|(s, _)| s.pose)
-    .map_err(|e| CliError::Usage(format!("the robot's home does not solve: {:?}", e.kind)))
+    cold_forward(robot, &vec![0.0; robot.leg_count()])
+        .map(|(s, _)| s.pose)
+        .map_err(|e| CliError::Usage(format!("the robot's home does not solve: {:?}", e.kind)))
 }
 
 /// 42 poses relative to home, as the seed's accuracy set is made up (Sec. 3.8.4): 2

@@ -97,9 +97,54 @@ pub struct LoadPath {
     pub stability_lost_n: Option<f64>,
 }
 
+/// Most halvings of a bracket: a refinement below the loads' floating-point resolution
+/// stops there instead of looping.
+const MAX_BISECTIONS: usize = 64;
+
+/// Most steps a path may take (a step so small that the path would never end is refused).
+pub const MAX_STEPS: f64 = 1e6;
+
+/// Why a [`LoadStepping`] cannot be stepped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SteppingError {
+    /// The direction is not finite and non-zero.
+    #[error("the load direction must be finite and non-zero")]
+    Direction,
+    /// The largest load, the step or the refinement is not a positive finite number, or
+    /// the path would take more than [`MAX_STEPS`] steps.
+    #[error("the load, its step and its refinement must be positive and finite, at most {MAX_STEPS} steps")]
+    Steps,
+}
+
+impl LoadStepping {
+    /// Checks that the path is finite: a finite non-zero direction, a positive finite
+    /// largest load, step and refinement, and at most [`MAX_STEPS`] steps.
+    pub fn validate(&self) -> Result<(), SteppingError> {
+        let d = self.direction;
+        if !d.iter().all(|v| v.is_finite()) || d.norm() == 0.0 {
+            return Err(SteppingError::Direction);
+        }
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let steps = self.max_load_n / self.step_n;
+        match positive(self.max_load_n)
+            && positive(self.step_n)
+            && positive(self.refine_n)
+            && steps <= MAX_STEPS
+        {
+            true => Ok(()),
+            false => Err(SteppingError::Steps),
+        }
+    }
+}
+
 /// Steps the load on `robot` from the solved forward state `start` (its actuation held)
-/// along `stepping`.
-pub fn step_load(robot: &Robot, start: &RobotState, stepping: &LoadStepping) -> LoadPath {
+/// along `stepping`; refuses a stepping that would not end ([`LoadStepping::validate`]).
+pub fn step_load(
+    robot: &Robot,
+    start: &RobotState,
+    stepping: &LoadStepping,
+) -> Result<LoadPath, SteppingError> {
+    stepping.validate()?;
     let mut stepper = Stepper {
         solver: Solver::new(
             robot.clone(),
@@ -160,11 +205,11 @@ pub fn step_load(robot: &Robot, start: &RobotState, stepping: &LoadStepping) -> 
         compliance = stepper.compliance(&next);
         state = next;
     }
-    LoadPath {
+    Ok(LoadPath {
         points,
         end,
         stability_lost_n,
-    }
+    })
 }
 
 /// Whether the branch ends at a limit point (a fold, where the structure snaps through):
@@ -240,7 +285,10 @@ impl Stepper {
     ) -> (Option<LoadPoint>, f64) {
         let mut from = solved.clone();
         let mut last = None;
-        while failed_n - solved_n > stepping.refine_n {
+        for _ in 0..MAX_BISECTIONS {
+            if failed_n - solved_n <= stepping.refine_n {
+                break;
+            }
             let mid = 0.5 * (solved_n + failed_n);
             let mut trial = from.clone();
             trial.wrench = self.direction * mid;
@@ -266,7 +314,10 @@ impl Stepper {
         stepping: &LoadStepping,
     ) -> f64 {
         let mut from = stable.clone();
-        while unstable_n - stable_n > stepping.refine_n {
+        for _ in 0..MAX_BISECTIONS {
+            if unstable_n - stable_n <= stepping.refine_n {
+                break;
+            }
             let mid = 0.5 * (stable_n + unstable_n);
             let mut trial = from.clone();
             trial.wrench = self.direction * mid;

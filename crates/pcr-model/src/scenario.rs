@@ -109,6 +109,19 @@ pub enum ScenarioError {
     Start(#[from] SolveError),
 }
 
+/// Solve `F_qw` for the actuation `q_m` (no load) cold, with tight default tolerances:
+/// [`Solver::solve_cold`] from straight legs (`q = 0` reference, then continuation).
+pub fn cold_forward(robot: &Robot, q_m: &[f64]) -> Result<(RobotState, SolveStats), SolveError> {
+    let z = robot.params().nominal_length_m;
+    let knowns = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), q_m);
+    Solver::new(
+        robot.clone(),
+        Formulation::ForwardQW,
+        SolverOptions::default(),
+    )
+    .solve_cold(&knowns)
+}
+
 /// Solve `F_gw` for `pose` (no load) cold: [`Solver::solve_cold`] (reference pose from
 /// straight legs, then continuation).
 pub fn cold_inverse(

@@ -35,7 +35,7 @@ fn three_guided_columns_lose_stability_at_the_euler_load() {
         step_n: euler_n / 20.0,
         refine_n: euler_n * 1e-4,
     };
-    let path = step_load(&robot, &home, &stepping);
+    let path = step_load(&robot, &home, &stepping).unwrap();
     let lost = path.stability_lost_n.unwrap();
     let error = (lost - euler_n).abs() / euler_n;
     assert!(
@@ -64,7 +64,7 @@ fn three_guided_columns_lose_stability_at_the_euler_load() {
 /// to the buckling load"), where the stiffness has fallen to zero.
 #[test]
 fn the_prototype_loses_stability_straight_and_at_a_fold_when_translated() {
-    use pcr_model::{Formulation, Solver, SolverOptions};
+    use pcr_model::scenario::cold_forward;
     let robot = Robot::new(prototype_406()).unwrap();
     let stepping = LoadStepping {
         direction: Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0),
@@ -73,17 +73,8 @@ fn the_prototype_loses_stability_straight_and_at_a_fold_when_translated() {
         refine_n: 1e-3,
     };
     let at = |q_mm: [f64; 6]| {
-        let z = robot.params().nominal_length_m;
-        let q = q_mm.map(|q| q * 1e-3);
-        let knowns = robot.straight_guess(support::pose([0.0, 0.0, z], [0.0; 3]), &q);
-        let (start, _) = Solver::new(
-            robot.clone(),
-            Formulation::ForwardQW,
-            SolverOptions::default(),
-        )
-        .solve_cold(&knowns)
-        .unwrap();
-        step_load(&robot, &start, &stepping)
+        let (start, _) = cold_forward(&robot, &q_mm.map(|q| q * 1e-3)).unwrap();
+        step_load(&robot, &start, &stepping).unwrap()
     };
     let straight = at([0.0; 6]);
     let PathEnd::NotConverged { load_n: newton_n } = straight.end else {
@@ -103,4 +94,57 @@ fn the_prototype_loses_stability_straight_and_at_a_fold_when_translated() {
         fold_n < lost,
         "translated, it gives way earlier: {fold_n} N"
     );
+}
+
+#[test]
+fn a_stepping_that_would_not_end_is_refused() {
+    use pcr_model::buckling::SteppingError;
+    let robot = Robot::new(gripper_pcr()).unwrap();
+    let home = solve_home(&robot);
+    let good = LoadStepping {
+        direction: Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0),
+        max_load_n: 1.0,
+        step_n: 0.5,
+        refine_n: 1e-3,
+    };
+    for (bad, error) in [
+        (
+            LoadStepping {
+                step_n: 0.0,
+                ..good
+            },
+            SteppingError::Steps,
+        ),
+        (
+            LoadStepping {
+                max_load_n: f64::INFINITY,
+                ..good
+            },
+            SteppingError::Steps,
+        ),
+        (
+            LoadStepping {
+                step_n: 1e-9,
+                ..good
+            },
+            SteppingError::Steps,
+        ),
+        (
+            LoadStepping {
+                refine_n: f64::NAN,
+                ..good
+            },
+            SteppingError::Steps,
+        ),
+        (
+            LoadStepping {
+                direction: Vector6::zeros(),
+                ..good
+            },
+            SteppingError::Direction,
+        ),
+    ] {
+        assert_eq!(step_load(&robot, &home, &bad), Err(error));
+    }
+    assert!(step_load(&robot, &home, &good).is_ok());
 }
