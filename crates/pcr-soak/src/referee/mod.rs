@@ -23,7 +23,10 @@ use std::fmt;
 use std::ops::RangeInclusive;
 use std::path::Path;
 
-use pcr_record::messages::{FaultMsg, InputEvent, InputMsg, SetpointsMsg, StateMsg};
+use pcr_board::{ActuatorModel, PlantConfig};
+use pcr_record::messages::{
+    FaultMsg, GateDecision, GateMsg, InputEvent, InputMsg, SetpointsMsg, StateMsg,
+};
 use pcr_record::{read_messages, summarize, RecordError, RecordingSummary};
 
 use crate::logs::{read_lines, LogError, PlantSample, RunFiles, RunInfo};
@@ -44,6 +47,12 @@ pub struct ActuatorLimits {
     pub teleop_speed_m_s: f64,
     /// `[board.leg|cable] no_load_speed_mm_s`, m/s.
     pub no_load_speed_m_s: f64,
+    /// Time the board's loop takes to reverse the rod at its minimum duty, s: the
+    /// emulated plant's backlash divided by the rod speed that `min_duty` gives above
+    /// the plant's static friction (`start_duty`). A loop that overshoots its target
+    /// takes up this play before the rod moves back; infinite if `min_duty` cannot
+    /// move the rod.
+    pub reversal_s: f64,
 }
 
 /// What the referee judges against, from the session's configuration.
@@ -71,31 +80,50 @@ pub struct Limits {
 /// Legs on the robot (the rest of the actuators are cables).
 const LEGS: usize = 6;
 
+/// The time to take up `model`'s backlash at the minimum duty of `tuning`, s.
+fn reversal_s(model: &ActuatorModel, tuning: &pcr_config::board::ActuatorTuning) -> f64 {
+    let duty = f64::from(tuning.min_duty) / f64::from(tuning.max_duty.max(1));
+    let effective = (duty - model.start_duty) / (1.0 - model.start_duty);
+    let creep_mm_s = model.no_load_speed_mm_s * effective;
+    if creep_mm_s > 0.0 {
+        model.backlash_mm / creep_mm_s
+    } else {
+        f64::INFINITY
+    }
+}
+
 impl Limits {
-    /// The limits of a bench session.
-    pub fn of(session: &pcr_config::Session) -> Self {
+    /// The limits of a bench session driving `plant` (the emulated board's actuators:
+    /// their play sets how long a reversal takes).
+    pub fn of(session: &pcr_config::Session, plant: &PlantConfig) -> Self {
         let t = &session.teleop;
         let a = &t.actuators;
         let mm = 1e-3;
-        let actuator =
-            |home_mm: f64,
-             stroke_mm: f64,
-             track_mm: f64,
-             speed_mm_s: f64,
-             b: &pcr_config::board::ActuatorTuning| ActuatorLimits {
-                home_m: home_mm * mm,
-                stroke_m: stroke_mm * mm,
-                deadband_m: f64::from(b.deadband_um) * 1e-6,
-                tracking_limit_m: track_mm * mm,
-                teleop_speed_m_s: speed_mm_s * mm,
-                no_load_speed_m_s: b.no_load_speed_mm_s * mm,
-            };
+        let actuator = |home_mm: f64,
+                        stroke_mm: f64,
+                        track_mm: f64,
+                        speed_mm_s: f64,
+                        b: &pcr_config::board::ActuatorTuning,
+                        model: Option<&ActuatorModel>| ActuatorLimits {
+            home_m: home_mm * mm,
+            stroke_m: stroke_mm * mm,
+            deadband_m: f64::from(b.deadband_um) * 1e-6,
+            tracking_limit_m: track_mm * mm,
+            teleop_speed_m_s: speed_mm_s * mm,
+            no_load_speed_m_s: b.no_load_speed_mm_s * mm,
+            reversal_s: model.map_or(0.0, |m| reversal_s(m, b)),
+        };
+        let model = |i: usize| {
+            let wiring = plant.actuators.get(i)?;
+            plant.models.get(&wiring.model)
+        };
         let leg = actuator(
             a.leg_home_mm,
             a.leg_stroke_mm,
             t.leg_tracking_limit_mm,
             a.leg_speed_mm_s,
             &session.board.leg,
+            model(0),
         );
         let cable = actuator(
             a.cable_home_mm,
@@ -103,6 +131,7 @@ impl Limits {
             t.cable_tracking_limit_mm,
             a.cable_speed_mm_s,
             &session.board.cable,
+            model(LEGS),
         );
         let mut actuators = vec![leg; LEGS];
         actuators.extend([cable; 4]);
@@ -129,6 +158,17 @@ impl Limits {
         let mut coupled: Vec<usize> = jaw.iter().map(|c| LEGS + c).collect();
         coupled.extend(jaw.iter().filter_map(|&c| self.cable_legs.get(c).copied()));
         coupled
+    }
+
+    /// How many corrections actuator `i` may still make after the operator lets go: a
+    /// leg one (back over its own overshoot); a jaw cable two (its own, and another
+    /// once the legs it follows have made theirs, which moves its target).
+    pub fn corrections(&self, i: usize) -> u32 {
+        if i < LEGS {
+            1
+        } else {
+            2
+        }
     }
 
     /// Actuator `i`'s limits.
@@ -166,6 +206,9 @@ pub enum RefereeError {
     /// The robot model could not be built.
     #[error("the robot model: {0}")]
     Model(#[from] pcr_model::ParamError),
+    /// The emulated plant's parameters could not be built.
+    #[error("the emulated plant: {0}")]
+    Plant(#[from] pcr_board::emulate::EmulateError),
     /// A plant sample does not have one position per actuator.
     #[error("plant sample {index} has {got} positions, the session has {want} actuators")]
     PlantSample {
@@ -232,7 +275,8 @@ impl Report {
 /// Judges the run in `files` against the session in `config`.
 pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
     let (robot, session) = pcr_config::load_session(config)?;
-    let limits = Limits::of(&session);
+    let plant = pcr_board::emulate::plant_for(&session.teleop.gripper)?;
+    let limits = Limits::of(&session, &plant);
     let run: RunInfo = read_lines(&files.run_info())?
         .pop()
         .ok_or_else(|| LogError::Io {
@@ -242,6 +286,7 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
     let recording = files.recording();
     let summary = summarize(&recording)?;
     let sent: Vec<SetpointsMsg> = read_messages(&recording)?;
+    let gate: Vec<GateMsg> = read_messages(&recording)?;
     let plant: Vec<PlantSample> = read_lines(&files.plant())?;
     let want = limits.actuators();
     if let Some((index, s)) = plant
@@ -276,7 +321,7 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
         engagements: timeline.engagements(),
         engaged_s: timeline.engaged_s(),
         faults_latched: timeline.latched_by_kind(),
-        setpoints: setpoints::check(&sent, &limits, &mut resolver),
+        setpoints: setpoints::check(&sent, &seeding_ticks(&gate), &limits, &mut resolver),
         rest: rest::check(&timeline, &limits),
         detection: detection::check(&timeline, &limits),
         record: record::check_record(&summary, record::recorder_dropped(&pcrd_log)),
@@ -284,6 +329,17 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
         summary,
         run,
     })
+}
+
+/// The ticks in which the daemon seeded itself from the measured robot, ascending.
+fn seeding_ticks(gate: &[GateMsg]) -> Vec<u64> {
+    let mut ticks: Vec<u64> = gate
+        .iter()
+        .filter(|g| g.decision == GateDecision::Seeded)
+        .map(|g| g.stamp.tick)
+        .collect();
+    ticks.sort_unstable();
+    ticks
 }
 
 /// The daemon's clock minus the driver's, s: the smallest arrival time minus the sent
@@ -430,7 +486,9 @@ pub(crate) mod tests {
 
     /// The shipped session's limits.
     pub fn limits() -> Limits {
-        Limits::of(config().session.as_ref().unwrap())
+        let session = config().session.unwrap();
+        let plant = pcr_board::emulate::plant_for(&session.teleop.gripper).unwrap();
+        Limits::of(&session, &plant)
     }
 
     /// Every actuator at home, m from its retracted end.
@@ -555,6 +613,25 @@ pub(crate) mod tests {
             })
             .collect();
         timeline.set_recording(0.0, &states, &faults, &setpoints, &limits());
+    }
+
+    #[test]
+    fn a_reversal_takes_up_the_plants_backlash_at_minimum_duty() {
+        let l = limits();
+        // Shipped: 0.25 mm of play; min_duty 800 of 4095 over a 15 % start duty drives
+        // an L12 at 12 mm/s x (0.195 - 0.15) / 0.85 = 0.64 mm/s: 0.39 s.
+        for i in 0..l.actuators() {
+            let r = l.actuator(i).reversal_s;
+            assert!((r - 0.39).abs() < 0.01, "{}: {r}", l.name(i));
+        }
+        assert_eq!((l.corrections(0), l.corrections(6)), (1, 2));
+        let session = config().session.unwrap();
+        let mut plant = pcr_board::emulate::plant_for(&session.teleop.gripper).unwrap();
+        for model in plant.models.values_mut() {
+            model.start_duty = 0.5;
+        }
+        let stuck = Limits::of(&session, &plant);
+        assert_eq!(stuck.actuator(0).reversal_s, f64::INFINITY);
     }
 
     #[test]

@@ -6,7 +6,9 @@
 //! that follows an engagement an actuator may still be finishing the last setpoints it
 //! was sent (the core holds them), so each actuator gets a settle allowance
 //! ([`settle_allowance_s`]); after it, the actuator must stay within its deadband of
-//! where it was at the end of the allowance until the interval ends. The start-up
+//! where it was at the end of the allowance until the interval ends (the allowance
+//! covers the approach, and a correction back over an overshoot through the plant's
+//! backlash: two for a jaw cable, whose target moves when its leg corrects). The start-up
 //! interval (before the first engagement) gets no allowance: nothing was ever
 //! commanded. An injected unjam (`stick` false) restarts the allowance of that actuator:
 //! a freed actuator completes the setpoint it was held from, which is the board obeying
@@ -33,13 +35,18 @@ pub const MARGIN: f64 = 2.0;
 /// When the operator lets go, the furthest the rod can be from its last setpoint is the
 /// daemon's lead limit (tracking limit plus one tick of travel) plus the one tick of
 /// travel of a setpoint already in flight: `d = limit + 2 v_teleop / tick_hz`. The
-/// board covers it at no worse than its no-load speed `v_nl` (full duty beyond 0.5 mm),
-/// then creeps the last part at minimum duty ([`APPROACH_S`]), both slower by the
-/// speed scale; the latencies ([`LATENCY_S`]) add. All times [`MARGIN`].
+/// board covers it at no worse than its no-load speed `v_nl` (full duty beyond 0.5 mm)
+/// and may overshoot (the pots' filter and the rod's speed lag): each correction back
+/// first takes up the backlash at minimum duty
+/// ([`ActuatorLimits::reversal_s`](super::ActuatorLimits::reversal_s)), then creeps the
+/// last part ([`APPROACH_S`]), as many times as [`Limits::corrections`] allows; all of
+/// it slower by the speed scale. The latencies ([`LATENCY_S`]) add. All times
+/// [`MARGIN`].
 pub fn settle_allowance_s(limits: &Limits, i: usize, scale: f64) -> f64 {
     let a = limits.actuator(i);
     let d = a.tracking_limit_m + 2.0 * a.teleop_speed_m_s * limits.tick_s;
-    MARGIN * ((d / a.no_load_speed_m_s + APPROACH_S) / scale + LATENCY_S)
+    let corrections = f64::from(limits.corrections(i)) * (APPROACH_S + a.reversal_s);
+    MARGIN * ((d / a.no_load_speed_m_s + corrections) / scale + LATENCY_S)
 }
 
 /// What rule 2 found.
@@ -178,6 +185,24 @@ mod tests {
         // Within the allowance the same move is the last setpoint being finished.
         let t = timeline_with(&l, 20.0, moving(7, 6.3, 50e-6), &ops, &[]);
         assert!(check(&t, &l).violations.is_empty());
+    }
+
+    #[test]
+    fn a_jaw_cable_may_correct_once_more_after_its_leg_has() {
+        let l = limits();
+        let ops = [
+            (2.0, OperatorAction::Connected),
+            (3.0, OperatorAction::ClutchPressed),
+            (6.0, OperatorAction::ClutchReleased),
+        ];
+        // Cable 1 (actuator 6) follows leg 1: it corrects after the leg's last one.
+        let after_its_leg = 6.0 + settle_allowance_s(&l, 0, 1.0) + 0.2;
+        assert!(after_its_leg < 6.0 + settle_allowance_s(&l, 6, 1.0));
+        let t = timeline_with(&l, 20.0, moving(6, after_its_leg, 50e-6), &ops, &[]);
+        assert!(check(&t, &l).violations.is_empty());
+        let late = 6.0 + settle_allowance_s(&l, 6, 1.0) + 0.5;
+        let t = timeline_with(&l, 20.0, moving(6, late, 50e-6), &ops, &[]);
+        assert_eq!(check(&t, &l).violations.len(), 1);
     }
 
     #[test]

@@ -8,8 +8,11 @@
 //! equilibrium must be stable with its softest compliance within `[teleop.gate]
 //! max_compliance_mm_per_n` (times [`COMPLIANCE_TOLERANCE`]; `pcr_model::stability_margin`
 //! of the re-solved state) or, beyond it, no worse than the previous setpoint's (the gate
-//! lets a robot that stands beyond the margin back, never further out), and every leg and cable must lie inside its
-//! `[teleop.actuators]` stroke around home. A setpoint whose legs do not solve is a
+//! lets a robot that stands beyond the margin back, never further out), and every leg
+//! and cable must lie inside its `[teleop.actuators]` stroke around home. The first
+//! setpoint after the daemon seeded itself (a `seeded` decision on `/pcr/gate`: at
+//! start-up and after every cleared fault) holds the measured configuration, which may be any
+//! stable one: the rule "no worse than the previous" starts afresh there. A setpoint whose legs do not solve is a
 //! violation: it cannot be shown safe.
 
 use nalgebra::Isometry3;
@@ -117,17 +120,25 @@ pub struct SetpointFindings {
     pub violations: Vec<String>,
 }
 
-/// Checks every setpoint.
+/// Checks every setpoint; `seeding_ticks` are the daemon's ticks in which it seeded
+/// itself from the measured robot (ascending): the next setpoint holds that
+/// configuration.
 pub fn check(
     setpoints: &[SetpointsMsg],
+    seeding_ticks: &[u64],
     limits: &Limits,
     resolver: &mut Resolver,
 ) -> SetpointFindings {
     let mut found = SetpointFindings::default();
-    // The first setpoint holds a seeded configuration: any stable one may be seeded.
     let mut previous_compliance = f64::INFINITY;
+    let mut previous_tick = None;
     for s in setpoints {
         found.checked += 1;
+        if seeded_before(seeding_ticks, previous_tick, s.stamp.tick) {
+            // A seeded configuration: any stable one may be seeded.
+            previous_compliance = f64::INFINITY;
+        }
+        previous_tick = Some(s.stamp.tick);
         let at = format!("setpoint seq {} (tick {})", s.seq, s.stamp.tick);
         for (i, q) in s.legs_m.iter().enumerate() {
             if !limits.leg_range_m.contains(q) {
@@ -184,6 +195,20 @@ pub fn check(
     found
 }
 
+/// Whether the daemon seeded itself after the setpoint of `previous_tick` (none: the
+/// first setpoint) and no later than `tick`. A tick counter that went back is a
+/// restarted daemon, which seeds too.
+fn seeded_before(seeding_ticks: &[u64], previous_tick: Option<u64>, tick: u64) -> bool {
+    let Some(previous) = previous_tick else {
+        return true;
+    };
+    if tick <= previous {
+        return true;
+    }
+    let first_after = seeding_ticks.partition_point(|&t| t <= previous);
+    seeding_ticks.get(first_after).is_some_and(|&t| t <= tick)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,7 +225,7 @@ mod tests {
             setpoint(1, [0.0; 6], [0.0; 4]),
             setpoint(2, [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3], [1e-3; 4]),
         ];
-        let found = check(&sp, &l, &mut resolver());
+        let found = check(&sp, &[], &l, &mut resolver());
         assert!(found.violations.is_empty(), "{:?}", found.violations);
         assert_eq!(found.checked, 2);
     }
@@ -212,7 +237,7 @@ mod tests {
         legs[3] = 5.5e-3;
         let mut cables = [0.0; 4];
         cables[2] = -26e-3;
-        let found = check(&[setpoint(1, legs, cables)], &l, &mut resolver());
+        let found = check(&[setpoint(1, legs, cables)], &[], &l, &mut resolver());
         let text = found.violations.join("\n");
         assert!(text.contains("leg 4 at +5.500 mm"), "{text}");
         assert!(text.contains("cable 3 at -26.000 mm"), "{text}");
@@ -223,7 +248,7 @@ mod tests {
         let l = limits();
         // Leg 1 pushed and leg 2 pulled 4.8 mm, inside their strokes: about 2.7 %.
         let bend = [4.8e-3, -4.8e-3, 0.0, 0.0, 0.0, 0.0];
-        let found = check(&[setpoint(1, bend, [0.0; 4])], &l, &mut resolver());
+        let found = check(&[setpoint(1, bend, [0.0; 4])], &[], &l, &mut resolver());
         assert!(found.max_strain > l.strain_limit, "{}", found.max_strain);
         assert!(
             found.violations.iter().any(|v| v.contains("strain")),
@@ -236,7 +261,7 @@ mod tests {
     fn legs_softer_than_the_stability_margin_are_a_violation() {
         let mut l = limits();
         let home = setpoint(1, [0.0; 6], [0.0; 4]);
-        let found = check(&[home], &l, &mut resolver());
+        let found = check(&[home], &[], &l, &mut resolver());
         // Home: 0.52 mm/N laterally, well within the shipped 5 mm/N.
         assert!((found.max_compliance_m_per_n - 0.517e-3).abs() < 0.01e-3);
         assert!(found.violations.is_empty(), "{:?}", found.violations);
@@ -244,7 +269,7 @@ mod tests {
         // stable one), a softer one after it is a violation, a stiffer one is not.
         l.max_compliance_m_per_n = 0.4e-3;
         let bent = setpoint(2, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
-        let found = check(&[home, bent], &l, &mut resolver());
+        let found = check(&[home, bent], &[], &l, &mut resolver());
         assert!(
             found.max_compliance_m_per_n > 0.52e-3,
             "{}",
@@ -252,11 +277,31 @@ mod tests {
         );
         assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
         assert!(found.violations[0].contains("stability margin"));
-        let found = check(&[bent, home], &l, &mut resolver());
+        let found = check(&[bent, home], &[], &l, &mut resolver());
         assert!(
             found.violations.is_empty(),
             "back is allowed: {:?}",
             found.violations
         );
+    }
+
+    #[test]
+    fn a_seeding_between_setpoints_starts_the_margin_rule_afresh() {
+        let mut l = limits();
+        l.max_compliance_m_per_n = 0.4e-3;
+        let home = setpoint(1, [0.0; 6], [0.0; 4]);
+        let mut bent = setpoint(5, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
+        // Seeded at tick 3, between the two: the bent legs are the measured robot.
+        let found = check(&[home, bent], &[3], &l, &mut resolver());
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        // Seeded before the first setpoint or after the second: no excuse.
+        for seeding in [[0], [6]] {
+            let found = check(&[home, bent], &seeding, &l, &mut resolver());
+            assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
+        }
+        // A restarted daemon counts its ticks from 0 again, and seeds.
+        bent.stamp.tick = 0;
+        let found = check(&[home, bent], &[], &l, &mut resolver());
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
     }
 }
