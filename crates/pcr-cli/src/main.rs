@@ -18,6 +18,7 @@
 mod analyze;
 mod args;
 mod bench;
+mod board;
 mod buckle;
 mod calibrate;
 mod compare;
@@ -65,6 +66,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Fit the jaws' pulley diameters from measured jaw angles (seed Sec. 3.8.2).
     CalibrateJaws(calibrate::CalibrateArgs),
+    /// Bring-up tools that talk to the actuator board directly, without pcrd: `probe`
+    /// says what board is on a port (firmware, configuration, reset cause, telemetry).
+    Board(board::BoardArgs),
     /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first)
     /// until SIGTERM, SIGINT or SIGHUP: then stop it, remove `--link` and exit 0.
     Emulate(emulate::EmulateArgs),
@@ -93,6 +97,7 @@ fn main() -> ExitCode {
         Command::Solve(args) => args::run_solve(&args),
         Command::Bench(args) => bench::run(&args),
         Command::CalibrateJaws(args) => calibrate::run(&args),
+        Command::Board(args) => board::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),
         Command::Buckle(args) => buckle::run(&args),

@@ -5,9 +5,9 @@
 
 mod common;
 
-use common::repo;
+use common::{announced_link, repo, simavr_built, Emulator};
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::os::unix::process::ExitStatusExt;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -16,41 +16,6 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use pcr_link::{BoardLink, LinkSettings, Message};
-
-/// The emulator as a child process, killed when dropped.
-struct Emulator {
-    child: Child,
-    link: String,
-}
-
-impl Emulator {
-    fn start(args: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
-            .arg("emulate")
-            .args(args)
-            .current_dir(repo())
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("pcr emulate starts");
-        let mut first = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut first)
-            .unwrap();
-        let link = first
-            .strip_prefix("link: ")
-            .unwrap_or_else(|| panic!("first line: {first:?}"))
-            .trim()
-            .to_owned();
-        Self { child, link }
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 fn quick() -> LinkSettings {
     LinkSettings {
@@ -190,11 +155,7 @@ impl Stoppable {
             .stderr(Stdio::piped())
             .spawn()
             .expect("pcr emulate starts");
-        let mut first = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut first)
-            .unwrap();
-        assert_eq!(first.trim(), format!("link: {}", link.display()));
+        assert_eq!(announced_link(&mut child), link.display().to_string());
         assert!(link.exists(), "the link is there while it runs");
         Self { child, link }
     }
@@ -290,20 +251,6 @@ fn a_stop_signal_stops_the_emulator_cleanly_and_removes_its_link() {
 }
 
 /// The ELF and the simavr host of `make -C firmware`, or None (skip) outside CI.
-fn simavr_built() -> bool {
-    let firmware = repo().join("firmware");
-    let built = [pcr_board::ELF_IN_FIRMWARE, pcr_board::HOST_IN_FIRMWARE]
-        .iter()
-        .all(|path| firmware.join(path).is_file());
-    if !built && std::env::var("CI").as_deref() == Ok("true") {
-        panic!("simavr tests need `make -C firmware` in CI");
-    }
-    if !built {
-        eprintln!("SKIPPED (not in CI): no `make -C firmware` build");
-    }
-    built
-}
-
 /// One simulated AVR at a time: each takes a good part of a core.
 static ONE_SIMAVR: std::sync::Mutex<()> = std::sync::Mutex::new(());
 

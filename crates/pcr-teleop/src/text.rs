@@ -21,17 +21,36 @@ const BOARD_FAULTS: [&str; 6] = [
 
 /// The board's fault flags in words, e.g. "tracking, stall".
 pub fn board_faults(flags: u32) -> String {
-    let mut names: Vec<String> = (0..32)
+    flag_names(flags, &BOARD_FAULTS, "none")
+}
+
+/// The names of the AVR's reset flags (MCUSR) that READY carries, by bit.
+const RESET_CAUSES: [&str; 5] = [
+    "power-on",
+    "external (the reset pin: the button, or the USB serial opening the port)",
+    "brown-out",
+    "watchdog",
+    "JTAG",
+];
+
+/// Why the board last reset, in words, from READY's MCUSR bits, e.g. "power-on".
+pub fn reset_cause(mcusr: u8) -> String {
+    flag_names(u32::from(mcusr), &RESET_CAUSES, "not reported")
+}
+
+/// The names of the bits set in `flags` ("bit N" past `names`), or `none`.
+fn flag_names(flags: u32, names: &[&str], none: &str) -> String {
+    let set: Vec<String> = (0..32)
         .filter(|bit| flags & (1 << bit) != 0)
-        .map(|bit| match BOARD_FAULTS.get(bit) {
+        .map(|bit| match names.get(bit) {
             Some(name) => (*name).to_string(),
             None => format!("bit {bit}"),
         })
         .collect();
-    if names.is_empty() {
-        names.push("none".into());
+    match set.is_empty() {
+        true => none.to_string(),
+        false => set.join(", "),
     }
-    names.join(", ")
 }
 
 fn mm(m: f64) -> String {
@@ -178,6 +197,9 @@ mod tests {
             "board fault: tracking, stall, setpoint step"
         );
         assert_eq!(board_faults(1 << 9), "bit 9");
+        assert_eq!(reset_cause(0), "not reported");
+        assert_eq!(reset_cause(0b1001), "power-on, watchdog");
+        assert_eq!(reset_cause(0x80), "bit 7");
         assert_eq!(
             TeleopState::Fault(FaultReason::TelemetryStale).to_string(),
             "FAULT: the board stopped answering"

@@ -612,8 +612,9 @@ fn is_timeout(e: &std::io::Error) -> bool {
 fn describe(evidence: &ResetEvidence) -> String {
     match evidence {
         ResetEvidence::Ready(ready) => format!(
-            "unsolicited READY (session {:#010x}, reset cause {:#04x})",
-            ready.session_id, ready.reset_cause
+            "unsolicited READY (session {:#010x}, reset cause: {})",
+            ready.session_id,
+            pcr_teleop::text::reset_cause(ready.reset_cause)
         ),
         ResetEvidence::ClockWentBack { before_ms, now_ms } => {
             format!("board time went back from {before_ms} ms to {now_ms} ms")

@@ -2,8 +2,9 @@
 
 #![allow(dead_code, clippy::expect_used, clippy::unwrap_used)]
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 
 /// The repository root (configs are given relative to it, as a lab user would).
 pub fn repo() -> PathBuf {
@@ -33,4 +34,63 @@ pub fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("pcr-cli-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// The first line of `pcr emulate`'s stdout, `link: PATH`: the path.
+pub fn announced_link(child: &mut Child) -> String {
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    first
+        .strip_prefix("link: ")
+        .unwrap_or_else(|| panic!("first line: {first:?}"))
+        .trim()
+        .to_owned()
+}
+
+/// `pcr emulate` as a child process, killed when dropped.
+pub struct Emulator {
+    /// The process.
+    pub child: Child,
+    /// The pty path it announced (`link: PATH`).
+    pub link: String,
+}
+
+impl Emulator {
+    /// Starts `pcr emulate ARGS` and waits for its `link:` line.
+    pub fn start(args: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
+            .arg("emulate")
+            .args(args)
+            .current_dir(repo())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("pcr emulate starts");
+        let link = announced_link(&mut child);
+        Self { child, link }
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Whether the firmware's Mega 2560 ELF and simavr host are built: required in CI
+/// (`CI=true`), else the simavr tests skip with a note.
+pub fn simavr_built() -> bool {
+    let firmware = repo().join("firmware");
+    let built = [pcr_board::ELF_IN_FIRMWARE, pcr_board::HOST_IN_FIRMWARE]
+        .iter()
+        .all(|path| firmware.join(path).is_file());
+    if !built && std::env::var("CI").as_deref() == Ok("true") {
+        panic!("simavr tests need `make -C firmware` in CI");
+    }
+    if !built {
+        eprintln!("SKIPPED (not in CI): no `make -C firmware` build");
+    }
+    built
 }
