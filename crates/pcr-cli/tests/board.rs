@@ -1,5 +1,7 @@
-//! `pcr board probe` against the emulated board (the firmware's own logic behind a pty),
-//! against a pty with nothing behind it, and against ports that can never be a board.
+//! `pcr board probe` and `pcr board check-wiring` against the emulated board (the
+//! firmware's own logic behind a pty; the check with session files wired wrongly on
+//! purpose), against a pty with nothing behind it, and against ports that can never be a
+//! board.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
@@ -138,6 +140,196 @@ fn ports_that_can_never_be_a_board_and_bad_windows_exit_2() {
     ] {
         let out = pcr(&["board", "probe", "--port", port, "--seconds", seconds]);
         assert_eq!(out.status.code(), Some(2), "{port} {seconds}: {out:?}");
+        assert!(!out.stderr.is_empty(), "{out:?}");
+    }
+}
+
+/// The shipped bench session copied to a scratch directory with `[[board.actuators]]`
+/// entries (1-based) edited `(entry, from, to)`: a wiring mistake on purpose.
+fn miswired(name: &str, edits: &[(usize, &str, &str)]) -> String {
+    let dir = common::scratch(name);
+    for file in ["gripper-pcr.toml", "gamepad-xbox-analog.toml"] {
+        std::fs::copy(common::repo().join("config").join(file), dir.join(file)).unwrap();
+    }
+    let path = dir.join("gripper-pcr.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut entries: Vec<String> = text
+        .split("[[board.actuators]]")
+        .map(str::to_owned)
+        .collect();
+    for &(entry, from, to) in edits {
+        assert!(entries[entry].contains(from), "entry {entry} has {from:?}");
+        entries[entry] = entries[entry].replacen(from, to, 1);
+    }
+    std::fs::write(&path, entries.join("[[board.actuators]]")).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
+/// `pcr board check-wiring` of `config` against a fresh emulated board, with `enters`
+/// presses of Enter; its exit code and stdout.
+fn check_wiring(config: &str, only: &str, enters: usize) -> (Option<i32>, String) {
+    check_wiring_on(
+        &["--config", "config/gripper-pcr.toml"],
+        config,
+        only,
+        enters,
+    )
+}
+
+/// [`check_wiring`] against `pcr emulate EMULATOR_ARGS`.
+fn check_wiring_on(
+    emulator_args: &[&str],
+    config: &str,
+    only: &str,
+    enters: usize,
+) -> (Option<i32>, String) {
+    let emulator = Emulator::start(emulator_args);
+    let out = common::pcr_with_input(
+        &[
+            "board",
+            "check-wiring",
+            "--config",
+            config,
+            "--port",
+            &emulator.link,
+            "--reset-grace-ms",
+            "300",
+            "--only",
+            only,
+        ],
+        &"\n".repeat(enters),
+    );
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    (out.status.code(), text)
+}
+
+#[test]
+fn a_correctly_wired_board_passes_legs_and_a_cable_pair() {
+    let (code, text) = check_wiring("config/gripper-pcr.toml", "leg1,leg6,cable3", 3);
+    assert_eq!(code, Some(0), "{text}");
+    for needle in [
+        "leg 1: stepped",
+        "leg 6: stepped",
+        "cable 3: stepped",
+        "cable 4: stepped",
+    ] {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(needle))
+            .unwrap_or_default();
+        assert!(line.ends_with(": correct"), "{needle:?}:\n{text}");
+    }
+    assert!(
+        text.contains("every actuator checked is wired as configured"),
+        "{text}"
+    );
+}
+
+#[test]
+fn swapped_motors_are_found_on_both_legs_with_the_keys_to_exchange() {
+    let config = miswired(
+        "wiring-swapped",
+        &[(2, "motor = 1", "motor = 2"), (3, "motor = 2", "motor = 1")],
+    );
+    let (code, text) = check_wiring(&config, "leg2,leg3,leg4", 3);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.contains("leg 2: stepped -0.30 mm: its own pot stayed still, leg 3's moved"),
+        "{text}"
+    );
+    assert!(
+        text.contains("leg 3's rod moved, exchange `motor` (2 and 1)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("between [[board.actuators]] entries 3 and 2"),
+        "{text}"
+    );
+    assert!(text.contains("leg 4: stepped -0.30 mm, moved"), "{text}");
+    assert!(text.contains("wiring: NOT as configured"), "{text}");
+}
+
+#[test]
+fn simavr_swapped_motors_are_found_by_the_real_firmware() {
+    if !simavr_built() {
+        return;
+    }
+    let config = miswired(
+        "wiring-swapped-simavr",
+        &[(2, "motor = 1", "motor = 2"), (3, "motor = 2", "motor = 1")],
+    );
+    let simavr = ["--config", "config/gripper-pcr.toml", "--simavr"];
+    let (code, text) = check_wiring_on(&simavr, &config, "leg1,leg2", 2);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("leg 1: stepped -0.30 mm, moved"), "{text}");
+    assert!(
+        text.contains("its own pot stayed still, leg 3's moved"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_reversed_motor_is_found_and_left_where_the_board_stopped_it() {
+    let config = miswired(
+        "wiring-reversed",
+        &[(1, "motor = 0\n", "motor = 0\nreverse_motor = true\n")],
+    );
+    let (code, text) = check_wiring(&config, "leg1", 1);
+    assert_eq!(code, Some(1), "{text}");
+    let line = text.lines().next().unwrap_or_default();
+    assert!(line.contains("the wrong way"), "{text}");
+    assert!(
+        line.contains("`reverse_motor = false` in [[board.actuators]] entry 1"),
+        "{text}"
+    );
+    assert!(text.contains("leg 1: left where it stopped"), "{text}");
+}
+
+#[test]
+fn a_pot_on_an_empty_channel_stops_the_check_before_anything_moves() {
+    let config = miswired(
+        "wiring-dead-pot",
+        &[(4, "adc_channel = 3", "adc_channel = 12")],
+    );
+    let (code, text) = check_wiring(&config, "leg1", 1);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.contains("fault before anything moved: sensor (open pot wire) on leg 4"),
+        "{text}"
+    );
+    assert!(!text.contains("stepped"), "{text}");
+}
+
+#[test]
+fn without_an_enter_nothing_is_stepped() {
+    let (code, text) = check_wiring("config/gripper-pcr.toml", "leg1,leg2", 1);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("leg 1: stepped"), "{text}");
+    assert!(
+        text.contains("stopped before leg 2: end of input"),
+        "{text}"
+    );
+    assert!(!text.contains("leg 2: stepped"), "{text}");
+}
+
+#[test]
+fn bad_steps_and_names_exit_2_before_the_port_is_opened() {
+    for args in [
+        ["--step-mm", "5", "--only", "leg1"],
+        ["--step-mm", "NaN", "--only", "leg1"],
+        ["--step-mm", "0.3", "--only", "leg7"],
+    ] {
+        let mut all = vec![
+            "board",
+            "check-wiring",
+            "--config",
+            "config/gripper-pcr.toml",
+            "--port",
+            "/nonexistent/tty",
+        ];
+        all.extend(args);
+        let out = pcr(&all);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {out:?}");
         assert!(!out.stderr.is_empty(), "{out:?}");
     }
 }

@@ -16,6 +16,7 @@ pub mod board;
 pub mod bounds;
 mod cross;
 pub mod error;
+pub mod frames;
 pub mod robot;
 pub mod session;
 pub mod source;

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use crate::codec::{DropCounts, Frame};
 use crate::frame::EncodeError;
-use crate::message::{ActuatorConfig, BoardConfig, ErrorCode, Message, Ready};
+use crate::message::{ActuatorConfig, BoardConfig, ErrorCode, Message, PositioningConfig, Ready};
 use crate::port::{open_port, OpenError};
 use crate::session::{
     CommandError, Configuration, Event, HandshakeError, LinkCounters, Loss, Retry, SendError,
@@ -184,16 +184,18 @@ impl BoardLink {
     }
 
     /// Sends the configuration the board needs in every session before it obeys SETPOINTS:
-    /// CONFIG_BOARD, then one CONFIG_ACTUATOR per actuator, each ACKed, each resent on its
-    /// own after `timeout` without an answer (the settings' `command_tries` tries).
+    /// CONFIG_BOARD, then one CONFIG_ACTUATOR per actuator and one CONFIG_POSITIONING per
+    /// entry of `positioning` (none keeps the board's defaults), each ACKed, each resent on
+    /// its own after `timeout` without an answer (the settings' `command_tries` tries).
     pub fn configure(
         &mut self,
         board: BoardConfig,
         actuators: &[ActuatorConfig],
+        positioning: &[PositioningConfig],
         timeout: Duration,
     ) -> Result<(), LinkError> {
         let tries = self.config_tries;
-        let commands = Configuration::new(board, actuators, &[]).commands;
+        let commands = Configuration::new(board, actuators, positioning).commands;
         for command in commands {
             self.command_with(command, Retry { timeout, tries })?;
         }

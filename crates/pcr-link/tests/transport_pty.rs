@@ -302,7 +302,7 @@ fn commands_wait_for_their_own_ack_or_error_and_keep_other_frames() {
         pot_margin_counts: 0,
         max_step_um: 1500,
     };
-    match link.configure(board_config, &[actuator], Duration::from_secs(1)) {
+    match link.configure(board_config, &[actuator], &[], Duration::from_secs(1)) {
         Err(LinkError::Refused {
             code: ErrorCode::BadValue,
             ..

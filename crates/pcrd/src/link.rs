@@ -27,9 +27,8 @@ use pcr_teleop::board::CABLES;
 use pcr_teleop::settings::ActuatorSettings;
 use pcr_teleop::{LinkStatus, Setpoints, Telemetry};
 
-use crate::board_frames::{
-    actuator_configs, board_config, positioning_configs, setpoints_message, telemetry_sample, Homes,
-};
+use crate::board_frames::{setpoints_message, telemetry_sample, Homes};
+use pcr_config::frames::{actuator_configs, board_config, positioning_configs};
 
 pub use pcr_link::LinkCounters;
 

@@ -94,3 +94,21 @@ pub fn simavr_built() -> bool {
     }
     built
 }
+
+/// Runs `pcr` with `args` from the repository root, `input` on its stdin (closed after).
+pub fn pcr_with_input(args: &[&str], input: &str) -> Output {
+    use std::io::Write;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
+        .args(args)
+        .current_dir(repo())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pcr runs");
+    let mut stdin = child.stdin.take().unwrap();
+    // A child that exits before reading it all closes the pipe: not an error here.
+    let _ = stdin.write_all(input.as_bytes());
+    drop(stdin);
+    child.wait_with_output().expect("pcr runs")
+}

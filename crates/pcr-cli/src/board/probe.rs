@@ -1,38 +1,25 @@
-//! `pcr board`: bring-up tools that talk to the actuator board directly, without `pcrd`.
-//!
-//! - `probe --port PATH` opens the port, starts a session (HELLO, READY) without
-//!   configuring anything, listens to the board's idle telemetry for a while and says
-//!   what it found: firmware and protocol version, where the running configuration
-//!   came from, why the board last reset, its state and latched faults, and per
-//!   actuator the measured position with its spread (the pot's noise) over the window.
-//!   Nothing moves: an unconfigured board obeys no setpoints, and none are sent.
+//! `pcr board probe --port PATH`: opens the port, starts a session (HELLO, READY) without
+//! configuring anything, listens to the board's idle telemetry for a while and says what
+//! it found: firmware and protocol version, where the running configuration came from,
+//! why the board last reset, its state and latched faults, and per actuator the measured
+//! position with its spread (the pot's noise) over the window. Nothing moves: an
+//! unconfigured board obeys no setpoints, and none are sent.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use pcr_link::message::{ActuatorTelemetry, BoardState, ConfigSource, Ready, Telemetry};
-use pcr_link::{BoardLink, LinkError, LinkSettings, Message};
+use pcr_link::message::{
+    ActuatorTelemetry, BoardState, ConfigSource, FaultReport, Ready, Telemetry,
+};
+use pcr_link::{BoardLink, LinkError, Message};
 use serde::Serialize;
 
+use super::{actuator_name, no_board, open};
 use crate::{print_report, CliError, Outcome};
-
-/// Arguments of `pcr board`.
-#[derive(Debug, clap::Args)]
-pub struct BoardArgs {
-    #[command(subcommand)]
-    action: BoardAction,
-}
-
-#[derive(Debug, clap::Subcommand)]
-enum BoardAction {
-    /// Say what board is on a port: firmware, configuration source, reset cause, and a
-    /// window of its telemetry in words. Sends no setpoints.
-    Probe(ProbeArgs),
-}
 
 /// Arguments of `pcr board probe`.
 #[derive(Debug, clap::Args)]
-struct ProbeArgs {
+pub(super) struct ProbeArgs {
     /// The board's serial port or pseudo-terminal (e.g. /dev/ttyACM0, or the path
     /// `pcr emulate` prints).
     #[arg(long)]
@@ -54,13 +41,6 @@ struct ProbeArgs {
 
 /// The shortest and longest telemetry window, s.
 const WINDOW_S: std::ops::RangeInclusive<f64> = 0.1..=60.0;
-
-/// Runs `pcr board`.
-pub fn run(args: &BoardArgs) -> Result<Outcome, CliError> {
-    match &args.action {
-        BoardAction::Probe(probe_args) => probe(probe_args),
-    }
-}
 
 /// What `pcr board probe` found.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -123,7 +103,8 @@ pub struct ActuatorSummary {
     pub max_output: u16,
 }
 
-fn probe(args: &ProbeArgs) -> Result<Outcome, CliError> {
+/// Runs `pcr board probe`.
+pub(super) fn run(args: &ProbeArgs) -> Result<Outcome, CliError> {
     if !WINDOW_S.contains(&args.seconds) {
         return Err(CliError::Usage(format!(
             "--seconds {} is outside {}-{} s",
@@ -132,22 +113,14 @@ fn probe(args: &ProbeArgs) -> Result<Outcome, CliError> {
             WINDOW_S.end()
         )));
     }
-    let settings = LinkSettings {
-        baud_rate: args.baud,
-        reset_grace: Duration::from_millis(args.reset_grace_ms.min(10_000)),
-        ..LinkSettings::default()
-    };
-    let (mut link, ready) = match BoardLink::open(&args.port, &settings) {
+    let (mut link, ready) = match open(&args.port, args.baud, args.reset_grace_ms)? {
         Ok(opened) => opened,
-        Err(LinkError::Open { source }) => {
-            return Err(CliError::Usage(format!("{}: {source}", args.port)))
-        }
-        Err(other) => return no_board(&args.port, &other),
+        Err(error) => return no_board("probe", &args.port, &error),
     };
     let window = Duration::from_secs_f64(args.seconds);
     let telemetry = match listen(&mut link, window) {
-        Ok(samples) => samples,
-        Err(error) => return no_board(&args.port, &error),
+        Ok(heard) => heard.telemetry,
+        Err(error) => return no_board("probe", &args.port, &error),
     };
     let dropped = link.counters().decode_drops.total();
     let Some(summary) = summarize(&telemetry, window, dropped) else {
@@ -174,24 +147,28 @@ fn probe(args: &ProbeArgs) -> Result<Outcome, CliError> {
     Ok(Outcome::Success)
 }
 
-/// A port that opened but did not behave like a board: said on stderr, exit 1.
-fn no_board(port: &str, error: &LinkError) -> Result<Outcome, CliError> {
-    eprintln!("pcr board probe: {port}: {error}");
-    Ok(Outcome::Unsuccessful)
+/// What the board sent over a window: its TELEMETRY with the host's arrival times, and
+/// its FAULT reports.
+#[derive(Debug, Default)]
+pub(super) struct Heard {
+    /// TELEMETRY of our session, in order.
+    pub telemetry: Vec<(Instant, Telemetry)>,
+    /// FAULT reports, in order.
+    pub faults: Vec<FaultReport>,
 }
 
-/// The TELEMETRY frames of the session over `window`, with their host arrival times.
-fn listen(link: &mut BoardLink, window: Duration) -> Result<Vec<(Instant, Telemetry)>, LinkError> {
+/// Everything the board sends over `window`.
+pub(super) fn listen(link: &mut BoardLink, window: Duration) -> Result<Heard, LinkError> {
     let end = Instant::now() + window;
-    let mut samples = Vec::new();
+    let mut heard = Heard::default();
     while let Some(left) = end.checked_duration_since(Instant::now()) {
-        if let Some(frame) = link.recv(left)? {
-            if let Message::Telemetry(t) = frame.message {
-                samples.push((Instant::now(), t));
-            }
+        match link.recv(left)?.map(|frame| frame.message) {
+            Some(Message::Telemetry(t)) => heard.telemetry.push((Instant::now(), t)),
+            Some(Message::Fault(report)) => heard.faults.push(report),
+            _ => {}
         }
     }
-    Ok(samples)
+    Ok(heard)
 }
 
 /// The window in figures, or `None` without a frame.
@@ -254,7 +231,7 @@ fn configuration_words(ready: &Ready) -> String {
     .into()
 }
 
-fn state_words(state: BoardState) -> &'static str {
+pub(super) fn state_words(state: BoardState) -> &'static str {
     match state {
         BoardState::Idle => "idle (braked, waiting for setpoints)",
         BoardState::Running => "running (closed-loop on the last setpoints)",
@@ -307,16 +284,5 @@ fn write_words(out: &mut impl Write, r: &ProbeReport) -> std::io::Result<()> {
             let forces: Vec<String> = t.forces_n.iter().map(|f| format!("{f:+.2}")).collect();
             writeln!(out, "  load cells     {} N", forces.join(" "))
         }
-    }
-}
-
-/// Actuator `i` of a board with `count`: legs 1-6 then jaw cables 1-4 on the gripper
-/// PCR's 10-actuator board, "actuator N" on any other.
-fn actuator_name(i: usize, count: u8) -> String {
-    const LEGS: usize = 6;
-    match (count, i < LEGS) {
-        (10, true) => format!("leg {}", i + 1),
-        (10, false) => format!("cable {}", i - LEGS + 1),
-        _ => format!("actuator {}", i + 1),
     }
 }

@@ -1,0 +1,81 @@
+//! `pcr board`: bring-up tools that talk to the actuator board directly, without `pcrd`
+//! (issue 13).
+//!
+//! - `probe` says what board is on a port, moving nothing ([`probe`]).
+//! - `check-wiring` steps each leg, then each jaw's cable pair, a little, one at a time
+//!   and each only after the operator presses Enter, and says whether the intended pot
+//!   moved, the intended way, and no other ([`wiring`]; the verdicts are
+//!   `pcr_bringup::wiring`'s).
+
+mod probe;
+mod wiring;
+
+use std::time::Duration;
+
+use pcr_link::message::Ready;
+use pcr_link::{BoardLink, LinkError, LinkSettings};
+
+/// Arguments of `pcr board`.
+#[derive(Debug, clap::Args)]
+pub struct BoardArgs {
+    #[command(subcommand)]
+    action: BoardAction,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum BoardAction {
+    /// Say what board is on a port: firmware, configuration source, reset cause, and a
+    /// window of its telemetry in words. Sends no setpoints.
+    Probe(probe::ProbeArgs),
+    /// Check that each actuator's motor and pot are wired as the session's
+    /// `[[board.actuators]]` say: each leg, then each jaw's two cables in opposition, is
+    /// stepped a little after the operator presses Enter, with every other actuator off.
+    CheckWiring(wiring::CheckWiringArgs),
+}
+
+/// Runs `pcr board`.
+pub fn run(args: &BoardArgs) -> Result<crate::Outcome, crate::CliError> {
+    match &args.action {
+        BoardAction::Probe(probe_args) => probe::run(probe_args),
+        BoardAction::CheckWiring(check_args) => wiring::run(check_args),
+    }
+}
+
+/// Actuator `i` of a board with `count`: legs 1-6 then jaw cables 1-4 on the gripper
+/// PCR's 10-actuator board, "actuator N" on any other.
+fn actuator_name(i: usize, count: u8) -> String {
+    match usize::from(count) == pcr_bringup::ACTUATORS {
+        true => pcr_bringup::actuator_name(i),
+        false => format!("actuator {}", i + 1),
+    }
+}
+
+/// Opens the board on `port` and starts a session. A port that cannot be a board (a
+/// missing path, `/dev/null`) is bad input; one that opens but does not answer as a
+/// board is the inner error, for [`no_board`].
+fn open(
+    port: &str,
+    baud: u32,
+    reset_grace_ms: u64,
+) -> Result<Result<(BoardLink, Ready), LinkError>, crate::CliError> {
+    let settings = LinkSettings {
+        baud_rate: baud,
+        reset_grace: Duration::from_millis(reset_grace_ms.min(10_000)),
+        ..LinkSettings::default()
+    };
+    match BoardLink::open(port, &settings) {
+        Ok(opened) => Ok(Ok(opened)),
+        Err(LinkError::Open { source }) => Err(crate::CliError::Usage(format!("{port}: {source}"))),
+        Err(other) => Ok(Err(other)),
+    }
+}
+
+/// A board that did not behave, said on stderr: `pcr board COMMAND` exits 1.
+fn no_board(
+    command: &str,
+    port: &str,
+    error: &LinkError,
+) -> Result<crate::Outcome, crate::CliError> {
+    eprintln!("pcr board {command}: {port}: {error}");
+    Ok(crate::Outcome::Unsuccessful)
+}
