@@ -1,8 +1,10 @@
 //! `pcr analyze`: the kinetostatic analysis of a configured robot at one pose (seed Sec.
 //! 4.3-4.5): J, C, K, W; the sub-blocks `J_p`, `J_r`, `C_f`, `W_f` with their indices
 //! `mu` and `beta`; the force-application table (Table 4.2); the output stiffness and the
-//! force capacity; with `--out DIR`, the ellipsoids as an SVG figure. Also the `--set
-//! KEY=VALUE` configuration overrides that `pcr design-study` shares.
+//! force capacity; with `--out DIR`, the ellipsoids as an SVG figure. `--batch FILE`
+//! analyses a list of poses (the JSON lines of `pcr solve --batch`, solved in order) and
+//! draws their ellipsoids side by side on one scale per row, as the seed's Fig. 4.5 does.
+//! Also the `--set KEY=VALUE` configuration overrides that `pcr design-study` shares.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -20,7 +22,7 @@ use crate::{CliError, Outcome};
 /// Arguments of `pcr analyze`. Give the pose by its actuation (`--q-mm`, solved forward)
 /// or by the end-effector pose (`--pose`, solved inverse); no tip load.
 #[derive(Debug, clap::Args)]
-#[command(group(clap::ArgGroup::new("at").required(true).args(["q_mm", "pose"])))]
+#[command(group(clap::ArgGroup::new("at").required(true).args(["q_mm", "pose", "batch"])))]
 pub struct AnalyzeArgs {
     /// Robot configuration file (config/*.toml).
     #[arg(long)]
@@ -43,6 +45,10 @@ pub struct AnalyzeArgs {
     /// Print one JSON object (SI units) as the last line instead of the report.
     #[arg(long)]
     pub json: bool,
+    /// Analyse every pose of this file instead: JSON lines as `pcr solve --batch` reads
+    /// them (`{"q_mm": [...]}` or `{"pose": [...]}`), each solved from the previous.
+    #[arg(long)]
+    pub batch: Option<PathBuf>,
     /// Write the ellipsoid figure `ellipsoids.svg` into this directory.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -63,17 +69,13 @@ struct AnalyzeReport<'a> {
 pub fn run(args: &AnalyzeArgs) -> Result<Outcome, CliError> {
     let config = load_config(&args.config, &args.set)?;
     let mut session = Session::new(config.robot.params.clone(), strain_limit_of(&config))?;
+    if let Some(batch) = &args.batch {
+        return run_batch(args, &config.robot.name, &mut session, batch);
+    }
     let request = Request::from_edge_units(args.q_mm.as_deref(), args.pose.as_deref(), None, None)
         .map_err(|e| CliError::Usage(e.for_flags()))?;
-    let report = session
-        .solve(&request)
-        .map_err(|e| CliError::Usage(e.for_flags()))?;
-    let analysis = match (report.converged, session.state()) {
-        (true, Some(state)) => MatrixWorkspace::new(session.robot().clone())
-            .compute(state)
-            .and_then(|m| analyze(&m, &state.pose.rotation).ok()),
-        _ => None,
-    };
+    let (report, analysis) =
+        analyze_request(&mut session, &request).map_err(|e| CliError::Usage(e.for_flags()))?;
     let mut figures = Vec::new();
     if let (Some(dir), Some(analysis)) = (&args.out, &analysis) {
         std::fs::create_dir_all(dir)?;
@@ -86,10 +88,96 @@ pub fn run(args: &AnalyzeArgs) -> Result<Outcome, CliError> {
         true => writeln!(out, "{}", to_json(&report, analysis.as_ref(), figures))?,
         false => print_analysis(&mut out, &config.robot.name, &report, analysis.as_ref())?,
     }
-    Ok(match analysis {
-        Some(_) => outcome_of(&report),
+    Ok(analysis_outcome(&report, analysis.as_ref()))
+}
+
+/// Solves `request` and analyses the solution; `None` when the solve failed or `C_f` is
+/// singular.
+fn analyze_request(
+    session: &mut Session,
+    request: &Request,
+) -> Result<(Report, Option<PoseAnalysis>), crate::args::RequestError> {
+    let report = session.solve(request)?;
+    let analysis = match (report.converged, session.state()) {
+        (true, Some(state)) => MatrixWorkspace::new(session.robot().clone())
+            .compute(state)
+            .and_then(|m| analyze(&m, &state.pose.rotation).ok()),
+        _ => None,
+    };
+    Ok((report, analysis))
+}
+
+fn analysis_outcome(report: &Report, analysis: Option<&PoseAnalysis>) -> Outcome {
+    match analysis {
+        Some(_) => outcome_of(report),
         None => Outcome::Unsuccessful,
-    })
+    }
+}
+
+/// One pose of a `--batch`: its line, the solve and the analysis.
+struct Analysed {
+    line: usize,
+    report: Report,
+    analysis: Option<PoseAnalysis>,
+}
+
+impl Analysed {
+    /// Its analysis's block `row`, if analysed.
+    fn block(&self, row: usize) -> Option<&BlockAnalysis> {
+        self.analysis.as_ref().and_then(|a| a.blocks.get(row))
+    }
+}
+
+/// `pcr analyze --batch`: every pose of `path` in order, then the figure of them all;
+/// exits with the worst pose's code.
+fn run_batch(
+    args: &AnalyzeArgs,
+    robot: &str,
+    session: &mut Session,
+    path: &Path,
+) -> Result<Outcome, CliError> {
+    let mut poses = Vec::new();
+    crate::args::for_each_batch_line(path, |line, request| {
+        let (report, analysis) = analyze_request(session, &request)
+            .map_err(|e| crate::args::batch_line_error(path, line, e.for_batch()))?;
+        poses.push(Analysed {
+            line,
+            report,
+            analysis,
+        });
+        Ok(())
+    })?;
+    if poses.is_empty() {
+        return Err(CliError::Usage(format!(
+            "{}: no pose in the file",
+            path.display()
+        )));
+    }
+    let mut figures = Vec::new();
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir)?;
+        let figure = dir.join("ellipsoids.svg");
+        plot_ellipsoid_columns(&figure, robot, &poses)?;
+        figures.push(figure.display().to_string());
+    }
+    let mut out = std::io::stdout().lock();
+    for pose in &poses {
+        match args.json {
+            true => writeln!(
+                out,
+                "{}",
+                to_json(&pose.report, pose.analysis.as_ref(), figures.clone())
+            )?,
+            false => {
+                writeln!(out, "== {} line {}", path.display(), pose.line)?;
+                print_analysis(&mut out, robot, &pose.report, pose.analysis.as_ref())?;
+            }
+        }
+    }
+    Ok(poses
+        .iter()
+        .map(|p| analysis_outcome(&p.report, p.analysis.as_ref()))
+        .fold(Outcome::Success, Outcome::max))
 }
 
 fn to_json(report: &Report, analysis: Option<&PoseAnalysis>, figures: Vec<String>) -> String {
@@ -343,39 +431,107 @@ fn plot_ellipsoids(
         let shown = display(block.block);
         let reach = 1.1 * ellipsoid.radii[0] * shown.scale;
         for (col, plane) in PLANES.iter().enumerate() {
-            let area = &panels[row * PLANES.len() + col];
             let caption = format!("{} {}", block.symbol, shown.what);
-            let mut chart = ChartBuilder::on(area)
-                .caption(caption, ("sans-serif", 17))
-                .margin(10)
-                .x_label_area_size(40)
-                .y_label_area_size(70)
-                .build_cartesian_2d(-reach..reach, -reach..reach)
-                .map_err(plot_error)?;
-            chart
-                .configure_mesh()
-                .max_light_lines(0)
-                .x_desc(format!("{} [{}]", shown.axes[plane.0], shown.units))
-                .y_desc(format!("{} [{}]", shown.axes[plane.1], shown.units))
-                .x_labels(5)
-                .y_labels(5)
-                .axis_desc_style(("sans-serif", 16))
-                .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(plot_error)?;
-            let scaled = |p: [f64; 2]| (p[0] * shown.scale, p[1] * shown.scale);
-            let outline = ellipsoid.outline(*plane, 90).into_iter().map(scaled);
-            chart
-                .draw_series(LineSeries::new(outline, BLUE.stroke_width(2)))
-                .map_err(plot_error)?;
-            for tip in ellipsoid.projected_axes(*plane) {
-                chart
-                    .draw_series(LineSeries::new([(0.0, 0.0), scaled(tip)], &BLACK))
-                    .map_err(plot_error)?;
+            let area = &panels[row * PLANES.len() + col];
+            draw_cell(area, &caption, &shown, reach, ellipsoid, *plane)?;
+        }
+    }
+    root.present().map_err(plot_error)
+}
+
+/// The ellipsoids of every pose of a batch side by side, a column pair (x-y, x-z) per
+/// pose and a row per block, each row on one scale so that sizes compare across poses
+/// (the seed's Fig. 4.5 does the same with one scale factor per row).
+fn plot_ellipsoid_columns(path: &Path, robot: &str, poses: &[Analysed]) -> Result<(), CliError> {
+    const SHOWN: [(usize, usize); 2] = [(0, 1), (0, 2)];
+    let columns = poses.len() * SHOWN.len();
+    let width = u32::try_from(340 * columns).unwrap_or(u32::MAX).max(700);
+    let root = SVGBackend::new(path, (width, 1400)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_error)?;
+    let root = root
+        .titled(
+            &format!("{robot}: kinetostatic ellipsoids at {} poses", poses.len()),
+            ("sans-serif", 26),
+        )
+        .and_then(|area| {
+            area.titled(
+                "a column pair (x-y, x-z) per batch line; one scale per row, so sizes compare \
+                 across poses; radii = singular values, axes = singular vectors (black)",
+                ("sans-serif", 18),
+            )
+        })
+        .map_err(plot_error)?;
+    let rows = poses
+        .iter()
+        .filter_map(|p| p.analysis.as_ref().map(|a| a.blocks.len()))
+        .max()
+        .unwrap_or(0);
+    let panels = root.split_evenly((rows.max(1), columns));
+    for row in 0..rows {
+        let reach = poses
+            .iter()
+            .filter_map(|p| {
+                let block = p.block(row)?;
+                let radius = block.ellipsoid_si.as_ref()?.radii[0];
+                Some(1.1 * radius * display(block.block).scale)
+            })
+            .fold(0.0, f64::max);
+        for (k, pose) in poses.iter().enumerate() {
+            let Some(block) = pose.block(row) else {
+                continue;
+            };
+            let Some(ellipsoid) = &block.ellipsoid_si else {
+                continue;
+            };
+            let shown = display(block.block);
+            for (j, plane) in SHOWN.iter().enumerate() {
+                let caption = format!("line {}: {}", pose.line, block.symbol);
+                let area = &panels[row * columns + k * SHOWN.len() + j];
+                draw_cell(area, &caption, &shown, reach, ellipsoid, *plane)?;
             }
         }
     }
     root.present().map_err(plot_error)
+}
+
+/// One projection of one ellipsoid on `area`, axes to +-`reach` in the display units.
+fn draw_cell(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    caption: &str,
+    shown: &Display,
+    reach: f64,
+    ellipsoid: &pcr_analysis::indices::Ellipsoid,
+    plane: (usize, usize),
+) -> Result<(), CliError> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 17))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-reach..reach, -reach..reach)
+        .map_err(plot_error)?;
+    chart
+        .configure_mesh()
+        .max_light_lines(0)
+        .x_desc(format!("{} [{}]", shown.axes[plane.0], shown.units))
+        .y_desc(format!("{} [{}]", shown.axes[plane.1], shown.units))
+        .x_labels(5)
+        .y_labels(5)
+        .axis_desc_style(("sans-serif", 16))
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(plot_error)?;
+    let scaled = |p: [f64; 2]| (p[0] * shown.scale, p[1] * shown.scale);
+    let outline = ellipsoid.outline(plane, 90).into_iter().map(scaled);
+    chart
+        .draw_series(LineSeries::new(outline, BLUE.stroke_width(2)))
+        .map_err(plot_error)?;
+    for tip in ellipsoid.projected_axes(plane) {
+        chart
+            .draw_series(LineSeries::new([(0.0, 0.0), scaled(tip)], &BLACK))
+            .map_err(plot_error)?;
+    }
+    Ok(())
 }
 
 /// A plotting failure (the figure file could not be written).

@@ -119,7 +119,7 @@ impl RequestError {
     }
 
     /// Named as in a batch line: `q_mm: ...`.
-    fn for_batch(&self) -> String {
+    pub(crate) fn for_batch(&self) -> String {
         match self.key {
             Some(key) => format!("{key}: {}", self.message),
             None => self.message.clone(),
@@ -223,13 +223,31 @@ pub(crate) fn strain_limit_of(config: &pcr_config::Config) -> f64 {
 }
 
 fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, CliError> {
+    let mut out = std::io::stdout().lock();
+    let mut outcome = Outcome::Success;
+    for_each_batch_line(path, |line, request| {
+        let report = session
+            .solve(&request)
+            .map_err(|e| batch_line_error(path, line, e.for_batch()))?;
+        writeln!(out, "{}", report.to_json())?;
+        outcome = outcome.max(outcome_of(&report));
+        Ok(())
+    })?;
+    Ok(outcome)
+}
+
+/// Calls `each` with the 1-based number and the request of every non-empty line of the
+/// batch file `path`, in order; a line that is not a request is bad input naming file
+/// and line, and ends the batch.
+pub(crate) fn for_each_batch_line(
+    path: &std::path::Path,
+    mut each: impl FnMut(usize, Request) -> Result<(), CliError>,
+) -> Result<(), CliError> {
     let name = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|source| CliError::Read {
         path: name.clone(),
         source,
     })?;
-    let mut out = std::io::stdout().lock();
-    let mut outcome = Outcome::Success;
     for (index, line) in std::io::BufReader::new(file).lines().enumerate() {
         let line = line.map_err(|source| CliError::Read {
             path: name.clone(),
@@ -238,24 +256,28 @@ fn run_batch(session: &mut Session, path: &std::path::Path) -> Result<Outcome, C
         if line.trim().is_empty() {
             continue;
         }
-        let bad_line = |message: String| CliError::BatchLine {
-            path: name.clone(),
-            line: index + 1,
-            message,
-        };
-        let parsed: BatchLine = serde_json::from_str(&line).map_err(|e| bad_line(e.to_string()))?;
-        let report = Request::from_edge_units(
+        let number = index + 1;
+        let parsed: BatchLine = serde_json::from_str(&line)
+            .map_err(|e| batch_line_error(path, number, e.to_string()))?;
+        let request = Request::from_edge_units(
             parsed.q_mm.as_deref(),
             parsed.pose.as_deref(),
             parsed.wrench.as_deref(),
             parsed.tau_n.as_deref(),
         )
-        .and_then(|request| session.solve(&request))
-        .map_err(|e| bad_line(e.for_batch()))?;
-        writeln!(out, "{}", report.to_json())?;
-        outcome = outcome.max(outcome_of(&report));
+        .map_err(|e| batch_line_error(path, number, e.for_batch()))?;
+        each(number, request)?;
     }
-    Ok(outcome)
+    Ok(())
+}
+
+/// Bad input on line `line` of batch file `path`.
+pub(crate) fn batch_line_error(path: &std::path::Path, line: usize, message: String) -> CliError {
+    CliError::BatchLine {
+        path: path.display().to_string(),
+        line,
+        message,
+    }
 }
 
 /// Success; a converged solution outside a limit; a failed solve.

@@ -138,6 +138,77 @@ fn out_writes_the_ellipsoid_figure() {
     assert_eq!(json["figures"].as_array().unwrap().len(), 1);
 }
 
+/// The seed's Fig. 4.5 poses (docs/analysis.md): nominal, twisting, translating, bending.
+const FIG_4_5: &str = "{\"q_mm\":[0,0,0,0,0,0]}\n{\"q_mm\":[0,20,0,20,0,20]}\n\n\
+                       {\"q_mm\":[0,0,20,0,0,20]}\n{\"q_mm\":[-20,-20,0,20,20,0]}\n";
+
+#[test]
+fn a_batch_of_poses_is_analysed_in_order_and_drawn_side_by_side() {
+    let dir = scratch("analyze-batch");
+    let poses = dir.join("fig45.jsonl");
+    std::fs::write(&poses, FIG_4_5).unwrap();
+    let out = pcr(&[
+        "analyze",
+        "--config",
+        "config/prototype-406.toml",
+        "--batch",
+        poses.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_success(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 4, "one line per pose, the blank line skipped");
+    let mu_c_f = |line: &Value| {
+        let blocks = line["analysis"]["blocks"].as_array().unwrap();
+        let c_f = blocks.iter().find(|b| b["symbol"] == "C_f").unwrap();
+        c_f["mu_si"].as_f64().unwrap()
+    };
+    // Bent, the robot is far softer (seed Sec. 4.3.1: the compliance ellipsoid grows in x
+    // and y), as docs/analysis.md reports for the single poses.
+    assert!(mu_c_f(&lines[3]) > 10.0 * mu_c_f(&lines[0]));
+    let svg = std::fs::read_to_string(dir.join("ellipsoids.svg")).unwrap();
+    for label in [
+        "at 4 poses",
+        "line 1: J_p",
+        "line 2: C_f",
+        "line 4: W_f",
+        "line 5: W_f",
+        "one scale per row",
+    ] {
+        assert!(svg.contains(label), "{label}");
+    }
+    assert_eq!(lines[3]["figures"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn a_bad_batch_line_or_an_empty_batch_exits_2_naming_file_and_line() {
+    let dir = scratch("analyze-batch-bad");
+    let bad = dir.join("bad.jsonl");
+    std::fs::write(&bad, "{\"q_mm\":[0,0,0,0,0,0]}\n{\"q_mm\":[1,2]}\n").unwrap();
+    let empty = dir.join("empty.jsonl");
+    std::fs::write(&empty, "\n").unwrap();
+    for (file, needle) in [(&bad, ":2: "), (&empty, "no pose")] {
+        let out = pcr(&[
+            "analyze",
+            "--config",
+            "config/prototype-406.toml",
+            "--batch",
+            file.to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{out:?}");
+        let errors = String::from_utf8_lossy(&out.stderr);
+        assert!(errors.contains(needle), "{errors}");
+    }
+    let out = analyze(&["--batch", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "--batch with --q-mm: {out:?}");
+}
+
 #[test]
 fn design_study_on_a_small_grid_reports_the_fit_and_plots() {
     let dir = scratch("design-study");
