@@ -35,6 +35,20 @@ use crate::residual::{
 use crate::robot::{body_twist, retract_pose, Quantity, Robot, RobotState};
 use crate::rod::RodState;
 
+/// Which groups of variables a formulation solves for (the rest are its known inputs;
+/// `gamma`, the rods' base values, is always unknown).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Unknowns {
+    /// The end-effector pose `g_e`.
+    pose: bool,
+    /// The tip wrench `w`.
+    wrench: bool,
+    /// The actuator displacements `q`.
+    q: bool,
+    /// The actuator forces `tau`.
+    tau: bool,
+}
+
 /// Which of `{g_e, q, w, tau}` are known (Table 3.3); `gamma` is always unknown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Formulation {
@@ -63,21 +77,32 @@ impl Formulation {
         Formulation::SensingQTau,
     ];
 
-    /// `(pose, wrench, q, tau)` unknown?
-    fn unknown(self) -> (bool, bool, bool, bool) {
+    /// Which of the four groups of Table 3.3 this formulation solves for.
+    fn unknown(self) -> Unknowns {
+        let set = |pose, wrench, q, tau| Unknowns {
+            pose,
+            wrench,
+            q,
+            tau,
+        };
         match self {
-            Formulation::ForwardQW => (true, false, false, true),
-            Formulation::InverseGW => (false, false, true, true),
-            Formulation::SensingQTau => (true, true, false, false),
-            Formulation::DeflectionGQ => (false, true, false, true),
-            Formulation::DeflectionGTau => (false, true, true, false),
-            Formulation::ForceTauW => (true, false, true, false),
+            Formulation::ForwardQW => set(true, false, false, true),
+            Formulation::InverseGW => set(false, false, true, true),
+            Formulation::SensingQTau => set(true, true, false, false),
+            Formulation::DeflectionGQ => set(false, true, false, true),
+            Formulation::DeflectionGTau => set(false, true, true, false),
+            Formulation::ForceTauW => set(true, false, true, false),
         }
     }
 
     /// The unknown variables of this formulation for `robot`, rod by rod, then pose, wrench.
     pub fn unknowns(self, robot: &Robot) -> Vec<Var> {
-        let (pose, wrench, q, tau) = self.unknown();
+        let Unknowns {
+            pose,
+            wrench,
+            q,
+            tau,
+        } = self.unknown();
         let mut vars = Vec::new();
         for i in 0..robot.leg_count() {
             vars.extend((0..robot.gamma_len()).map(|k| Var::Gamma(i, k)));
@@ -204,48 +229,154 @@ pub struct SolveError {
     pub stats: SolveStats,
 }
 
-/// Solver workspace for one robot and one formulation.
+/// Solver workspace for one robot and one formulation. Every buffer is allocated in
+/// [`Solver::new`]; a solve only writes into them.
 #[derive(Debug, Clone)]
 pub struct Solver {
+    // The problem.
     robot: Robot,
     formulation: Formulation,
     options: SolverOptions,
+    /// The unknowns, rod by rod, then pose and wrench ([`Formulation::unknowns`]).
     vars: Vec<Var>,
+    /// Each unknown's characteristic size: the solver works in unknowns divided by it.
     column_scale: Vec<f64>,
+    /// Each residual row's 1/tolerance: converged when every weighted row is within 1.
     row_weight: Vec<f64>,
+    /// Each residual row's physical kind.
     row_kind: Vec<Quantity>,
+
+    // The iterate and the trial point of the line search.
+    /// Rod tip states at the iterate, from the last integration.
     tips: Vec<RodState>,
+    /// Rod tip states at the trial point.
     trial_tips: Vec<RodState>,
+    /// Residual at the iterate.
     residual: DVector<f64>,
+    /// Residual at the trial point.
     trial_residual: DVector<f64>,
+    /// The trial point.
+    trial: RobotState,
+    /// The warm start, restored when a solve fails.
+    backup: RobotState,
+
+    // The Newton(-Broyden) direction.
+    /// Scaled Jacobian of the residual.
     jacobian: DMatrix<f64>,
+    /// Its (pseudo-)inverse, Broyden-updated between builds.
     inverse: DMatrix<f64>,
-    inverse_valid: bool,
-    inverse_truncated: bool,
-    use_coarse_jacobian: bool,
-    coarse_jacobian: bool,
+    /// What `inverse` holds.
+    inverse_state: InverseState,
+    /// Whether this solve may still build its Jacobian on the coarse grid.
+    grid_policy: GridPolicy,
+    /// The grid the stored Jacobian was built on.
+    jacobian_grid: Grid,
+    /// Factorisation workspace of the minimum-norm inverse.
     pseudo_inverse: PseudoInverse,
+    /// The step in scaled unknowns.
     step: DVector<f64>,
+    /// Broyden scratch: `H y`, `y` and `s^T H`.
     h_times_y: DVector<f64>,
     residual_change: DVector<f64>,
     s_times_h: DVector<f64>,
+    /// Jacobian-building scratch: one rod's rows, one column.
     rows_scratch: Vec<f64>,
     column_scratch: Vec<f64>,
+    /// Levenberg-Marquardt scratch: `J^T J`, its damped copy and pivots, `J^T b`.
     normal_matrix: DMatrix<f64>,
     damped_matrix: DMatrix<f64>,
     damped_pivots: Vec<usize>,
     gradient: DVector<f64>,
-    trial: RobotState,
-    backup: RobotState,
-    anchor: RobotState,
-    has_anchor: bool,
-    history: [RobotState; HISTORY],
-    history_len: usize,
+
+    // Warm starts and continuation.
+    /// The solutions converged to: the continuation's anchor, the predictor's history.
+    solutions: Solutions,
+    /// The predictor's scratch: scaled changes of the known inputs between solutions.
     known_deltas: [Vec<f64>; HISTORY],
+    /// Continuation: the point reached and the next step's trial.
     path: RobotState,
     path_trial: RobotState,
     /// Whether warm starts are moved by the predictor first (see [`Solver::set_predictor`]).
     predictor: bool,
+}
+
+/// The solutions a solver has converged to, newest first: the anchor (the newest as
+/// returned, where a continuation starts) and the history the predictor extrapolates
+/// from (each refined by one more step). Buffers are allocated once and reused.
+#[derive(Debug, Clone)]
+struct Solutions {
+    /// The newest solution as returned.
+    anchor: RobotState,
+    /// The newest solutions refined, newest first.
+    history: [RobotState; HISTORY],
+    /// Entries of `history` that hold solutions: 0 until the first (no anchor then).
+    len: usize,
+}
+
+impl Solutions {
+    fn new(blank: &RobotState) -> Self {
+        Self {
+            anchor: blank.clone(),
+            history: std::array::from_fn(|_| blank.clone()),
+            len: 0,
+        }
+    }
+
+    /// The anchor, once a solution is known.
+    fn anchor(&self) -> Option<&RobotState> {
+        (self.len > 0).then_some(&self.anchor)
+    }
+
+    /// Forgets every solution.
+    fn forget(&mut self) {
+        self.len = 0;
+    }
+
+    /// Makes `solved` the only solution known.
+    fn restart_at(&mut self, solved: &RobotState) {
+        self.anchor.clone_from(solved);
+        self.history[0].clone_from(solved);
+        self.len = 1;
+    }
+
+    /// Makes `solved` the newest solution (the anchor); returns the history slot for its
+    /// refined copy, which the caller writes.
+    fn push(&mut self, solved: &RobotState) -> &mut RobotState {
+        self.history.rotate_right(1);
+        self.len = (self.len + 1).min(HISTORY);
+        self.anchor.clone_from(solved);
+        &mut self.history[0]
+    }
+}
+
+/// What the solver's stored (scaled) inverse Jacobian holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum InverseState {
+    /// Nothing usable: the next iteration builds the Jacobian afresh.
+    Stale,
+    /// A full-rank (pseudo-)inverse, Broyden-updated between builds.
+    Exact,
+    /// A rank-truncated minimum-norm inverse: used for one step, never Broyden-updated
+    /// (the update would mix the free directions back in).
+    Truncated,
+}
+
+/// Where a square system's Jacobian may be built in the current solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GridPolicy {
+    /// On the coarse grid ([`newton_grid_steps`]) until it fails to give a good step.
+    CoarseFirst,
+    /// On the model's grid for the rest of the solve.
+    ModelOnly,
+}
+
+/// The integration grid a Jacobian was built on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Grid {
+    /// [`newton_grid_steps`] of the model's steps.
+    Coarse,
+    /// The model's own `integration_steps`.
+    Model,
 }
 
 /// Largest scaled Gauss-Newton step at which a non-square problem counts as solved in the
@@ -303,10 +434,9 @@ impl Solver {
             trial_residual: DVector::zeros(rows),
             jacobian: DMatrix::zeros(rows, cols),
             inverse: DMatrix::zeros(cols, rows),
-            inverse_valid: false,
-            inverse_truncated: false,
-            use_coarse_jacobian: true,
-            coarse_jacobian: false,
+            inverse_state: InverseState::Stale,
+            grid_policy: GridPolicy::CoarseFirst,
+            jacobian_grid: Grid::Model,
             pseudo_inverse: PseudoInverse::new(rows, cols),
             step: DVector::zeros(cols),
             h_times_y: DVector::zeros(cols),
@@ -320,10 +450,7 @@ impl Solver {
             gradient: DVector::zeros(cols),
             trial: blank.clone(),
             backup: blank.clone(),
-            anchor: blank.clone(),
-            has_anchor: false,
-            history: std::array::from_fn(|_| blank.clone()),
-            history_len: 0,
+            solutions: Solutions::new(&blank),
             known_deltas: std::array::from_fn(|_| Vec::with_capacity(12 + 2 * n)),
             path: blank.clone(),
             path_trial: blank,
@@ -358,7 +485,7 @@ impl Solver {
 
     /// Forget the stored Jacobian (the next solve builds a fresh one).
     pub fn reset_jacobian(&mut self) {
-        self.inverse_valid = false;
+        self.inverse_state = InverseState::Stale;
     }
 
     /// Solve from scratch (no warm start) for the known inputs held by `knowns` (its unknown
@@ -385,7 +512,12 @@ impl Solver {
                 },
             });
         }
-        let (pose_unknown, wrench_unknown, q_unknown, tau_unknown) = self.formulation.unknown();
+        let Unknowns {
+            pose: pose_unknown,
+            wrench: wrench_unknown,
+            q: q_unknown,
+            tau: tau_unknown,
+        } = self.formulation.unknown();
         let homotopy = matches!(
             self.formulation,
             Formulation::ForwardQW | Formulation::InverseGW
@@ -435,9 +567,8 @@ impl Solver {
 
     /// Forget all warm-start information: the stored Jacobian and the continuation anchor.
     pub fn reset(&mut self) {
-        self.inverse_valid = false;
-        self.has_anchor = false;
-        self.history_len = 0;
+        self.inverse_state = InverseState::Stale;
+        self.solutions.forget();
     }
 
     /// Predictor: when `state` warm-starts from the last solution (its unknowns are the
@@ -446,17 +577,14 @@ impl Solver {
     /// refined history (up to [`HISTORY`] solutions, newest first, as long as they lie on the
     /// line in order): cubic on a long straight path, linear (secant) right after a turn.
     fn predict(&mut self, state: &mut RobotState) {
-        if !(self.predictor
-            && self.has_anchor
-            && self.history_len >= 2
-            && self.unknowns_match_anchor(state))
-        {
+        if !(self.predictor && self.solutions.len >= 2 && self.unknowns_match_anchor(state)) {
             return;
         }
         let mut deltas = std::mem::take(&mut self.known_deltas);
         let [new, last, rest @ ..] = &mut deltas;
-        self.known_delta(&self.history[0], state, new);
-        self.known_delta(&self.history[1], &self.history[0], last);
+        let history = &self.solutions.history;
+        self.known_delta(&history[0], state, new);
+        self.known_delta(&history[1], &history[0], last);
         let Some(c) = along_line(new, last) else {
             self.known_deltas = deltas;
             return;
@@ -465,8 +593,8 @@ impl Solver {
         let mut nodes = [0.0; HISTORY];
         nodes[1] = -1.0;
         let mut count = 2;
-        for (j, before) in rest.iter_mut().enumerate().take(self.history_len - 2) {
-            self.known_delta(&self.history[j + 2], &self.history[j + 1], before);
+        for (j, before) in rest.iter_mut().enumerate().take(self.solutions.len - 2) {
+            self.known_delta(&history[j + 2], &history[j + 1], before);
             match along_line(before, last) {
                 Some(spacing) if spacing > 0.0 => {
                     nodes[count] = nodes[count - 1] - spacing;
@@ -483,8 +611,13 @@ impl Solver {
     /// Set the unknowns of `state` to the history combined with `weights` (one per entry,
     /// newest first; poses combined as body twists from the newest).
     fn blend_history(&self, weights: &[f64], state: &mut RobotState) {
-        let (pose, wrench, q, tau) = self.formulation.unknown();
-        let history = &self.history[..weights.len()];
+        let Unknowns {
+            pose,
+            wrench,
+            q,
+            tau,
+        } = self.formulation.unknown();
+        let history = &self.solutions.history[..weights.len()];
         let blend = |value: &dyn Fn(&RobotState) -> f64| -> f64 {
             history.iter().zip(weights).map(|(h, w)| w * value(h)).sum()
         };
@@ -521,25 +654,22 @@ impl Solver {
     /// removes most of the error a loose tolerance leaves, so the predictor extrapolates
     /// solutions rather than their convergence noise.
     fn record_solution(&mut self, solved: &RobotState) {
-        let len = if self.has_anchor { self.history_len } else { 0 };
-        self.history.rotate_right(1);
-        self.history_len = (len + 1).min(HISTORY);
-        self.anchor.clone_from(solved);
-        self.has_anchor = true;
-        if self.inverse_valid {
+        let refine = self.inverse_state != InverseState::Stale;
+        if refine {
             self.inverse.mul_to(&self.residual, &mut self.step);
             self.step.neg_mut();
-            let history = &mut self.history[0];
-            add_step(
+        }
+        let newest = self.solutions.push(solved);
+        match refine {
+            true => add_step(
                 &self.vars,
                 &self.column_scale,
                 &self.step,
                 1.0,
                 solved,
-                history,
-            );
-        } else {
-            self.history[0].clone_from(solved);
+                newest,
+            ),
+            false => newest.clone_from(solved),
         }
     }
 
@@ -547,7 +677,12 @@ impl Solver {
     /// `out` keeps its capacity).
     fn known_delta(&self, from: &RobotState, to: &RobotState, out: &mut Vec<f64>) {
         out.clear();
-        let (pose, wrench, q, tau) = self.formulation.unknown();
+        let Unknowns {
+            pose,
+            wrench,
+            q,
+            tau,
+        } = self.formulation.unknown();
         let l = self.robot.characteristic(Quantity::Position);
         let f = self.robot.characteristic(Quantity::Force);
         let m = self.robot.characteristic(Quantity::Moment);
@@ -574,8 +709,13 @@ impl Solver {
 
     /// Whether the unknowns of `state` are exactly the anchor's (a warm start from it).
     fn unknowns_match_anchor(&self, state: &RobotState) -> bool {
-        let (pose, wrench, q, tau) = self.formulation.unknown();
-        let a = &self.anchor;
+        let Unknowns {
+            pose,
+            wrench,
+            q,
+            tau,
+        } = self.formulation.unknown();
+        let a = &self.solutions.anchor;
         (!pose || state.pose == a.pose)
             && (!wrench || state.wrench == a.wrench)
             && state.legs.len() == a.legs.len()
@@ -588,10 +728,7 @@ impl Solver {
     /// used when a direct solve fails (set automatically after every successful solve).
     pub fn set_anchor(&mut self, solved: &RobotState) {
         if solved.legs.len() == self.robot.leg_count() {
-            self.anchor.clone_from(solved);
-            self.has_anchor = true;
-            self.history[0].clone_from(solved);
-            self.history_len = 1;
+            self.solutions.restart_at(solved);
         }
     }
 
@@ -618,13 +755,14 @@ impl Solver {
             });
         }
         self.backup.clone_from(state);
-        self.use_coarse_jacobian = true;
+        self.grid_policy = GridPolicy::CoarseFirst;
         self.predict(state);
         // Continuation needs consistent intermediate problems, which blended knowns of an
         // over-determined formulation are not: those are solved patiently in one go.
         let square = self.vars.len() == self.residual.len();
-        let mut result = self.iterate(state, &mut stats, !self.has_anchor || !square);
-        if result.is_err() && self.has_anchor && square {
+        let anchored = self.solutions.anchor().is_some();
+        let mut result = self.iterate(state, &mut stats, !anchored || !square);
+        if result.is_err() && anchored && square {
             state.clone_from(&self.backup);
             result = self.continue_from_anchor(state, &mut stats);
         }
@@ -649,14 +787,14 @@ impl Solver {
     ) -> Result<(), FailureKind> {
         let mut current = std::mem::replace(&mut self.path, empty_state());
         let mut step = std::mem::replace(&mut self.path_trial, empty_state());
-        current.clone_from(&self.anchor);
+        current.clone_from(&self.solutions.anchor);
         let (mut t, mut dt) = (0.0_f64, 0.5_f64);
         let mut outcome = Ok(());
         while t < 1.0 {
             let t_next = (t + dt).min(1.0);
             step.clone_from(&current);
             self.blend_knowns(target, t_next, &mut step);
-            self.inverse_valid = false;
+            self.inverse_state = InverseState::Stale;
             match self.iterate(&mut step, stats, false) {
                 Ok(()) => {
                     std::mem::swap(&mut current, &mut step);
@@ -682,15 +820,21 @@ impl Solver {
 
     /// Set the known inputs of `out` to the anchor's blended towards `target`'s by `t`.
     fn blend_knowns(&self, target: &RobotState, t: f64, out: &mut RobotState) {
-        let (pose, wrench, q, tau) = self.formulation.unknown();
+        let Unknowns {
+            pose,
+            wrench,
+            q,
+            tau,
+        } = self.formulation.unknown();
         let lerp = |a: f64, b: f64| a + t * (b - a);
+        let anchor = &self.solutions.anchor;
         if !pose {
-            out.pose = self.anchor.pose.lerp_slerp(&target.pose, t);
+            out.pose = anchor.pose.lerp_slerp(&target.pose, t);
         }
         if !wrench {
-            out.wrench = self.anchor.wrench.lerp(&target.wrench, t);
+            out.wrench = anchor.wrench.lerp(&target.wrench, t);
         }
-        for ((leg, from), to) in out.legs.iter_mut().zip(&self.anchor.legs).zip(&target.legs) {
+        for ((leg, from), to) in out.legs.iter_mut().zip(&anchor.legs).zip(&target.legs) {
             if !q {
                 leg.q_m = lerp(from.q_m, to.q_m);
             }
@@ -759,12 +903,15 @@ impl Solver {
         // over-determined system depends on the Jacobian itself: the model's grid there.
         let model_steps = self.robot.params().integration_steps;
         let square = self.vars.len() == self.residual.len();
-        let steps = if square && self.use_coarse_jacobian {
+        let steps = if square && self.grid_policy == GridPolicy::CoarseFirst {
             newton_grid_steps(model_steps)
         } else {
             model_steps
         };
-        self.coarse_jacobian = steps != model_steps;
+        self.jacobian_grid = match steps != model_steps {
+            true => Grid::Coarse,
+            false => Grid::Model,
+        };
         jacobian_on_grid(
             &self.robot,
             state,
@@ -785,9 +932,12 @@ impl Solver {
         let inversion = self
             .pseudo_inverse
             .compute_minimum_norm(&self.jacobian, &mut self.inverse);
-        self.inverse_valid = inversion.is_some();
-        self.inverse_truncated = matches!(inversion, Some(Inversion::Truncated { .. }));
-        self.inverse_valid
+        self.inverse_state = match inversion {
+            None => InverseState::Stale,
+            Some(Inversion::Truncated { .. }) => InverseState::Truncated,
+            Some(_) => InverseState::Exact,
+        };
+        self.inverse_state != InverseState::Stale
     }
 
     fn apply_step(&mut self, state: &RobotState, scale: f64) {
@@ -811,7 +961,7 @@ impl Solver {
         self.step *= step_scale;
         let denominator = self.step.dot(&self.h_times_y);
         if denominator.abs() < 1e-30 {
-            self.inverse_valid = false;
+            self.inverse_state = InverseState::Stale;
             return;
         }
         self.inverse.tr_mul_to(&self.step, &mut self.s_times_h);
@@ -846,7 +996,7 @@ impl Solver {
             }
             iterations += 1;
             stats.iterations += 1;
-            let fresh = !self.inverse_valid;
+            let fresh = self.inverse_state == InverseState::Stale;
             let invertible = if fresh {
                 stats.jacobian_builds += 1;
                 self.build_inverse(state)
@@ -863,11 +1013,12 @@ impl Solver {
                 }
                 accepted = self.line_search(state, norm, if fresh { 3 } else { 1 }, square);
             }
-            if fresh && self.coarse_jacobian && !accepted.is_some_and(|(_, t)| t <= 0.5 * norm) {
+            let coarse = self.jacobian_grid == Grid::Coarse;
+            if fresh && coarse && !accepted.is_some_and(|(_, t)| t <= 0.5 * norm) {
                 // The coarse derivative is not good enough here (e.g. an ill-conditioned
                 // system): the model's grid from now on in this solve, retry this step.
-                self.use_coarse_jacobian = false;
-                self.inverse_valid = false;
+                self.grid_policy = GridPolicy::ModelOnly;
+                self.inverse_state = InverseState::Stale;
                 if accepted.is_none() {
                     continue;
                 }
@@ -884,8 +1035,9 @@ impl Solver {
                     }
                     // A truncated (rank-deficient) inverse is not Broyden-updated: the
                     // update would mix the free directions back in.
-                    if damped || self.inverse_truncated || (!fresh && trial_norm > 0.5 * norm) {
-                        self.inverse_valid = false;
+                    let truncated = self.inverse_state == InverseState::Truncated;
+                    if damped || truncated || (!fresh && trial_norm > 0.5 * norm) {
+                        self.inverse_state = InverseState::Stale;
                     }
                     std::mem::swap(&mut self.tips, &mut self.trial_tips);
                     std::mem::swap(&mut self.residual, &mut self.trial_residual);
@@ -897,7 +1049,7 @@ impl Solver {
                 None if fresh && invertible && !square && self.step.amax() < 1e-6 => return Ok(()),
                 None if fresh && invertible => return Err(FailureKind::Stalled),
                 None if fresh => return Err(FailureKind::Singular),
-                None => self.inverse_valid = false,
+                None => self.inverse_state = InverseState::Stale,
             }
         }
     }
