@@ -7,6 +7,8 @@
 //! - [`pose`]: the kinetostatic analysis at one solved pose: the sub-blocks `J_p`, `J_r`,
 //!   `C_f`, `W_f` with their indices and ellipsoids, the force-application table (Sec. 4.5,
 //!   Table 4.2), the output stiffness and the force capacity;
+//! - [`sensing`]: how well each force-sensing formulation knows the tip wrench at a pose,
+//!   from the uncertainty of what it measures (Sec. 5.1, eq. 5.1-5.3);
 //! - [`design`]: the non-dimensional compliance study of Sec. 4.4 (`Pi_3 = C_xx EI / L^3`
 //!   over angular offset and aspect ratio) and a least-squares surrogate of it.
 //!
@@ -16,3 +18,4 @@
 pub mod design;
 pub mod indices;
 pub mod pose;
+pub mod sensing;

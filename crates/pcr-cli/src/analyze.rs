@@ -10,6 +10,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use pcr_analysis::pose::{analyze, Block, BlockAnalysis, PoseAnalysis};
+use pcr_analysis::sensing::{wrench_bounds, InputRanges, WrenchBound};
 use pcr_model::MatrixWorkspace;
 use plotters::prelude::*;
 use serde::Serialize;
@@ -52,6 +53,50 @@ pub struct AnalyzeArgs {
     /// Write the ellipsoid figure `ellipsoids.svg` into this directory.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The inputs' uncertainties for the force-sensing bounds.
+    #[command(flatten)]
+    pub sensing: SensingArgs,
+}
+
+/// The 95 % ranges of what the force-sensing formulations measure (seed Sec. 5.1).
+#[derive(Debug, clap::Args)]
+pub struct SensingArgs {
+    /// Actuator force measurement, N.
+    #[arg(long, default_value_t = 0.1)]
+    pub tau_range_n: f64,
+    /// Actuator position, mm.
+    #[arg(long, default_value_t = 0.5)]
+    pub q_range_mm: f64,
+    /// End-effector position (a tracker), mm.
+    #[arg(long, default_value_t = 0.2)]
+    pub pose_range_mm: f64,
+    /// End-effector orientation (a tracker), deg (0.2 mrad by default).
+    #[arg(long, default_value_t = 0.2e-3_f64.to_degrees())]
+    pub angle_range_deg: f64,
+}
+
+impl SensingArgs {
+    /// The ranges in SI; each must be finite and positive.
+    fn ranges(&self) -> Result<InputRanges, CliError> {
+        for (flag, value) in [
+            ("--tau-range-n", self.tau_range_n),
+            ("--q-range-mm", self.q_range_mm),
+            ("--pose-range-mm", self.pose_range_mm),
+            ("--angle-range-deg", self.angle_range_deg),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(CliError::Usage(format!(
+                    "{flag} {value}: a range must be a positive number"
+                )));
+            }
+        }
+        Ok(InputRanges {
+            tau_n: self.tau_range_n,
+            q_m: self.q_range_mm * 1e-3,
+            position_m: self.pose_range_mm * 1e-3,
+            angle_rad: self.angle_range_deg.to_radians(),
+        })
+    }
 }
 
 /// What `pcr analyze --json` prints.
@@ -61,6 +106,8 @@ struct AnalyzeReport<'a> {
     solve: &'a Report,
     /// The analysis; `null` when the solve failed or `C_f` is singular.
     analysis: Option<&'a PoseAnalysis>,
+    /// The 95 % wrench error range of each sensing formulation (Sec. 5.1).
+    sensing: &'a [WrenchBound],
     /// Figures written (`--out`).
     figures: Vec<String>,
 }
@@ -69,15 +116,16 @@ struct AnalyzeReport<'a> {
 pub fn run(args: &AnalyzeArgs) -> Result<Outcome, CliError> {
     let config = load_config(&args.config, &args.set)?;
     let mut session = Session::new(config.robot.params.clone(), strain_limit_of(&config))?;
+    let ranges = args.sensing.ranges()?;
     if let Some(batch) = &args.batch {
-        return run_batch(args, &config.robot.name, &mut session, batch);
+        return run_batch(args, &config.robot.name, &mut session, &ranges, batch);
     }
     let request = Request::from_edge_units(args.q_mm.as_deref(), args.pose.as_deref(), None, None)
         .map_err(|e| CliError::Usage(e.for_flags()))?;
-    let (report, analysis) =
-        analyze_request(&mut session, &request).map_err(|e| CliError::Usage(e.for_flags()))?;
+    let pose = analyze_request(&mut session, &request, &ranges)
+        .map_err(|e| CliError::Usage(e.for_flags()))?;
     let mut figures = Vec::new();
-    if let (Some(dir), Some(analysis)) = (&args.out, &analysis) {
+    if let (Some(dir), Some(analysis)) = (&args.out, &pose.analysis) {
         std::fs::create_dir_all(dir)?;
         let path = dir.join("ellipsoids.svg");
         plot_ellipsoids(&path, &config.robot.name, &request_label(args), analysis)?;
@@ -85,46 +133,63 @@ pub fn run(args: &AnalyzeArgs) -> Result<Outcome, CliError> {
     }
     let mut out = std::io::stdout().lock();
     match args.json {
-        true => writeln!(out, "{}", to_json(&report, analysis.as_ref(), figures))?,
-        false => print_analysis(&mut out, &config.robot.name, &report, analysis.as_ref())?,
+        true => writeln!(out, "{}", to_json(&pose, figures))?,
+        false => print_analysis(&mut out, &config.robot.name, &pose, &ranges)?,
     }
-    Ok(analysis_outcome(&report, analysis.as_ref()))
+    Ok(pose.outcome())
 }
 
-/// Solves `request` and analyses the solution; `None` when the solve failed or `C_f` is
-/// singular.
+/// A solved and analysed pose.
+struct PoseResult {
+    /// The solve.
+    report: Report,
+    /// The analysis; `None` when the solve failed or `C_f` is singular.
+    analysis: Option<PoseAnalysis>,
+    /// The sensing bounds of Sec. 5.1 (empty when the solve failed).
+    sensing: Vec<WrenchBound>,
+}
+
+impl PoseResult {
+    fn outcome(&self) -> Outcome {
+        match self.analysis {
+            Some(_) => outcome_of(&self.report),
+            None => Outcome::Unsuccessful,
+        }
+    }
+}
+
+/// Solves `request` and analyses the solution, the sensing bounds from `ranges`.
 fn analyze_request(
     session: &mut Session,
     request: &Request,
-) -> Result<(Report, Option<PoseAnalysis>), crate::args::RequestError> {
+    ranges: &InputRanges,
+) -> Result<PoseResult, crate::args::RequestError> {
     let report = session.solve(request)?;
-    let analysis = match (report.converged, session.state()) {
+    let matrices = match (report.converged, session.state()) {
         (true, Some(state)) => MatrixWorkspace::new(session.robot().clone())
             .compute(state)
-            .and_then(|m| analyze(&m, &state.pose.rotation).ok()),
+            .map(|m| (m, state.pose.rotation)),
         _ => None,
     };
-    Ok((report, analysis))
+    Ok(PoseResult {
+        report,
+        analysis: matrices
+            .as_ref()
+            .and_then(|(m, rotation)| analyze(m, rotation).ok()),
+        sensing: matrices.map_or_else(Vec::new, |(m, _)| wrench_bounds(&m, ranges)),
+    })
 }
 
-fn analysis_outcome(report: &Report, analysis: Option<&PoseAnalysis>) -> Outcome {
-    match analysis {
-        Some(_) => outcome_of(report),
-        None => Outcome::Unsuccessful,
-    }
-}
-
-/// One pose of a `--batch`: its line, the solve and the analysis.
+/// One pose of a `--batch`: its line and its result.
 struct Analysed {
     line: usize,
-    report: Report,
-    analysis: Option<PoseAnalysis>,
+    pose: PoseResult,
 }
 
 impl Analysed {
     /// Its analysis's block `row`, if analysed.
     fn block(&self, row: usize) -> Option<&BlockAnalysis> {
-        self.analysis.as_ref().and_then(|a| a.blocks.get(row))
+        self.pose.analysis.as_ref().and_then(|a| a.blocks.get(row))
     }
 }
 
@@ -134,17 +199,14 @@ fn run_batch(
     args: &AnalyzeArgs,
     robot: &str,
     session: &mut Session,
+    ranges: &InputRanges,
     path: &Path,
 ) -> Result<Outcome, CliError> {
     let mut poses = Vec::new();
     crate::args::for_each_batch_line(path, |line, request| {
-        let (report, analysis) = analyze_request(session, &request)
+        let pose = analyze_request(session, &request, ranges)
             .map_err(|e| crate::args::batch_line_error(path, line, e.for_batch()))?;
-        poses.push(Analysed {
-            line,
-            report,
-            analysis,
-        });
+        poses.push(Analysed { line, pose });
         Ok(())
     })?;
     if poses.is_empty() {
@@ -161,29 +223,26 @@ fn run_batch(
         figures.push(figure.display().to_string());
     }
     let mut out = std::io::stdout().lock();
-    for pose in &poses {
+    for p in &poses {
         match args.json {
-            true => writeln!(
-                out,
-                "{}",
-                to_json(&pose.report, pose.analysis.as_ref(), figures.clone())
-            )?,
+            true => writeln!(out, "{}", to_json(&p.pose, figures.clone()))?,
             false => {
-                writeln!(out, "== {} line {}", path.display(), pose.line)?;
-                print_analysis(&mut out, robot, &pose.report, pose.analysis.as_ref())?;
+                writeln!(out, "== {} line {}", path.display(), p.line)?;
+                print_analysis(&mut out, robot, &p.pose, ranges)?;
             }
         }
     }
     Ok(poses
         .iter()
-        .map(|p| analysis_outcome(&p.report, p.analysis.as_ref()))
+        .map(|p| p.pose.outcome())
         .fold(Outcome::Success, Outcome::max))
 }
 
-fn to_json(report: &Report, analysis: Option<&PoseAnalysis>, figures: Vec<String>) -> String {
+fn to_json(pose: &PoseResult, figures: Vec<String>) -> String {
     let whole = AnalyzeReport {
-        solve: report,
-        analysis,
+        solve: &pose.report,
+        analysis: pose.analysis.as_ref(),
+        sensing: &pose.sensing,
         figures,
     };
     // Plain numbers and strings always serialise; NaN would become null.
@@ -300,14 +359,15 @@ fn display(block: Block) -> Display {
 fn print_analysis(
     out: &mut impl Write,
     robot: &str,
-    report: &Report,
-    analysis: Option<&PoseAnalysis>,
+    pose: &PoseResult,
+    ranges: &InputRanges,
 ) -> std::io::Result<()> {
-    print_human(out, robot, report)?;
-    if let Some(m) = &report.matrices {
+    print_human(out, robot, &pose.report)?;
+    if let Some(m) = &pose.report.matrices {
         print_matrices(out, m)?;
     }
-    let Some(analysis) = analysis else {
+    print_sensing(out, &pose.sensing, ranges)?;
+    let Some(analysis) = &pose.analysis else {
         return writeln!(out, "no analysis: the solve failed or C_f is singular");
     };
     writeln!(
@@ -350,6 +410,37 @@ fn print_analysis(
         c.max_direction[1],
         c.max_direction[2]
     )
+}
+
+/// The sensing bounds: one row per formulation, forces in N, moments in N mm.
+fn print_sensing(
+    out: &mut impl Write,
+    bounds: &[WrenchBound],
+    r: &InputRanges,
+) -> std::io::Result<()> {
+    if bounds.is_empty() {
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "force sensing (seed Sec. 5.1, eq. 5.1-5.3): 95 % wrench error ranges from tau {} N, \
+         q {} mm, pose {} mm / {:.4} deg",
+        r.tau_n,
+        r.q_m * 1e3,
+        r.position_m * 1e3,
+        r.angle_rad.to_degrees()
+    )?;
+    writeln!(
+        out,
+        "            Fx [N]     Fy [N]     Fz [N]   Mx [N mm]  My [N mm]  Mz [N mm]"
+    )?;
+    for b in bounds {
+        let cells: Vec<String> = (0..6)
+            .map(|k| format!("{:>10.4e}", b.range[k] * if k < 3 { 1.0 } else { 1e3 }))
+            .collect();
+        writeln!(out, "  {:<7} {}", b.sensing.symbol(), cells.join(" "))?;
+    }
+    Ok(())
 }
 
 fn print_matrices(out: &mut impl Write, m: &MatricesReport) -> std::io::Result<()> {
@@ -463,7 +554,7 @@ fn plot_ellipsoid_columns(path: &Path, robot: &str, poses: &[Analysed]) -> Resul
         .map_err(plot_error)?;
     let rows = poses
         .iter()
-        .filter_map(|p| p.analysis.as_ref().map(|a| a.blocks.len()))
+        .filter_map(|p| p.pose.analysis.as_ref().map(|a| a.blocks.len()))
         .max()
         .unwrap_or(0);
     let panels = root.split_evenly((rows.max(1), columns));

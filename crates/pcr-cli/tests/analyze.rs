@@ -210,6 +210,54 @@ fn a_bad_batch_line_or_an_empty_batch_exits_2_naming_file_and_line() {
 }
 
 #[test]
+fn the_sensing_bounds_of_each_formulation_follow_the_input_ranges() {
+    let bounds = |extra: &[&str]| {
+        let mut args = vec!["--config", "config/sensing-145.toml"];
+        args.extend_from_slice(extra);
+        let out = pcr(&[&["analyze", "--q-mm", "0,0,0,0,0,0", "--json"], &args[..]].concat());
+        assert_success(&out);
+        last_json_line(&out)["sensing"].as_array().unwrap().clone()
+    };
+    let default = bounds(&[]);
+    let names: Vec<&str> = default
+        .iter()
+        .map(|b| b["sensing"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["F_qtau", "F_gq", "F_gtau"]);
+    // Twice every range: twice every bound (the map is linear).
+    let doubled = bounds(&[
+        "--tau-range-n",
+        "0.2",
+        "--q-range-mm",
+        "1",
+        "--pose-range-mm",
+        "0.4",
+        "--angle-range-deg",
+        &(2.0 * 0.2e-3_f64.to_degrees()).to_string(),
+    ]);
+    for (a, b) in default.iter().zip(&doubled) {
+        let (a, b) = (
+            a["max_force_n"].as_f64().unwrap(),
+            b["max_force_n"].as_f64().unwrap(),
+        );
+        assert!((b - 2.0 * a).abs() < 1e-9 * b, "{a} {b}");
+    }
+    for bad in ["0", "-1", "NaN", "inf"] {
+        let flag = format!("--tau-range-n={bad}");
+        let out = pcr(&[
+            "analyze",
+            "--config",
+            "config/sensing-145.toml",
+            "--q-mm",
+            "0,0,0,0,0,0",
+            &flag,
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{bad}: {out:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--tau-range-n"));
+    }
+}
+
+#[test]
 fn design_study_on_a_small_grid_reports_the_fit_and_plots() {
     let dir = scratch("design-study");
     let out = pcr(&[
