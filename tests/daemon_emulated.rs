@@ -250,6 +250,56 @@ deadman = false
 "#;
 
 #[test]
+fn an_approximate_ik_model_drives_the_robot_and_the_gate_still_checks_the_cosserat_strain() {
+    // `[teleop] ik_model = "rigid_18"` (seed eq. 4.8): the leg lengths come from the rigid
+    // model, every step is still judged by the Cosserat forward solve of the gate.
+    let board = emulator(FaultOptions::default());
+    let mut session = prepared(script(), Some(timeline(MOVE_X)), None);
+    session.session.teleop.ik_model = pcr_teleop::settings::IkModel::Rigid18;
+    let mut collector = Collector {
+        emulator: Some(&board),
+        ..Collector::default()
+    };
+    let reason = run_session(
+        session,
+        board_port(&board),
+        &mut collector,
+        Duration::from_secs(40),
+    );
+    assert_eq!(reason, StopReason::ScriptFinished);
+    let ticks = &collector.ticks;
+    assert_every_setpoint_is_safe(ticks);
+    for t in ticks {
+        assert!(
+            !matches!(t.output.state, TeleopState::Fault(_)),
+            "tick {}: {:?}",
+            t.tick,
+            t.output.events
+        );
+    }
+    let home = ticks[0].output.target;
+    let x = ticks
+        .iter()
+        .map(|t| (home.inverse() * t.output.target).translation.x)
+        .fold(0.0, f64::max);
+    assert!(x > 3.0e-3, "moved {x} m along x");
+    // The rigid model answered: its solves carry their pose error against the Cosserat
+    // solution of the legs they chose (the default model's carry none), which grows with
+    // the distance from home (about 1.2 mm 4 mm out: docs/approximate-models.md).
+    let errors: Vec<f64> = ticks
+        .iter()
+        .filter_map(|t| t.output.search.as_ref()?.full_outcome.model_error)
+        .map(|e| e.position_m)
+        .collect();
+    assert!(!errors.is_empty(), "no step was solved by the rigid model");
+    assert!(errors.iter().all(|e| (0.0..2e-3).contains(e)), "{errors:?}");
+    assert!(
+        errors.iter().copied().fold(0.0, f64::max) > 5.0 * errors[0],
+        "{errors:?}"
+    );
+}
+
+#[test]
 fn driving_far_outside_the_workspace_never_sends_an_over_limit_setpoint_nor_winds_up() {
     let board = emulator(FaultOptions::default());
     let ticks = session_on(
