@@ -7,9 +7,16 @@
 //! and reports each leg's actuator force `tau_i = -n_iz(0)`. A positive force is a rod in
 //! compression, pushing back against the actuator's extension, which is the sign the
 //! plant's load input takes.
+//!
+//! [`ImperfectLoadCells`] puts a real load cell's errors on any such reading: white noise,
+//! a drifting zero, and the repeatability error the seed measured (Sec. 5.1.2: returning
+//! to the nominal configuration after eight other ones read 0.15 N from the mean on
+//! average).
 
 use nalgebra::{Isometry3, Vector6};
 use pcr_model::{Formulation, ParamError, Robot, RobotParams, RobotState, Solver, SolverOptions};
+use rand::{RngExt, SeedableRng};
+use rand_xorshift::XorShiftRng;
 
 use crate::board::LoadCells;
 
@@ -69,6 +76,133 @@ impl LoadCells for KinetostaticLoadCells {
     }
 }
 
+/// A load cell's errors, each a 95 % figure in newtons (as the seed states its sensors').
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorErrors {
+    /// White noise on every reading: its 95 % range (three standard deviations), N.
+    pub noise_n: f64,
+    /// Each cell's zero drifts at a rate drawn once in `-drift..=drift`, N per minute.
+    pub drift_n_per_min: f64,
+    /// Repeatability: a fresh offset each time the rod has moved [`REVISIT_M`] from where
+    /// the last one was drawn, of this mean absolute value, N.
+    pub repeatability_n: f64,
+}
+
+impl SensorErrors {
+    /// A perfect load cell.
+    pub const NONE: SensorErrors = SensorErrors {
+        noise_n: 0.0,
+        drift_n_per_min: 0.0,
+        repeatability_n: 0.0,
+    };
+
+    /// The seed's figures: 0.1 N of noise (the range its Sec. 5.1 takes for `tau`), 0.15 N
+    /// of repeatability (Sec. 5.1.2), no drift (its readings were zeroed before each set).
+    pub const SEED: SensorErrors = SensorErrors {
+        noise_n: 0.1,
+        drift_n_per_min: 0.0,
+        repeatability_n: 0.15,
+    };
+
+    /// Each figure finite and not negative, or the name of the one that is not.
+    pub fn validate(&self) -> Result<(), &'static str> {
+        let figures = [
+            ("noise", self.noise_n),
+            ("drift", self.drift_n_per_min),
+            ("repeatability", self.repeatability_n),
+        ];
+        match figures.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            Some((name, _)) => Err(name),
+            None => Ok(()),
+        }
+    }
+}
+
+/// How far a rod moves before its load cell reads a fresh repeatability offset, m: a
+/// configuration revisited after a move of the actuators reads differently.
+pub const REVISIT_M: f64 = 1e-4;
+
+/// Load cells `C` read with [`SensorErrors`], seeded so a run replays.
+#[derive(Debug)]
+pub struct ImperfectLoadCells<C> {
+    cells: C,
+    errors: SensorErrors,
+    rng: XorShiftRng,
+    /// Samples taken, and the time between them, s.
+    samples: u64,
+    period_s: f64,
+    /// Per cell: drift rate (N/s), repeatability offset (N), where it was drawn (m).
+    drift_n_per_s: Vec<f64>,
+    offset_n: Vec<f64>,
+    drawn_at_m: Vec<Option<f64>>,
+}
+
+impl<C: LoadCells> ImperfectLoadCells<C> {
+    /// `cells` read every `period_s` with `errors`, the randomness from `seed`.
+    pub fn new(cells: C, errors: SensorErrors, period_s: f64, seed: u64) -> Self {
+        Self {
+            cells,
+            errors,
+            rng: XorShiftRng::seed_from_u64(seed),
+            samples: 0,
+            period_s,
+            drift_n_per_s: Vec::new(),
+            offset_n: Vec::new(),
+            drawn_at_m: Vec::new(),
+        }
+    }
+
+    /// A standard normal draw (Box-Muller).
+    fn gaussian(&mut self) -> f64 {
+        let u: f64 = 1.0 - self.rng.random::<f64>(); // (0, 1]: ln is finite
+        let v: f64 = self.rng.random();
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+
+    /// Draws the per-cell drift rates the first time `n` cells are read.
+    fn grow_to(&mut self, n: usize) {
+        while self.drift_n_per_s.len() < n {
+            let rate = (2.0 * self.rng.random::<f64>() - 1.0) * self.errors.drift_n_per_min / 60.0;
+            self.drift_n_per_s.push(rate);
+            self.offset_n.push(0.0);
+            self.drawn_at_m.push(None);
+        }
+    }
+
+    /// Cell `i`'s repeatability offset at rod position `position_m`, redrawn after a move.
+    fn offset(&mut self, i: usize, position_m: f64) -> f64 {
+        let moved = self.drawn_at_m[i].is_none_or(|at| (position_m - at).abs() >= REVISIT_M);
+        if moved {
+            // A normal offset whose mean absolute value is `repeatability_n`.
+            let sigma = self.errors.repeatability_n * (std::f64::consts::PI / 2.0).sqrt();
+            self.offset_n[i] = sigma * self.gaussian();
+            self.drawn_at_m[i] = Some(position_m);
+        }
+        self.offset_n[i]
+    }
+}
+
+impl<C: LoadCells> LoadCells for ImperfectLoadCells<C> {
+    /// The true forces of `C` plus noise, drift and the repeatability offset; a cell with
+    /// no reading stays without one.
+    fn forces_n(&mut self, positions_m: &[f64]) -> Vec<Option<f64>> {
+        let truth = self.cells.forces_n(positions_m);
+        self.grow_to(truth.len());
+        let elapsed_s = self.samples as f64 * self.period_s;
+        self.samples += 1;
+        let noise_sigma = self.errors.noise_n / 3.0;
+        (0..truth.len())
+            .map(|i| {
+                let force = truth[i]?;
+                let position = positions_m.get(i).copied().unwrap_or(0.0);
+                let offset = self.offset(i, position);
+                let noise = noise_sigma * self.gaussian();
+                Some(force + offset + self.drift_n_per_s[i] * elapsed_s + noise)
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -120,6 +254,91 @@ mod tests {
             let force = force.expect("converged at home");
             assert!((force - weight_n / 3.0).abs() < 1e-9, "{force}");
         }
+    }
+
+    /// Readings of `errors` on a constant 1 N cell, the rod at `position(k)` for sample k.
+    fn readings(errors: SensorErrors, samples: usize, position: impl Fn(usize) -> f64) -> Vec<f64> {
+        let truth = |_: &[f64]| vec![Some(1.0), None];
+        let mut cells = ImperfectLoadCells::new(truth, errors, 0.01, 7);
+        (0..samples)
+            .map(|k| {
+                let forces = cells.forces_n(&[position(k), 0.0]);
+                assert_eq!(forces[1], None, "no cell, no reading");
+                forces[0].unwrap_or(f64::NAN)
+            })
+            .collect()
+    }
+
+    fn mean(v: &[f64]) -> f64 {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+
+    #[test]
+    fn noise_has_its_stated_range_and_no_bias() {
+        let errors = SensorErrors {
+            noise_n: 0.3,
+            ..SensorErrors::NONE
+        };
+        let r = readings(errors, 20_000, |_| 0.005);
+        let sd = (r.iter().map(|x| (x - 1.0).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
+        assert!((sd - 0.1).abs() < 0.005, "3 sd = 0.3 N: sd {sd}");
+        assert!((mean(&r) - 1.0).abs() < 0.005, "{}", mean(&r));
+        assert_eq!(readings(SensorErrors::NONE, 10, |_| 0.005), vec![1.0; 10]);
+    }
+
+    #[test]
+    fn a_revisited_configuration_reads_the_repeatability_from_the_mean() {
+        let errors = SensorErrors {
+            repeatability_n: 0.15,
+            ..SensorErrors::NONE
+        };
+        // 4000 visits of 10 samples: home, then 1 mm away, alternately.
+        let r = readings(errors, 80_000, |k| {
+            if (k / 10) % 2 == 0 {
+                0.005
+            } else {
+                0.006
+            }
+        });
+        let at_home: Vec<f64> = r
+            .chunks(10)
+            .step_by(2)
+            .map(|visit| {
+                assert!(
+                    visit.iter().all(|x| *x == visit[0]),
+                    "steady within a visit"
+                );
+                visit[0]
+            })
+            .collect();
+        let m = mean(&at_home);
+        let deviation = mean(&at_home.iter().map(|x| (x - m).abs()).collect::<Vec<_>>());
+        assert!((deviation - 0.15).abs() < 0.01, "{deviation}");
+        // A still rod keeps its offset.
+        let still = readings(errors, 50, |_| 0.005);
+        assert!(still.iter().all(|x| *x == still[0]));
+    }
+
+    #[test]
+    fn the_zero_drifts_at_most_at_its_rate() {
+        let errors = SensorErrors {
+            drift_n_per_min: 0.6,
+            ..SensorErrors::NONE
+        };
+        // 60 s of samples at 100 Hz: at most 0.6 N away, and moving steadily.
+        let r = readings(errors, 6001, |_| 0.005);
+        let drifted = r[6000] - r[0];
+        assert!(drifted.abs() <= 0.6 + 1e-9 && drifted != 0.0, "{drifted}");
+        assert!((r[3000] - r[0] - drifted / 2.0).abs() < 1e-9, "linear");
+        assert_eq!(
+            SensorErrors {
+                noise_n: f64::NAN,
+                ..SensorErrors::NONE
+            }
+            .validate(),
+            Err("noise")
+        );
+        assert_eq!(SensorErrors::SEED.validate(), Ok(()));
     }
 
     #[test]

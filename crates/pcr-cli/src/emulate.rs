@@ -11,8 +11,9 @@ use std::time::Duration;
 
 use nalgebra::Vector6;
 use pcr_board::{
-    BoardOptions, Emulator, EmulatorOptions, FaultOptions, KinetostaticLoadCells, LineFaults,
-    LoadCells, Pacing, PlantConfig, RunReport, SimavrBoard, SimavrOptions, SlowActuator,
+    BoardOptions, Emulator, EmulatorOptions, FaultOptions, ImperfectLoadCells,
+    KinetostaticLoadCells, LineFaults, LoadCells, Pacing, PlantConfig, RunReport, SensorErrors,
+    SimavrBoard, SimavrOptions, SlowActuator,
 };
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
@@ -47,6 +48,17 @@ pub struct EmulateArgs {
         conflicts_with = "simavr"
     )]
     pub tip_wrench: Option<Vec<f64>>,
+    /// With `--tip-wrench`: the load cells' white noise, its 95 % range (3 standard
+    /// deviations), N.
+    #[arg(long, default_value_t = SensorErrors::SEED.noise_n, requires = "tip_wrench")]
+    pub load_cell_noise_n: f64,
+    /// With `--tip-wrench`: the load cells' repeatability, the mean deviation of a
+    /// configuration's reading when it is revisited, N (the seed's 0.15 N).
+    #[arg(long, default_value_t = SensorErrors::SEED.repeatability_n, requires = "tip_wrench")]
+    pub load_cell_repeatability_n: f64,
+    /// With `--tip-wrench`: each load cell's zero drifts at a rate drawn within this, N/min.
+    #[arg(long, default_value_t = SensorErrors::SEED.drift_n_per_min, requires = "tip_wrench")]
+    pub load_cell_drift_n_per_min: f64,
     /// Probability (0..=1) that a byte is dropped, in each direction.
     #[arg(long, default_value_t = 0.0, value_parser = parse_rate, allow_hyphen_values = true, conflicts_with = "simavr")]
     pub drop_rate: f64,
@@ -113,6 +125,9 @@ fn parse_slow(text: &str) -> Result<SlowActuator, String> {
     })
 }
 
+/// Time between load-cell readings, s.
+const LOAD_CELL_PERIOD_S: f64 = 0.01;
+
 /// Signals that stop `pcr emulate` cleanly (what a shell, a CI runner or a test
 /// harness sends).
 const STOP_SIGNALS: [i32; 3] = [SIGTERM, SIGINT, SIGHUP];
@@ -151,7 +166,7 @@ fn serve_native(
             plant,
             baud: config.session.as_ref().map_or(115_200, |s| s.link.baud),
             faults: faults_of(args),
-            load_cell_period_s: 0.01,
+            load_cell_period_s: LOAD_CELL_PERIOD_S,
         },
         link: args.link.clone(),
         pacing: Pacing::WallClock,
@@ -267,7 +282,20 @@ fn load_cells_of(
             wrench.len()
         ))
     })?;
+    let errors = SensorErrors {
+        noise_n: args.load_cell_noise_n,
+        drift_n_per_min: args.load_cell_drift_n_per_min,
+        repeatability_n: args.load_cell_repeatability_n,
+    };
+    errors.validate().map_err(|figure| {
+        CliError::Usage(format!(
+            "--load-cell-{figure}: must be a finite number >= 0 (noise {}, drift {}, \
+             repeatability {})",
+            errors.noise_n, errors.drift_n_per_min, errors.repeatability_n
+        ))
+    })?;
     let cells = KinetostaticLoadCells::new(config.robot.params.clone(), Vector6::from(wrench))
         .map_err(usage)?;
-    Ok(Some(Box::new(cells)))
+    let imperfect = ImperfectLoadCells::new(cells, errors, LOAD_CELL_PERIOD_S, args.fault_seed);
+    Ok(Some(Box::new(imperfect)))
 }

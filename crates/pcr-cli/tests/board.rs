@@ -104,6 +104,10 @@ fn load_cells_are_reported_in_newtons() {
         "config/gripper-pcr.toml",
         "--tip-wrench",
         "0,0,-3,0,0,0",
+        "--load-cell-noise-n",
+        "0",
+        "--load-cell-repeatability-n",
+        "0",
     ]);
     let report = probe_json(&emulator.link);
     let forces = report["telemetry"]["forces_n"].as_array().unwrap();

@@ -39,6 +39,10 @@ fn load_cells_report_the_forces_of_the_tip_wrench() {
         "config/gripper-pcr.toml",
         "--tip-wrench",
         "0,0,-3,0,0,0",
+        "--load-cell-noise-n",
+        "0",
+        "--load-cell-repeatability-n",
+        "0",
     ]);
     let (mut link, _) = BoardLink::open(&emulator.link, &quick()).expect("READY");
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -58,6 +62,75 @@ fn load_cells_report_the_forces_of_the_tip_wrench() {
     assert!(forces.len() >= 6, "{forces:?}");
     for force_mn in &forces[..6] {
         assert!((f64::from(*force_mn) - 500.0).abs() <= 2.0, "{forces:?}");
+    }
+}
+
+#[test]
+fn load_cells_read_with_the_seeds_noise_by_default() {
+    // 0.1 N of noise (95 %, so a standard deviation of 1/30 N) and the 0.15 N
+    // repeatability offset: readings scatter about 0.5 N each, none exactly on it.
+    let emulator = Emulator::start(&[
+        "--config",
+        "config/gripper-pcr.toml",
+        "--tip-wrench",
+        "0,0,-3,0,0,0",
+    ]);
+    let (mut link, _) = BoardLink::open(&emulator.link, &quick()).expect("READY");
+    let deadline = Instant::now() + Duration::from_secs(3);
+    let mut samples: Vec<Vec<i16>> = Vec::new();
+    while Instant::now() < deadline && samples.len() < 20 {
+        if let Some(frame) = link.recv(Duration::from_millis(200)).unwrap() {
+            if let Message::Telemetry(t) = frame.message {
+                if t.force_mn.len() >= 6 {
+                    samples.push(t.force_mn[..6].to_vec());
+                }
+            }
+        }
+    }
+    assert!(samples.len() >= 10, "{} samples", samples.len());
+    for cell in 0..6 {
+        let readings: Vec<f64> = samples.iter().map(|s| f64::from(s[cell]) * 1e-3).collect();
+        let mean = readings.iter().sum::<f64>() / readings.len() as f64;
+        let sd = (readings.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / readings.len() as f64)
+            .sqrt();
+        assert!(
+            (0.01..0.08).contains(&sd),
+            "cell {cell}: sd {sd} N of {readings:?}"
+        );
+        assert!((mean - 0.5).abs() < 0.6, "cell {cell}: mean {mean} N");
+    }
+}
+
+#[test]
+fn load_cell_errors_that_are_not_numbers_exit_2_naming_the_flag() {
+    for (flag, value) in [
+        ("--load-cell-noise-n", "NaN"),
+        ("--load-cell-repeatability-n", "-0.1"),
+        ("--load-cell-drift-n-per-min", "inf"),
+    ] {
+        let setting = format!("{flag}={value}");
+        let out = Command::new(env!("CARGO_BIN_EXE_pcr"))
+            .args([
+                "emulate",
+                "--config",
+                "config/gripper-pcr.toml",
+                "--tip-wrench",
+                "0,0,-3,0,0,0",
+                &setting,
+            ])
+            .current_dir(repo())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{setting}: {out:?}");
+        let name = flag
+            .trim_start_matches("--load-cell-")
+            .split('-')
+            .next()
+            .unwrap();
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(name),
+            "{out:?}"
+        );
     }
 }
 
