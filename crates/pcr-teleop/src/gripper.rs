@@ -227,31 +227,32 @@ impl JawLimits {
 pub const JAW_MEASUREMENT_TOLERANCE_RAD: f64 = std::f64::consts::PI / 180.0;
 
 impl JawLimits {
-    /// Measured jaw angles as the jaws to command: within [`JAW_MEASUREMENT_TOLERANCE_RAD`]
-    /// of the limits (twice that for the gap, a sum of two angles) they are moved onto
-    /// the limits; further outside, the first limit they violate.
+    /// Measured jaw angles as the jaws to command. Within [`JAW_MEASUREMENT_TOLERANCE_RAD`]
+    /// of its range a jaw is moved onto it; further outside, the range is the error.
+    /// Within twice that (a sum of two angles) of the minimum gap the jaws are moved onto
+    /// the gap; further inside it they are taken as measured: they stand there (a stall
+    /// that dragged a cable, a jaw pushed by tissue), moving them at start-up would be
+    /// motion nobody commanded, and refusing would lock the robot out for good.
+    /// [`next_jaw_angles`] then lets the gap only grow until it is reached.
     pub fn settle_measured(&self, jaw_rad: &[f64; 2]) -> Result<[f64; 2], (usize, JawLimit)> {
         let tol = JAW_MEASUREMENT_TOLERANCE_RAD;
-        let widened = JawLimits {
+        let ranges_only = JawLimits {
             range_rad: self.range_rad.map(|[min, max]| [min - tol, max + tol]),
-            min_gap_rad: self.min_gap_rad - 2.0 * tol,
+            min_gap_rad: f64::NEG_INFINITY,
             ..*self
         };
-        if let Some(violation) = widened.violation(jaw_rad) {
+        if let Some(violation) = ranges_only.violation(jaw_rad) {
             return Err(violation);
         }
         let clamp = |j: usize, a: f64| a.clamp(self.range_rad[j][0], self.range_rad[j][1]);
         let mut settled = [clamp(0, jaw_rad[0]), clamp(1, jaw_rad[1])];
         let deficit = self.min_gap_rad - (settled[0] + settled[1]);
-        if deficit > 0.0 {
+        if deficit > 0.0 && deficit <= 2.0 * tol {
             settled[0] = clamp(0, settled[0] + deficit / 2.0);
             let left = self.min_gap_rad - (settled[0] + settled[1]);
             settled[1] = clamp(1, settled[1] + left.max(0.0));
         }
-        match self.violation(&settled) {
-            Some(violation) => Err(violation),
-            None => Ok(settled),
-        }
+        Ok(settled)
     }
 }
 
@@ -270,7 +271,10 @@ pub enum JawLimit {
 /// Commands are followed at no more than the rate limit, inside each jaw's range and
 /// the minimum gap. Jaw 1 is limited against jaw 2's previous angle, then jaw 2 against
 /// jaw 1's new one, so from any `previous` inside the limits the result is inside them
-/// too. The second value says, per jaw, which limit (if any) cut its command.
+/// too. From `previous` jaws closer than the minimum gap (seeded there, see
+/// [`JawLimits::settle_measured`]) the gap never shrinks: their sum is the floor until
+/// it reaches the minimum gap. The second value says, per jaw, which limit (if any) cut
+/// its command.
 pub fn next_jaw_angles(
     limits: &JawLimits,
     previous: [f64; 2],
@@ -291,8 +295,9 @@ pub fn next_jaw_angles(
         };
         wanted.clamp(previous[jaw] - step, previous[jaw] + step)
     };
-    let (first, first_limit) = limit_one(limits, 0, desired(0), limits.min_gap_rad - previous[1]);
-    let (second, second_limit) = limit_one(limits, 1, desired(1), limits.min_gap_rad - first);
+    let gap = limits.min_gap_rad.min(previous[0] + previous[1]);
+    let (first, first_limit) = limit_one(limits, 0, desired(0), gap - previous[1]);
+    let (second, second_limit) = limit_one(limits, 1, desired(1), gap - first);
     ([first, second], [first_limit, second_limit])
 }
 
@@ -420,15 +425,52 @@ mod tests {
             limits.settle_measured(&[1.5 + 0.5 * tol, 0.0]),
             Ok([1.5, 0.0])
         );
+        // Further inside the gap: taken as measured, not moved.
         assert_eq!(
             limits.settle_measured(&[-1.1 * tol, -1.1 * tol]),
-            Err((0, JawLimit::Gap))
+            Ok([-1.1 * tol, -1.1 * tol])
         );
         assert_eq!(
             limits.settle_measured(&[1.5 + 1.1 * tol, 0.0]),
             Err((0, JawLimit::Range))
         );
         assert!(limits.settle_measured(&[f64::NAN, 0.0]).is_err());
+    }
+
+    #[test]
+    fn jaws_inside_the_gap_may_only_open_until_it_is_reached() {
+        let limits = JawLimits {
+            range_rad: [[-0.5, 1.5]; 2],
+            min_gap_rad: 0.0,
+            max_rate_rad_s: 1.0,
+        };
+        let inside = [-0.1, -0.05];
+        // Holding stays; closing either jaw is cut at the present sum; nothing jumps.
+        let (held, _) = next_jaw_angles(&limits, inside, [JawCommand::Hold; 2], 0.01);
+        assert_eq!(held, inside);
+        let close = [JawCommand::Rate(-1.0), JawCommand::Rate(-1.0)];
+        let (closed, cut) = next_jaw_angles(&limits, inside, close, 0.01);
+        assert!(
+            closed[0] + closed[1] >= inside[0] + inside[1] - 1e-15,
+            "{closed:?}"
+        );
+        assert_eq!(cut, [Some(JawLimit::Gap), Some(JawLimit::Gap)]);
+        // Opening is followed at the rate limit, and the floor rises with it to the gap.
+        let open = [JawCommand::Rate(1.0), JawCommand::Rate(1.0)];
+        let mut jaws = inside;
+        for _ in 0..20 {
+            let sum = jaws[0] + jaws[1];
+            let (next, _) = next_jaw_angles(&limits, jaws, open, 0.01);
+            assert!(next[0] + next[1] > sum);
+            jaws = next;
+        }
+        assert!(limits.violation(&jaws).is_none(), "{jaws:?}");
+        let (after, cut) = next_jaw_angles(&limits, jaws, close, 1.0);
+        assert!(
+            after[0] + after[1] >= -1e-12,
+            "back at the gap, never inside: {after:?}"
+        );
+        assert!(cut.contains(&Some(JawLimit::Gap)));
     }
 
     #[test]

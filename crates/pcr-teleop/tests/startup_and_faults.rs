@@ -10,7 +10,7 @@ use common::{clear, drive, home, Bench, NeverConverges, StewartGough};
 use nalgebra::{Isometry3, Vector3};
 use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
-use pcr_teleop::input::OperatorCommand;
+use pcr_teleop::input::{JawCommand, OperatorCommand};
 use pcr_teleop::teleop::{Event, FaultReason, TeleopState};
 use pcr_teleop::BoardCommand;
 
@@ -282,10 +282,11 @@ fn the_move_home_runs_at_the_jog_speed_only_while_held_with_the_deadman() {
 }
 
 /// Jaws parked on their minimum gap read a hair inside it: the start seeds them onto
-/// the gap instead of refusing every tick (the soak's start-up lock-out); jaws
-/// further inside are still refused.
+/// the gap instead of refusing every tick (the soak's start-up lock-out). Jaws further
+/// inside (a stalled leg's cable dragged them there, in the session-7 soak) seed where
+/// they stand, and from there the gap may only grow: closing is cut, opening is followed.
 #[test]
-fn jaws_measured_a_hair_inside_their_gap_seed_onto_it_and_further_inside_are_refused() {
+fn jaws_measured_inside_their_gap_seed_where_they_stand_and_may_only_open() {
     let map = common::gripper().cable_map();
     let limits = common::gripper().jaw_limits();
     let hair = 0.3 * pcr_teleop::gripper::JAW_MEASUREMENT_TOLERANCE_RAD;
@@ -300,14 +301,33 @@ fn jaws_measured_a_hair_inside_their_gap_seed_onto_it_and_further_inside_are_ref
     assert!(limits.violation(&jaws).is_none(), "{jaws:?}");
 
     let mut far = Bench::new(StewartGough::new());
-    let squeezed = limits.min_gap_rad / 2.0 - 4.0 * hair;
+    let squeezed = limits.min_gap_rad / 2.0 - 10.0 * hair;
     far.plant_cables_m = map.cables(&far.plant_legs_m, &[squeezed, squeezed]);
     far.link = LinkStatus::Up;
     far.session = 1;
     let out = far.tick(OperatorCommand::stop());
-    assert_eq!(out.state, TeleopState::Starting);
-    assert!(out
-        .events
-        .iter()
-        .any(|e| matches!(e, Event::StartRefused(Rejection::JawOutside { .. }))));
+    assert!(out.events.contains(&Event::Seeded), "{:?}", out.events);
+    let seeded = far.core.jaw_angles();
+    assert_relative_eq!(seeded[0], squeezed, epsilon = 1e-9);
+    assert_relative_eq!(seeded[1], squeezed, epsilon = 1e-9);
+    let gap = |b: &Bench<StewartGough>| b.core.jaw_angles().iter().sum::<f64>();
+    let start = gap(&far);
+    let close = [JawCommand::Rate(-1.0), JawCommand::Rate(-1.0)];
+    for _ in 0..10 {
+        far.tick(common::jaws(close));
+        assert!(
+            gap(&far) >= start - 1e-12,
+            "closed further: {:?}",
+            far.core.jaw_angles()
+        );
+    }
+    let open = [JawCommand::Rate(1.0), JawCommand::Rate(1.0)];
+    for _ in 0..10 {
+        far.tick(common::jaws(open));
+    }
+    assert!(
+        gap(&far) > start + 0.1,
+        "opened: {:?}",
+        far.core.jaw_angles()
+    );
 }
