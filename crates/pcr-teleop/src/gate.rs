@@ -71,6 +71,11 @@ pub struct StepReference {
     /// started there) can be driven back, never further out. Infinite at start-up: any
     /// stable configuration may be taken as the commanded one.
     pub compliance_m_per_n: f64,
+    /// The largest tube strain of the pose the step starts from: beyond the strain limit a
+    /// candidate passes when its largest strain is lower than this, so a robot that stands
+    /// over the limit (a jammed leg left it there, measured after a fault) can be driven
+    /// back, never further out. Infinite at start-up: the measured robot is where it is.
+    pub max_strain: f64,
 }
 
 impl Limits {
@@ -193,7 +198,11 @@ pub fn check_solution(
     if !numbers.into_iter().all(|v| v.is_finite()) {
         return Err(Rejection::NonFinite);
     }
-    if let Some((tube, strain)) = first(&outcome.max_strain, |s| s > limits.strain_limit) {
+    // Beyond the limit only a lower worst strain passes (NaN was refused above).
+    let worst = outcome.worst_strain();
+    if worst > limits.strain_limit && worst >= reference.max_strain {
+        let (tube, strain) =
+            first(&outcome.max_strain, |s| s > limits.strain_limit).unwrap_or((0, worst));
         return Err(Rejection::StrainLimit { tube, strain });
     }
     // Written so that NaN fails too; beyond the margin only a finite improvement passes.
@@ -274,6 +283,7 @@ mod tests {
             commanded: at(legs_m, cables_m),
             measured: at(legs_m, cables_m),
             compliance_m_per_n: 0.0005,
+            max_strain: 0.01,
         }
     }
 
@@ -320,6 +330,39 @@ mod tests {
         assert_eq!(check(&o, &reference), Ok(()));
         o.compliance_m_per_n = f64::INFINITY;
         assert!(check(&o, &reference).is_err(), "an unstable one does not");
+    }
+
+    #[test]
+    fn beyond_the_strain_limit_a_step_back_passes_and_a_step_further_out_does_not() {
+        let limit = limits().strain_limit;
+        let mut reference = from([0.0; LEGS], [0.0; CABLES]);
+        let check =
+            |o: &IkOutcome, r: &StepReference| check_solution(&limits(), o, &[0.0; CABLES], r);
+        // From within the limit, nothing over it passes.
+        let over = outcome([0.0; LEGS], limit * 1.01);
+        assert!(matches!(
+            check(&over, &reference),
+            Err(Rejection::StrainLimit { .. })
+        ));
+        // From a pose at 1.02 x the limit: lower passes, equal or higher does not.
+        reference.max_strain = limit * 1.02;
+        assert_eq!(check(&over, &reference), Ok(()), "back towards the limit");
+        for worse in [1.02, 1.03] {
+            let o = outcome([0.0; LEGS], limit * worse);
+            assert!(matches!(
+                check(&o, &reference),
+                Err(Rejection::StrainLimit { .. })
+            ));
+        }
+        let mut mixed = outcome([0.0; LEGS], limit * 0.5);
+        mixed.max_strain[3] = limit * 1.03;
+        assert!(
+            matches!(
+                check(&mixed, &reference),
+                Err(Rejection::StrainLimit { tube: 3, .. })
+            ),
+            "the worst tube decides"
+        );
     }
 
     #[test]

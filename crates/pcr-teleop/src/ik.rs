@@ -45,6 +45,13 @@ pub struct IkOutcome {
     pub model_error: Option<ModelError>,
 }
 
+impl IkOutcome {
+    /// The largest strain of any tube (0 for none; NaN propagates as no larger).
+    pub fn worst_strain(&self) -> f64 {
+        self.max_strain.iter().copied().fold(0.0, f64::max)
+    }
+}
+
 /// How far an approximate model's legs put the end effector from its target, by the
 /// Cosserat forward solve of those legs: what the approximation costs the operator.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -364,6 +364,7 @@ mod tests {
                     cables_m: [from_x; CABLES],
                 },
                 compliance_m_per_n: 0.0005,
+                max_strain: 0.01,
             },
             jaw_rad: [0.0; 2],
             limits: Limits::new(

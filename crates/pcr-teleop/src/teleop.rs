@@ -266,6 +266,8 @@ pub struct Teleop {
     accepted: Isometry3<f64>,
     /// The stability margin of `accepted` (m/N).
     accepted_compliance_m_per_n: f64,
+    /// The largest tube strain of `accepted` (see [`StepReference::max_strain`]).
+    accepted_max_strain: f64,
     legs_m: [f64; LEGS],
     cables_m: [f64; CABLES],
     jaw_rad: [f64; 2],
@@ -315,6 +317,7 @@ impl Teleop {
             reported: TeleopState::Disconnected,
             accepted: home,
             accepted_compliance_m_per_n: f64::INFINITY,
+            accepted_max_strain: f64::INFINITY,
             legs_m: [0.0; LEGS],
             cables_m: cable_map.cables(&[0.0; LEGS], &jaw_rad),
             jaw_rad,
@@ -700,6 +703,7 @@ impl Teleop {
                 self.cable_map = cable_map;
                 self.accepted = result.forward.pose;
                 self.accepted_compliance_m_per_n = result.forward.outcome.compliance_m_per_n;
+                self.accepted_max_strain = result.forward.outcome.worst_strain();
                 self.legs_m = settled.legs_m;
                 self.cables_m = settled.cables_m;
                 self.jaw_rad = jaw_rad;
@@ -760,6 +764,7 @@ impl Teleop {
             commanded: settled,
             measured: settled,
             compliance_m_per_n: f64::INFINITY,
+            max_strain: f64::INFINITY,
         };
         check_solution(&self.limits, &outcome, &settled.cables_m, &at_rest)?;
         let jaws = self
@@ -788,6 +793,7 @@ impl Teleop {
             commanded,
             measured,
             compliance_m_per_n: self.accepted_compliance_m_per_n,
+            max_strain: self.accepted_max_strain,
         }
     }
 
@@ -878,6 +884,7 @@ impl Teleop {
             Some((step, Ok(()))) => {
                 self.accepted = step.pose;
                 self.accepted_compliance_m_per_n = step.outcome.compliance_m_per_n;
+                self.accepted_max_strain = step.outcome.worst_strain();
                 self.legs_m = step.outcome.q_m;
                 self.ik_failures = 0;
                 events.push(Event::StepAccepted {

@@ -331,3 +331,65 @@ fn jaws_measured_inside_their_gap_seed_where_they_stand_and_may_only_open() {
         far.core.jaw_angles()
     );
 }
+
+/// A robot measured over the strain limit (a jammed leg left it there in the session-7
+/// soak: every start was refused for the rest of the hour) seeds where it stands; from
+/// there a step passes only if it lowers the worst strain: it is driven back, never
+/// further out, and nothing over the strain it stood at is ever sent.
+#[test]
+fn a_robot_measured_over_the_strain_limit_seeds_and_may_only_be_driven_back() {
+    let over = home() * Isometry3::translation(0.0063, 0.0, 0.0);
+    let mut bench = Bench::new(StewartGough::new());
+    let start_strain = bench
+        .solver
+        .strain(&over)
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
+    assert!(start_strain > 0.025, "over the 2.5 % limit: {start_strain}");
+    bench.plant_legs_m = bench.solver.q(&over);
+    let map = common::gripper().cable_map();
+    bench.plant_cables_m = map.cables(&bench.plant_legs_m, &[0.0, 0.0]);
+    bench.link = LinkStatus::Up;
+    bench.session = 1;
+    let out = bench.tick(OperatorCommand::stop());
+    assert!(out.events.contains(&Event::Seeded), "{:?}", out.events);
+    bench.tick(OperatorCommand::stop());
+    let x = |b: &Bench<StewartGough>| (home().inverse() * b.core.target()).translation.x;
+    let seeded_x = x(&bench);
+    let mut sent_strain = 0.0_f64;
+    for _ in 0..10 {
+        let out = bench.tick(drive([0.002, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        if let Some(s) = out.setpoints() {
+            let pose = bench
+                .solver
+                .pose_of(&s.legs_m)
+                .expect("the sent legs solve");
+            let worst = bench
+                .solver
+                .strain(&pose)
+                .iter()
+                .copied()
+                .fold(0.0, f64::max);
+            sent_strain = sent_strain.max(worst);
+        }
+    }
+    assert!(
+        x(&bench) <= seeded_x + 1e-9,
+        "driven further out: {}",
+        x(&bench)
+    );
+    assert!(
+        sent_strain <= start_strain + 1e-9,
+        "{sent_strain} > {start_strain}"
+    );
+    bench.tick(OperatorCommand::stop());
+    for _ in 0..10 {
+        bench.tick(drive([-0.002, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    }
+    assert!(
+        x(&bench) < seeded_x - 1e-4,
+        "not driven back: {}",
+        x(&bench)
+    );
+}

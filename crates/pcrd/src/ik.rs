@@ -565,6 +565,7 @@ mod tests {
                 commanded: at,
                 measured: at,
                 compliance_m_per_n: limits.max_compliance_m_per_n,
+                max_strain: limits.strain_limit,
             };
             verdicts.push(check_solution(
                 &limits,
@@ -637,6 +638,7 @@ mod tests {
                     commanded: at,
                     measured: at,
                     compliance_m_per_n: limits.max_compliance_m_per_n,
+                    max_strain: limits.strain_limit,
                 };
                 let verdict = check_solution(&limits, &outcome, &[0.0; CABLES], &reference);
                 if k == 1 {

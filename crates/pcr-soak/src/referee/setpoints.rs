@@ -4,7 +4,8 @@
 //! Each `/pcr/setpoints` message's legs are solved forward (`F_qw`, no external load)
 //! with pcr-model, warm-started from the previous setpoint's solution and cold (the
 //! model's homotopy) when that fails; the largest bending strain of the six tubes
-//! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]), the
+//! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]) or, beyond
+//! it, the previous setpoint's (the gate lets a robot found over the limit back), the
 //! equilibrium must be stable with its softest compliance within `[teleop.gate]
 //! max_compliance_mm_per_n` (times [`COMPLIANCE_TOLERANCE`]; `pcr_model::stability_margin`
 //! of the re-solved state) or, beyond it, no worse than the previous setpoint's (the gate
@@ -12,7 +13,7 @@
 //! and cable must lie inside its `[teleop.actuators]` stroke around home. The first
 //! setpoint after the daemon seeded itself (a `seeded` decision on `/pcr/gate`: at
 //! start-up and after every cleared fault) holds the measured configuration, which may be any
-//! stable one: the rule "no worse than the previous" starts afresh there. A setpoint whose legs do not solve is a
+//! stable one at any strain: the rules "no worse than the previous" start afresh there. A setpoint whose legs do not solve is a
 //! violation: it cannot be shown safe.
 
 use nalgebra::Isometry3;
@@ -131,12 +132,14 @@ pub fn check(
 ) -> SetpointFindings {
     let mut found = SetpointFindings::default();
     let mut previous_compliance = f64::INFINITY;
+    let mut previous_strain = f64::INFINITY;
     let mut previous_tick = None;
     for s in setpoints {
         found.checked += 1;
         if seeded_before(seeding_ticks, previous_tick, s.stamp.tick) {
-            // A seeded configuration: any stable one may be seeded.
+            // A seeded configuration: the measured robot, whatever its margin and strain.
             previous_compliance = f64::INFINITY;
+            previous_strain = f64::INFINITY;
         }
         previous_tick = Some(s.stamp.tick);
         let at = format!("setpoint seq {} (tick {})", s.seq, s.stamp.tick);
@@ -164,7 +167,11 @@ pub fn check(
                 compliance_m_per_n,
             }) => {
                 found.max_strain = found.max_strain.max(strain);
-                if strain > limits.strain_limit * STRAIN_TOLERANCE {
+                // Beyond the limit the gate lets a robot back, never further out.
+                let within_strain = strain <= limits.strain_limit * STRAIN_TOLERANCE
+                    || strain <= previous_strain * STRAIN_TOLERANCE;
+                previous_strain = strain;
+                if !within_strain {
                     found.violations.push(format!(
                         "{at}: strain {:.4} over the limit {:.4}",
                         strain, limits.strain_limit
@@ -248,10 +255,28 @@ mod tests {
         let l = limits();
         // Leg 1 pushed and leg 2 pulled 4.8 mm, inside their strokes: about 2.7 %.
         let bend = [4.8e-3, -4.8e-3, 0.0, 0.0, 0.0, 0.0];
-        let found = check(&[setpoint(1, bend, [0.0; 4])], &[], &l, &mut resolver());
+        let home = setpoint(1, [0.0; 6], [0.0; 4]);
+        let sp = [home, setpoint(2, bend, [0.0; 4])];
+        let found = check(&sp, &[], &l, &mut resolver());
         assert!(found.max_strain > l.strain_limit, "{}", found.max_strain);
         assert!(
             found.violations.iter().any(|v| v.contains("strain")),
+            "{:?}",
+            found.violations
+        );
+        // Seeded there (the measured robot), it may only be driven back.
+        let back = [4.6e-3, -4.6e-3, 0.0, 0.0, 0.0, 0.0];
+        let further = [5.0e-3, -5.0e-3, 0.0, 0.0, 0.0, 0.0];
+        let driven_back = [setpoint(2, bend, [0.0; 4]), setpoint(3, back, [0.0; 4])];
+        let found = check(&driven_back, &[2], &l, &mut resolver());
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        let driven_out = [setpoint(2, bend, [0.0; 4]), setpoint(3, further, [0.0; 4])];
+        let found = check(&driven_out, &[2], &l, &mut resolver());
+        assert!(
+            found
+                .violations
+                .iter()
+                .any(|v| v.contains("seq 3") && v.contains("strain")),
             "{:?}",
             found.violations
         );
