@@ -228,26 +228,30 @@ pub const JAW_MEASUREMENT_TOLERANCE_RAD: f64 = std::f64::consts::PI / 180.0;
 
 impl JawLimits {
     /// Measured jaw angles as the jaws to command. Within [`JAW_MEASUREMENT_TOLERANCE_RAD`]
-    /// of its range a jaw is moved onto it; further outside, the range is the error.
-    /// Within twice that (a sum of two angles) of the minimum gap the jaws are moved onto
-    /// the gap; further inside it they are taken as measured: they stand there (a stall
-    /// that dragged a cable, a jaw pushed by tissue), moving them at start-up would be
-    /// motion nobody commanded, and refusing would lock the robot out for good.
-    /// [`next_jaw_angles`] then lets the gap only grow until it is reached.
+    /// of its range a jaw is moved onto it, and within twice that (a sum of two angles) of
+    /// the minimum gap the jaws are moved onto the gap. Further beyond either they are
+    /// taken as measured: they stand there (a jammed leg dragged a cable, a jaw pushed by
+    /// tissue), moving them at start-up would be motion nobody commanded, and refusing
+    /// would lock the robot out for good. [`next_jaw_angles`] then lets them move only
+    /// back towards the limits. Only a reading that is not a number is an error.
     pub fn settle_measured(&self, jaw_rad: &[f64; 2]) -> Result<[f64; 2], (usize, JawLimit)> {
-        let tol = JAW_MEASUREMENT_TOLERANCE_RAD;
-        let ranges_only = JawLimits {
-            range_rad: self.range_rad.map(|[min, max]| [min - tol, max + tol]),
-            min_gap_rad: f64::NEG_INFINITY,
-            ..*self
-        };
-        if let Some(violation) = ranges_only.violation(jaw_rad) {
-            return Err(violation);
+        if let Some(jaw) = (0..2).find(|&j| !jaw_rad[j].is_finite()) {
+            return Err((jaw, JawLimit::Range));
         }
-        let clamp = |j: usize, a: f64| a.clamp(self.range_rad[j][0], self.range_rad[j][1]);
-        let mut settled = [clamp(0, jaw_rad[0]), clamp(1, jaw_rad[1])];
+        let tol = JAW_MEASUREMENT_TOLERANCE_RAD;
+        let onto_range = |j: usize| {
+            let [min, max] = self.range_rad[j];
+            let a = jaw_rad[j];
+            match (a < min && a >= min - tol, a > max && a <= max + tol) {
+                (true, _) => min,
+                (_, true) => max,
+                _ => a,
+            }
+        };
+        let mut settled = [onto_range(0), onto_range(1)];
         let deficit = self.min_gap_rad - (settled[0] + settled[1]);
         if deficit > 0.0 && deficit <= 2.0 * tol {
+            let clamp = |j: usize, a: f64| a.clamp(self.range_rad[j][0], self.range_rad[j][1]);
             settled[0] = clamp(0, settled[0] + deficit / 2.0);
             let left = self.min_gap_rad - (settled[0] + settled[1]);
             settled[1] = clamp(1, settled[1] + left.max(0.0));
@@ -271,10 +275,10 @@ pub enum JawLimit {
 /// Commands are followed at no more than the rate limit, inside each jaw's range and
 /// the minimum gap. Jaw 1 is limited against jaw 2's previous angle, then jaw 2 against
 /// jaw 1's new one, so from any `previous` inside the limits the result is inside them
-/// too. From `previous` jaws closer than the minimum gap (seeded there, see
-/// [`JawLimits::settle_measured`]) the gap never shrinks: their sum is the floor until
-/// it reaches the minimum gap. The second value says, per jaw, which limit (if any) cut
-/// its command.
+/// too. From `previous` jaws beyond a limit (seeded there, see
+/// [`JawLimits::settle_measured`]) they never go further: a jaw beyond its range may only
+/// come back, and the gap never shrinks (their sum is the floor until it reaches the
+/// minimum gap). The second value says, per jaw, which limit (if any) cut its command.
 pub fn next_jaw_angles(
     limits: &JawLimits,
     previous: [f64; 2],
@@ -296,19 +300,22 @@ pub fn next_jaw_angles(
         wanted.clamp(previous[jaw] - step, previous[jaw] + step)
     };
     let gap = limits.min_gap_rad.min(previous[0] + previous[1]);
-    let (first, first_limit) = limit_one(limits, 0, desired(0), gap - previous[1]);
-    let (second, second_limit) = limit_one(limits, 1, desired(1), gap - first);
+    let (first, first_limit) = limit_one(limits, 0, desired(0), previous[0], gap - previous[1]);
+    let (second, second_limit) = limit_one(limits, 1, desired(1), previous[1], gap - first);
     ([first, second], [first_limit, second_limit])
 }
 
-/// Limits jaw `jaw`'s desired angle to its range and to at least `gap_floor`.
+/// Limits jaw `jaw`'s desired angle to its range and to at least `gap_floor`; a jaw at
+/// `previous` beyond its range may stay there or come back, never go further.
 fn limit_one(
     limits: &JawLimits,
     jaw: usize,
     desired: f64,
+    previous: f64,
     gap_floor: f64,
 ) -> (f64, Option<JawLimit>) {
     let [lo, hi] = limits.range_rad[jaw];
+    let (lo, hi) = (lo.min(previous), hi.max(previous));
     if desired > hi {
         (hi, Some(JawLimit::Range))
     } else if desired < gap_floor.max(lo) {
@@ -430,9 +437,10 @@ mod tests {
             limits.settle_measured(&[-1.1 * tol, -1.1 * tol]),
             Ok([-1.1 * tol, -1.1 * tol])
         );
+        // Further beyond a range: taken as measured too.
         assert_eq!(
             limits.settle_measured(&[1.5 + 1.1 * tol, 0.0]),
-            Err((0, JawLimit::Range))
+            Ok([1.5 + 1.1 * tol, 0.0])
         );
         assert!(limits.settle_measured(&[f64::NAN, 0.0]).is_err());
     }
@@ -471,6 +479,28 @@ mod tests {
             "back at the gap, never inside: {after:?}"
         );
         assert!(cut.contains(&Some(JawLimit::Gap)));
+    }
+
+    #[test]
+    fn a_jaw_beyond_its_range_may_only_come_back_without_a_jump() {
+        let limits = JawLimits {
+            range_rad: [[-0.5, 1.5]; 2],
+            min_gap_rad: -10.0,
+            max_rate_rad_s: 1.0,
+        };
+        let beyond = [1.7, 0.0];
+        let further = [JawCommand::Rate(1.0), JawCommand::Hold];
+        let (next, cut) = next_jaw_angles(&limits, beyond, further, 0.01);
+        assert_eq!(
+            next, beyond,
+            "held where it stands, not pulled onto the range"
+        );
+        assert_eq!(cut[0], Some(JawLimit::Range));
+        let back = [JawCommand::Rate(-1.0), JawCommand::Hold];
+        let (next, cut) = next_jaw_angles(&limits, beyond, back, 0.01);
+        assert!((next[0] - 1.69).abs() < 1e-12, "{next:?}");
+        assert_eq!(cut, [None, None]);
+        assert!(limits.settle_measured(&[f64::NAN, 0.0]).is_err());
     }
 
     #[test]

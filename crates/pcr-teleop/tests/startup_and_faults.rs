@@ -393,3 +393,33 @@ fn a_robot_measured_over_the_strain_limit_seeds_and_may_only_be_driven_back() {
         x(&bench)
     );
 }
+
+/// A jaw measured beyond its range (a jammed leg dragged its cable in the session-7 soak:
+/// every start was refused for the rest of the hour) seeds where it stands and may only
+/// come back, without a jump.
+#[test]
+fn a_jaw_measured_beyond_its_range_seeds_where_it_stands_and_may_only_come_back() {
+    let map = common::gripper().cable_map();
+    let limits = common::gripper().jaw_limits();
+    let beyond = limits.range_rad[0][1] + 0.2;
+    let mut bench = Bench::new(StewartGough::new());
+    bench.plant_cables_m = map.cables(&bench.plant_legs_m, &[beyond, 0.0]);
+    bench.link = LinkStatus::Up;
+    bench.session = 1;
+    let out = bench.tick(OperatorCommand::stop());
+    assert!(out.events.contains(&Event::Seeded), "{:?}", out.events);
+    assert_relative_eq!(bench.core.jaw_angles()[0], beyond, epsilon = 1e-9);
+    bench.tick(OperatorCommand::stop());
+    for _ in 0..5 {
+        bench.tick(common::jaws([JawCommand::Rate(1.0), JawCommand::Hold]));
+        assert!(bench.core.jaw_angles()[0] <= beyond + 1e-12, "further out");
+    }
+    for _ in 0..5 {
+        bench.tick(common::jaws([JawCommand::Rate(-1.0), JawCommand::Hold]));
+    }
+    let back = bench.core.jaw_angles()[0];
+    assert!(
+        back < beyond - 0.1 && back > limits.range_rad[0][1] - 0.2,
+        "{back}"
+    );
+}
