@@ -74,7 +74,14 @@ PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t po
     PiOutput out = {feedforward_duty, true};
     int32_t error_um = target_um - position_um;
     state->settled = abs32(error_um) <= (state->settled ? g.restart_um : g.deadband_um);
-    if (state->settled) return out;
+    if (state->settled) {
+        // Braked, the lead screw holds the load. The integral wound up along the approach
+        // pushed in its direction; kept, it would drive a restart a few um past the target
+        // away from it (the rod hunted around a held setpoint by ~40 um, the soak): a
+        // restart begins from the error alone.
+        state->integral_duty = 0.0f;
+        return out;
+    }
     out.settled = false;
     float e = float(error_um);
     float p = g.kp_duty_per_um * e + float(feedforward_duty);

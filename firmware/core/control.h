@@ -86,7 +86,7 @@ struct PiOutput {
 /// a deadband with hysteresis and minimum duty (docs/protocol.md, CONFIG_ACTUATOR and
 /// CONFIG_POSITIONING): a moving loop settles once |error| <= deadband_um, a settled one
 /// drives again only when |error| > restart_um, so noise around one threshold cannot make
-/// the motor chatter.
+/// the motor chatter. Settling clears the integral: a restart drives towards the target.
 ///
 /// `feedforward_duty` is added to the PI output, settled or not: a follower gets its
 /// leader's duty of this tick, so it moves as its leader does and the PI only corrects

@@ -84,14 +84,14 @@ TEST(setpoints_are_clamped_to_the_stroke) {
     CHECK(clamped);
 }
 
-TEST(pi_output_is_zero_inside_the_deadband_and_holds_the_integral) {
+TEST(pi_output_is_zero_inside_the_deadband_and_clears_the_integral) {
     pcr::ActuatorConfig c = leg();
     c.deadband_um = 30;
     pcr::PiState s = {400.0f, false};
     pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 5000, 5030, 0);
     CHECK_EQ(out.duty, 0);
     CHECK(out.settled);
-    CHECK(s.integral_duty == 400.0f);
+    CHECK(s.integral_duty == 0.0f);
     pcr::PiState fresh = {0.0f, false};
     out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &fresh, 5000, 5031, 0);
     CHECK(!out.settled);
@@ -109,12 +109,10 @@ TEST(deadband_hysteresis_settles_at_the_deadband_and_restarts_only_beyond_the_hy
     CHECK(!s.settled);
     pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4990, 0);  // reached the deadband: brakes
     CHECK(out.settled && out.duty == 0);
-    float held = s.integral_duty;
     for (int32_t at = 4990; at >= 4975; --at) {  // noise or a small setpoint step up to 25 um: stays braked
         out = pcr::pi_step(g, &s, 5000, at, 0);
         CHECK(out.settled && out.duty == 0);
     }
-    CHECK(s.integral_duty == held);
     CHECK(pcr::pi_step(g, &s, 5000, 5025, 0).duty == 0);  // on either side
     out = pcr::pi_step(g, &s, 5000, 5026, 0);  // beyond deadband + hysteresis: drives again ...
     CHECK(!out.settled && out.duty < 0);
@@ -129,6 +127,26 @@ TEST(deadband_hysteresis_settles_at_the_deadband_and_restarts_only_beyond_the_hy
     // A reset loop (fresh setpoints, a fault) drives to the deadband, not to the hysteresis band.
     pcr::pi_reset(&s);
     CHECK(!pcr::pi_step(g, &s, 5000, 5020, 0).settled);
+}
+
+TEST(a_loop_restarting_past_its_target_drives_back_not_on_along_its_approach) {
+    // A long approach from below winds the integral up to its limit; the loop settles just
+    // short of the target, noise or creep then puts it 26 um past: the restart must drive
+    // down, towards the target. With the approach's integral kept it drove up, away from
+    // it, at ~1000 duty (the soak's leg hunting ~40 um around a held setpoint).
+    pcr::ActuatorConfig c = leg();
+    c.deadband_um = 10;
+    pcr::PositioningConfig p = no_hysteresis();
+    p.hysteresis_um = 15;
+    pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
+    pcr::PiState s = {0.0f, false};
+    for (int tick = 0; tick < 5000; ++tick) pcr::pi_step(g, &s, 5000, 4950, 0);
+    CHECK(s.integral_duty >= g.integral_limit_duty - 1.0f);
+    CHECK(pcr::pi_step(g, &s, 5000, 4992, 0).settled);
+    pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 5026, 0);
+    CHECK(!out.settled);
+    CHECK(out.duty < 0);
+    CHECK(out.duty <= -g.min_duty);
 }
 
 TEST(pi_is_proportional_plus_integral_with_minimum_duty) {

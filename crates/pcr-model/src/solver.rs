@@ -826,13 +826,22 @@ impl Solver {
             q,
             tau,
         } = self.formulation.unknown();
-        let lerp = |a: f64, b: f64| a + t * (b - a);
+        // At the end of the path the knowns are the target's to the bit (a blend at
+        // t = 1 rounds): a continued solve answers the problem it was asked.
+        let end = t >= 1.0;
+        let lerp = |a: f64, b: f64| if end { b } else { a + t * (b - a) };
         let anchor = &self.solutions.anchor;
         if !pose {
-            out.pose = anchor.pose.lerp_slerp(&target.pose, t);
+            out.pose = match end {
+                true => target.pose,
+                false => anchor.pose.lerp_slerp(&target.pose, t),
+            };
         }
         if !wrench {
-            out.wrench = anchor.wrench.lerp(&target.wrench, t);
+            out.wrench = match end {
+                true => target.wrench,
+                false => anchor.wrench.lerp(&target.wrench, t),
+            };
         }
         for ((leg, from), to) in out.legs.iter_mut().zip(&anchor.legs).zip(&target.legs) {
             if !q {

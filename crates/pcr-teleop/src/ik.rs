@@ -92,11 +92,26 @@ pub trait InverseKinetostatics {
     /// [`solve`]: InverseKinetostatics::solve
     fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome;
 
-    /// The gate passed the most recent solve: the search commands it unless a later
-    /// solve of the same search passes too, so after a search the last solve reported
-    /// here is the accepted one. A solver that holds more than the [`IkOutcome`] (the
-    /// daemon samples the rod centrelines of the accepted solution) keeps its copy
-    /// here. Default: nothing to keep.
+    /// Solves forward for `legs_m` (no tip load) from the configuration last kept
+    /// ([`keep_accepted`], or the seed of [`forward`]), continuing along the straight
+    /// path of the legs from there: the equilibrium the robot reaches when it is sent
+    /// these legs from where it stands. The search judges the step it chose here before
+    /// it is commanded: a model with more than one equilibrium for some legs (the
+    /// Cosserat rods near a fold: the soak found two for the same legs, 2.39 % and
+    /// 2.50 % strain) can have its inverse converge on one the robot does not reach.
+    /// Unlike [`forward`] it does not make the result the next warm start unless the
+    /// search then keeps it.
+    ///
+    /// [`keep_accepted`]: InverseKinetostatics::keep_accepted
+    /// [`forward`]: InverseKinetostatics::forward
+    fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome;
+
+    /// The gate passed the most recent [`follow`]: that configuration is the one
+    /// commanded, the start of the next search's [`follow`]. A solver that holds more
+    /// than the [`IkOutcome`] (the daemon samples the rod centrelines of the accepted
+    /// solution) keeps its copy here. Default: nothing to keep.
+    ///
+    /// [`follow`]: InverseKinetostatics::follow
     fn keep_accepted(&mut self) {}
 
     /// Whether a search may start another solve: the daemon's solver says no once the

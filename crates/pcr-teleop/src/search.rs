@@ -11,9 +11,13 @@
 //! an outward step fails. So after bisecting, what is left of the step is tried one
 //! base-frame axis at a time (x, y, z, rx, ry, rz) and every axis whose remainder
 //! passes is kept: the blocked direction stops while the others carry on, and the
-//! operator slides along the limit. A full search costs at most
-//! `1 + max_bisections + 6` solves, fewer when the solver's time runs out
-//! ([`InverseKinetostatics::may_continue`]): the search then answers with what it has.
+//! operator slides along the limit. The step chosen is then gated once more where the
+//! robot goes: its legs solved forward from the commanded configuration
+//! ([`InverseKinetostatics::follow`]), since near a fold the rods have more than one
+//! equilibrium for the same legs and the inverse may have found one the robot does not
+//! reach. A full search costs at most `1 + max_bisections + 6 + 1` solves, fewer when
+//! the solver's time runs out ([`InverseKinetostatics::may_continue`]): the search then
+//! answers with what it has.
 //! When nothing passed because the solver did not converge, one more solve of the last
 //! accepted pose tells an unreachable target (a hold at the workspace's edge) from a
 //! solver that has stopped working ([`StepResult::held_pose_solves`]).
@@ -126,8 +130,13 @@ pub struct StepResult {
     pub full_outcome: IkOutcome,
     /// Why the full step was rejected, if it was.
     pub full_rejection: Option<Rejection>,
-    /// The accepted (fraction of the) step, if any fraction above 0 passed.
+    /// The accepted (fraction of the) step, if any fraction above 0 passed, also where
+    /// the robot goes ([`InverseKinetostatics::follow`]).
     pub accepted: Option<AcceptedStep>,
+    /// Why the step the search chose was refused where the robot goes (its legs followed
+    /// from the commanded configuration land on another equilibrium, beyond a limit), if
+    /// it was: nothing is accepted then, a hold.
+    pub followed_rejection: Option<Rejection>,
     /// Solves performed, the full step included.
     pub solves: u32,
     /// When no fraction passed and the full step did not converge: whether the last
@@ -152,7 +161,8 @@ pub struct AcceptedStep {
     pub cables_m: [f64; CABLES],
 }
 
-/// Solves and gates `job` with `solver`, bisecting when the full step fails.
+/// Solves and gates `job` with `solver`, bisecting when the full step fails, then
+/// judges the chosen step again where the robot goes ([`follow_step`]).
 pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob) -> StepResult {
     let full = try_fraction(solver, job, 1.0);
     let mut result = StepResult {
@@ -160,20 +170,55 @@ pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob
         full_outcome: full.outcome,
         full_rejection: full.verdict.err(),
         accepted: full.verdict.ok(),
+        followed_rejection: None,
         solves: 1,
         held_pose_solves: None,
     };
-    if result.accepted.is_some() {
-        return result;
+    if result.accepted.is_none() {
+        bisect(solver, job, &mut result);
+        slide(solver, job, &mut result);
     }
-    bisect(solver, job, &mut result);
-    slide(solver, job, &mut result);
+    follow_step(solver, job, &mut result);
     if result.accepted.is_none() && result.full_outcome.status != IkStatus::Converged {
         // Whatever the time left: one warm solve of a solved pose.
         result.held_pose_solves = Some(solver.solve(&job.from).status == IkStatus::Converged);
         result.solves += 1;
     }
     result
+}
+
+/// Gates the chosen step once more with the equilibrium its legs reach from the
+/// commanded configuration ([`InverseKinetostatics::follow`], whatever the time left,
+/// like the full step): the robot moves its legs, it does not jump to whichever
+/// equilibrium the inverse found. Passing, that configuration is kept and its strain
+/// and margin are the step's; refused, nothing is accepted.
+fn follow_step<S: InverseKinetostatics + ?Sized>(
+    solver: &mut S,
+    job: &IkJob,
+    result: &mut StepResult,
+) {
+    let Some(step) = result.accepted else {
+        return;
+    };
+    let followed = solver.follow(&step.outcome.q_m);
+    result.solves += 1;
+    // The legs are the step's (the followed solve's by definition); what they reach,
+    // its forces, strain and margin, is the followed equilibrium's.
+    let outcome = IkOutcome {
+        q_m: step.outcome.q_m,
+        model_error: step.outcome.model_error,
+        ..followed.outcome
+    };
+    match check_solution(&job.limits, &outcome, &step.cables_m, &job.reference) {
+        Ok(()) => {
+            solver.keep_accepted();
+            result.accepted = Some(AcceptedStep { outcome, ..step });
+        }
+        Err(rejection) => {
+            result.accepted = None;
+            result.followed_rejection = Some(rejection);
+        }
+    }
 }
 
 /// Halves the interval between the last passing and the first failing fraction.
@@ -273,9 +318,6 @@ fn try_pose<S: InverseKinetostatics + ?Sized>(
             outcome,
             cables_m,
         });
-    if verdict.is_ok() {
-        solver.keep_accepted();
-    }
     Attempt { outcome, verdict }
 }
 
@@ -288,42 +330,41 @@ mod tests {
     use nalgebra::Vector3;
 
     /// Every leg follows x one to one; strain grows with |x| and reaches 0.025 at
-    /// x = 2.5 mm.
+    /// x = 2.5 mm. Its legs followed from where the robot stands reach that same
+    /// equilibrium, or from `fold_m` on another one, `branch_strain` times as strained
+    /// (a fold of the rods).
     struct Linear {
         calls: u32,
+        follows: u32,
         last: Option<Isometry3<f64>>,
+        followed: Option<Isometry3<f64>>,
         kept: Option<Isometry3<f64>>,
         /// Solves its time allows.
         budget: u32,
         /// Beyond this |x| (m) the solver does not converge (the workspace's edge).
         edge_m: f64,
+        /// Beyond this |x| (m) the followed equilibrium is the other branch.
+        fold_m: f64,
+        /// Strain of the other branch over the inverse's.
+        branch_strain: f64,
     }
 
     impl Linear {
         fn new() -> Self {
             Self {
                 calls: 0,
+                follows: 0,
                 last: None,
+                followed: None,
                 kept: None,
                 budget: u32::MAX,
                 edge_m: f64::INFINITY,
+                fold_m: f64::INFINITY,
+                branch_strain: 1.0,
             }
         }
-    }
 
-    impl InverseKinetostatics for Linear {
-        fn keep_accepted(&mut self) {
-            self.kept = self.last;
-        }
-
-        fn may_continue(&self) -> bool {
-            self.calls < self.budget
-        }
-
-        fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
-            self.calls += 1;
-            self.last = Some(*target);
-            let x = target.translation.x;
+        fn outcome_at(&self, x: f64) -> IkOutcome {
             let status = match x.abs() <= self.edge_m {
                 true => IkStatus::Converged,
                 false => IkStatus::NotConverged,
@@ -336,6 +377,39 @@ mod tests {
                 compliance_m_per_n: 0.0005,
                 iterations: 1,
                 model_error: None,
+            }
+        }
+    }
+
+    impl InverseKinetostatics for Linear {
+        fn keep_accepted(&mut self) {
+            self.kept = self.followed;
+        }
+
+        fn may_continue(&self) -> bool {
+            self.calls < self.budget
+        }
+
+        fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
+            self.calls += 1;
+            self.last = Some(*target);
+            self.outcome_at(target.translation.x)
+        }
+
+        fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+            self.follows += 1;
+            let x = legs_m[0];
+            let pose = Isometry3::translation(x, 0.0, 0.0);
+            self.followed = Some(pose);
+            let mut outcome = self.outcome_at(x);
+            if x.abs() >= self.fold_m {
+                outcome.max_strain = outcome.max_strain.map(|s| s * self.branch_strain);
+                outcome.tau_n = [1.0; LEGS];
+            }
+            ForwardOutcome {
+                status: outcome.status,
+                pose,
+                outcome,
             }
         }
 
@@ -387,10 +461,13 @@ mod tests {
     }
 
     #[test]
-    fn a_passing_step_costs_one_solve() {
+    fn a_passing_step_costs_one_solve_and_its_follow() {
         let mut solver = Linear::new();
         let r = search_step(&mut solver, &job(0.0, 0.0001));
-        assert_eq!((r.job_id, r.solves, solver.calls), (7, 1, 1));
+        assert_eq!(
+            (r.job_id, r.solves, solver.calls, solver.follows),
+            (7, 2, 1, 1)
+        );
         assert_eq!(r.full_rejection, None);
         assert_eq!(r.accepted.map(|a| a.fraction), Some(1.0));
         assert_eq!(solver.kept, r.accepted.map(|a| a.pose));
@@ -410,11 +487,45 @@ mod tests {
         assert_eq!(accepted.fraction, 0.5625);
         let x = 0.0024 + 0.5625 * 0.00017;
         assert!((accepted.pose.translation.vector - Vector3::new(x, 0.0, 0.0)).norm() < 1e-12);
-        // Four bisections, then the x remainder alone (which fails).
-        assert_eq!((r.solves, accepted.slid_axes), (6, 0));
+        // Four bisections, then the x remainder alone (which fails), then the follow.
+        assert_eq!((r.solves, accepted.slid_axes), (7, 0));
         // The solver was told which solve was accepted, not just the last one.
         assert_eq!(solver.kept, Some(accepted.pose));
         assert_ne!(solver.last, Some(accepted.pose));
+    }
+
+    #[test]
+    fn a_step_is_judged_where_the_robot_goes_not_where_the_inverse_landed() {
+        // From 2.0 to 2.19 mm the inverse finds 2.19 % strain; the legs followed from the
+        // robot's configuration reach the other branch at 1.2 times that, 2.63 %.
+        let mut solver = Linear {
+            fold_m: 0.0021,
+            branch_strain: 1.2,
+            ..Linear::new()
+        };
+        let r = search_step(&mut solver, &job(0.002, 0.00219));
+        assert_eq!(r.full_rejection, None, "the inverse passed");
+        assert_eq!(r.accepted, None, "the robot's equilibrium did not: a hold");
+        assert!(matches!(
+            r.followed_rejection,
+            Some(Rejection::StrainLimit { strain, .. }) if (strain - 0.02628).abs() < 1e-12
+        ));
+        assert_eq!(solver.kept, None, "nothing refused is kept");
+        // Where the other branch is within the limit the step passes with its numbers.
+        let mut solver = Linear {
+            fold_m: 0.0021,
+            branch_strain: 1.1,
+            ..Linear::new()
+        };
+        let r = search_step(&mut solver, &job(0.002, 0.00219));
+        let accepted = r.accepted.unwrap();
+        assert_eq!(
+            accepted.outcome.tau_n, [1.0; LEGS],
+            "the followed equilibrium"
+        );
+        assert!((accepted.outcome.worst_strain() - 0.02409).abs() < 1e-12);
+        assert_eq!(solver.kept, Some(accepted.pose));
+        assert_eq!(r.followed_rejection, None);
     }
 
     #[test]
@@ -482,8 +593,10 @@ mod tests {
             accepted.pose.translation.x <= 0.0025,
             "x stays at the limit"
         );
-        assert_eq!(r.solves, 1 + 4 + 2);
-        assert_eq!(solver.kept, Some(accepted.pose));
+        assert_eq!(r.solves, 1 + 4 + 2 + 1);
+        // The fake's followed pose knows x only (its legs are x).
+        let kept_x = solver.kept.map(|p| p.translation.x);
+        assert_eq!(kept_x, Some(accepted.pose.translation.x));
     }
 
     #[test]
@@ -494,7 +607,7 @@ mod tests {
         };
         // As in the speed test: 0.25 passes, found by the second bisection.
         let r = search_step(&mut solver, &job(0.0, 0.0007));
-        assert_eq!((r.solves, solver.calls), (3, 3));
+        assert_eq!((r.solves, solver.calls, solver.follows), (4, 3, 1));
         assert_eq!(
             r.accepted.map(|a| (a.fraction, a.slid_axes)),
             Some((0.25, 0))

@@ -877,7 +877,10 @@ impl Teleop {
             self.count_ik_failure(events);
             return;
         };
-        if let Some(rejection) = result.full_rejection {
+        for rejection in [result.full_rejection, result.followed_rejection]
+            .into_iter()
+            .flatten()
+        {
             events.push(Event::StepRejected(rejection));
         }
         match result.accepted.map(|step| (step, self.regate(&step))) {

@@ -3,9 +3,13 @@
 //! [`ModelIk`] implements the teleop core's [`InverseKinetostatics`] with the
 //! Cosserat-rod solver of pcr-model (formulation `F_gw`: pose and external wrench known,
 //! leg displacements unknown), warm-started from its last converged state, and reports
-//! the largest bending strain of every tube (seed Sec. 3.8.3); its forward solve
-//! (`F_qw`, cold: the model's homotopy) finds the pose of the measured legs when the core
-//! seeds its commanded state, and re-anchors the inverse solver there. [`IkThread`]
+//! the largest bending strain of every tube (seed Sec. 3.8.3). Its forward solves
+//! (`F_qw`) start from the configuration last commanded and continue along the legs'
+//! straight path from there, as the robot moves: `follow` gives the equilibrium a step's
+//! legs reach, which the gate judges before the step is sent (near a fold the rods have
+//! two for the same legs, and the inverse may land on the other), and `forward` the one
+//! the measured legs reach when the core seeds its commanded state (the model's cold
+//! homotopy when that fails), re-anchoring the inverse solver there. [`IkThread`]
 //! owns one `ModelIk` on its own OS thread: the tick hands it a [`Job`] and waits for the
 //! [`Answer`] no longer than its deadline. After a job that accepted a step or a seed
 //! the thread samples the accepted solution's rod centrelines ([`Rods`], for the live
@@ -90,7 +94,8 @@ pub struct ModelIk {
     forward: Solver,
     last: RobotState,
     trial: RobotState,
-    /// The last solve the gate passed ([`InverseKinetostatics::keep_accepted`]).
+    /// The configuration last commanded: the seed, or the last followed step the gate
+    /// passed ([`InverseKinetostatics::keep_accepted`]); every follow starts from it.
     accepted: RobotState,
     /// Buffers of the compliance behind every converged solve's stability margin.
     matrices: MatrixWorkspace,
@@ -222,23 +227,33 @@ impl InverseKinetostatics for ModelIk {
     }
 
     fn keep_accepted(&mut self) {
-        // The gate passes converged solves only, and a converged solve became `last`.
+        // The gate passed the last follow, a converged solve, which became `last`.
         self.accepted.clone_from(&self.last);
     }
 
-    fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
-        let mut knowns = self.last.clone();
-        for (leg, q) in knowns.legs.iter_mut().zip(legs_m) {
-            leg.q_m = *q;
-        }
-        knowns.wrench = nalgebra::Vector6::zeros();
-        // Warm from the last configuration first (after a clear the legs are near it),
-        // the model's cold homotopy when that fails (at start-up, from home).
-        let mut warm = knowns.clone();
-        let solved = match self.forward.solve(&mut warm) {
-            Ok(stats) if stats.residual_norm <= 1.0 => Ok((warm, stats)),
-            _ => self.forward.solve_cold(&knowns),
+    fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        let solved = self.forward_from_accepted(legs_m);
+        let outcome = self.finish(solved);
+        let pose = match outcome.status {
+            IkStatus::Converged => self.last.pose,
+            _ => self.trial.pose,
         };
+        ForwardOutcome {
+            status: outcome.status,
+            pose,
+            outcome,
+        }
+    }
+
+    fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        // Along the legs' path from the configuration last commanded (after a clear the
+        // legs are near it, and the robot went from there), the model's cold homotopy
+        // when that fails (at start-up, from home).
+        let solved = match self.forward_from_accepted(legs_m) {
+            Ok(stats) if stats.residual_norm <= 1.0 => Ok((self.trial.clone(), stats)),
+            _ => self.forward.solve_cold(&self.trial),
+        };
+        let knowns = &self.trial;
         match solved {
             Ok((state, stats)) if stats.residual_norm <= 1.0 => {
                 // The inverse solver continues from the measured configuration.
@@ -282,7 +297,7 @@ impl InverseKinetostatics for ModelIk {
                         self.solver.robot(),
                         &mut self.matrices,
                         status,
-                        &knowns,
+                        knowns,
                         e.stats.iterations,
                     ),
                 }
@@ -312,6 +327,22 @@ impl InverseKinetostatics for ModelIk {
 }
 
 impl ModelIk {
+    /// Solves `F_qw` for `legs_m` (no tip load) into `self.trial`, warm from the
+    /// configuration last commanded (`self.accepted`) and, when that misses, continued
+    /// from it along the straight path of the legs: what the robot does when sent them.
+    fn forward_from_accepted(
+        &mut self,
+        legs_m: &[f64; LEGS],
+    ) -> Result<pcr_model::SolveStats, SolveError> {
+        self.trial.clone_from(&self.accepted);
+        for (leg, q) in self.trial.legs.iter_mut().zip(legs_m) {
+            leg.q_m = *q;
+        }
+        self.trial.wrench = nalgebra::Vector6::zeros();
+        self.forward.set_anchor(&self.accepted);
+        self.forward.solve(&mut self.trial)
+    }
+
     /// The outcome of the solve of `self.trial` that ended in `solved`; a converged
     /// solve becomes `self.last`.
     fn finish(&mut self, solved: Result<pcr_model::SolveStats, SolveError>) -> IkOutcome {
@@ -667,5 +698,47 @@ mod tests {
             );
             assert!(strain > limits.strain_limit, "{model:?}: {strain}");
         }
+    }
+
+    /// The gripper robot has more than one equilibrium for the legs the soak's robot
+    /// was seeded at: reached along the legs' path from home, 2.00 % strain; from another
+    /// configuration, 2.03 % and an end effector 0.6 mm away. `follow` (and the seed's
+    /// `forward`) give the one the robot reaches from the configuration last commanded,
+    /// which is what the gate must judge: the soak's daemon had judged a step's inverse
+    /// at 2.39 % that the robot, moving its legs, reached at 2.50 % and beyond.
+    #[test]
+    fn the_legs_are_followed_from_the_commanded_configuration_to_its_equilibrium() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
+        let (config, _) = pcr_config::load_session(path).unwrap();
+        let legs_m = [238e-6, -532e-6, 3784e-6, 58e-6, -385e-6, 501e-6];
+        let elsewhere_m = [1037e-6, -1591e-6, 3133e-6, -1199e-6, 706e-6, 1490e-6];
+        let strain = |o: &ForwardOutcome| o.outcome.worst_strain();
+        // Along the legs' path from home.
+        let (mut from_home, _) = ModelIk::at_home(config.robot.params.clone()).unwrap();
+        let a = from_home.follow(&legs_m);
+        assert_eq!(a.status, IkStatus::Converged);
+        // From the other configuration, commanded first (a seed there).
+        let (mut solver, _) = ModelIk::at_home(config.robot.params).unwrap();
+        assert_eq!(solver.forward(&elsewhere_m).status, IkStatus::Converged);
+        let c = solver.follow(&legs_m);
+        assert_eq!(c.status, IkStatus::Converged);
+        assert_eq!(c.outcome.q_m, legs_m);
+        let apart_m = (a.pose.translation.vector - c.pose.translation.vector).norm();
+        assert!(
+            apart_m > 0.3e-3,
+            "two equilibria, {:.3} mm apart",
+            apart_m * 1e3
+        );
+        assert!((strain(&a) - 0.02005).abs() < 5e-5, "{}", strain(&a));
+        assert!((strain(&c) - 0.02031).abs() < 5e-5, "{}", strain(&c));
+        // Not kept, a follow moves nothing: the next one starts where the last did.
+        let again = solver.follow(&legs_m);
+        assert!((again.pose.translation.vector - c.pose.translation.vector).norm() < 1e-6);
+        // The seed follows the same path: from the commanded configuration, not from
+        // whatever the solver tried last (here the other equilibrium).
+        solver.last.clone_from(&from_home.last);
+        let seeded = solver.forward(&legs_m);
+        assert!((seeded.pose.translation.vector - c.pose.translation.vector).norm() < 1e-6);
     }
 }

@@ -10,9 +10,10 @@
 //! covers the approach, and a correction back over an overshoot through the plant's
 //! backlash: two for a jaw cable, whose target moves when its leg corrects). The start-up
 //! interval (before the first engagement) gets no allowance: nothing was ever
-//! commanded. An injected unjam (`stick` false) restarts the allowance of that actuator:
-//! a freed actuator completes the setpoint it was held from, which is the board obeying
-//! its last command, not a move nobody made. A jaw cable settles no faster than what it
+//! commanded. An injected unjam (`stick` false) restarts the allowance of that actuator
+//! and of those coupled to it ([`Limits::coupled`]): a freed actuator completes the
+//! setpoint it was held from, and a jaw cable follows its freed leg, which is the board
+//! obeying its last command, not a move nobody made. A jaw cable settles no faster than what it
 //! is coupled to ([`Limits::coupled`]): a slowed leg slows the cable that follows it
 //! and, through the jaw's capstan, the jaw's other cable.
 
@@ -70,11 +71,15 @@ pub fn check(timeline: &Timeline, limits: &Limits) -> RestFindings {
         let startup = k == 0 && start <= timeline.start_s();
         for i in 0..limits.actuators() {
             let mut from = start;
-            let restarts = timeline
-                .unjams(i)
+            let mut restarts: Vec<f64> = limits
+                .coupled(i)
                 .into_iter()
-                .filter(|&t| t > start && t < end);
-            for to in restarts.chain([end]) {
+                .flat_map(|k| timeline.unjams(k))
+                .filter(|&t| t > start && t < end)
+                .collect();
+            restarts.sort_by(f64::total_cmp);
+            restarts.dedup();
+            for to in restarts.into_iter().chain([end]) {
                 let allowance = if startup && from == start {
                     0.0
                 } else {
@@ -270,7 +275,7 @@ mod tests {
     }
 
     #[test]
-    fn an_unjam_restarts_the_allowance_of_that_actuator_only() {
+    fn an_unjam_restarts_the_allowance_of_that_actuator_and_of_those_coupled_to_it() {
         let l = limits();
         let free = InjectedFault::Stick {
             actuator: 1,
@@ -278,7 +283,18 @@ mod tests {
         };
         let t = timeline_with(&l, 20.0, moving(1, 10.2, 30e-6), &[], &[(10.0, free)]);
         assert!(check(&t, &l).violations.is_empty());
-        let t = timeline_with(&l, 20.0, moving(2, 10.2, 30e-6), &[], &[(10.0, free)]);
-        assert_eq!(check(&t, &l).violations.len(), 1);
+        // Leg 2 (index 1) carries cable 2 (actuator 7) of jaw 1, with cable 1: a freed leg
+        // drags its cable and, through the capstan, the jaw's other one (the soak's cable 4
+        // moved 143 um after leg 5 was freed).
+        assert_eq!(l.cable_legs[1], 1);
+        for coupled in [6, 7] {
+            let t = timeline_with(&l, 20.0, moving(coupled, 10.2, 30e-6), &[], &[(10.0, free)]);
+            assert!(check(&t, &l).violations.is_empty(), "actuator {coupled}");
+        }
+        // Nothing else: another leg, the other jaw's cables.
+        for other in [2, 8] {
+            let t = timeline_with(&l, 20.0, moving(other, 10.2, 30e-6), &[], &[(10.0, free)]);
+            assert_eq!(check(&t, &l).violations.len(), 1, "actuator {other}");
+        }
     }
 }

@@ -2,8 +2,9 @@
 //! and the strokes.
 //!
 //! Each `/pcr/setpoints` message's legs are solved forward (`F_qw`, no external load)
-//! with pcr-model, warm-started from the previous setpoint's solution and cold (the
-//! model's homotopy) when that fails; the largest bending strain of the six tubes
+//! with pcr-model, from the previous setpoint's solution along the straight path of the
+//! legs (the equilibrium the robot reaches: the gripper robot has more than one for some
+//! legs) and cold (the model's homotopy) when that fails; the largest bending strain of the six tubes
 //! must not exceed `[teleop.gate] strain_limit` (times [`STRAIN_TOLERANCE`]) or, beyond
 //! it, the previous setpoint's (the gate lets a robot found over the limit back), the
 //! equilibrium must be stable with its softest compliance within `[teleop.gate]
@@ -82,6 +83,10 @@ impl Resolver {
         }
         knowns.wrench = nalgebra::Vector6::zeros();
         let mut warm = knowns.clone();
+        // Continued along the legs' path from the previous setpoint's equilibrium, as the
+        // robot moves (no extrapolation from older ones): near a fold the same legs have
+        // more than one equilibrium, and the robot is at the one it reaches.
+        self.solver.set_anchor(&self.last);
         let state = match self.solver.solve(&mut warm) {
             Ok(stats) if stats.residual_norm <= 1.0 => warm,
             _ => match self.solver.solve_cold(&knowns) {

@@ -128,6 +128,11 @@ impl InverseKinetostatics for StewartGough {
         }
     }
 
+    /// One equilibrium per legs, and the forward solve keeps no state: the same.
+    fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        self.forward(legs_m)
+    }
+
     fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
         match self.pose_of(legs_m) {
             Some(pose) => ForwardOutcome {
@@ -160,6 +165,10 @@ impl InverseKinetostatics for EdgeAtOneMillimetre {
         }
     }
 
+    fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        self.0.follow(legs_m)
+    }
+
     fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
         self.0.forward(legs_m)
     }
@@ -180,6 +189,11 @@ impl InverseKinetostatics for NeverConverges {
             iterations: 50,
             model_error: None,
         }
+    }
+
+    /// Its inverse never passes, so no step is ever followed; were one, home alone.
+    fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        self.forward(legs_m)
     }
 
     fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
