@@ -170,9 +170,16 @@ PiOutput Board::step_loop(uint8_t i) {
     // leader's duty of this tick (computed first: lower index) as feedforward.
     // The leader's duty is clamped to this actuator's max_duty: settled, a follower's output
     // is the feedforward alone, and no output may exceed its own saturation.
+    // A leader driven at its stall duty that has not moved its stall distance for
+    // kStalledLeaderMs (jammed, or against an end stop) is not moving the cable: its duty
+    // is fed forward no more, or the follower would be dragged off its relative target
+    // (to e = -ff/kp, 0.5 mm at full duty) with the jaw turning under nobody's command.
     const Actuator &leader = actuators_[follows];
+    bool leader_stalling =
+        leader.monitor.stall_active && board_ms_ - leader.monitor.stall_since_ms >= kStalledLeaderMs;
     int16_t limit = int16_t(config_.actuators[i].max_duty);
-    int16_t feedforward = leader.pi_duty > limit ? limit : (leader.pi_duty < -limit ? int16_t(-limit) : leader.pi_duty);
+    int16_t leader_duty = leader_stalling ? int16_t(0) : leader.pi_duty;
+    int16_t feedforward = leader_duty > limit ? limit : (leader_duty < -limit ? int16_t(-limit) : leader_duty);
     int32_t relative_target = a.target_um - leader.target_um + leader.position_um;
     PiOutput out = pi_step(a.gains, &a.pi, relative_target, a.position_um, feedforward);
     out.settled = out.settled && leader.settled;

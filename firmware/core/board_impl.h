@@ -31,6 +31,12 @@ const uint16_t kFaultSensor = 0x0008;
 const uint16_t kFaultDriver = 0x0010;
 const uint16_t kFaultStep = 0x0020;
 
+/// A follower's leader counts as stalled (its duty no longer fed forward) once it has
+/// been driven at its stall duty without moving its stall distance for this long, ms: an
+/// L12 starting from rest at full duty covers the default 50 um in about 13 ms (its 20 ms
+/// speed lag), a moving one in 4 ms.
+const uint32_t kStalledLeaderMs = 24;
+
 /// READY config_source values.
 const uint8_t kConfigFromDefaults = 0;
 const uint8_t kConfigFromEeprom = 1;

@@ -632,6 +632,46 @@ TEST(a_follower_holds_its_position_relative_to_its_leader_while_both_move) {
     CHECK(std::fabs(relative_error_um(sim, 7, 1, offset_um)) <= band_um);
 }
 
+TEST(a_follower_is_not_dragged_by_a_jammed_leader) {
+    // Cable 7 follows leg 1. Leg 1 jams while both are commanded the same 1 mm (the jaw
+    // held): the leg's loop drives at full duty without moving, and that duty must not be
+    // fed forward to the cable, whose relative target has not moved. (Fed forward, the
+    // cable's own loop can only hold it at e = -ff/kp, 0.5 mm off at full duty: the jaw
+    // turned 7 deg with nobody commanding it, in the session-7 soak.)
+    Sim sim;
+    sim.boot();
+    sim.start_session();
+    pcr::PositioningConfig p = sim.board.config().positioning[7];
+    p.follows = 1;
+    sim.send_positioning(p);
+    sim.run_ms(5);
+    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    int32_t targets[pcr::kActuatorCount];
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) targets[i] = i < 6 ? 1000 : 5000;
+    const double offset_um = 4000.0;
+    sim.stream_setpoints(targets, 25.0, 1000);
+    CHECK(std::fabs(relative_error_um(sim, 7, 1, offset_um)) < 100.0);
+    const double before_um = sim.hw.plant[7].position_um;
+    sim.hw.plant[1].stuck = true;
+    targets[1] += 1000;
+    targets[7] += 1000;
+    double worst = 0.0;
+    for (int tick = 0; tick < 15; ++tick) {  // 600 ms: the stall fault comes at 500 ms
+        sim.send_setpoints(targets);
+        for (int k = 0; k < 10; ++k) {
+            sim.run_ms(4);
+            worst = std::fmax(worst, std::fabs(sim.hw.plant[7].position_um - before_um));
+        }
+    }
+    // Dragged only until the leader counts as stalled: at most what the cable covers at
+    // full speed in that time plus its speed lag (fed forward for the whole 500 ms until
+    // the stall fault, it went 0.99 mm).
+    const pcrtest::ActuatorPlant &cable = sim.hw.plant[7];
+    double bound_um = cable.speed_um_per_s * (pcr::kStalledLeaderMs * 1e-3 + cable.tau_s);
+    CHECK(worst <= bound_um);
+    CHECK(worst > 0.0);
+}
+
 TEST(a_follower_must_follow_a_lower_index) {
     Sim sim;
     sim.boot();
