@@ -90,8 +90,11 @@ pub struct ModelIk {
     /// Until when the current search may start solves (None: no limit).
     budget_until: Option<Instant>,
     solver: Solver,
-    /// `F_qw`, for the seed's forward solve.
+    /// `F_qw`, for the seed's forward solve (and the approximate models' legs).
     forward: Solver,
+    /// `F_qw` with the steps' coarse continuation, for the follow of a chosen step (one
+    /// tick of leg travel from the commanded configuration).
+    follower: Solver,
     last: RobotState,
     trial: RobotState,
     /// The configuration last commanded: the seed, or the last followed step the gate
@@ -133,6 +136,7 @@ impl ModelIk {
         }
         let home = forward_home(&robot)?;
         let forward = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
+        let follower = Solver::new(robot.clone(), Formulation::ForwardQW, step_options());
         let matrices = MatrixWorkspace::new(robot.clone());
         let mut cold = Solver::new(robot.clone(), Formulation::InverseGW, benchmark_options());
         let (state, _) = cold_inverse(&mut cold, home)?;
@@ -146,6 +150,7 @@ impl ModelIk {
                 budget_until: None,
                 solver,
                 forward,
+                follower,
                 trial: state.clone(),
                 accepted: state.clone(),
                 last: state,
@@ -212,6 +217,24 @@ fn outcome(
     }
 }
 
+/// Solves `F_qw` (`forward`) for `legs_m` with no tip load into `trial`, warm from
+/// `commanded` and, when that misses, continued from it along the straight path of the
+/// legs: what the robot does when sent them from there.
+fn forward_from(
+    forward: &mut Solver,
+    commanded: &RobotState,
+    legs_m: &[f64; LEGS],
+    trial: &mut RobotState,
+) -> Result<pcr_model::SolveStats, SolveError> {
+    trial.clone_from(commanded);
+    for (leg, q) in trial.legs.iter_mut().zip(legs_m) {
+        leg.q_m = *q;
+    }
+    trial.wrench = nalgebra::Vector6::zeros();
+    forward.set_anchor(commanded);
+    forward.solve(trial)
+}
+
 /// The end-effector pose with every leg at home (q = 0) and no external load.
 pub fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, SolveError> {
     let mut forward = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
@@ -232,7 +255,7 @@ impl InverseKinetostatics for ModelIk {
     }
 
     fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
-        let solved = self.forward_from_accepted(legs_m);
+        let solved = forward_from(&mut self.follower, &self.accepted, legs_m, &mut self.trial);
         let outcome = self.finish(solved);
         let pose = match outcome.status {
             IkStatus::Converged => self.last.pose,
@@ -249,7 +272,8 @@ impl InverseKinetostatics for ModelIk {
         // Along the legs' path from the configuration last commanded (after a clear the
         // legs are near it, and the robot went from there), the model's cold homotopy
         // when that fails (at start-up, from home).
-        let solved = match self.forward_from_accepted(legs_m) {
+        let solved = match forward_from(&mut self.forward, &self.accepted, legs_m, &mut self.trial)
+        {
             Ok(stats) if stats.residual_norm <= 1.0 => Ok((self.trial.clone(), stats)),
             _ => self.forward.solve_cold(&self.trial),
         };
@@ -327,22 +351,6 @@ impl InverseKinetostatics for ModelIk {
 }
 
 impl ModelIk {
-    /// Solves `F_qw` for `legs_m` (no tip load) into `self.trial`, warm from the
-    /// configuration last commanded (`self.accepted`) and, when that misses, continued
-    /// from it along the straight path of the legs: what the robot does when sent them.
-    fn forward_from_accepted(
-        &mut self,
-        legs_m: &[f64; LEGS],
-    ) -> Result<pcr_model::SolveStats, SolveError> {
-        self.trial.clone_from(&self.accepted);
-        for (leg, q) in self.trial.legs.iter_mut().zip(legs_m) {
-            leg.q_m = *q;
-        }
-        self.trial.wrench = nalgebra::Vector6::zeros();
-        self.forward.set_anchor(&self.accepted);
-        self.forward.solve(&mut self.trial)
-    }
-
     /// The outcome of the solve of `self.trial` that ended in `solved`; a converged
     /// solve becomes `self.last`.
     fn finish(&mut self, solved: Result<pcr_model::SolveStats, SolveError>) -> IkOutcome {
@@ -714,16 +722,26 @@ mod tests {
         let legs_m = [238e-6, -532e-6, 3784e-6, 58e-6, -385e-6, 501e-6];
         let elsewhere_m = [1037e-6, -1591e-6, 3133e-6, -1199e-6, 706e-6, 1490e-6];
         let strain = |o: &ForwardOutcome| o.outcome.worst_strain();
-        // Along the legs' path from home.
+        // Seeded there along the legs' path from home.
         let (mut from_home, _) = ModelIk::at_home(config.robot.params.clone()).unwrap();
-        let a = from_home.follow(&legs_m);
+        let a = from_home.forward(&legs_m);
         assert_eq!(a.status, IkStatus::Converged);
-        // From the other configuration, commanded first (a seed there).
+        // Walked there from the other configuration (seeded first) a tick of travel at a
+        // time, each step followed and kept as the search does.
         let (mut solver, _) = ModelIk::at_home(config.robot.params).unwrap();
         assert_eq!(solver.forward(&elsewhere_m).status, IkStatus::Converged);
-        let c = solver.follow(&legs_m);
-        assert_eq!(c.status, IkStatus::Converged);
-        assert_eq!(c.outcome.q_m, legs_m);
+        let ticks = 10;
+        let mut c = None;
+        for k in 1..=ticks {
+            let f = f64::from(k) / f64::from(ticks);
+            let step_m = std::array::from_fn(|i| elsewhere_m[i] + f * (legs_m[i] - elsewhere_m[i]));
+            let followed = solver.follow(&step_m);
+            assert_eq!(followed.status, IkStatus::Converged, "tick {k}");
+            assert_eq!(followed.outcome.q_m, step_m);
+            solver.keep_accepted();
+            c = Some(followed);
+        }
+        let c = c.unwrap();
         let apart_m = (a.pose.translation.vector - c.pose.translation.vector).norm();
         assert!(
             apart_m > 0.3e-3,
