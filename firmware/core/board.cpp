@@ -180,10 +180,17 @@ PiOutput Board::step_loop(uint8_t i) {
     int16_t limit = int16_t(config_.actuators[i].max_duty);
     int16_t leader_duty = leader_stalling ? int16_t(0) : leader.pi_duty;
     int16_t feedforward = leader_duty > limit ? limit : (leader_duty < -limit ? int16_t(-limit) : leader_duty);
-    int32_t relative_target = a.target_um - leader.target_um + leader.position_um;
-    PiOutput out = pi_step(a.gains, &a.pi, relative_target, a.position_um, feedforward);
+    PiOutput out = pi_step(a.gains, &a.pi, loop_target(i), a.position_um, feedforward);
     out.settled = out.settled && leader.settled;
     return out;
+}
+
+int32_t Board::loop_target(uint8_t i) const {
+    const Actuator &a = actuators_[i];
+    uint8_t follows = config_.positioning[i].follows;
+    if (follows == kNoLeader) return a.target_um;
+    const Actuator &leader = actuators_[follows];
+    return a.target_um - leader.target_um + leader.position_um;
 }
 
 uint16_t Board::read_pot(uint8_t i, bool *implausible) {
@@ -466,7 +473,7 @@ void Board::on_setpoints(const RxFrame &frame) {
         // exceeds deadband + hysteresis, so a host that holds the measured position (as
         // pcrd does at start-up and after a fault is cleared) does not make the robot
         // chase the averaged pot's noise.
-        for (uint8_t i = 0; i < kActuatorCount; ++i) actuators_[i].pi.settled = true;
+        for (uint8_t i = 0; i < kActuatorCount; ++i) pi_start_settled(&actuators_[i].pi, loop_target(i));
         state_ = kStateRunning;
     }
     send_telemetry();

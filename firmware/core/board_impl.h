@@ -125,6 +125,9 @@ private:
     /// SETPOINTS that follows in the same poll must not compare against the old calibration.
     void measure_now(uint8_t i);
     PiOutput step_loop(uint8_t i);
+    /// The target actuator `i`'s loop works on: its own, or for a follower the target
+    /// relative to its leader, moved to where the leader stands.
+    int32_t loop_target(uint8_t i) const;
 
     void send(uint8_t type, const uint8_t *body, uint16_t len);
     void send_ready();

@@ -61,19 +61,52 @@ PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt
     g.min_duty = int16_t(c.min_duty);
     g.deadband_um = int32_t(c.deadband_um);
     g.restart_um = int32_t(c.deadband_um) + int32_t(p.hysteresis_um);
+    float hold_ticks = float(kHoldRestartMs) * 0.001f / dt_s + 0.5f;
+    g.hold_restart_ticks = hold_ticks < 1.0f ? 1 : (hold_ticks > 255.0f ? 255 : uint8_t(hold_ticks));
     return g;
 }
 
 void pi_reset(PiState *state) {
     state->integral_duty = 0.0f;
     state->settled = false;
+    state->settled_target_um = 0;
+    state->beyond_ticks = 0;
 }
+
+void pi_start_settled(PiState *state, int32_t target_um) {
+    pi_reset(state);
+    state->settled = true;
+    state->settled_target_um = target_um;
+}
+
+namespace {
+
+/// Whether a settled loop stays braked this tick: within the restart threshold, or
+/// beyond it for less than the hold time while it holds the target it settled on.
+bool stays_settled(const PiGains &g, PiState *state, int32_t target_um, int32_t error_um) {
+    if (abs32(error_um) <= g.restart_um) {
+        state->beyond_ticks = 0;
+        return true;
+    }
+    bool holding = abs32(target_um - state->settled_target_um) <= g.deadband_um;
+    if (!holding) return false;
+    if (state->beyond_ticks < 255) ++state->beyond_ticks;
+    return state->beyond_ticks < g.hold_restart_ticks;
+}
+
+}  // namespace
 
 PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t position_um,
                  int16_t feedforward_duty) {
     PiOutput out = {feedforward_duty, true};
     int32_t error_um = target_um - position_um;
-    state->settled = abs32(error_um) <= (state->settled ? g.restart_um : g.deadband_um);
+    if (state->settled) {
+        state->settled = stays_settled(g, state, target_um, error_um);
+    } else if (abs32(error_um) <= g.deadband_um) {
+        state->settled = true;
+        state->settled_target_um = target_um;
+        state->beyond_ticks = 0;
+    }
     if (state->settled) {
         // Braked, the lead screw holds the load. The integral wound up along the approach
         // pushed in its direction; kept, it would drive a restart a few um past the target

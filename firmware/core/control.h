@@ -62,7 +62,17 @@ struct PiGains {
     int16_t min_duty;
     int32_t deadband_um;  ///< a moving loop brakes (settles) at or below this |error|
     int32_t restart_um;   ///< a settled loop drives again only above this |error| (deadband + hysteresis)
+    uint8_t hold_restart_ticks;  ///< loop ticks of kHoldRestartMs (at least 1)
 };
+
+/// How long a loop that holds the target it settled on must see its error beyond the
+/// restart threshold before it drives again, ms. The averaged pot still jitters by a few
+/// um and a calibration offset can park the measured error just inside the threshold
+/// (the soak: 19-25 um measured, 39 um true, for 4 s): without this the jitter crossed it
+/// seconds after the operator let go and the rod moved 34 um with nobody engaged. A real
+/// disturbance persists and is corrected 0.1 s later; a new target (moved by more than
+/// the deadband since the loop settled) restarts at once, so tracking is unchanged.
+const uint16_t kHoldRestartMs = 100;
 
 /// Prepares the gains of `c` and the deadband hysteresis of `p` for a loop period of `dt_s`.
 PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt_s);
@@ -71,10 +81,16 @@ PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt
 struct PiState {
     float integral_duty;
     bool settled;  ///< braked inside the deadband; stays so until |error| > restart_um
+    int32_t settled_target_um;  ///< the target it settled on (a hold while within the deadband of it)
+    uint8_t beyond_ticks;       ///< consecutive ticks of a hold beyond the restart threshold
 };
 
 /// A PI loop at rest: no integral (after a brake, a new configuration, or at start).
 void pi_reset(PiState *state);
+
+/// A loop started from braked, settled on `target_um`: it drives only once its error
+/// exceeds the restart threshold (for kHoldRestartMs while the target stays there).
+void pi_start_settled(PiState *state, int32_t target_um);
 
 /// Output of one PI step.
 struct PiOutput {
