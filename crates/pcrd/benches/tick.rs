@@ -97,7 +97,11 @@ fn ticks(c: &mut Criterion) {
     c.bench_function("tick_cosserat_gripper_step_followed", |b| {
         b.iter(|| {
             count += 1;
-            let sign = if (count / 50) % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if (count / 50).is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
             black_box(bench.tick(drive(sign * 0.002)))
         })
     });
