@@ -74,12 +74,14 @@ impl Bench {
     }
 }
 
-/// The deadman held, moving along x at `speed_m_s` (and turning about z).
+/// The deadman held, moving along x at `speed_m_s` (and turning about z at 25 rad per m
+/// of it: 0.05 rad/s at 2 mm/s).
 fn drive(speed_m_s: f64) -> OperatorCommand {
+    let turn_rad_s = 25.0 * speed_m_s;
     OperatorCommand {
         enabled: true,
         motion: Motion::Velocity(Twist::from_components([
-            speed_m_s, 0.0, 0.0, 0.0, 0.0, 0.05,
+            speed_m_s, 0.0, 0.0, 0.0, 0.0, turn_rad_s,
         ])),
         jaws: [JawCommand::Hold; 2],
         clear_fault: false,
@@ -92,7 +94,7 @@ fn ticks(c: &mut Criterion) {
     let before = bench.legs_m;
     bench.tick(drive(0.002));
     assert_ne!(bench.legs_m, before, "the step passes and is sent");
-    // Back and forth at 2 mm/s: every tick a 0.08 mm step that passes.
+    // Back and forth at 2 mm/s, 2 s each way: every tick a 0.08 mm step that passes.
     let mut count = 0u32;
     c.bench_function("tick_cosserat_gripper_step_followed", |b| {
         b.iter(|| {
