@@ -582,6 +582,17 @@ double relative_error_um(const Sim &sim, int cable, int leg, double offset_um) {
     return (sim.hw.plant[cable].position_um - sim.hw.plant[leg].position_um) - offset_um;
 }
 
+/// Boots `sim`, starts a session and makes cable 7 a follower of leg 1 (acknowledged).
+void start_with_cable_7_following_leg_1(Sim *sim) {
+    sim->boot();
+    sim->start_session();
+    pcr::PositioningConfig p = sim->board.config().positioning[7];
+    p.follows = 1;
+    sim->send_positioning(p);
+    sim->run_ms(5);
+    CHECK_EQ(count_type(sim->take_frames(), pcr::kMsgAck), 1);
+}
+
 }  // namespace
 
 TEST(a_follower_holds_its_position_relative_to_its_leader_while_both_move) {
@@ -589,13 +600,7 @@ TEST(a_follower_holds_its_position_relative_to_its_leader_while_both_move) {
     // are both 20 % slow (loaded); each cable is commanded its leg's displacement, so the
     // relative position (what turns a jaw) should not change.
     Sim sim;
-    sim.boot();
-    sim.start_session();
-    pcr::PositioningConfig p = sim.board.config().positioning[7];
-    p.follows = 1;
-    sim.send_positioning(p);
-    sim.run_ms(5);
-    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    start_with_cable_7_following_leg_1(&sim);
     CHECK_EQ(int(sim.board.config().positioning[7].follows), 1);
     sim.hw.plant[1].speed_um_per_s *= 0.8;
     sim.hw.plant[2].speed_um_per_s *= 0.8;
@@ -639,13 +644,7 @@ TEST(a_follower_is_not_dragged_by_a_jammed_leader) {
     // cable's own loop can only hold it at e = -ff/kp, 0.5 mm off at full duty: the jaw
     // turned 7 deg with nobody commanding it, in the session-7 soak.)
     Sim sim;
-    sim.boot();
-    sim.start_session();
-    pcr::PositioningConfig p = sim.board.config().positioning[7];
-    p.follows = 1;
-    sim.send_positioning(p);
-    sim.run_ms(5);
-    CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    start_with_cable_7_following_leg_1(&sim);
     int32_t targets[pcr::kActuatorCount];
     for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) targets[i] = i < 6 ? 1000 : 5000;
     const double offset_um = 4000.0;

@@ -16,6 +16,19 @@ pcr::PositioningConfig no_hysteresis() {
     return p;
 }
 
+/// The shipped leg loop's deadband (10 um) and hysteresis (15 um: restarts beyond 25 um).
+pcr::ActuatorConfig shipped_leg() {
+    pcr::ActuatorConfig c = leg();
+    c.deadband_um = 10;
+    return c;
+}
+
+pcr::PositioningConfig shipped_hysteresis() {
+    pcr::PositioningConfig p = no_hysteresis();
+    p.hysteresis_um = 15;
+    return p;
+}
+
 }  // namespace
 
 TEST(calibration_is_linear_through_both_points_and_rounds) {
@@ -135,10 +148,8 @@ TEST(a_loop_restarting_past_its_target_drives_back_not_on_along_its_approach) {
     // short of the target, noise or creep then puts it 26 um past: the restart must drive
     // down, towards the target. With the approach's integral kept it drove up, away from
     // it, at ~1000 duty (the soak's leg hunting ~40 um around a held setpoint).
-    pcr::ActuatorConfig c = leg();
-    c.deadband_um = 10;
-    pcr::PositioningConfig p = no_hysteresis();
-    p.hysteresis_um = 15;
+    pcr::ActuatorConfig c = shipped_leg();
+    pcr::PositioningConfig p = shipped_hysteresis();
     pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
     pcr::PiState s = {0.0f, false, 0, 0};
     for (int tick = 0; tick < 5000; ++tick) pcr::pi_step(g, &s, 5000, 4950, 0);
@@ -156,10 +167,8 @@ TEST(a_held_target_restarts_only_on_an_error_that_lasts_not_on_the_pots_jitter) 
     // and jitters across the 25 um restart threshold now and then (the soak: the rod moved
     // 34 um four seconds after the operator let go). Holding that target, only an error
     // beyond the threshold for kHoldRestartMs restarts the loop.
-    pcr::ActuatorConfig c = leg();
-    c.deadband_um = 10;
-    pcr::PositioningConfig p = no_hysteresis();
-    p.hysteresis_um = 15;
+    pcr::ActuatorConfig c = shipped_leg();
+    pcr::PositioningConfig p = shipped_hysteresis();
     pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
     CHECK_EQ(int(g.hold_restart_ticks), 25);  // 100 ms at 250 Hz
     pcr::PiState s = {0.0f, false, 0, 0};
