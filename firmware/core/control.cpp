@@ -4,6 +4,12 @@ namespace pcr {
 
 namespace {
 
+/// Loop ticks of `ms` at a period of `dt_s`, rounded, within 1..255.
+uint8_t ticks_of(uint16_t ms, float dt_s) {
+    float ticks = float(ms) * 0.001f / dt_s + 0.5f;
+    return ticks < 1.0f ? 1 : (ticks > 255.0f ? 255 : uint8_t(ticks));
+}
+
 int32_t abs32(int32_t x) { return x < 0 ? -x : x; }
 
 float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
@@ -61,8 +67,9 @@ PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt
     g.min_duty = int16_t(c.min_duty);
     g.deadband_um = int32_t(c.deadband_um);
     g.restart_um = int32_t(c.deadband_um) + int32_t(p.hysteresis_um);
-    float hold_ticks = float(kHoldRestartMs) * 0.001f / dt_s + 0.5f;
-    g.hold_restart_ticks = hold_ticks < 1.0f ? 1 : (hold_ticks > 255.0f ? 255 : uint8_t(hold_ticks));
+    g.hold_restart_ticks = ticks_of(kHoldRestartMs, dt_s);
+    g.hold_lock_ticks = ticks_of(kHoldLockMs, dt_s);
+    g.locked_restart_um = g.restart_um + int32_t(p.hysteresis_um);
     return g;
 }
 
@@ -71,6 +78,7 @@ void pi_reset(PiState *state) {
     state->settled = false;
     state->settled_target_um = 0;
     state->beyond_ticks = 0;
+    state->held_ticks = 0;
 }
 
 void pi_start_settled(PiState *state, int32_t target_um) {
@@ -81,14 +89,17 @@ void pi_start_settled(PiState *state, int32_t target_um) {
 
 namespace {
 
-/// Whether a settled loop stays braked this tick: within the restart threshold, or
-/// beyond it for less than the hold time while it holds the target it settled on.
+/// Whether a settled loop stays braked this tick: within the restart threshold (the
+/// locked one once it has held its target for the lock time), or beyond it for less
+/// than the hold time while it holds the target it settled on.
 bool stays_settled(const PiGains &g, PiState *state, int32_t target_um, int32_t error_um) {
-    if (abs32(error_um) <= g.restart_um) {
+    bool holding = abs32(target_um - state->settled_target_um) <= g.deadband_um;
+    bool locked = holding && state->held_ticks >= g.hold_lock_ticks;
+    if (holding && !locked) ++state->held_ticks;
+    if (abs32(error_um) <= (locked ? g.locked_restart_um : g.restart_um)) {
         state->beyond_ticks = 0;
         return true;
     }
-    bool holding = abs32(target_um - state->settled_target_um) <= g.deadband_um;
     if (!holding) return false;
     if (state->beyond_ticks < 255) ++state->beyond_ticks;
     return state->beyond_ticks < g.hold_restart_ticks;
@@ -101,11 +112,14 @@ PiOutput pi_step(const PiGains &g, PiState *state, int32_t target_um, int32_t po
     PiOutput out = {feedforward_duty, true};
     int32_t error_um = target_um - position_um;
     if (state->settled) {
+        // A follower its leader carries is moving, not at rest: its hold does not lock.
+        if (feedforward_duty != 0) state->held_ticks = 0;
         state->settled = stays_settled(g, state, target_um, error_um);
     } else if (abs32(error_um) <= g.deadband_um) {
         state->settled = true;
         state->settled_target_um = target_um;
         state->beyond_ticks = 0;
+        state->held_ticks = 0;
     }
     if (state->settled) {
         // Braked, the lead screw holds the load. The integral wound up along the approach

@@ -63,6 +63,8 @@ struct PiGains {
     int32_t deadband_um;  ///< a moving loop brakes (settles) at or below this |error|
     int32_t restart_um;   ///< a settled loop drives again only above this |error| (deadband + hysteresis)
     uint8_t hold_restart_ticks;  ///< loop ticks of kHoldRestartMs (at least 1)
+    uint8_t hold_lock_ticks;     ///< loop ticks of kHoldLockMs (at least 1)
+    int32_t locked_restart_um;   ///< restart threshold of a locked hold (restart_um + hysteresis)
 };
 
 /// How long a loop that holds the target it settled on must see its error beyond the
@@ -74,6 +76,17 @@ struct PiGains {
 /// the deadband since the loop settled) restarts at once, so tracking is unchanged.
 const uint16_t kHoldRestartMs = 100;
 
+/// How long a loop holds the target it settled on, at rest (no feedforward: a follower
+/// carried by its leader is moving), before the hold locks, ms: from then on
+/// it drives again only beyond `restart_um + hysteresis_um` (40 um as shipped), still for
+/// kHoldRestartMs. A fast approach can coast to rest just past the restart threshold (the
+/// hour's soak: a leg measured 26 +- 4 um off, with a 12 um pot offset, for 3 s, until the
+/// jitter lasted 100 ms and the rod moved 39 um with nobody engaged; a cable, whose
+/// averaged pot jitters by +- 20 um, the same by 23 um). An overshoot is corrected at once
+/// or not at all: the L12's 100:1 gear does not move a braked rod by itself, so what
+/// comes later is a push, and one beyond the locked threshold is corrected.
+const uint16_t kHoldLockMs = 500;
+
 /// Prepares the gains of `c` and the deadband hysteresis of `p` for a loop period of `dt_s`.
 PiGains prepare_pi(const ActuatorConfig &c, const PositioningConfig &p, float dt_s);
 
@@ -83,13 +96,15 @@ struct PiState {
     bool settled;  ///< braked inside the deadband; stays so until |error| > restart_um
     int32_t settled_target_um;  ///< the target it settled on (a hold while within the deadband of it)
     uint8_t beyond_ticks;       ///< consecutive ticks of a hold beyond the restart threshold
+    uint8_t held_ticks;         ///< ticks it has held that target (saturates at hold_lock_ticks)
 };
 
 /// A PI loop at rest: no integral (after a brake, a new configuration, or at start).
 void pi_reset(PiState *state);
 
 /// A loop started from braked, settled on `target_um`: it drives only once its error
-/// exceeds the restart threshold (for kHoldRestartMs while the target stays there).
+/// exceeds the restart threshold (for kHoldRestartMs while the target stays there; the
+/// locked threshold after kHoldLockMs).
 void pi_start_settled(PiState *state, int32_t target_um);
 
 /// Output of one PI step.

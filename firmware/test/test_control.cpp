@@ -100,12 +100,12 @@ TEST(setpoints_are_clamped_to_the_stroke) {
 TEST(pi_output_is_zero_inside_the_deadband_and_clears_the_integral) {
     pcr::ActuatorConfig c = leg();
     c.deadband_um = 30;
-    pcr::PiState s = {400.0f, false, 0, 0};
+    pcr::PiState s = {400.0f, false, 0, 0, 0};
     pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 5000, 5030, 0);
     CHECK_EQ(out.duty, 0);
     CHECK(out.settled);
     CHECK(s.integral_duty == 0.0f);
-    pcr::PiState fresh = {0.0f, false, 0, 0};
+    pcr::PiState fresh = {0.0f, false, 0, 0, 0};
     out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &fresh, 5000, 5031, 0);
     CHECK(!out.settled);
     CHECK(out.duty < 0);
@@ -117,7 +117,7 @@ TEST(deadband_hysteresis_settles_at_the_deadband_and_restarts_only_beyond_the_hy
     pcr::PositioningConfig p = no_hysteresis();
     p.hysteresis_um = 15;  // restarts beyond 25 um
     pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
-    pcr::PiState s = {0.0f, false, 0, 0};
+    pcr::PiState s = {0.0f, false, 0, 0, 0};
     CHECK(pcr::pi_step(g, &s, 5000, 4980, 0).duty > 0);  // 20 um away and moving: keeps driving
     CHECK(!s.settled);
     pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4990, 0);  // reached the deadband: brakes
@@ -135,7 +135,7 @@ TEST(deadband_hysteresis_settles_at_the_deadband_and_restarts_only_beyond_the_hy
     CHECK(pcr::pi_step(g, &s, 5100, 5090, 0).settled);
     // Without hysteresis the same loop restarts as soon as a new target leaves the deadband.
     pcr::PiGains plain = pcr::prepare_pi(c, no_hysteresis(), 0.004f);
-    pcr::PiState t = {0.0f, false, 0, 0};
+    pcr::PiState t = {0.0f, false, 0, 0, 0};
     CHECK(pcr::pi_step(plain, &t, 5000, 4990, 0).settled);
     CHECK(!pcr::pi_step(plain, &t, 5020, 5009, 0).settled);
     // A reset loop (fresh setpoints, a fault) drives to the deadband, not to the hysteresis band.
@@ -151,7 +151,7 @@ TEST(a_loop_restarting_past_its_target_drives_back_not_on_along_its_approach) {
     pcr::ActuatorConfig c = shipped_leg();
     pcr::PositioningConfig p = shipped_hysteresis();
     pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
-    pcr::PiState s = {0.0f, false, 0, 0};
+    pcr::PiState s = {0.0f, false, 0, 0, 0};
     for (int tick = 0; tick < 5000; ++tick) pcr::pi_step(g, &s, 5000, 4950, 0);
     CHECK(s.integral_duty >= g.integral_limit_duty - 1.0f);
     CHECK(pcr::pi_step(g, &s, 5000, 4992, 0).settled);
@@ -171,16 +171,17 @@ TEST(a_held_target_restarts_only_on_an_error_that_lasts_not_on_the_pots_jitter) 
     pcr::PositioningConfig p = shipped_hysteresis();
     pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
     CHECK_EQ(int(g.hold_restart_ticks), 25);  // 100 ms at 250 Hz
-    pcr::PiState s = {0.0f, false, 0, 0};
+    pcr::PiState s = {0.0f, false, 0, 0, 0};
     CHECK(pcr::pi_step(g, &s, 5000, 4995, 0).settled);
     for (int tick = 0; tick < 2500; ++tick) {  // 10 s of jitter: beyond 25 um every 7th tick
         int32_t at = tick % 7 == 3 ? 4973 : 4979;
         pcr::PiOutput out = pcr::pi_step(g, &s, 5000, at, 0);
         CHECK(out.settled && out.duty == 0);
     }
-    // A real disturbance lasts: braked for the hold time, then it drives back.
-    for (int tick = 1; tick < g.hold_restart_ticks; ++tick) CHECK(pcr::pi_step(g, &s, 5000, 4960, 0).settled);
-    pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4960, 0);
+    // A real disturbance lasts: braked for the hold time, then it drives back (the hold
+    // has locked: beyond 40 um).
+    for (int tick = 1; tick < g.hold_restart_ticks; ++tick) CHECK(pcr::pi_step(g, &s, 5000, 4950, 0).settled);
+    pcr::PiOutput out = pcr::pi_step(g, &s, 5000, 4950, 0);
     CHECK(!out.settled && out.duty > 0);
     // A loop started from braked holds the target it was started on.
     pcr::pi_start_settled(&s, 5000);
@@ -191,6 +192,47 @@ TEST(a_held_target_restarts_only_on_an_error_that_lasts_not_on_the_pots_jitter) 
     CHECK_EQ(int(pcr::prepare_pi(c, p, 0.1f).hold_restart_ticks), 1);
 }
 
+TEST(an_overshoot_is_corrected_at_once_or_not_at_all) {
+    // A fast approach coasts to rest 26 um past its target as the pot reads it, just over
+    // the 25 um restart threshold, and the averaged pot jitters by a few um (the hour's
+    // soak: the rod moved 39 um three seconds after the operator let go). Within the lock
+    // time a lasting error restarts the loop; once the hold has locked, only an error
+    // beyond 40 um (a push) does.
+    pcr::ActuatorConfig c = shipped_leg();
+    pcr::PositioningConfig p = shipped_hysteresis();
+    pcr::PiGains g = pcr::prepare_pi(c, p, 0.004f);
+    CHECK_EQ(int(g.hold_lock_ticks), 125);  // 500 ms at 250 Hz
+    CHECK_EQ(g.locked_restart_um, 40);
+    auto jitter = [](int tick) { return tick % 5 == 2 ? 4978 : 4973; };  // 22-27 um off
+    pcr::PiState s = {0.0f, false, 0, 0, 0};
+    CHECK(pcr::pi_step(g, &s, 5000, 4991, 0).settled);
+    int restarted_at = -1;
+    for (int tick = 0; tick < g.hold_lock_ticks && restarted_at < 0; ++tick) {
+        if (!pcr::pi_step(g, &s, 5000, 4973, 0).settled) restarted_at = tick;
+    }
+    CHECK_EQ(restarted_at, g.hold_restart_ticks - 1);  // a lasting overshoot: at once
+    CHECK(pcr::pi_step(g, &s, 5000, 4991, 0).settled);
+    for (int tick = 0; tick < 2500; ++tick) {  // 10 s past the lock time, jittering across 25 um
+        pcr::PiOutput out = pcr::pi_step(g, &s, 5000, tick < g.hold_lock_ticks ? 4991 : jitter(tick), 0);
+        CHECK(out.settled && out.duty == 0);
+    }
+    for (int tick = 0; tick < 250; ++tick) CHECK(pcr::pi_step(g, &s, 5000, 4962, 0).settled);  // 38 um
+    for (int tick = 1; tick < g.hold_restart_ticks; ++tick) CHECK(pcr::pi_step(g, &s, 5000, 4958, 0).settled);
+    CHECK(!pcr::pi_step(g, &s, 5000, 4958, 0).settled);  // 42 um for 100 ms: a push, corrected
+    // A new target unlocks: it settles afresh and the lock time starts again.
+    CHECK(pcr::pi_step(g, &s, 5000, 4992, 0).settled);
+    CHECK(!pcr::pi_step(g, &s, 5100, 4992, 0).settled);
+    CHECK(pcr::pi_step(g, &s, 5100, 5095, 0).settled);
+    for (int tick = 1; tick < g.hold_restart_ticks; ++tick) CHECK(pcr::pi_step(g, &s, 5100, 5070, 0).settled);
+    CHECK(!pcr::pi_step(g, &s, 5100, 5070, 0).settled);  // 30 um, within the lock time
+    // A follower carried by its leader's feedforward is moving: its hold never locks.
+    pcr::PiState f = {0.0f, false, 0, 0, 0};
+    CHECK(pcr::pi_step(g, &f, 5000, 4995, 0).settled);
+    for (int tick = 0; tick < 500; ++tick) CHECK(pcr::pi_step(g, &f, 5000, 4995, 900).settled);
+    for (int tick = 1; tick < g.hold_restart_ticks; ++tick) CHECK(pcr::pi_step(g, &f, 5000, 4970, 900).settled);
+    CHECK(!pcr::pi_step(g, &f, 5000, 4970, 900).settled);
+}
+
 TEST(pi_is_proportional_plus_integral_with_minimum_duty) {
     pcr::ActuatorConfig c = leg();
     c.kp_per_mm = 0.5f;
@@ -198,13 +240,13 @@ TEST(pi_is_proportional_plus_integral_with_minimum_duty) {
     c.integral_limit = 1.0f;
     c.min_duty = 0;
     c.deadband_um = 0;
-    pcr::PiState s = {0.0f, false, 0, 0};
+    pcr::PiState s = {0.0f, false, 0, 0, 0};
     // e = 1 mm: P = 0.5, I after one 0.1 s step = 0.1 -> 0.6 * 4095 = 2457
     pcr::PiOutput out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.1f), &s, 2000, 1000, 0);
     CHECK_EQ(out.duty, 2457);
     CHECK(s.integral_duty > 409.4f && s.integral_duty < 409.6f);  // 0.1 of full duty
     c.min_duty = 800;
-    pcr::PiState zero = {0.0f, false, 0, 0};
+    pcr::PiState zero = {0.0f, false, 0, 0, 0};
     out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &zero, 1000, 1100, 0);  // tiny output raised to the minimum, sign kept
     CHECK_EQ(out.duty, -800);
 }
@@ -215,7 +257,7 @@ TEST(pi_saturates_and_does_not_wind_up) {
     c.ki_per_mm_s = 5.0f;
     c.integral_limit = 0.3f;
     c.max_duty = 3000;
-    pcr::PiState s = {0.0f, false, 0, 0};
+    pcr::PiState s = {0.0f, false, 0, 0, 0};
     pcr::PiOutput out = {0, false};
     for (int i = 0; i < 1000; ++i) out = pcr::pi_step(pcr::prepare_pi(c, no_hysteresis(), 0.004f), &s, 9000, 1000, 0);  // 8 mm for 4 s
     CHECK_EQ(out.duty, 3000);

@@ -124,7 +124,7 @@ fn judge(
     let deadband = limits.actuator(i).deadband_m;
     if worst > deadband {
         found.violations.push(format!(
-            "{} moved {:.1} um (deadband {:.0} um) at {:.2} s, nobody engaged since {:.2} s",
+            "{} moved {:.1} um (deadband {:.0} um) at {:.2} s, nobody engaged, settled by {:.2} s",
             limits.name(i),
             worst * 1e6,
             deadband * 1e6,
