@@ -190,7 +190,13 @@ int32_t Board::loop_target(uint8_t i) const {
     uint8_t follows = config_.positioning[i].follows;
     if (follows == kNoLeader) return a.target_um;
     const Actuator &leader = actuators_[follows];
-    return a.target_um - leader.target_um + leader.position_um;
+    // A leader whose loop rests holds its target to within its hold (deadband, or the
+    // restart threshold): its averaged pot still jitters there by some um, and relative to
+    // that jitter the follower would restart on its own (the soak: a jaw cable moved 15 um
+    // seconds after the release, its leg at rest). So a resting leader counts as at its
+    // target; one that drives (a new target, or pushed beyond its hold) is followed live.
+    int32_t leader_um = leader.pi.settled ? leader.target_um : leader.position_um;
+    return a.target_um - leader.target_um + leader_um;
 }
 
 uint16_t Board::read_pot(uint8_t i, bool *implausible) {

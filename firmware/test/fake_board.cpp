@@ -18,7 +18,10 @@ void ActuatorPlant::step(int16_t duty, double dt_s) {
     if (position_um > stroke_um) { position_um = stroke_um; velocity_um_per_s = 0.0; }
 }
 
-uint16_t ActuatorPlant::adc() const { return uint16_t(std::lround(position_um / stroke_um * 1023.0)); }
+uint16_t ActuatorPlant::adc() const {
+    long counts = std::lround((position_um + pot_error_um) / stroke_um * 1023.0);
+    return uint16_t(counts < 0 ? 0 : (counts > 1023 ? 1023 : counts));
+}
 
 namespace {
 
@@ -99,7 +102,7 @@ FakeHardware::FakeHardware()
     for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) {
         bool leg = i < 6;
         ActuatorPlant p = {leg ? 10000.0 : 50000.0, 12000.0, 0.02, leg ? 1000.0 : 5000.0,
-                           0.0, false};
+                           0.0, false, 0.0};
         plant[i] = p;
     }
     hal.ctx = this;

@@ -22,6 +22,7 @@ struct ActuatorPlant {
     double position_um;
     double velocity_um_per_s;
     bool stuck;
+    double pot_error_um;  ///< what the pot reads beyond the position (noise, drift): it moves nothing
     void step(int16_t duty, double dt_s);
     uint16_t adc() const;  ///< pot rail to rail over the stroke, like the default calibration
 };

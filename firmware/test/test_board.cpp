@@ -671,6 +671,43 @@ TEST(a_follower_is_not_dragged_by_a_jammed_leader) {
     CHECK(worst > 0.0);
 }
 
+TEST(a_follower_holds_still_while_its_resting_leader_s_pot_jitters) {
+    // Cable 7 follows leg 1, both at rest and locked, deadbands as shipped (10 um). The
+    // leg's pot reads 30 um off, now up, now down (its averaged noise; within the leg's
+    // locked hold of 40 um, so the leg stays braked): the cable must not move. (Relative to
+    // the leg's measured position its target moved by 30 um, beyond its 25 um restart, and
+    // the cable drove after the leg's noise: the soak's jaw cable moved 15 um, nobody
+    // engaged.) A leader that drives is followed live (..._while_both_move, above).
+    Sim sim;
+    start_with_cable_7_following_leg_1(&sim);
+    for (uint8_t i : {uint8_t(1), uint8_t(7)}) {
+        pcr::ActuatorConfig c = sim.board.config().actuators[i];
+        c.deadband_um = 10;
+        sim.send_config(c);
+        sim.run_ms(5);
+        CHECK_EQ(count_type(sim.take_frames(), pcr::kMsgAck), 1);
+    }
+    int32_t targets[pcr::kActuatorCount];
+    for (uint8_t i = 0; i < pcr::kActuatorCount; ++i) targets[i] = i < 6 ? 1000 : 5000;
+    sim.stream_setpoints(targets, 25.0, 1000 + 2 * pcr::kHoldLockMs);
+    const double leg_um = sim.hw.plant[1].position_um;
+    const double cable_um = sim.hw.plant[7].position_um;
+    double leg_moved = 0.0, cable_moved = 0.0;
+    for (int k = 0; k < 6; ++k) {
+        sim.hw.plant[1].pot_error_um = k % 2 == 0 ? 30.0 : -30.0;
+        for (int tick = 0; tick < 12; ++tick) {
+            sim.send_setpoints(targets);
+            for (int step = 0; step < 10; ++step) {
+                sim.run_ms(4);
+                leg_moved = std::fmax(leg_moved, std::fabs(sim.hw.plant[1].position_um - leg_um));
+                cable_moved = std::fmax(cable_moved, std::fabs(sim.hw.plant[7].position_um - cable_um));
+            }
+        }
+    }
+    CHECK(leg_moved < 1.0);
+    CHECK(cable_moved < 1.0);
+}
+
 TEST(a_follower_must_follow_a_lower_index) {
     Sim sim;
     sim.boot();

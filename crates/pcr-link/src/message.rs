@@ -295,8 +295,8 @@ impl ActuatorConfig {
 /// `oversample` pot readings per control tick over the last `filter_ticks` ticks (the wiper
 /// noise dithers the ADC, so the mean resolves less than one count), and a settled loop
 /// drives again only once its error exceeds `deadband_um` + `hysteresis_um`. A follower
-/// (a jaw cable, `follows` its leg) is positioned relative to its leader with the leader's
-/// duty as feedforward. A board that never receives it keeps its built-in defaults.
+/// (a jaw cable, `follows` its leg) is positioned relative to its leader (a settled leader
+/// counts as at its target) with the leader's duty as feedforward. A board that never receives it keeps its built-in defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PositioningConfig {
     /// Actuator 0..n-1.
