@@ -9,6 +9,11 @@
 //!   Table 4.2), the output stiffness and the force capacity;
 //! - [`sensing`]: how well each force-sensing formulation knows the tip wrench at a pose,
 //!   from the uncertainty of what it measures (Sec. 5.1, eq. 5.1-5.3);
+//! - [`sensing_experiment`]: the parts of the seed's force-sensing experiment (Sec. 5.1.3,
+//!   Table 5.1): its nine configurations, three loads and the errors of eq. 5.4;
+//! - [`stiffness`]: passive stiffness control (Sec. 5.2): the gain of eq. 5.11 for a
+//!   desired compliance, whether its loop converges (with the damping of eq. 5.12 where
+//!   the plain law does not), and the simulation of Fig. 5.3;
 //! - [`design`]: the non-dimensional compliance study of Sec. 4.4 (`Pi_3 = C_xx EI / L^3`
 //!   over angular offset and aspect ratio) and a least-squares surrogate of it.
 //!
@@ -19,3 +24,23 @@ pub mod design;
 pub mod indices;
 pub mod pose;
 pub mod sensing;
+pub mod sensing_experiment;
+pub mod stiffness;
+
+/// Made-up kinetostatic matrices for the unit tests of the modules that take them.
+#[cfg(test)]
+mod test_matrices {
+    use nalgebra::{DMatrix, Matrix6};
+    use pcr_model::KinetostaticMatrices;
+
+    /// A 6-leg robot whose matrices are multiples of the identity (C, W, K, J per axis),
+    /// so every map built from them can be worked out by hand.
+    pub(crate) fn diagonal(c: f64, w: f64, k: f64, j: f64) -> KinetostaticMatrices {
+        KinetostaticMatrices {
+            jacobian: DMatrix::identity(6, 6) * j,
+            compliance: Matrix6::identity() * c,
+            input_stiffness: DMatrix::identity(6, 6) * k,
+            wrench_reflectivity: DMatrix::identity(6, 6) * w,
+        }
+    }
+}

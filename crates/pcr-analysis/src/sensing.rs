@@ -15,9 +15,14 @@
 //! `A` the map above and `S` the inputs' diagonal covariance. A 95 % range `r` (as the
 //! seed states its input accuracies) is taken as three standard deviations, so
 //! `S = diag((r / 3)^2)`, and each output range is `3 sqrt(diag)`.
+//! [`sampled_qtau_range`] checks the linearisation: it draws such errors and solves the
+//! nonlinear `F_qtau` for each.
 
-use nalgebra::{DMatrix, DVector};
-use pcr_model::KinetostaticMatrices;
+use nalgebra::{DMatrix, DVector, Vector6};
+use pcr_model::{Formulation, KinetostaticMatrices, Robot, RobotState, Solver, SolverOptions};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use rand_xorshift::XorShiftRng;
 use serde::Serialize;
 
 /// The 95 % ranges of the inputs a sensing formulation measures, SI.
@@ -99,6 +104,65 @@ pub fn wrench_bounds(m: &KinetostaticMatrices, inputs: &InputRanges) -> Vec<Wren
         .iter()
         .map(|&s| bound(s, error_map(s, m), &input_ranges(s, m, inputs)))
         .collect()
+}
+
+/// The `F_qtau` wrench's 95 % ranges found by sampling the nonlinear model rather than
+/// linearising it (the Monte-Carlo check of eq. 5.2).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SampledRange {
+    /// Per wrench component `[Fx, Fy, Fz, Mx, My, Mz]`: three standard deviations of the
+    /// sensed wrench about its mean, N and N m.
+    pub range: [f64; 6],
+    /// Samples whose solve converged (the ranges are theirs).
+    pub samples: usize,
+    /// Samples whose solve did not converge (left out).
+    pub failed: usize,
+}
+
+/// Samples `F_qtau` at the solved `state` of `robot`: each of `samples` draws moves every
+/// actuator position and force by a Gaussian error whose three standard deviations are the
+/// ranges of `inputs` (as eq. 5.2 takes them), solves `F_qtau` from `state` with those
+/// inputs, and the wrench's spread over the draws is the range. Where the model is linear
+/// over the inputs' errors this is [`wrench_bounds`]' `F_qtau` row; the draws come from
+/// `seed` (a run replays).
+pub fn sampled_qtau_range(
+    robot: &Robot,
+    state: &RobotState,
+    inputs: &InputRanges,
+    samples: usize,
+    seed: u64,
+) -> SampledRange {
+    let mut solver = Solver::new(
+        robot.clone(),
+        Formulation::SensingQTau,
+        SolverOptions::default(),
+    );
+    let mut rng = XorShiftRng::seed_from_u64(seed);
+    let tau_error = Normal::new(0.0, inputs.tau_n / 3.0).ok();
+    let q_error = Normal::new(0.0, inputs.q_m / 3.0).ok();
+    let mut sensed = Vec::with_capacity(samples);
+    for _ in 0..samples {
+        let mut draw = state.clone();
+        for leg in &mut draw.legs {
+            leg.tau_n += tau_error.map_or(0.0, |d| d.sample(&mut rng));
+            leg.q_m += q_error.map_or(0.0, |d| d.sample(&mut rng));
+        }
+        if solver.solve(&mut draw).is_ok() {
+            sensed.push(draw.wrench);
+        }
+    }
+    let n = sensed.len().max(1) as f64;
+    let mean = sensed.iter().sum::<Vector6<f64>>() / n;
+    let variance = sensed
+        .iter()
+        .map(|w| (w - mean).component_mul(&(w - mean)))
+        .sum::<Vector6<f64>>()
+        / (n - 1.0).max(1.0);
+    SampledRange {
+        range: std::array::from_fn(|k| 3.0 * variance[k].sqrt()),
+        samples: sensed.len(),
+        failed: samples - sensed.len(),
+    }
 }
 
 /// The map `A` from the formulation's input errors to `dw`, or `None` if it is singular.
@@ -188,17 +252,7 @@ fn side_by_side(left: &DMatrix<f64>, right: &DMatrix<f64>) -> DMatrix<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Matrix6;
-
-    /// Matrices of a made-up 6-leg robot whose maps are easy to invert by hand.
-    fn diagonal(c: f64, w: f64, k: f64, j: f64) -> KinetostaticMatrices {
-        KinetostaticMatrices {
-            jacobian: DMatrix::identity(6, 6) * j,
-            compliance: Matrix6::identity() * c,
-            input_stiffness: DMatrix::identity(6, 6) * k,
-            wrench_reflectivity: DMatrix::identity(6, 6) * w,
-        }
-    }
+    use crate::test_matrices::diagonal;
 
     #[test]
     fn a_diagonal_robot_propagates_each_input_by_hand() {

@@ -46,6 +46,13 @@ impl KinetostaticLoadCells {
             home_m,
         })
     }
+
+    /// Hangs `tip_wrench` (same frame and units as [`KinetostaticLoadCells::new`]) on the
+    /// robot from the next reading on: a weight hung or taken off mid-session. A large
+    /// change may need a few readings in between (the forward solve is warm-started).
+    pub fn set_tip_wrench(&mut self, tip_wrench: Vector6<f64>) {
+        self.state.wrench = tip_wrench;
+    }
 }
 
 impl LoadCells for KinetostaticLoadCells {
@@ -150,6 +157,11 @@ impl<C: LoadCells> ImperfectLoadCells<C> {
             offset_n: Vec::new(),
             drawn_at_m: Vec::new(),
         }
+    }
+
+    /// The error-free cells underneath, e.g. to change the load they carry.
+    pub fn cells_mut(&mut self) -> &mut C {
+        &mut self.cells
     }
 
     /// A standard normal draw (Box-Muller).
@@ -358,5 +370,26 @@ mod tests {
             (f[0] + f[1] + f[2]).abs() < 1e-6,
             "no external load: forces balance, {f:?}"
         );
+    }
+
+    #[test]
+    fn a_weight_hung_mid_session_loads_the_cells_and_taken_off_unloads_them() {
+        let home = [0.005, 0.005, 0.005];
+        let cells = KinetostaticLoadCells::new(tripod(), Vector6::zeros()).unwrap();
+        let mut cells = ImperfectLoadCells::new(cells, SensorErrors::NONE, 0.01, 1);
+        let total = |cells: &mut ImperfectLoadCells<KinetostaticLoadCells>| -> f64 {
+            cells
+                .forces_n(&home)
+                .iter()
+                .map(|f| f.expect("converged"))
+                .sum()
+        };
+        assert!(total(&mut cells).abs() < 1e-9);
+        cells
+            .cells_mut()
+            .set_tip_wrench(Vector6::new(0.0, 0.0, -2.0, 0.0, 0.0, 0.0));
+        assert!((total(&mut cells) - 2.0).abs() < 1e-9);
+        cells.cells_mut().set_tip_wrench(Vector6::zeros());
+        assert!(total(&mut cells).abs() < 1e-9);
     }
 }

@@ -10,7 +10,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use pcr_analysis::pose::{analyze, Block, BlockAnalysis, PoseAnalysis};
-use pcr_analysis::sensing::{wrench_bounds, InputRanges, WrenchBound};
+use pcr_analysis::sensing::{
+    sampled_qtau_range, wrench_bounds, InputRanges, SampledRange, WrenchBound,
+};
 use pcr_model::MatrixWorkspace;
 use plotters::prelude::*;
 use serde::Serialize;
@@ -73,9 +75,41 @@ pub struct SensingArgs {
     /// End-effector orientation (a tracker), deg (0.2 mrad by default).
     #[arg(long, default_value_t = 0.2e-3_f64.to_degrees())]
     pub angle_range_deg: f64,
+    /// Also sample `F_qtau`'s ranges: this many draws of the tau and q errors, each solved
+    /// through the nonlinear model (the Monte-Carlo check of eq. 5.2); 0 for none.
+    #[arg(long, default_value_t = 0)]
+    pub monte_carlo: usize,
+    /// Seed of the `--monte-carlo` draws (a run replays).
+    #[arg(long, default_value_t = 1)]
+    pub monte_carlo_seed: u64,
+}
+
+/// The most `--monte-carlo` draws.
+const MAX_DRAWS: usize = 1_000_000;
+
+/// How the sensing ranges are found: the inputs' ranges, and Monte-Carlo draws (0: none).
+struct SensingPlan {
+    ranges: InputRanges,
+    draws: usize,
+    seed: u64,
 }
 
 impl SensingArgs {
+    /// The ranges in SI and the draws, checked.
+    fn plan(&self) -> Result<SensingPlan, CliError> {
+        if self.monte_carlo > MAX_DRAWS {
+            return Err(CliError::Usage(format!(
+                "--monte-carlo {}: at most {MAX_DRAWS} draws",
+                self.monte_carlo
+            )));
+        }
+        Ok(SensingPlan {
+            ranges: self.ranges()?,
+            draws: self.monte_carlo,
+            seed: self.monte_carlo_seed,
+        })
+    }
+
     /// The ranges in SI; each must be finite and positive.
     fn ranges(&self) -> Result<InputRanges, CliError> {
         for (flag, value) in [
@@ -108,6 +142,8 @@ struct AnalyzeReport<'a> {
     analysis: Option<&'a PoseAnalysis>,
     /// The 95 % wrench error range of each sensing formulation (Sec. 5.1).
     sensing: &'a [WrenchBound],
+    /// `F_qtau`'s ranges sampled through the nonlinear model (`--monte-carlo`), or null.
+    sensing_sampled: Option<&'a SampledRange>,
     /// Figures written (`--out`).
     figures: Vec<String>,
 }
@@ -116,13 +152,13 @@ struct AnalyzeReport<'a> {
 pub fn run(args: &AnalyzeArgs) -> Result<Outcome, CliError> {
     let config = load_config(&args.config, &args.set)?;
     let mut session = Session::new(config.robot.params.clone(), strain_limit_of(&config))?;
-    let ranges = args.sensing.ranges()?;
+    let plan = args.sensing.plan()?;
     if let Some(batch) = &args.batch {
-        return run_batch(args, &config.robot.name, &mut session, &ranges, batch);
+        return run_batch(args, &config.robot.name, &mut session, &plan, batch);
     }
     let request = Request::from_edge_units(args.q_mm.as_deref(), args.pose.as_deref(), None, None)
         .map_err(|e| CliError::Usage(e.for_flags()))?;
-    let pose = analyze_request(&mut session, &request, &ranges)
+    let pose = analyze_request(&mut session, &request, &plan)
         .map_err(|e| CliError::Usage(e.for_flags()))?;
     let mut figures = Vec::new();
     if let (Some(dir), Some(analysis)) = (&args.out, &pose.analysis) {
@@ -134,7 +170,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<Outcome, CliError> {
     let mut out = std::io::stdout().lock();
     match args.json {
         true => writeln!(out, "{}", to_json(&pose, figures))?,
-        false => print_analysis(&mut out, &config.robot.name, &pose, &ranges)?,
+        false => print_analysis(&mut out, &config.robot.name, &pose, &plan.ranges)?,
     }
     Ok(pose.outcome())
 }
@@ -147,6 +183,8 @@ struct PoseResult {
     analysis: Option<PoseAnalysis>,
     /// The sensing bounds of Sec. 5.1 (empty when the solve failed).
     sensing: Vec<WrenchBound>,
+    /// `F_qtau`'s sampled ranges, when asked for and the solve converged.
+    sampled: Option<SampledRange>,
 }
 
 impl PoseResult {
@@ -158,13 +196,23 @@ impl PoseResult {
     }
 }
 
-/// Solves `request` and analyses the solution, the sensing bounds from `ranges`.
+/// Solves `request` and analyses the solution, the sensing bounds as `plan` says.
 fn analyze_request(
     session: &mut Session,
     request: &Request,
-    ranges: &InputRanges,
+    plan: &SensingPlan,
 ) -> Result<PoseResult, crate::args::RequestError> {
     let report = session.solve(request)?;
+    let sampled = match (report.converged, session.state(), plan.draws) {
+        (true, Some(state), draws) if draws > 0 => Some(sampled_qtau_range(
+            session.robot(),
+            state,
+            &plan.ranges,
+            draws,
+            plan.seed,
+        )),
+        _ => None,
+    };
     let matrices = match (report.converged, session.state()) {
         (true, Some(state)) => MatrixWorkspace::new(session.robot().clone())
             .compute(state)
@@ -176,7 +224,8 @@ fn analyze_request(
         analysis: matrices
             .as_ref()
             .and_then(|(m, rotation)| analyze(m, rotation).ok()),
-        sensing: matrices.map_or_else(Vec::new, |(m, _)| wrench_bounds(&m, ranges)),
+        sensing: matrices.map_or_else(Vec::new, |(m, _)| wrench_bounds(&m, &plan.ranges)),
+        sampled,
     })
 }
 
@@ -199,12 +248,12 @@ fn run_batch(
     args: &AnalyzeArgs,
     robot: &str,
     session: &mut Session,
-    ranges: &InputRanges,
+    plan: &SensingPlan,
     path: &Path,
 ) -> Result<Outcome, CliError> {
     let mut poses = Vec::new();
     crate::args::for_each_batch_line(path, |line, request| {
-        let pose = analyze_request(session, &request, ranges)
+        let pose = analyze_request(session, &request, plan)
             .map_err(|e| crate::args::batch_line_error(path, line, e.for_batch()))?;
         poses.push(Analysed { line, pose });
         Ok(())
@@ -228,7 +277,7 @@ fn run_batch(
             true => writeln!(out, "{}", to_json(&p.pose, figures.clone()))?,
             false => {
                 writeln!(out, "== {} line {}", path.display(), p.line)?;
-                print_analysis(&mut out, robot, &p.pose, ranges)?;
+                print_analysis(&mut out, robot, &p.pose, &plan.ranges)?;
             }
         }
     }
@@ -243,6 +292,7 @@ fn to_json(pose: &PoseResult, figures: Vec<String>) -> String {
         solve: &pose.report,
         analysis: pose.analysis.as_ref(),
         sensing: &pose.sensing,
+        sensing_sampled: pose.sampled.as_ref(),
         figures,
     };
     // Plain numbers and strings always serialise; NaN would become null.
@@ -366,7 +416,7 @@ fn print_analysis(
     if let Some(m) = &pose.report.matrices {
         print_matrices(out, m)?;
     }
-    print_sensing(out, &pose.sensing, ranges)?;
+    print_sensing(out, &pose.sensing, pose.sampled.as_ref(), ranges)?;
     let Some(analysis) = &pose.analysis else {
         return writeln!(out, "no analysis: the solve failed or C_f is singular");
     };
@@ -416,6 +466,7 @@ fn print_analysis(
 fn print_sensing(
     out: &mut impl Write,
     bounds: &[WrenchBound],
+    sampled: Option<&SampledRange>,
     r: &InputRanges,
 ) -> std::io::Result<()> {
     if bounds.is_empty() {
@@ -434,11 +485,22 @@ fn print_sensing(
         out,
         "            Fx [N]     Fy [N]     Fz [N]   Mx [N mm]  My [N mm]  Mz [N mm]"
     )?;
-    for b in bounds {
+    let cells = |range: &[f64; 6]| -> String {
         let cells: Vec<String> = (0..6)
-            .map(|k| format!("{:>10.4e}", b.range[k] * if k < 3 { 1.0 } else { 1e3 }))
+            .map(|k| format!("{:>10.4e}", range[k] * if k < 3 { 1.0 } else { 1e3 }))
             .collect();
-        writeln!(out, "  {:<7} {}", b.sensing.symbol(), cells.join(" "))?;
+        cells.join(" ")
+    };
+    for b in bounds {
+        writeln!(out, "  {:<7} {}", b.sensing.symbol(), cells(&b.range))?;
+    }
+    if let Some(s) = sampled {
+        writeln!(out, "  {:<7} {}", "sampled", cells(&s.range))?;
+        writeln!(
+            out,
+            "  (F_qtau through the nonlinear model: {} draws, {} not converged)",
+            s.samples, s.failed
+        )?;
     }
     Ok(())
 }

@@ -7,6 +7,8 @@
 //! - `pcr calibrate-jaws` fits the jaws' pulley diameters from measured jaw angles.
 //! - `pcr record summarize|recover` inspects and repairs `pcrd`'s MCAP recordings.
 //! - `pcr emulate` runs the emulated actuator board (native, or the ELF in simavr).
+//! - `pcr experiment sensing` repeats the seed's force-sensing experiment (Table 5.1)
+//!   against the emulated board's load cells.
 //!
 //! Exit codes: 0 success; 1 the result is a failure (a solve did not converge, a
 //! recording is incomplete or misses ticks, the emulated board stopped by itself: the
@@ -25,6 +27,7 @@ mod compare;
 mod compare_joints;
 mod design_study;
 mod emulate;
+mod experiment;
 mod limits;
 mod record;
 mod report;
@@ -86,6 +89,9 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// The non-dimensional compliance study of seed Sec. 4.4 and its surrogate fit.
     DesignStudy(design_study::DesignStudyArgs),
+    /// Repeat an experiment of the seed against the emulated board: `sensing` is Table
+    /// 5.1's force sensing from the load cells.
+    Experiment(experiment::ExperimentArgs),
     /// Compare the approximate IK models of seed Sec. 4.2.1 with the Cosserat model along
     /// test paths: the pose error each causes and its time per solve.
     CompareModels(compare::CompareArgs),
@@ -105,6 +111,7 @@ fn main() -> ExitCode {
         Command::Analyze(args) => analyze::run(&args),
         Command::DesignStudy(args) => design_study::run(&args),
         Command::CompareModels(args) => compare::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

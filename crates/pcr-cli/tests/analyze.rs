@@ -258,6 +258,41 @@ fn the_sensing_bounds_of_each_formulation_follow_the_input_ranges() {
 }
 
 #[test]
+fn monte_carlo_draws_sample_f_qtau_beside_its_linear_bound() {
+    let run = |extra: &[&str]| {
+        let base = [
+            "analyze",
+            "--config",
+            "config/sensing-145.toml",
+            "--q-mm",
+            "0,0,0,0,0,0",
+        ];
+        pcr(&[&base[..], extra].concat())
+    };
+    let out = run(&["--json", "--monte-carlo", "400"]);
+    assert_success(&out);
+    let json = last_json_line(&out);
+    let sampled = &json["sensing_sampled"];
+    assert_eq!(sampled["samples"], 400);
+    assert_eq!(sampled["failed"], 0);
+    let linear_fz = json["sensing"][0]["range"][2].as_f64().unwrap();
+    let sampled_fz = sampled["range"][2].as_f64().unwrap();
+    assert!(
+        (sampled_fz / linear_fz - 1.0).abs() < 0.15,
+        "{sampled_fz} vs {linear_fz}"
+    );
+    let text = run(&["--monte-carlo", "20"]);
+    assert_success(&text);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("20 draws, 0 not converged"), "{text}");
+    let none = last_json_line(&run(&["--json"]));
+    assert!(none["sensing_sampled"].is_null());
+    let huge = run(&["--monte-carlo", "2000000"]);
+    assert_eq!(huge.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&huge.stderr).contains("--monte-carlo 2000000"));
+}
+
+#[test]
 fn design_study_on_a_small_grid_reports_the_fit_and_plots() {
     let dir = scratch("design-study");
     let out = pcr(&[
