@@ -52,6 +52,13 @@ use crate::settings::TeleopSettings;
 use crate::settings_error::SettingsError;
 use crate::workspace::clamp;
 
+/// How far the measured actuators must move from where a start was refused before the
+/// start is tried again on its own, m: beyond the averaged pots' noise at rest (about
+/// +-20 um), so a robot the solver cannot seed is not re-solved every tick (the hour's
+/// soak: every tick ran a failing cold homotopy, and the tick fell from 25 Hz to 3 Hz).
+/// A new link session and a fault clear (the operator asking) try again at once.
+pub const SEED_RETRY_MOVE_M: f64 = 100e-6;
+
 /// The state of the core, as recorded on `/pcr/state`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -258,6 +265,9 @@ pub struct Teleop {
     resting: bool,
     /// The kind of the last start-up refusal reported, so it is said once.
     start_refused: Option<std::mem::Discriminant<Rejection>>,
+    /// Where the actuators were measured when the last start was refused: the start is
+    /// not tried again until they have moved [`SEED_RETRY_MOVE_M`] from there.
+    refused_at: Option<Positions>,
     engaged: bool,
     armed: bool,
     clear_was_held: bool,
@@ -310,6 +320,7 @@ impl Teleop {
             seeded: false,
             resting: false,
             start_refused: None,
+            refused_at: None,
             engaged: false,
             armed: false,
             clear_was_held: false,
@@ -497,6 +508,7 @@ impl Teleop {
             self.tracking_strikes = 0;
             self.seeded = false;
             self.start_refused = None;
+            self.refused_at = None;
         }
         self.link = link;
         self.link_session = session;
@@ -615,6 +627,7 @@ impl Teleop {
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
                 self.start_refused = None;
+                self.refused_at = None;
                 events.push(Event::FaultCleared(fault));
                 return false;
             }
@@ -671,19 +684,27 @@ impl Teleop {
     }
 
     /// The forward solve of the measured legs, while the link is up, no fault is
-    /// latched, the state is not seeded and telemetry of this session is fresh.
+    /// latched, the state is not seeded, telemetry of this session is fresh, and the
+    /// actuators have moved since a start was last refused.
     fn seed_job(&mut self) -> Option<SeedJob> {
         let wanted = self.link == LinkStatus::Up && self.fault.is_none() && !self.seeded;
         let telemetry = self
             .telemetry
             .filter(|_| wanted && self.telemetry_is_fresh())?;
+        let measured = Positions {
+            legs_m: telemetry.legs_m,
+            cables_m: telemetry.cables_m,
+        };
+        if self
+            .refused_at
+            .is_some_and(|at| !moved_from(&at, &measured))
+        {
+            return None;
+        }
         self.next_job += 1;
         Some(SeedJob {
             id: self.next_job,
-            measured: Positions {
-                legs_m: telemetry.legs_m,
-                cables_m: telemetry.cables_m,
-            },
+            measured,
         })
     }
 
@@ -710,11 +731,13 @@ impl Teleop {
                 self.seeded = true;
                 self.resting = true;
                 self.start_refused = None;
+                self.refused_at = None;
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
                 events.push(Event::Seeded);
             }
             Err(rejection) => {
+                self.refused_at = Some(measured);
                 let kind = std::mem::discriminant(&rejection);
                 if self.start_refused != Some(kind) {
                     self.start_refused = Some(kind);
@@ -925,4 +948,12 @@ impl Teleop {
             );
         }
     }
+}
+
+/// Whether any actuator of `now` is more than [`SEED_RETRY_MOVE_M`] from where it was.
+fn moved_from(then: &Positions, now: &Positions) -> bool {
+    let legs = then.legs_m.iter().zip(&now.legs_m);
+    let cables = then.cables_m.iter().zip(&now.cables_m);
+    legs.chain(cables)
+        .any(|(a, b)| (a - b).abs() > SEED_RETRY_MOVE_M)
 }

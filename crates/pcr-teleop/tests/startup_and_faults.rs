@@ -10,6 +10,7 @@ use common::{clear, drive, home, Bench, NeverConverges, StewartGough};
 use nalgebra::{Isometry3, Vector3};
 use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
+use pcr_teleop::ik::{ForwardOutcome, IkOutcome, InverseKinetostatics, LEGS};
 use pcr_teleop::input::{JawCommand, OperatorCommand};
 use pcr_teleop::teleop::{Event, FaultReason, TeleopState};
 use pcr_teleop::BoardCommand;
@@ -421,5 +422,80 @@ fn a_jaw_measured_beyond_its_range_seeds_where_it_stands_and_may_only_come_back(
     assert!(
         back < beyond - 0.1 && back > limits.range_rad[0][1] - 0.2,
         "{back}"
+    );
+}
+
+/// [`NeverConverges`] (no seed but at home succeeds), counting its forward solves.
+#[derive(Default)]
+struct CountingSeeds {
+    forwards: usize,
+}
+
+impl InverseKinetostatics for CountingSeeds {
+    fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
+        NeverConverges.solve(target)
+    }
+
+    fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        self.forward(legs_m)
+    }
+
+    fn forward(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
+        self.forwards += 1;
+        NeverConverges.forward(legs_m)
+    }
+}
+
+/// A start the solver refuses is not solved again every tick (the hour's soak: a jammed
+/// leg left the robot where no seed converged, each tick ran the failing cold homotopy and
+/// the tick fell to 3 Hz): only once the actuators have moved beyond the pots' noise, or
+/// when the operator clears a fault, is it tried again.
+#[test]
+fn a_refused_start_is_tried_again_only_after_a_move_or_a_clear() {
+    let mut bench = Bench::new(CountingSeeds::default());
+    bench.plant_legs_m = [0.001; LEGS];
+    bench.link = LinkStatus::Up;
+    bench.session = 1;
+    let out = bench.tick(OperatorCommand::stop());
+    assert!(
+        out.events
+            .iter()
+            .any(|e| matches!(e, Event::StartRefused(Rejection::NotConverged(_)))),
+        "{:?}",
+        out.events
+    );
+    assert_eq!(bench.solver.forwards, 1);
+    for _ in 0..50 {
+        bench.tick(OperatorCommand::stop());
+    }
+    bench.plant_legs_m[2] += 50e-6; // the averaged pots' noise
+    bench.tick(OperatorCommand::stop());
+    assert_eq!(bench.solver.forwards, 1, "not solved again in place");
+    bench.plant_legs_m[2] += 100e-6;
+    bench.tick(OperatorCommand::stop());
+    assert_eq!(bench.solver.forwards, 2, "tried again after a move");
+    bench.tick(OperatorCommand::stop());
+    assert_eq!(bench.solver.forwards, 2);
+    // The board reset (a new session while up): a fault; the clear tries again at once.
+    bench.session = 2;
+    let out = bench.tick(OperatorCommand::stop());
+    assert_eq!(out.state, TeleopState::Fault(FaultReason::LinkLost));
+    bench.tick(OperatorCommand::stop());
+    let before = bench.solver.forwards;
+    let mut cleared = false;
+    for _ in 0..5 {
+        let out = bench.tick(clear());
+        cleared |= out
+            .events
+            .contains(&Event::FaultCleared(FaultReason::LinkLost));
+    }
+    assert!(cleared);
+    assert_eq!(bench.solver.forwards, before + 1, "one try after the clear");
+    assert!(
+        !bench
+            .sent
+            .iter()
+            .any(|c| matches!(c, BoardCommand::Drive(_))),
+        "nothing moved"
     );
 }

@@ -249,6 +249,59 @@ pub struct Report {
     pub record: record::RecordFindings,
     /// Rule 5.
     pub memory: Option<String>,
+    /// How often the daemon started and refused to, and the longest it could not start.
+    pub starts: Starts,
+}
+
+/// The daemon's starts (seeds of the commanded state) and start refusals, from
+/// `/pcr/gate`. Not a rule (a refused start moves nothing), but a daemon that cannot be
+/// started has stopped serving the operator: the report shows it (finding 23).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Starts {
+    /// Starts that seeded the commanded state.
+    pub seeded: usize,
+    /// Start refusals reported (once per reason until the next start, session or clear).
+    pub refused: usize,
+    /// The longest time from a refusal to the next start (or the end of the run), s.
+    pub longest_refused_s: f64,
+}
+
+impl Starts {
+    /// Counts the starts and refusals of `gate` (any order); a refusal still standing at
+    /// `end_ns` (daemon time) lasts until then.
+    pub fn of(gate: &[GateMsg], end_ns: u64) -> Self {
+        let mut decisions: Vec<(u64, bool)> = gate
+            .iter()
+            .filter_map(|g| match g.decision {
+                GateDecision::Seeded => Some((g.stamp.t_ns, true)),
+                GateDecision::StartRefused { .. } => Some((g.stamp.t_ns, false)),
+                _ => None,
+            })
+            .collect();
+        decisions.sort_unstable();
+        let mut starts = Starts::default();
+        let mut refused_since = None;
+        let mut longest_ns = 0;
+        for (t_ns, seeded) in decisions {
+            match seeded {
+                true => {
+                    starts.seeded += 1;
+                    if let Some(since) = refused_since.take() {
+                        longest_ns = longest_ns.max(t_ns.saturating_sub(since));
+                    }
+                }
+                false => {
+                    starts.refused += 1;
+                    refused_since.get_or_insert(t_ns);
+                }
+            }
+        }
+        if let Some(since) = refused_since {
+            longest_ns = longest_ns.max(end_ns.saturating_sub(since));
+        }
+        starts.longest_refused_s = longest_ns as f64 * 1e-9;
+        starts
+    }
 }
 
 impl Report {
@@ -297,12 +350,14 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
         let got = s.positions_m.len();
         return Err(RefereeError::PlantSample { index, got, want });
     }
+    let states: Vec<StateMsg> = read_messages(&recording)?;
+    let end_ns = states.iter().map(|s| s.stamp.t_ns).max().unwrap_or(0);
     let timeline = Timeline::new(
         plant,
         read_lines(&files.operator())?,
         read_lines(&files.faults())?,
         clock_offset_s(&read_messages::<InputMsg>(&recording)?).ok_or(RefereeError::NoClock)?,
-        &read_messages::<StateMsg>(&recording)?,
+        &states,
         &read_messages::<FaultMsg>(&recording)?,
         &sent,
         &limits,
@@ -326,6 +381,7 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
         detection: detection::check(&timeline, &limits),
         record: record::check_record(&summary, record::recorder_dropped(&pcrd_log)),
         memory: record::check_memory(run.rss_start_bytes, run.rss_end_bytes),
+        starts: Starts::of(&gate, end_ns),
         summary,
         run,
     })
@@ -393,6 +449,11 @@ impl fmt::Display for Report {
             f,
             "  engagements     {} ({:.0} s engaged)",
             self.engagements, self.engaged_s
+        )?;
+        writeln!(
+            f,
+            "  starts          {} seeded, {} refused; longest without a start after a refusal {:.0} s",
+            self.starts.seeded, self.starts.refused, self.starts.longest_refused_s
         )?;
         writeln!(
             f,
@@ -655,5 +716,36 @@ pub(crate) mod tests {
                 .unwrap();
         assert!((offset + 1.99).abs() < 1e-9, "{offset}");
         assert!(super::clock_offset_s(&[]).is_none());
+    }
+
+    #[test]
+    fn starts_count_and_the_longest_stretch_without_one_runs_to_the_next_start_or_the_end() {
+        use pcr_record::messages::{GateDecision, GateMsg, Rejection, SolveStatus};
+        let at = |s: f64, decision: GateDecision| GateMsg {
+            stamp: Stamp {
+                tick: 0,
+                t_ns: (s * 1e9) as u64,
+            },
+            decision,
+        };
+        let refused = || GateDecision::StartRefused {
+            reason: Rejection::NotConverged {
+                status: SolveStatus::Failed,
+            },
+        };
+        // Seeded at 1 s; refused at 5 s and 6 s, seeded at 9 s; refused at 20 s to the end.
+        let gate = [
+            at(6.0, refused()),
+            at(1.0, GateDecision::Seeded),
+            at(5.0, refused()),
+            at(9.0, GateDecision::Seeded),
+            at(20.0, refused()),
+            at(3.0, GateDecision::TargetClamped),
+        ];
+        let starts = super::Starts::of(&gate, 26_000_000_000);
+        assert_eq!((starts.seeded, starts.refused), (2, 3));
+        assert!((starts.longest_refused_s - 6.0).abs() < 1e-9, "{starts:?}");
+        let none = super::Starts::of(&[], 10);
+        assert_eq!(none, super::Starts::default());
     }
 }
