@@ -263,11 +263,8 @@ pub struct Teleop {
     /// Seeded, and not engaged since: the board stays braked where it was measured
     /// (the position loop would only chase the pots' noise; an L12 does not backdrive).
     resting: bool,
-    /// The kind of the last start-up refusal reported, so it is said once.
-    start_refused: Option<std::mem::Discriminant<Rejection>>,
-    /// Where the actuators were measured when the last start was refused: the start is
-    /// not tried again until they have moved [`SEED_RETRY_MOVE_M`] from there.
-    refused_at: Option<Positions>,
+    /// The last start-up refusal since the last start, link session or clear.
+    start_refused: Option<StartRefusal>,
     engaged: bool,
     armed: bool,
     clear_was_held: bool,
@@ -320,7 +317,6 @@ impl Teleop {
             seeded: false,
             resting: false,
             start_refused: None,
-            refused_at: None,
             engaged: false,
             armed: false,
             clear_was_held: false,
@@ -508,7 +504,6 @@ impl Teleop {
             self.tracking_strikes = 0;
             self.seeded = false;
             self.start_refused = None;
-            self.refused_at = None;
         }
         self.link = link;
         self.link_session = session;
@@ -627,7 +622,6 @@ impl Teleop {
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
                 self.start_refused = None;
-                self.refused_at = None;
                 events.push(Event::FaultCleared(fault));
                 return false;
             }
@@ -696,8 +690,8 @@ impl Teleop {
             cables_m: telemetry.cables_m,
         };
         if self
-            .refused_at
-            .is_some_and(|at| !moved_from(&at, &measured))
+            .start_refused
+            .is_some_and(|refused| !moved_from(&refused.at, &measured))
         {
             return None;
         }
@@ -731,18 +725,16 @@ impl Teleop {
                 self.seeded = true;
                 self.resting = true;
                 self.start_refused = None;
-                self.refused_at = None;
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
                 events.push(Event::Seeded);
             }
             Err(rejection) => {
-                self.refused_at = Some(measured);
                 let kind = std::mem::discriminant(&rejection);
-                if self.start_refused != Some(kind) {
-                    self.start_refused = Some(kind);
+                if self.start_refused.map(|refused| refused.kind) != Some(kind) {
                     events.push(Event::StartRefused(rejection));
                 }
+                self.start_refused = Some(StartRefusal { at: measured, kind });
             }
         }
     }
@@ -948,6 +940,16 @@ impl Teleop {
             );
         }
     }
+}
+
+/// A start-up refusal: said once per kind, and not tried again in place.
+#[derive(Debug, Clone, Copy)]
+struct StartRefusal {
+    /// Where the actuators were measured: the start is not tried again on its own until
+    /// they have moved [`SEED_RETRY_MOVE_M`] from there.
+    at: Positions,
+    /// The kind of refusal reported, so it is said once.
+    kind: std::mem::Discriminant<Rejection>,
 }
 
 /// Whether any actuator of `now` is more than [`SEED_RETRY_MOVE_M`] from where it was.

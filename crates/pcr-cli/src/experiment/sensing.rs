@@ -131,17 +131,17 @@ pub fn run(args: &SensingArgs) -> Result<Outcome, CliError> {
     };
     let cells = KinetostaticLoadCells::new(params.clone(), Vector6::zeros())
         .map_err(|e| CliError::Usage(e.to_string()))?;
-    let mut bench = Bench {
-        cells: ImperfectLoadCells::new(cells, errors, SAMPLE_PERIOD_S, args.seed),
-        retracted_m: params.legs.iter().map(|leg| leg.stroke.min_m).collect(),
-        samples: args.samples,
-        at_q_m: None,
-    };
     // Every configuration is checked before anything is measured.
     let actuations = poses
         .iter()
         .map(|pose| actuation(&mut session, pose))
         .collect::<Result<Vec<_>, _>>()?;
+    let mut bench = Bench {
+        cells: ImperfectLoadCells::new(cells, errors, SAMPLE_PERIOD_S, args.seed),
+        retracted_m: params.legs.iter().map(|leg| leg.stroke.min_m).collect(),
+        samples: args.samples,
+        at_q_m: actuations[0].clone(),
+    };
     let zero = bench.zero(&actuations[0])?;
     let mut cases = Vec::new();
     for load in loads(CALIBRATION_LOAD_N) {
@@ -258,8 +258,8 @@ struct Bench {
     /// Each leg's `q` at the retracted end of its stroke (negative), m.
     retracted_m: Vec<f64>,
     samples: usize,
-    /// The actuation the legs stand at, once they have been driven.
-    at_q_m: Option<Vec<f64>>,
+    /// The actuation the legs stand at (nominal to begin with).
+    at_q_m: Vec<f64>,
 }
 
 impl Bench {
@@ -282,18 +282,17 @@ impl Bench {
     /// Moves the legs in [`MOVE_READINGS`] even steps, reading the cells at each (a rod
     /// that moved reads a fresh repeatability offset, and the model follows the move).
     fn drive_to(&mut self, q_m: &[f64]) {
-        let from = self.at_q_m.take().unwrap_or_else(|| q_m.to_vec());
+        let from = std::mem::replace(&mut self.at_q_m, q_m.to_vec());
         for k in 1..=MOVE_READINGS {
             let t = k as f64 / MOVE_READINGS as f64;
             let q: Vec<f64> = from.iter().zip(q_m).map(|(a, b)| a + t * (b - a)).collect();
             self.read(&q);
         }
-        self.at_q_m = Some(q_m.to_vec());
     }
 
     /// Changes the hung force from `from` to `to` in [`LOAD_READINGS`] even steps.
     fn ramp_load(&mut self, from: &Vector3<f64>, to: &Vector3<f64>) {
-        let q = self.at_q_m.clone().unwrap_or_default();
+        let q = self.at_q_m.clone();
         for k in 1..=LOAD_READINGS {
             let force = from.lerp(to, k as f64 / LOAD_READINGS as f64);
             let wrench = Vector6::new(force.x, force.y, force.z, 0.0, 0.0, 0.0);
@@ -305,7 +304,7 @@ impl Bench {
     /// The mean of `samples` readings where the legs stand; an error when the model gives
     /// a cell no reading there.
     fn mean_reading(&mut self) -> Result<Vec<f64>, CliError> {
-        let q = self.at_q_m.clone().unwrap_or_default();
+        let q = self.at_q_m.clone();
         let mut sum = vec![0.0; q.len()];
         for _ in 0..self.samples {
             let reading = self.read(&q);
