@@ -92,6 +92,12 @@ rule!(leg_stroke_agrees_with_the_robot:
 rule!(jog_no_faster_than_the_legs:
     "max_bisections = 4" => "max_bisections = 4\njog_speed_mm_s = 6.0";
     "teleop.jog_speed_mm_s", "leg_speed_mm_s");
+rule!(way_back_slow:
+    "max_bisections = 4" => "max_bisections = 4\nway_back_speed_mm_s = 2.0";
+    "teleop.way_back_speed_mm_s", "(0, 1]");
+rule!(way_back_short:
+    "max_bisections = 4" => "max_bisections = 4\nway_back_max_mm = 2.5";
+    "teleop.way_back_max_mm", "leg_tracking_limit_mm");
 rule!(jog_rotation_bounded:
     "max_bisections = 4" => "max_bisections = 4\njog_speed_deg_s = 20.0";
     "teleop.jog_speed_deg_s", "(0, 10]");

@@ -57,6 +57,9 @@ pub enum StateKind {
     Handshaking,
     /// Connected and braked, until the commanded state is seeded from the measured one.
     Starting,
+    /// Connected after a refused start, the operator holding the deadman: the legs are
+    /// driven slowly back towards the last configuration the gate passed.
+    WayBack,
     /// Connected, holding the last accepted setpoints.
     Idle,
     /// The operator holds the deadman: the target follows the input.
@@ -348,6 +351,16 @@ pub enum GateDecision {
     StartRefused {
         /// Why.
         reason: Rejection,
+    },
+    /// The operator holds the deadman after a refused start: a way back drives the legs
+    /// along the straight line from `from_legs_m` towards `to_legs_m` (the last
+    /// configuration the gate passed), never beyond it; the setpoints that follow, until
+    /// the next `seeded` or a release, are that line's, not gated solutions.
+    WayBack {
+        /// The measured legs where the way back starts, m.
+        from_legs_m: [f64; LEGS],
+        /// The legs of the last configuration the gate passed, m.
+        to_legs_m: [f64; LEGS],
     },
     /// A jaw command was cut by a virtual limit.
     JawLimited {

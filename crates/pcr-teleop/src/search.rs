@@ -58,6 +58,22 @@ pub struct SeedJob {
     pub id: u64,
     /// The positions the board measured.
     pub measured: Positions,
+    /// Where the solve may look.
+    pub reach: SeedReach,
+}
+
+/// Where a seed's forward solve looks for the measured legs' equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SeedReach {
+    /// Along the legs' path from the configuration last kept, then anywhere (the
+    /// model's cold homotopy, which can take longer than a tick): at start-up and after
+    /// a clear ([`InverseKinetostatics::forward`]).
+    Anywhere,
+    /// Along the legs' path from the configuration last kept only
+    /// ([`InverseKinetostatics::follow`], a tick's worth of solving), and made the warm
+    /// start when it converges: every tick of a way back, whose legs approach that
+    /// configuration.
+    AlongPath,
 }
 
 /// The forward solve of a [`SeedJob`].
@@ -95,8 +111,25 @@ pub fn run_job<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &Job) -> A
         Job::Step(job) => Answer::Step(search_step(solver, job)),
         Job::Seed(job) => Answer::Seed(SeedResult {
             job_id: job.id,
-            forward: solver.forward(&job.measured.legs_m),
+            forward: seed(solver, job),
         }),
+    }
+}
+
+/// The forward solve of a seed job, as far as its reach allows.
+fn seed<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &SeedJob) -> ForwardOutcome {
+    let legs = &job.measured.legs_m;
+    match job.reach {
+        SeedReach::Anywhere => solver.forward(legs),
+        SeedReach::AlongPath => {
+            let followed = solver.follow(legs);
+            if followed.status == IkStatus::Converged {
+                // Its path along the legs is the follow's: converged, it seeds from there.
+                solver.forward(legs)
+            } else {
+                followed
+            }
+        }
     }
 }
 
@@ -551,21 +584,48 @@ mod tests {
         assert_eq!(r.accepted.unwrap().fraction, 0.625);
     }
 
+    fn seed_job(leg_m: f64, reach: SeedReach) -> Job {
+        Job::Seed(SeedJob {
+            id: 3,
+            measured: Positions {
+                legs_m: [leg_m; LEGS],
+                cables_m: [0.0; CABLES],
+            },
+            reach,
+        })
+    }
+
+    fn seed_answer(solver: &mut Linear, job: &Job) -> SeedResult {
+        let Answer::Seed(answer) = run_job(solver, job) else {
+            panic!("a seed job gets a seed answer");
+        };
+        assert_eq!((answer.job_id, job.id()), (3, 3));
+        answer
+    }
+
     #[test]
     fn a_seed_job_is_a_forward_solve_of_the_measured_legs() {
         let mut solver = Linear::new();
-        let seed = Job::Seed(SeedJob {
-            id: 3,
-            measured: Positions {
-                legs_m: [0.002; LEGS],
-                cables_m: [0.0; CABLES],
-            },
-        });
-        let Answer::Seed(answer) = run_job(&mut solver, &seed) else {
-            panic!("a seed job gets a seed answer");
-        };
-        assert_eq!((answer.job_id, seed.id()), (3, 3));
+        let answer = seed_answer(&mut solver, &seed_job(0.002, SeedReach::Anywhere));
         assert_eq!(answer.forward.pose.translation.x, 0.002);
+        assert_eq!(solver.follows, 0);
+    }
+
+    #[test]
+    fn a_seed_along_the_path_seeds_only_where_the_follow_converges() {
+        let mut solver = Linear::new();
+        solver.edge_m = 0.002;
+        let lost = seed_answer(&mut solver, &seed_job(0.0021, SeedReach::AlongPath));
+        assert_eq!(lost.forward.status, IkStatus::NotConverged);
+        assert_eq!(
+            solver.last, None,
+            "no forward solve: the warm start is kept"
+        );
+        let found = seed_answer(&mut solver, &seed_job(0.0019, SeedReach::AlongPath));
+        assert_eq!(found.forward.status, IkStatus::Converged);
+        assert_eq!(found.forward.pose.translation.x, 0.0019);
+        assert_eq!(solver.follows, 2);
+        assert_eq!(solver.last, Some(found.forward.pose), "seeded from there");
     }
 
     #[test]

@@ -69,6 +69,10 @@ pub const PULLEY_MAX_DIAMETER_MM: f64 = 12.0;
 /// is no faster than the devices' default full deflection (10 deg/s).
 pub const JOG_MAX_DEG_S: f64 = 10.0;
 
+/// Fastest way back, mm/s: legs the model cannot place move no faster than an explicit
+/// move home's default (`jog_speed_mm_s` = 1 mm/s), the operator watching.
+pub const WAY_BACK_MAX_MM_S: f64 = 1.0;
+
 /// Which model turns a target pose into leg displacements (`[teleop] ik_model`).
 ///
 /// Whatever the model, the gate checks the Cosserat solution of the legs it sends: an
@@ -138,6 +142,18 @@ pub struct TeleopSettings {
     /// Rotation speed of that move, deg/s. Default 5.
     #[serde(default = "default_jog_speed_deg_s")]
     pub jog_speed_deg_s: f64,
+    /// Leg speed of a way back, mm/s: after a refused start the operator holding the
+    /// deadman drives the legs along the straight line from where they were measured to
+    /// the last configuration the gate passed, never beyond it, until the measured legs
+    /// solve again (README, "The way back"). The fastest leg moves at this speed.
+    /// Default 0.5.
+    #[serde(default = "default_way_back_speed_mm_s")]
+    pub way_back_speed_mm_s: f64,
+    /// Farthest any leg may be from the last configuration the gate passed for a way
+    /// back to be offered, mm: a way back undoes a stall, which the tracking check stops
+    /// within about the tracking limit. Default 1.5.
+    #[serde(default = "default_way_back_max_mm")]
+    pub way_back_max_mm: f64,
     /// The model the daemon's inverse solves use. Default `cosserat`.
     #[serde(default)]
     pub ik_model: IkModel,
@@ -181,6 +197,12 @@ fn default_jog_speed_mm_s() -> f64 {
 fn default_jog_speed_deg_s() -> f64 {
     5.0
 }
+fn default_way_back_speed_mm_s() -> f64 {
+    0.5
+}
+fn default_way_back_max_mm() -> f64 {
+    1.5
+}
 fn default_max_bisections() -> u32 {
     4
 }
@@ -199,6 +221,8 @@ impl TeleopSettings {
             max_bisections: default_max_bisections(),
             jog_speed_mm_s: default_jog_speed_mm_s(),
             jog_speed_deg_s: default_jog_speed_deg_s(),
+            way_back_speed_mm_s: default_way_back_speed_mm_s(),
+            way_back_max_mm: default_way_back_max_mm(),
             ik_model: IkModel::default(),
             workspace: WorkspaceSettings::default(),
             clutch: ClutchSettings::default(),
@@ -221,6 +245,7 @@ impl TeleopSettings {
         self.validate_fault_timing()?;
         self.validate_tracking_limits()?;
         self.validate_jog()?;
+        self.validate_way_back()?;
         self.validate_workspace()?;
         self.clutch.validate()?;
         self.gate.validate()?;
@@ -332,6 +357,26 @@ impl TeleopSettings {
             f64::MIN_POSITIVE,
             JOG_MAX_DEG_S,
             &format!("in (0, {JOG_MAX_DEG_S}] deg/s"),
+        )
+    }
+
+    /// A way back is slow ([`WAY_BACK_MAX_MM_S`]) and short: no longer than twice the
+    /// leg tracking limit, about what a stall leaves.
+    fn validate_way_back(&self) -> Result<(), SettingsError> {
+        check_range(
+            "way_back_speed_mm_s",
+            self.way_back_speed_mm_s,
+            f64::MIN_POSITIVE,
+            WAY_BACK_MAX_MM_S,
+            &format!("in (0, {WAY_BACK_MAX_MM_S}] mm/s"),
+        )?;
+        let longest = 2.0 * self.leg_tracking_limit_mm;
+        check_range(
+            "way_back_max_mm",
+            self.way_back_max_mm,
+            f64::MIN_POSITIVE,
+            longest,
+            &format!("in (0, 2 x leg_tracking_limit_mm = {longest}] mm"),
         )
     }
 

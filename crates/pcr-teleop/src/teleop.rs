@@ -8,7 +8,8 @@
 //! `None` when it missed its deadline), re-gates it and emits the tick's
 //! [`BoardCommand`]. [`Teleop::step`] does both with a solver in the same thread.
 //!
-//! States: `Disconnected → Handshaking → Starting → Idle ⇄ Engaged`, and `Fault`.
+//! States: `Disconnected → Handshaking → Starting → Idle ⇄ Engaged`, `Starting ⇄
+//! WayBack`, and `Fault`.
 //!
 //! * **Nothing moves unless the operator is engaged.** A link session starts braked
 //!   (`Starting`): the core sends BRAKE, never SETPOINTS, until fresh telemetry of this
@@ -21,6 +22,16 @@
 //!   loop. A start-up configuration that fails the gate is refused in words and the
 //!   board stays braked. Moving, home included, needs a deadman press seen after a
 //!   release while connected.
+//! * **The way back.** A start refused where the robot stands within
+//!   `way_back_max_mm` of the last configuration the gate passed (a stall: a leg jammed
+//!   short while the others went on, where the model may find no equilibrium) is undone
+//!   only by the operator: while the deadman is held (`WayBack`) the legs are driven at
+//!   `way_back_speed_mm_s` along the straight line from where they were measured to
+//!   that configuration, never beyond it, with the tracking check in force, and the
+//!   measured legs are solved along their path every tick; the first solve that passes
+//!   the start gate seeds the core, braked, and moving on takes a fresh press. A release
+//!   brakes at once. It is the one motion the model does not place: its bounds are the
+//!   deadman, the speed, the line's end (which the gate passed) and its length.
 //! * **A fault brakes.** Link loss (or a new link session: a board reset however
 //!   short), stale telemetry, a tracking error, a firmware fault, repeated IK failure
 //!   or a non-finite setpoint latch a fault; from that tick on the core sends BRAKE
@@ -47,7 +58,9 @@ use crate::ik::{IkOutcome, IkStatus, InverseKinetostatics, LEGS};
 use crate::input::pose_stream::Clutch;
 use crate::input::{Motion, OperatorCommand};
 use crate::motion::{integrate, step_toward};
-use crate::search::{run_job, AcceptedStep, Answer, IkJob, Job, SeedJob, SeedResult, StepResult};
+use crate::search::{
+    run_job, AcceptedStep, Answer, IkJob, Job, SeedJob, SeedReach, SeedResult, StepResult,
+};
 use crate::settings::TeleopSettings;
 use crate::settings_error::SettingsError;
 use crate::workspace::clamp;
@@ -70,6 +83,9 @@ pub enum TeleopState {
     /// Connected and braked: waiting for telemetry of this session and a forward solve
     /// of the measured legs that passes the gate (or refusing one that does not).
     Starting,
+    /// Connected after a refused start, the operator holding the deadman: the legs are
+    /// driven slowly back towards the last configuration the gate passed.
+    WayBack,
     /// Connected, holding the last accepted setpoints.
     Idle,
     /// The operator holds the deadman: the target follows the input.
@@ -146,6 +162,14 @@ pub enum Event {
     /// The measured start-up configuration failed the gate: the board stays braked.
     /// Reported once per kind of problem.
     StartRefused(Rejection),
+    /// The operator holds the deadman after a refused start: the legs are driven from
+    /// where they were measured towards the last configuration the gate passed.
+    WayBackStarted {
+        /// The measured legs where it starts, m.
+        from_legs_m: [f64; LEGS],
+        /// The legs of the last configuration the gate passed, m: it ends there at most.
+        to_legs_m: [f64; LEGS],
+    },
     /// The proposed target was moved into the configured workspace.
     TargetClamped,
     /// The step (or a fraction of it) passed the gate and was commanded.
@@ -223,6 +247,8 @@ pub struct TickOutput {
     pub search: Option<StepResult>,
     /// Every decision taken, in order.
     pub events: Vec<Event>,
+    /// The start was refused and a deadman press would start a way back.
+    pub way_back_offered: bool,
 }
 
 impl TickOutput {
@@ -265,6 +291,12 @@ pub struct Teleop {
     resting: bool,
     /// The last start-up refusal since the last start, link session or clear.
     start_refused: Option<StartRefusal>,
+    /// The legs of the last configuration the gate passed (a seed or an accepted step):
+    /// where a way back ends.
+    gated_legs_m: Option<[f64; LEGS]>,
+    /// The operator holds the deadman on a way back: `legs_m` moves towards
+    /// `gated_legs_m`.
+    way_back: bool,
     engaged: bool,
     armed: bool,
     clear_was_held: bool,
@@ -317,6 +349,8 @@ impl Teleop {
             seeded: false,
             resting: false,
             start_refused: None,
+            gated_legs_m: None,
+            way_back: false,
             engaged: false,
             armed: false,
             clear_was_held: false,
@@ -342,6 +376,7 @@ impl Teleop {
             (LinkStatus::Down, _) => TeleopState::Disconnected,
             (LinkStatus::Handshaking, _) => TeleopState::Handshaking,
             (LinkStatus::Up, Some(reason)) => TeleopState::Fault(reason),
+            (LinkStatus::Up, None) if self.way_back => TeleopState::WayBack,
             (LinkStatus::Up, None) if !self.seeded => TeleopState::Starting,
             (LinkStatus::Up, None) if self.engaged => TeleopState::Engaged,
             (LinkStatus::Up, None) => TeleopState::Idle,
@@ -384,7 +419,8 @@ impl Teleop {
         }
         self.check_telemetry_fresh(&mut events);
         let acknowledge_board_faults = self.handle_clear(now, &input.command, &mut events);
-        self.update_engagement(&input.command);
+        self.update_engagement(&input.command, &mut events);
+        self.advance_way_back();
         let job = if let Some(seed) = self.seed_job() {
             Some(Job::Seed(seed))
         } else if self.engaged {
@@ -438,6 +474,7 @@ impl Teleop {
             acknowledge_board_faults: pending.acknowledge_board_faults,
             search,
             events,
+            way_back_offered: self.armed && self.way_back_offered().is_some(),
         }
     }
 
@@ -470,6 +507,7 @@ impl Teleop {
 
     fn latch(&mut self, reason: FaultReason, events: &mut Vec<Event>) {
         self.engaged = false;
+        self.way_back = false;
         self.seeded = false;
         if self.fault.is_none() {
             self.fault = Some(reason);
@@ -504,6 +542,7 @@ impl Teleop {
             self.tracking_strikes = 0;
             self.seeded = false;
             self.start_refused = None;
+            self.way_back = false;
         }
         self.link = link;
         self.link_session = session;
@@ -540,7 +579,8 @@ impl Teleop {
 
     /// True while the core sends setpoints: tracking errors only mean something then.
     fn is_driving(&self) -> bool {
-        self.link == LinkStatus::Up && self.fault.is_none() && self.seeded && !self.resting
+        let commanding = (self.seeded && !self.resting) || self.way_back;
+        self.link == LinkStatus::Up && self.fault.is_none() && commanding
     }
 
     /// The largest tracking error beyond its limit, as a fault, if any.
@@ -659,27 +699,81 @@ impl Teleop {
     }
 
     /// Engages on a deadman press that follows a release seen while connected without
-    /// a fault, once the commanded state is seeded; disengages on release.
-    fn update_engagement(&mut self, command: &OperatorCommand) {
+    /// a fault, once the commanded state is seeded, or starts a way back when the start
+    /// was refused and one is offered; disengages (ends the way back) on release.
+    fn update_engagement(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) {
         if self.link != LinkStatus::Up || self.fault.is_some() {
             self.engaged = false;
+            self.way_back = false;
             self.armed = false;
             return;
         }
         if !command.enabled {
             self.engaged = false;
+            self.way_back = false;
             self.armed = true;
         } else if !self.engaged && self.armed && self.seeded {
             self.engaged = true;
             self.resting = false;
             self.armed = false;
             self.clutch.release();
+        } else if self.armed {
+            if let Some((from_legs_m, to_legs_m)) = self.way_back_offered() {
+                self.way_back = true;
+                self.armed = false;
+                self.legs_m = from_legs_m;
+                events.push(Event::WayBackStarted {
+                    from_legs_m,
+                    to_legs_m,
+                });
+            }
+        }
+    }
+
+    /// The measured legs and the last configuration the gate passed, when the start
+    /// was refused with fresh telemetry and every leg is within `way_back_max_mm` of it.
+    fn way_back_offered(&self) -> Option<([f64; LEGS], [f64; LEGS])> {
+        let target = self.gated_legs_m.filter(|_| self.start_refused.is_some())?;
+        let measured = self
+            .telemetry
+            .filter(|_| !self.seeded && self.telemetry_is_fresh())?
+            .legs_m;
+        let longest = self.settings.way_back_max_mm * 1e-3;
+        let near = measured
+            .iter()
+            .zip(&target)
+            .all(|(m, t)| (m - t).abs() <= longest);
+        near.then_some((measured, target))
+    }
+
+    /// One tick of a way back: the commanded legs move along the straight line to the
+    /// last configuration the gate passed, the farthest by `way_back_speed_mm_s`, and
+    /// stop on it.
+    fn advance_way_back(&mut self) {
+        let Some(target) = self.gated_legs_m.filter(|_| self.way_back) else {
+            return;
+        };
+        let reach = self.settings.way_back_speed_mm_s * 1e-3 * self.dt_s();
+        let farthest = self
+            .legs_m
+            .iter()
+            .zip(&target)
+            .map(|(q, t)| (t - q).abs())
+            .fold(0.0, f64::max);
+        if farthest <= reach {
+            self.legs_m = target;
+            return;
+        }
+        let share = reach / farthest;
+        for (q, t) in self.legs_m.iter_mut().zip(&target) {
+            *q += (t - *q) * share;
         }
     }
 
     /// The forward solve of the measured legs, while the link is up, no fault is
     /// latched, the state is not seeded, telemetry of this session is fresh, and the
-    /// actuators have moved since a start was last refused.
+    /// actuators have moved since a start was last refused; on every tick of a way back
+    /// (along the legs' path only, a tick's worth of solving).
     fn seed_job(&mut self) -> Option<SeedJob> {
         let wanted = self.link == LinkStatus::Up && self.fault.is_none() && !self.seeded;
         let telemetry = self
@@ -689,16 +783,21 @@ impl Teleop {
             legs_m: telemetry.legs_m,
             cables_m: telemetry.cables_m,
         };
-        if self
+        let reach = match self.way_back {
+            true => SeedReach::AlongPath,
+            false => SeedReach::Anywhere,
+        };
+        let unmoved = self
             .start_refused
-            .is_some_and(|refused| !moved_from(&refused.at, &measured))
-        {
+            .is_some_and(|refused| !moved_from(&refused.at, &measured));
+        if unmoved && reach == SeedReach::Anywhere {
             return None;
         }
         self.next_job += 1;
         Some(SeedJob {
             id: self.next_job,
             measured,
+            reach,
         })
     }
 
@@ -724,6 +823,8 @@ impl Teleop {
                 self.jaw_rad = jaw_rad;
                 self.seeded = true;
                 self.resting = true;
+                self.way_back = false;
+                self.gated_legs_m = Some(settled.legs_m);
                 self.start_refused = None;
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
@@ -904,6 +1005,7 @@ impl Teleop {
                 self.accepted_compliance_m_per_n = step.outcome.compliance_m_per_n;
                 self.accepted_max_strain = step.outcome.worst_strain();
                 self.legs_m = step.outcome.q_m;
+                self.gated_legs_m = Some(step.outcome.q_m);
                 self.ik_failures = 0;
                 events.push(Event::StepAccepted {
                     fraction: step.fraction,

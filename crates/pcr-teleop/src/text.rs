@@ -171,6 +171,10 @@ impl fmt::Display for TeleopState {
             TeleopState::Disconnected => write!(f, "disconnected"),
             TeleopState::Handshaking => write!(f, "connecting"),
             TeleopState::Starting => write!(f, "starting (braked, reading the robot)"),
+            TeleopState::WayBack => write!(
+                f,
+                "way back (deadman held: the legs return to the last accepted configuration)"
+            ),
             TeleopState::Idle => write!(f, "idle"),
             TeleopState::Engaged => write!(f, "engaged"),
             TeleopState::Fault(reason) => write!(f, "FAULT: {reason}"),

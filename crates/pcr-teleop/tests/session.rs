@@ -31,12 +31,7 @@ fn connecting_goes_through_handshake_to_idle_and_engaging_needs_a_deadman_press(
     bench.session = 1;
     // The deadman was already held when the link came up: that is not a press. The
     // board rests braked where it was measured.
-    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
-    assert_eq!(out.state, TeleopState::Idle);
-    assert_eq!(out.board, Some(BoardCommand::Brake));
-    bench.tick(OperatorCommand::stop());
-    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
-    assert_eq!(out.state, TeleopState::Engaged);
+    let out = common::assert_only_a_fresh_press_engages(&mut bench);
     assert!(out.events.contains(&Event::StateChanged {
         from: TeleopState::Idle,
         to: TeleopState::Engaged

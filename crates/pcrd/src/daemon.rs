@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
-use pcr_teleop::search::Job;
+use pcr_teleop::search::{Job, SeedJob, SeedReach};
 use pcr_teleop::teleop::Event;
 use pcr_teleop::{BoardCommand, OperatorCommand, Teleop, TeleopState, TickInput, TickOutput};
 use tokio::sync::watch;
@@ -156,7 +156,10 @@ impl TickLoop {
                 },
             );
             let deadline = match plan.job {
-                Some(Job::Seed(_)) => SEED_DEADLINE,
+                Some(Job::Seed(SeedJob {
+                    reach: SeedReach::Anywhere,
+                    ..
+                })) => SEED_DEADLINE,
                 _ => self.period.mul_f64(IK_DEADLINE_FRACTION),
             };
             let answer = match plan.job {

@@ -506,12 +506,17 @@ mod tests {
     use super::*;
     use pcr_teleop::board::CABLES;
     use pcr_teleop::gate::Positions;
-    use pcr_teleop::search::SeedJob;
+    use pcr_teleop::search::{SeedJob, SeedReach};
 
-    fn thread() -> IkThread {
+    /// The shipped bench session's robot.
+    fn shipped_config() -> pcr_config::Config {
         let path =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
-        let (config, _) = pcr_config::load_session(path).unwrap();
+        pcr_config::load_session(path).unwrap().0
+    }
+
+    fn thread() -> IkThread {
+        let config = shipped_config();
         let (solver, _) = ModelIk::at_home(config.robot.params).unwrap();
         IkThread::spawn(solver).unwrap()
     }
@@ -523,6 +528,7 @@ mod tests {
                 legs_m: [leg_mm * 1e-3, 0.0, -leg_mm * 1e-3, 0.0, leg_mm * 1e-3, 0.0],
                 cables_m: [0.0; CABLES],
             },
+            reach: SeedReach::Anywhere,
         })
     }
 
@@ -553,11 +559,59 @@ mod tests {
         );
     }
 
+    /// Finding 23 of the soak: leg 1 jammed 1 mm short of the last commanded legs while
+    /// the others went on; the measured legs are past a fold the model loses its
+    /// equilibrium at. The way back's seed (along the legs' path from the configuration
+    /// kept, never the cold homotopy) fails there and finds the robot again part of the
+    /// way back, where it seeds.
+    #[test]
+    fn a_way_back_seed_finds_the_jammed_robot_again_on_the_way_to_the_last_commanded_legs() {
+        let config = shipped_config();
+        let (mut solver, _) = ModelIk::at_home(config.robot.params).unwrap();
+        let mm = |q: [f64; LEGS]| q.map(|v| v * 1e-3);
+        let commanded = mm([-1.076, -2.184, 3.891, -1.251, -2.202, -0.917]);
+        let measured = mm([-0.078, -2.207, 3.518, -1.295, -2.226, -0.950]);
+        let between = |share: f64| -> [f64; LEGS] {
+            std::array::from_fn(|i| measured[i] + share * (commanded[i] - measured[i]))
+        };
+        let status = |solver: &mut ModelIk, legs_m, reach| {
+            let job = Job::Seed(SeedJob {
+                id: 1,
+                measured: Positions {
+                    legs_m,
+                    cables_m: [0.0; CABLES],
+                },
+                reach,
+            });
+            match run_job(solver, &job) {
+                Answer::Seed(seed) => seed.forward.status,
+                Answer::Step(_) => panic!("a seed job gets a seed answer"),
+            }
+        };
+        // The soak's robot stood at the commanded legs (reached along its setpoints).
+        for k in 1..=20 {
+            let share = f64::from(k) / 20.0;
+            let legs = std::array::from_fn(|i| share * commanded[i]);
+            let reached = status(&mut solver, legs, SeedReach::Anywhere);
+            assert_eq!(reached, IkStatus::Converged, "step {k}");
+        }
+        let along = SeedReach::AlongPath;
+        assert_ne!(status(&mut solver, measured, along), IkStatus::Converged);
+        assert_ne!(
+            status(&mut solver, between(0.75), along),
+            IkStatus::Converged
+        );
+        // A single solve from the kept configuration bridges 15 % of the line (the
+        // soak's path, solved in small steps, held to 36 %): the way back seeds there.
+        assert_eq!(
+            status(&mut solver, between(0.9), along),
+            IkStatus::Converged
+        );
+    }
+
     #[test]
     fn the_solver_allows_solves_until_its_budget_ends() {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
-        let (config, _) = pcr_config::load_session(path).unwrap();
+        let config = shipped_config();
         let (mut solver, _) = ModelIk::at_home(config.robot.params).unwrap();
         assert!(solver.may_continue(), "no budget, no limit");
         solver.budget_until = Some(Instant::now() + Duration::from_secs(60));
@@ -574,9 +628,7 @@ mod tests {
         use nalgebra::{Translation3, UnitQuaternion};
         use pcr_teleop::gate::{check_solution, Limits, Rejection, StepReference, TrackingLimits};
         use pcr_teleop::settings::{ActuatorSettings, GateSettings};
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
-        let (config, _) = pcr_config::load_session(path).unwrap();
+        let config = shipped_config();
         let (mut solver, home) = ModelIk::at_home(config.robot.params).unwrap();
         let limits = Limits::new(
             &GateSettings::default(),
@@ -633,9 +685,7 @@ mod tests {
         use nalgebra::{Translation3, UnitQuaternion};
         use pcr_teleop::gate::{check_solution, Limits, Rejection, StepReference, TrackingLimits};
         use pcr_teleop::settings::{ActuatorSettings, GateSettings};
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
-        let (config, _) = pcr_config::load_session(path).unwrap();
+        let config = shipped_config();
         let mut limits = Limits::new(
             &GateSettings::default(),
             &ActuatorSettings::default(),
@@ -716,9 +766,7 @@ mod tests {
     /// at 2.39 % that the robot, moving its legs, reached at 2.50 % and beyond.
     #[test]
     fn the_legs_are_followed_from_the_commanded_configuration_to_its_equilibrium() {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/gripper-pcr.toml");
-        let (config, _) = pcr_config::load_session(path).unwrap();
+        let config = shipped_config();
         let legs_m = [238e-6, -532e-6, 3784e-6, 58e-6, -385e-6, 501e-6];
         let elsewhere_m = [1037e-6, -1591e-6, 3133e-6, -1199e-6, 706e-6, 1490e-6];
         let strain = |o: &ForwardOutcome| o.outcome.worst_strain();

@@ -292,6 +292,7 @@ fn state_msg(stamp: Stamp, state: TeleopState, link: LinkStatus) -> StateMsg {
         TeleopState::Disconnected => (StateKind::Disconnected, None),
         TeleopState::Handshaking => (StateKind::Handshaking, None),
         TeleopState::Starting => (StateKind::Starting, None),
+        TeleopState::WayBack => (StateKind::WayBack, None),
         TeleopState::Idle => (StateKind::Idle, None),
         TeleopState::Engaged => (StateKind::Engaged, None),
         TeleopState::Fault(reason) => (StateKind::Fault, Some(fault(reason))),
@@ -413,6 +414,13 @@ fn record_event(rec: &Recorder, stamp: Stamp, event: &Event) {
         Event::Seeded => gate(GateDecision::Seeded),
         Event::StartRefused(r) => gate(GateDecision::StartRefused {
             reason: rejection(*r),
+        }),
+        Event::WayBackStarted {
+            from_legs_m,
+            to_legs_m,
+        } => gate(GateDecision::WayBack {
+            from_legs_m: *from_legs_m,
+            to_legs_m: *to_legs_m,
         }),
         Event::JawRejected(r) => gate(GateDecision::JawRejected {
             reason: rejection(*r),

@@ -56,6 +56,7 @@ impl StatusLine {
         });
         let last_fault = last_fault.or_else(|| match report.output.state {
             TeleopState::Fault(reason) => Some(reason.to_string()),
+            _ if report.output.way_back_offered => Some(WAY_BACK_OFFERED.into()),
             _ => None,
         });
         Self {
@@ -124,11 +125,16 @@ fn trouble(link: &LinkCounters, queue_dropped: u64, input: &InputStats) -> Strin
         .join(" ")
 }
 
+/// What the fault column says while a refused start offers a way back.
+const WAY_BACK_OFFERED: &str =
+    "start refused: hold the deadman to drive the legs back to the last accepted configuration";
+
 fn state_name(state: TeleopState) -> String {
     match state {
         TeleopState::Disconnected => "disconnected".into(),
         TeleopState::Handshaking => "handshaking".into(),
         TeleopState::Starting => "starting".into(),
+        TeleopState::WayBack => "WAY-BACK".into(),
         TeleopState::Idle => "idle".into(),
         TeleopState::Engaged => "ENGAGED".into(),
         TeleopState::Fault(_) => "FAULT".into(),

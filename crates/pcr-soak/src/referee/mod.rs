@@ -18,6 +18,7 @@ pub mod record;
 pub mod rest;
 pub mod setpoints;
 mod timeline;
+pub mod way_back;
 
 use std::fmt;
 use std::ops::RangeInclusive;
@@ -70,6 +71,10 @@ pub struct Limits {
     pub tick_s: f64,
     /// `[teleop] tracking_error_ms`, s.
     pub tracking_error_s: f64,
+    /// `[teleop] way_back_speed_mm_s`, m/s.
+    pub way_back_speed_m_s: f64,
+    /// `[teleop] way_back_max_mm`, m.
+    pub way_back_max_m: f64,
     /// Legs 0-5 then cables 6-9.
     pub actuators: Vec<ActuatorLimits>,
     /// `[teleop.gripper] cable_legs`: the leg each jaw cable runs through (and follows,
@@ -142,6 +147,8 @@ impl Limits {
             cable_range_m: -cable.home_m..=cable.stroke_m - cable.home_m,
             tick_s: 1.0 / t.tick_hz,
             tracking_error_s: t.tracking_error_ms as f64 * 1e-3,
+            way_back_speed_m_s: t.way_back_speed_mm_s * mm,
+            way_back_max_m: t.way_back_max_mm * mm,
             actuators,
             cable_legs: t.gripper.cable_legs,
         }
@@ -376,7 +383,15 @@ pub fn judge(files: &RunFiles, config: &Path) -> Result<Report, RefereeError> {
         engagements: timeline.engagements(),
         engaged_s: timeline.engaged_s(),
         faults_latched: timeline.latched_by_kind(),
-        setpoints: setpoints::check(&sent, &seeding_ticks(&gate), &limits, &mut resolver),
+        setpoints: setpoints::check(
+            &sent,
+            &setpoints::Phases {
+                seeding_ticks: seeding_ticks(&gate),
+                way_backs: way_back::way_backs(&gate),
+            },
+            &limits,
+            &mut resolver,
+        ),
         rest: rest::check(&timeline, &limits),
         detection: detection::check(&timeline, &limits),
         record: record::check_record(&summary, record::recorder_dropped(&pcrd_log)),
@@ -440,8 +455,9 @@ impl fmt::Display for Report {
         )?;
         writeln!(
             f,
-            "  setpoints       {} checked, max strain {:.4}, max compliance {:.2} mm/N",
+            "  setpoints       {} checked ({} on way backs), max strain {:.4}, max compliance {:.2} mm/N",
             self.setpoints.checked,
+            self.setpoints.way_back,
             self.setpoints.max_strain,
             self.setpoints.max_compliance_m_per_n * 1e3
         )?;

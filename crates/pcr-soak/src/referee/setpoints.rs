@@ -15,7 +15,11 @@
 //! setpoint after the daemon seeded itself (a `seeded` decision on `/pcr/gate`: at
 //! start-up and after every cleared fault) holds the measured configuration, which may be any
 //! stable one at any strain: the rules "no worse than the previous" start afresh there. A setpoint whose legs do not solve is a
-//! violation: it cannot be shown safe.
+//! violation: it cannot be shown safe. The setpoints of a way back (a `way_back`
+//! decision until the next seeding) are judged by its own bounds instead
+//! ([`super::way_back`]): the model cannot place them, which is why it exists.
+
+use std::ops::RangeInclusive;
 
 use nalgebra::Isometry3;
 use pcr_model::params::RobotParams;
@@ -25,6 +29,7 @@ use pcr_model::{
 };
 use pcr_record::messages::SetpointsMsg;
 
+use super::way_back::{self, WayBack};
 use super::Limits;
 
 /// Relative slack on the strain limit: the daemon's gate judged its inverse solve,
@@ -118,6 +123,8 @@ impl Resolver {
 pub struct SetpointFindings {
     /// Setpoints checked.
     pub checked: u64,
+    /// Of those, setpoints of a way back (judged by its bounds, not re-solved).
+    pub way_back: u64,
     /// The largest strain of any setpoint.
     pub max_strain: f64,
     /// The largest compliance (stability margin) of any setpoint, m/N.
@@ -126,78 +133,80 @@ pub struct SetpointFindings {
     pub violations: Vec<String>,
 }
 
-/// Checks every setpoint; `seeding_ticks` are the daemon's ticks in which it seeded
-/// itself from the measured robot (ascending): the next setpoint holds that
-/// configuration.
+/// The daemon's decisions that change how the setpoints after them are judged.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Phases {
+    /// The ticks in which the daemon seeded itself from the measured robot (ascending):
+    /// the next setpoint holds that configuration.
+    pub seeding_ticks: Vec<u64>,
+    /// The way backs it started, by tick.
+    pub way_backs: Vec<WayBack>,
+}
+
+/// The rule "no worse than the previous" of strain and stability margin, started
+/// afresh at every seeding.
+#[derive(Debug, Clone, Copy)]
+struct Previous {
+    strain: f64,
+    compliance_m_per_n: f64,
+}
+
+impl Previous {
+    const SEEDED: Previous = Previous {
+        strain: f64::INFINITY,
+        compliance_m_per_n: f64::INFINITY,
+    };
+}
+
+/// Checks every setpoint against the strokes, and each either by re-solving it or, on a
+/// way back, by the way back's bounds.
 pub fn check(
     setpoints: &[SetpointsMsg],
-    seeding_ticks: &[u64],
+    phases: &Phases,
     limits: &Limits,
     resolver: &mut Resolver,
 ) -> SetpointFindings {
     let mut found = SetpointFindings::default();
-    let mut previous_compliance = f64::INFINITY;
-    let mut previous_strain = f64::INFINITY;
+    let mut previous = Previous::SEEDED;
     let mut previous_tick = None;
+    let mut last_resolved_legs = None;
+    let mut way_backs = way_back::Judge::default();
     for s in setpoints {
         found.checked += 1;
-        if seeded_before(seeding_ticks, previous_tick, s.stamp.tick) {
+        if seeded_before(&phases.seeding_ticks, previous_tick, s.stamp.tick) {
             // A seeded configuration: the measured robot, whatever its margin and strain.
-            previous_compliance = f64::INFINITY;
-            previous_strain = f64::INFINITY;
+            previous = Previous::SEEDED;
         }
         previous_tick = Some(s.stamp.tick);
         let at = format!("setpoint seq {} (tick {})", s.seq, s.stamp.tick);
-        for (i, q) in s.legs_m.iter().enumerate() {
-            if !limits.leg_range_m.contains(q) {
-                found.violations.push(format!(
-                    "{at}: leg {} at {:+.3} mm, outside its stroke",
-                    i + 1,
-                    q * 1e3
-                ));
-            }
-        }
-        for (i, x) in s.cables_m.iter().enumerate() {
-            if !limits.cable_range_m.contains(x) {
-                found.violations.push(format!(
-                    "{at}: cable {} at {:+.3} mm, outside its stroke",
-                    i + 1,
-                    x * 1e3
-                ));
-            }
+        check_strokes(&at, s, limits, &mut found);
+        if let Some(w) = way_back::of_tick(&phases.way_backs, &phases.seeding_ticks, s.stamp.tick) {
+            found.way_back += 1;
+            let end_judged = || {
+                last_resolved_legs == Some(w.to_legs_m)
+                    || resolver
+                        .resolve(&w.to_legs_m)
+                        .is_some_and(|r| within_limits(&r, limits, &Previous::SEEDED).is_empty())
+            };
+            let violations = way_backs.check(s, w, limits, end_judged);
+            found.violations.extend(violations);
+            continue;
         }
         match resolver.resolve(&s.legs_m) {
-            Some(Resolved {
-                strain,
-                compliance_m_per_n,
-            }) => {
-                found.max_strain = found.max_strain.max(strain);
-                // Beyond the limit the gate lets a robot back, never further out.
-                let within_strain = strain <= limits.strain_limit * STRAIN_TOLERANCE
-                    || strain <= previous_strain * STRAIN_TOLERANCE;
-                previous_strain = strain;
-                if !within_strain {
-                    found.violations.push(format!(
-                        "{at}: strain {:.4} over the limit {:.4}",
-                        strain, limits.strain_limit
-                    ));
-                }
-                found.max_compliance_m_per_n = found.max_compliance_m_per_n.max(compliance_m_per_n);
-                // Beyond the margin the gate lets a robot back, never further out: a
-                // finite compliance no worse than the previous setpoint's passes too.
-                let within_margin = compliance_m_per_n
-                    <= limits.max_compliance_m_per_n * COMPLIANCE_TOLERANCE
-                    || (compliance_m_per_n.is_finite()
-                        && compliance_m_per_n <= previous_compliance * COMPLIANCE_TOLERANCE);
-                previous_compliance = compliance_m_per_n;
-                if !within_margin {
-                    found.violations.push(format!(
-                        "{at}: compliance {:.2} mm/N over the stability margin {:.2} mm/N \
-                         (infinite: not stable with the legs held)",
-                        compliance_m_per_n * 1e3,
-                        limits.max_compliance_m_per_n * 1e3
-                    ));
-                }
+            Some(resolved) => {
+                found.max_strain = found.max_strain.max(resolved.strain);
+                found.max_compliance_m_per_n = found
+                    .max_compliance_m_per_n
+                    .max(resolved.compliance_m_per_n);
+                let violations = within_limits(&resolved, limits, &previous);
+                found
+                    .violations
+                    .extend(violations.into_iter().map(|v| format!("{at}: {v}")));
+                previous = Previous {
+                    strain: resolved.strain,
+                    compliance_m_per_n: resolved.compliance_m_per_n,
+                };
+                last_resolved_legs = Some(s.legs_m);
             }
             None => found
                 .violations
@@ -205,6 +214,58 @@ pub fn check(
         }
     }
     found
+}
+
+/// Every leg and cable of `s` inside its stroke.
+fn check_strokes(at: &str, s: &SetpointsMsg, limits: &Limits, found: &mut SetpointFindings) {
+    let numbered = |kind, values: &[f64], range| {
+        let range: &RangeInclusive<f64> = range;
+        values
+            .iter()
+            .enumerate()
+            .map(move |(i, v)| (kind, i + 1, *v, range.clone()))
+            .collect::<Vec<_>>()
+    };
+    let legs = numbered("leg", &s.legs_m, &limits.leg_range_m);
+    let cables = numbered("cable", &s.cables_m, &limits.cable_range_m);
+    for (kind, n, value, range) in legs.into_iter().chain(cables) {
+        if !range.contains(&value) {
+            found.violations.push(format!(
+                "{at}: {kind} {n} at {:+.3} mm, outside its stroke",
+                value * 1e3
+            ));
+        }
+    }
+}
+
+/// What of a re-solved configuration breaks the strain limit or the stability margin,
+/// beyond what `previous` allows (the gate lets a robot beyond either back, never
+/// further out).
+fn within_limits(resolved: &Resolved, limits: &Limits, previous: &Previous) -> Vec<String> {
+    let mut violations = Vec::new();
+    let strain = resolved.strain;
+    let within_strain = strain <= limits.strain_limit * STRAIN_TOLERANCE
+        || strain <= previous.strain * STRAIN_TOLERANCE;
+    if !within_strain {
+        violations.push(format!(
+            "strain {:.4} over the limit {:.4}",
+            strain, limits.strain_limit
+        ));
+    }
+    // A finite compliance no worse than the previous setpoint's passes too.
+    let compliance = resolved.compliance_m_per_n;
+    let within_margin = compliance <= limits.max_compliance_m_per_n * COMPLIANCE_TOLERANCE
+        || (compliance.is_finite()
+            && compliance <= previous.compliance_m_per_n * COMPLIANCE_TOLERANCE);
+    if !within_margin {
+        violations.push(format!(
+            "compliance {:.2} mm/N over the stability margin {:.2} mm/N \
+             (infinite: not stable with the legs held)",
+            compliance * 1e3,
+            limits.max_compliance_m_per_n * 1e3
+        ));
+    }
+    violations
 }
 
 /// Whether the daemon seeded itself after the setpoint of `previous_tick` (none: the
@@ -226,6 +287,13 @@ mod tests {
     use super::*;
     use crate::referee::tests::{limits, setpoint};
 
+    fn seeded(ticks: &[u64]) -> Phases {
+        Phases {
+            seeding_ticks: ticks.to_vec(),
+            way_backs: Vec::new(),
+        }
+    }
+
     fn resolver() -> Resolver {
         Resolver::new(crate::referee::tests::config().robot.params).unwrap()
     }
@@ -237,7 +305,7 @@ mod tests {
             setpoint(1, [0.0; 6], [0.0; 4]),
             setpoint(2, [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3], [1e-3; 4]),
         ];
-        let found = check(&sp, &[], &l, &mut resolver());
+        let found = check(&sp, &seeded(&[]), &l, &mut resolver());
         assert!(found.violations.is_empty(), "{:?}", found.violations);
         assert_eq!(found.checked, 2);
     }
@@ -249,7 +317,12 @@ mod tests {
         legs[3] = 5.5e-3;
         let mut cables = [0.0; 4];
         cables[2] = -26e-3;
-        let found = check(&[setpoint(1, legs, cables)], &[], &l, &mut resolver());
+        let found = check(
+            &[setpoint(1, legs, cables)],
+            &seeded(&[]),
+            &l,
+            &mut resolver(),
+        );
         let text = found.violations.join("\n");
         assert!(text.contains("leg 4 at +5.500 mm"), "{text}");
         assert!(text.contains("cable 3 at -26.000 mm"), "{text}");
@@ -262,7 +335,7 @@ mod tests {
         let bend = [4.8e-3, -4.8e-3, 0.0, 0.0, 0.0, 0.0];
         let home = setpoint(1, [0.0; 6], [0.0; 4]);
         let sp = [home, setpoint(2, bend, [0.0; 4])];
-        let found = check(&sp, &[], &l, &mut resolver());
+        let found = check(&sp, &seeded(&[]), &l, &mut resolver());
         assert!(found.max_strain > l.strain_limit, "{}", found.max_strain);
         assert!(
             found.violations.iter().any(|v| v.contains("strain")),
@@ -273,10 +346,10 @@ mod tests {
         let back = [4.6e-3, -4.6e-3, 0.0, 0.0, 0.0, 0.0];
         let further = [5.0e-3, -5.0e-3, 0.0, 0.0, 0.0, 0.0];
         let driven_back = [setpoint(2, bend, [0.0; 4]), setpoint(3, back, [0.0; 4])];
-        let found = check(&driven_back, &[2], &l, &mut resolver());
+        let found = check(&driven_back, &seeded(&[2]), &l, &mut resolver());
         assert!(found.violations.is_empty(), "{:?}", found.violations);
         let driven_out = [setpoint(2, bend, [0.0; 4]), setpoint(3, further, [0.0; 4])];
-        let found = check(&driven_out, &[2], &l, &mut resolver());
+        let found = check(&driven_out, &seeded(&[2]), &l, &mut resolver());
         assert!(
             found
                 .violations
@@ -291,7 +364,7 @@ mod tests {
     fn legs_softer_than_the_stability_margin_are_a_violation() {
         let mut l = limits();
         let home = setpoint(1, [0.0; 6], [0.0; 4]);
-        let found = check(&[home], &[], &l, &mut resolver());
+        let found = check(&[home], &seeded(&[]), &l, &mut resolver());
         // Home: 0.52 mm/N laterally, well within the shipped 5 mm/N.
         assert!((found.max_compliance_m_per_n - 0.517e-3).abs() < 0.01e-3);
         assert!(found.violations.is_empty(), "{:?}", found.violations);
@@ -299,7 +372,7 @@ mod tests {
         // stable one), a softer one after it is a violation, a stiffer one is not.
         l.max_compliance_m_per_n = 0.4e-3;
         let bent = setpoint(2, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
-        let found = check(&[home, bent], &[], &l, &mut resolver());
+        let found = check(&[home, bent], &seeded(&[]), &l, &mut resolver());
         assert!(
             found.max_compliance_m_per_n > 0.52e-3,
             "{}",
@@ -307,7 +380,7 @@ mod tests {
         );
         assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
         assert!(found.violations[0].contains("stability margin"));
-        let found = check(&[bent, home], &[], &l, &mut resolver());
+        let found = check(&[bent, home], &seeded(&[]), &l, &mut resolver());
         assert!(
             found.violations.is_empty(),
             "back is allowed: {:?}",
@@ -322,16 +395,48 @@ mod tests {
         let home = setpoint(1, [0.0; 6], [0.0; 4]);
         let mut bent = setpoint(5, [3e-3, -3e-3, 0.0, 0.0, 0.0, 0.0], [0.0; 4]);
         // Seeded at tick 3, between the two: the bent legs are the measured robot.
-        let found = check(&[home, bent], &[3], &l, &mut resolver());
+        let found = check(&[home, bent], &seeded(&[3]), &l, &mut resolver());
         assert!(found.violations.is_empty(), "{:?}", found.violations);
         // Seeded before the first setpoint or after the second: no excuse.
         for seeding in [[0], [6]] {
-            let found = check(&[home, bent], &seeding, &l, &mut resolver());
+            let found = check(&[home, bent], &seeded(&seeding), &l, &mut resolver());
             assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
         }
         // A restarted daemon counts its ticks from 0 again, and seeds.
         bent.stamp.tick = 0;
-        let found = check(&[home, bent], &[], &l, &mut resolver());
+        let found = check(&[home, bent], &seeded(&[]), &l, &mut resolver());
         assert!(found.violations.is_empty(), "{:?}", found.violations);
+    }
+
+    #[test]
+    fn the_setpoints_of_a_way_back_are_judged_by_its_bounds_until_the_next_seeding() {
+        let l = limits();
+        let step = l.way_back_speed_m_s * l.tick_s;
+        let home = setpoint(1, [0.0; 6], [0.0; 4]);
+        let mut from = [0.0; 6];
+        from[0] = -10.0 * step;
+        let at = |seq: u64, k: f64| {
+            let mut legs = from;
+            legs[0] += k * step;
+            setpoint(seq, legs, [0.0; 4])
+        };
+        let phases = Phases {
+            seeding_ticks: vec![0, 8],
+            way_backs: vec![WayBack {
+                tick: 5,
+                from_legs_m: from,
+                to_legs_m: [0.0; 6],
+            }],
+        };
+        let sent = [home, at(5, 1.0), at(6, 2.0), at(7, 3.0), at(9, 3.0)];
+        let found = check(&sent, &phases, &l, &mut resolver());
+        assert!(found.violations.is_empty(), "{:?}", found.violations);
+        assert_eq!((found.checked, found.way_back), (5, 3));
+        // Too fast on the way back is a violation; after the seeding the legs re-solve.
+        let sent = [home, at(5, 1.0), at(6, 4.0), at(9, 9.0)];
+        let found = check(&sent, &phases, &l, &mut resolver());
+        assert_eq!(found.way_back, 2);
+        assert_eq!(found.violations.len(), 1, "{:?}", found.violations);
+        assert!(found.violations[0].contains("seq 6") && found.violations[0].contains("faster"));
     }
 }

@@ -11,7 +11,7 @@ use pcr_teleop::gripper::GripperSettings;
 use pcr_teleop::ik::{ForwardOutcome, IkOutcome, IkStatus, InverseKinetostatics, LEGS};
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
 use pcr_teleop::motion::Twist;
-use pcr_teleop::teleop::{Teleop, TickInput, TickOutput};
+use pcr_teleop::teleop::{Teleop, TeleopState, TickInput, TickOutput};
 use pcr_teleop::TeleopSettings;
 
 /// Nominal base-to-end-effector length at home, m (seed Sec. 3.8.1).
@@ -349,6 +349,20 @@ impl<S: InverseKinetostatics> Bench<S> {
         self.tick(drive([0.0; 6]));
         self.tick(OperatorCommand::stop());
     }
+}
+
+/// Checks that a deadman already held does not engage a resting bench (it stays idle,
+/// braked) and that a press after a release does: the engaged tick's output.
+pub fn assert_only_a_fresh_press_engages<S: InverseKinetostatics>(
+    bench: &mut Bench<S>,
+) -> TickOutput {
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Idle, "a held deadman is no press");
+    assert_eq!(out.board, Some(BoardCommand::Brake));
+    bench.tick(OperatorCommand::stop());
+    let out = bench.tick(drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Engaged);
+    out
 }
 
 /// The deadman held with this twist (m/s, rad/s) and the jaws held.
