@@ -69,7 +69,8 @@ use crate::workspace::clamp;
 /// start is tried again on its own, m: beyond the averaged pots' noise at rest (about
 /// +-20 um), so a robot the solver cannot seed is not re-solved every tick (the hour's
 /// soak: every tick ran a failing cold homotopy, and the tick fell from 25 Hz to 3 Hz).
-/// A new link session and a fault clear (the operator asking) try again at once.
+/// A new link session and a fault clear (the operator asking) try again at once, and a
+/// way back tries every tick (along the legs' path only: a tick's worth of solving).
 pub const SEED_RETRY_MOVE_M: f64 = 100e-6;
 
 /// The state of the core, as recorded on `/pcr/state`.

@@ -254,6 +254,20 @@ fn log_events(events: &[Event]) {
             Event::StartRefused(why) => {
                 tracing::warn!(%why, "start refused: the board stays braked")
             }
+            Event::WayBackStarted {
+                from_legs_m,
+                to_legs_m,
+            } => {
+                let farthest_mm = from_legs_m
+                    .iter()
+                    .zip(to_legs_m)
+                    .map(|(from, to)| (to - from).abs() * 1e3)
+                    .fold(0.0, f64::max);
+                tracing::info!(
+                    farthest_mm,
+                    "way back: driving the legs slowly to the last accepted configuration"
+                )
+            }
             Event::StepRejected(rejection) => tracing::debug!(%rejection, "step rejected"),
             _ => {}
         }
