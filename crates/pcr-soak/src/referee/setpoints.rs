@@ -218,22 +218,19 @@ pub fn check(
 
 /// Every leg and cable of `s` inside its stroke.
 fn check_strokes(at: &str, s: &SetpointsMsg, limits: &Limits, found: &mut SetpointFindings) {
-    let numbered = |kind, values: &[f64], range| {
-        let range: &RangeInclusive<f64> = range;
-        values
-            .iter()
-            .enumerate()
-            .map(move |(i, v)| (kind, i + 1, *v, range.clone()))
-            .collect::<Vec<_>>()
-    };
-    let legs = numbered("leg", &s.legs_m, &limits.leg_range_m);
-    let cables = numbered("cable", &s.cables_m, &limits.cable_range_m);
-    for (kind, n, value, range) in legs.into_iter().chain(cables) {
-        if !range.contains(&value) {
-            found.violations.push(format!(
-                "{at}: {kind} {n} at {:+.3} mm, outside its stroke",
-                value * 1e3
-            ));
+    let kinds: [(&str, &[f64], &RangeInclusive<f64>); 2] = [
+        ("leg", &s.legs_m, &limits.leg_range_m),
+        ("cable", &s.cables_m, &limits.cable_range_m),
+    ];
+    for (kind, values, range) in kinds {
+        for (i, value) in values.iter().enumerate() {
+            if !range.contains(value) {
+                found.violations.push(format!(
+                    "{at}: {kind} {} at {:+.3} mm, outside its stroke",
+                    i + 1,
+                    value * 1e3
+                ));
+            }
         }
     }
 }
