@@ -32,6 +32,7 @@ mod limits;
 mod record;
 mod report;
 mod session;
+mod workspace;
 
 use std::process::ExitCode;
 
@@ -95,6 +96,9 @@ enum Command {
     /// Compare the approximate IK models of seed Sec. 4.2.1 with the Cosserat model along
     /// test paths: the pose error each causes and its time per solve.
     CompareModels(compare::CompareArgs),
+    /// Sweep the actuation space: reachable and strain-limited workspace, strains and
+    /// actuator forces (seed Sec. 3.8.3); `merge` combines the parts of a sharded sweep.
+    Workspace(workspace::WorkspaceArgs),
 }
 
 fn main() -> ExitCode {
@@ -112,6 +116,7 @@ fn main() -> ExitCode {
         Command::DesignStudy(args) => design_study::run(&args),
         Command::CompareModels(args) => compare::run(&args),
         Command::Experiment(args) => experiment::run(&args),
+        Command::Workspace(args) => workspace::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,
