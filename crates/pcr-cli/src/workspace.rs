@@ -197,13 +197,18 @@ fn strain_limits(configured: f64, extra: &[f64]) -> Result<Vec<f64>, CliError> {
             "--strain-limit: {bad} is not a strain between 0 and 1 (0.01 = 1 %)"
         )));
     }
-    Ok(std::iter::once(configured).chain(extra.iter().copied()).collect())
+    Ok(std::iter::once(configured)
+        .chain(extra.iter().copied())
+        .collect())
 }
 
 fn sweep_spec(args: &SweepArgs, name: String, robot: Robot) -> Result<SweepSpec, CliError> {
     let usage = |message: String| Err(CliError::Usage(message));
     if args.per_leg < 2 {
-        return usage(format!("--per-leg: {} is fewer than 2 positions", args.per_leg));
+        return usage(format!(
+            "--per-leg: {} is fewer than 2 positions",
+            args.per_leg
+        ));
     }
     let mut spec = SweepSpec::new(name, robot, args.per_leg);
     if spec.samples().is_none_or(|n| n > MAX_SAMPLES) {
@@ -274,7 +279,10 @@ fn report_of(part: &Part) -> Report {
         shard: if whole {
             "whole".into()
         } else {
-            format!("blocks {}..{} of {}", part.first_block, part.end_block, id.blocks)
+            format!(
+                "blocks {}..{} of {}",
+                part.first_block, part.end_block, id.blocks
+            )
         },
         wrench: id.wrench,
         poses: s.poses,
@@ -290,7 +298,12 @@ fn report_of(part: &Part) -> Report {
         strain_limit: configured,
         strain_limited_volume_mm3: at.strain_limited.m3 * mm3,
         strain_limited_volume_error_mm3: at.strain_limited.error_m3() * mm3,
-        other_strain_limits: id.strain_limits.iter().skip(1).map(|l| limit_report(*l)).collect(),
+        other_strain_limits: id
+            .strain_limits
+            .iter()
+            .skip(1)
+            .map(|l| limit_report(*l))
+            .collect(),
         max_strain: s.max_strain,
         max_actuator_force_n: s.max_actuator_force_n,
         mean_actuator_force_n: s.mean_actuator_force_n(),
@@ -307,12 +320,36 @@ fn print_report(report: &Report, json: bool) -> Result<(), CliError> {
         return Ok(());
     }
     let r = report;
-    writeln!(out, "workspace of {} ({}^6 samples, {}), wrench {:?} N, N*m", r.robot, r.per_leg, r.shard, r.wrench)?;
-    writeln!(out, "  poses {}  converged {} ({} cold)  failed {:?}  in {:.2} s", r.poses, r.converged, r.converged_cold, r.failed, r.seconds)?;
-    writeln!(out, "  reachable volume       {:9.0} mm^3 +- {:.0} (voxels of {:.3} mm)", r.reachable_volume_mm3, r.reachable_volume_error_mm3, r.voxel_mm)?;
-    writeln!(out, "  strain <= {:5.2} %      {:9.0} mm^3 +- {:.0}", r.strain_limit * 100.0, r.strain_limited_volume_mm3, r.strain_limited_volume_error_mm3)?;
+    writeln!(
+        out,
+        "workspace of {} ({}^6 samples, {}), wrench {:?} N, N*m",
+        r.robot, r.per_leg, r.shard, r.wrench
+    )?;
+    writeln!(
+        out,
+        "  poses {}  converged {} ({} cold)  failed {:?}  in {:.2} s",
+        r.poses, r.converged, r.converged_cold, r.failed, r.seconds
+    )?;
+    writeln!(
+        out,
+        "  reachable volume       {:9.0} mm^3 +- {:.0} (voxels of {:.3} mm)",
+        r.reachable_volume_mm3, r.reachable_volume_error_mm3, r.voxel_mm
+    )?;
+    writeln!(
+        out,
+        "  strain <= {:5.2} %      {:9.0} mm^3 +- {:.0}",
+        r.strain_limit * 100.0,
+        r.strain_limited_volume_mm3,
+        r.strain_limited_volume_error_mm3
+    )?;
     for l in &r.other_strain_limits {
-        writeln!(out, "  strain <= {:5.2} %      {:9.0} mm^3 +- {:.0}", l.strain_limit * 100.0, l.strain_limited_volume_mm3, l.strain_limited_volume_error_mm3)?;
+        writeln!(
+            out,
+            "  strain <= {:5.2} %      {:9.0} mm^3 +- {:.0}",
+            l.strain_limit * 100.0,
+            l.strain_limited_volume_mm3,
+            l.strain_limited_volume_error_mm3
+        )?;
     }
     writeln!(out, "  max strain {:.2} %   actuator force max {:.2} N, mean {:.2} N (mean of each pose's max {:.2} N)", r.max_strain * 100.0, r.max_actuator_force_n, r.mean_actuator_force_n, r.mean_pose_max_actuator_force_n)?;
     writeln!(out, "  centroid {:.3?} mm", r.centroid_mm)?;
@@ -354,21 +391,40 @@ fn write_outputs(
     let w = part.sweep.wrench;
     let loaded = w.iter().any(|x| *x != 0.0);
     let (prefix, load) = if loaded {
-        ("loaded-", format!(", tip load F = ({}, {}, {}) N", w[0], w[1], w[2]))
+        (
+            "loaded-",
+            format!(", tip load F = ({}, {}, {}) N", w[0], w[1], w[2]),
+        )
     } else {
         ("", String::new())
     };
-    let title = |kind: &str| format!("{}: {kind} workspace{load}, colour = max leg strain", part.sweep.robot);
+    let title = |kind: &str| {
+        format!(
+            "{}: {kind} workspace{load}, colour = max leg strain",
+            part.sweep.robot
+        )
+    };
     let plot = |name: &str, title: String, cloud: &[(Vector3<f64>, f64)]| {
         plot::cloud(&dir.join(name), &title, cloud, report.max_strain)
             .map_err(|e| CliError::Usage(e.to_string()))
     };
-    plot(&format!("{prefix}reachable.png"), title("reachable"), points)?;
+    plot(
+        &format!("{prefix}reachable.png"),
+        title("reachable"),
+        points,
+    )?;
     let limit = report.strain_limit;
-    let limited: Vec<(Vector3<f64>, f64)> =
-        points.iter().copied().filter(|(_, s)| *s <= limit).collect();
+    let limited: Vec<(Vector3<f64>, f64)> = points
+        .iter()
+        .copied()
+        .filter(|(_, s)| *s <= limit)
+        .collect();
     let limited_title = title(&format!("strain-limited ({:.1} %)", limit * 100.0));
-    plot(&format!("{prefix}strain-limited.png"), limited_title, &limited)
+    plot(
+        &format!("{prefix}strain-limited.png"),
+        limited_title,
+        &limited,
+    )
 }
 
 fn write_poses_csv(dir: &Path, records: &[PoseRecord]) -> Result<(), CliError> {
@@ -392,7 +448,13 @@ fn write_poses_csv(dir: &Path, records: &[PoseRecord]) -> Result<(), CliError> {
 }
 
 fn csv_row(r: &PoseRecord, legs: usize) -> Vec<String> {
-    let number = |x: f64| if x.is_finite() { format!("{x}") } else { String::new() };
+    let number = |x: f64| {
+        if x.is_finite() {
+            format!("{x}")
+        } else {
+            String::new()
+        }
+    };
     let mut row = vec![r.sample.to_string(), r.status.name().to_owned()];
     row.extend(r.q_m.iter().map(|q| number(q * 1e3)));
     row.extend(r.position_m.iter().map(|x| number(x * 1e3)));

@@ -22,7 +22,10 @@ fn sweep(c: &mut Criterion) {
     group.sample_size(10);
     for (name, wrench) in [
         ("gripper_4^6_unloaded", Vector6::zeros()),
-        ("gripper_4^6_1N_x", Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
+        (
+            "gripper_4^6_1N_x",
+            Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        ),
     ] {
         let spec = spec(wrench);
         group.bench_function(name, |b| {

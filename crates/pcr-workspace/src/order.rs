@@ -92,7 +92,13 @@ mod tests {
 
     #[test]
     fn shard_strings() {
-        assert_eq!("2/16".parse(), Ok(Shard { index: 2, count: 16 }));
+        assert_eq!(
+            "2/16".parse(),
+            Ok(Shard {
+                index: 2,
+                count: 16
+            })
+        );
         for bad in ["", "1", "16/16", "1/0", "-1/4", "a/4", "1/4/5"] {
             assert!(bad.parse::<Shard>().is_err(), "{bad}");
         }
@@ -113,7 +119,10 @@ mod tests {
 
     #[test]
     fn two_legs_of_three_walk_like_a_snake() {
-        let grid = Grid { per_leg: 3, legs: 2 };
+        let grid = Grid {
+            per_leg: 3,
+            legs: 2,
+        };
         let mut d = [0; 2];
         let walk: Vec<[usize; 2]> = (0..9)
             .map(|k| {
@@ -121,7 +130,17 @@ mod tests {
                 d
             })
             .collect();
-        let expected = [[0, 0], [1, 0], [2, 0], [2, 1], [1, 1], [0, 1], [0, 2], [1, 2], [2, 2]];
+        let expected = [
+            [0, 0],
+            [1, 0],
+            [2, 0],
+            [2, 1],
+            [1, 1],
+            [0, 1],
+            [0, 2],
+            [1, 2],
+            [2, 2],
+        ];
         assert_eq!(walk, expected);
     }
 }

@@ -160,14 +160,20 @@ fn difference(a: &SweepId, b: &SweepId) -> Option<&'static str> {
     let checks = [
         ("robot", a.robot == b.robot),
         ("per_leg", a.per_leg == b.per_leg && a.legs == b.legs),
-        ("block_len", a.block_len == b.block_len && a.blocks == b.blocks),
+        (
+            "block_len",
+            a.block_len == b.block_len && a.blocks == b.blocks,
+        ),
         ("strokes_m", a.strokes_m == b.strokes_m),
         ("wrench", a.wrench == b.wrench),
         ("tolerances", a.tolerances == b.tolerances),
         ("voxel_edge_m", a.voxel_edge_m == b.voxel_edge_m),
         ("strain_limits", a.strain_limits == b.strain_limits),
     ];
-    checks.into_iter().find(|(_, same)| !same).map(|(what, _)| what)
+    checks
+        .into_iter()
+        .find(|(_, same)| !same)
+        .map(|(what, _)| what)
 }
 
 fn check_tiling(parts: &[Part], blocks: u64) -> Result<(), MergeError> {

@@ -129,14 +129,20 @@ impl Summary {
             *sum += (x / POSITION_UNIT_M).round() as i128;
         }
         let key = position_m.map(|x| (x / self.fine_edge_m).floor() as i32);
-        let least = self.voxels.entry([key.x, key.y, key.z]).or_insert(max_strain);
+        let least = self
+            .voxels
+            .entry([key.x, key.y, key.z])
+            .or_insert(max_strain);
         *least = least.min(max_strain);
     }
 
     /// Counts a pose whose solve failed, by the solver's reason.
     pub fn add_failure(&mut self, kind: FailureKind) {
         self.poses += 1;
-        *self.failures.entry(failure_name(kind).to_owned()).or_default() += 1;
+        *self
+            .failures
+            .entry(failure_name(kind).to_owned())
+            .or_default() += 1;
     }
 
     /// Adds `other` (of the same voxel edge and leg count) to this summary; the result does

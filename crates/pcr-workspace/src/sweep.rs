@@ -77,7 +77,11 @@ pub struct PoseRecord {
 impl PoseRecord {
     /// Largest leg strain (NaN when not converged).
     pub fn max_strain(&self) -> f64 {
-        self.strain.iter().copied().reduce(f64::max).unwrap_or(f64::NAN)
+        self.strain
+            .iter()
+            .copied()
+            .reduce(f64::max)
+            .unwrap_or(f64::NAN)
     }
 }
 
@@ -133,9 +137,7 @@ impl SweepSpec {
 
     /// Number of blocks of the order (the last one may be short).
     pub fn blocks(&self) -> u64 {
-        self.samples()
-            .unwrap_or(0)
-            .div_ceil(self.block_len.max(1))
+        self.samples().unwrap_or(0).div_ceil(self.block_len.max(1))
     }
 
     /// Actuation of leg `leg` at grid position `index`: equally spaced over the stroke,
@@ -156,7 +158,10 @@ impl SweepSpec {
         keep_records: bool,
         progress: &(dyn Fn(u64) + Sync),
     ) -> SweepOutput {
-        assert!(self.per_leg >= 2 && self.samples().is_some(), "invalid grid");
+        assert!(
+            self.per_leg >= 2 && self.samples().is_some(),
+            "invalid grid"
+        );
         let blocks = shard.blocks(self.blocks());
         let parts: Vec<(Summary, Vec<PoseRecord>)> = blocks
             .clone()
@@ -212,7 +217,8 @@ impl SweepSpec {
         let mut reported = start;
         for k in start..end {
             self.grid().digits(k, &mut worker.digits);
-            for (leg, (state_leg, &index)) in state.legs.iter_mut().zip(&worker.digits).enumerate() {
+            for (leg, (state_leg, &index)) in state.legs.iter_mut().zip(&worker.digits).enumerate()
+            {
                 state_leg.q_m = self.actuation_m(leg, index);
             }
             let status = if solved_once {

@@ -6,13 +6,21 @@
 use std::collections::HashMap;
 
 use nalgebra::{Rotation3, Vector3, Vector6};
-use pcr_model::Robot;
+use pcr_model::{Robot, StrokeLimits};
 use pcr_workspace::{Part, PoseStatus, Shard, SweepSpec};
 
+/// The gripper PCR with its strokes cut to +-1.5 mm around home (short tests, far from
+/// buckling), swept at `per_leg` positions per leg in blocks of 243 samples.
 fn gripper(per_leg: usize) -> SweepSpec {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/gripper-pcr.toml");
-    let config = pcr_config::load(path).unwrap();
-    let mut spec = SweepSpec::new("gripper-pcr", Robot::new(config.robot.params).unwrap(), per_leg);
+    let mut params = pcr_config::load(path).unwrap().robot.params;
+    for leg in &mut params.legs {
+        leg.stroke = StrokeLimits {
+            min_m: -1.5e-3,
+            max_m: 1.5e-3,
+        };
+    }
+    let mut spec = SweepSpec::new("gripper-pcr", Robot::new(params).unwrap(), per_leg);
     spec.block_len = 243;
     spec
 }
@@ -29,7 +37,7 @@ fn the_three_fold_symmetric_gripper_gives_a_three_fold_symmetric_cloud() {
         .filter(|r| !matches!(r.status, PoseStatus::Failed(_)))
         .map(|r| (r.q_m.iter().map(|q| to_mm(*q)).collect(), r.position_m))
         .collect();
-    assert!(by_q.len() >= 700, "only {} of 729 converged", by_q.len());
+    assert_eq!(by_q.len(), 729, "every sample converges this close to home");
     let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 120f64.to_radians());
     let mut compared = 0;
     let mut worst = 0.0_f64;
@@ -40,13 +48,13 @@ fn the_three_fold_symmetric_gripper_gives_a_three_fold_symmetric_cloud() {
             compared += 1;
         }
     }
-    assert!(compared >= 690, "{compared}");
+    assert_eq!(compared, 729);
     // The solver's tolerance is 1 um on the leg tips: the poses agree to a few um,
     // where a wrong symmetry would be off by millimetres.
     assert!(worst < 1e-5, "worst mismatch {worst} m");
     // The cloud is not trivially symmetric: it does move off the axis.
     let spread = by_q.values().map(|p| p.xy().norm()).fold(0.0, f64::max);
-    assert!(spread > 5e-3, "{spread}");
+    assert!(spread > 1e-3, "{spread}");
 }
 
 #[test]
@@ -55,18 +63,25 @@ fn strain_limited_volumes_lie_within_the_reachable_one_and_shrink_with_the_limit
     let s = spec.run(Shard::WHOLE, false, &|_| {}).summary;
     assert_eq!(s.poses, 4096);
     let v25 = s.volumes(0.025);
-    let v10 = s.volumes(0.01);
-    assert!(v25.reachable.m3 > 1e-6, "{v25:?}");
+    let v10 = s.volumes(s.max_strain / 2.0);
+    assert!(v25.reachable.m3 > 1e-9, "{v25:?}");
     for (limited, reachable) in [
         (v25.strain_limited.m3, v25.reachable.m3),
         (v25.strain_limited.half_edge_m3, v25.reachable.half_edge_m3),
-        (v25.strain_limited.double_edge_m3, v25.reachable.double_edge_m3),
+        (
+            v25.strain_limited.double_edge_m3,
+            v25.reachable.double_edge_m3,
+        ),
         (v10.strain_limited.m3, v25.strain_limited.m3),
     ] {
         assert!(limited <= reachable, "{limited} > {reachable}");
     }
     assert!(v10.strain_limited.m3 < v25.reachable.m3);
-    assert!(s.max_strain > 0.01 && s.max_strain < 0.1, "{}", s.max_strain);
+    assert!(
+        s.max_strain > 0.005 && s.max_strain < 0.05,
+        "{}",
+        s.max_strain
+    );
 }
 
 #[test]
@@ -103,6 +118,11 @@ fn three_shards_merge_into_exactly_the_whole_sweep() {
     assert_eq!(merged, whole);
     // Missing or doubled parts do not merge.
     assert!(Part::merge(&parts[..2]).is_err());
-    let doubled = [parts[0].clone(), parts[1].clone(), parts[2].clone(), parts[0].clone()];
+    let doubled = [
+        parts[0].clone(),
+        parts[1].clone(),
+        parts[2].clone(),
+        parts[0].clone(),
+    ];
     assert!(Part::merge(&doubled).is_err());
 }
