@@ -14,6 +14,9 @@
 //! - [`stiffness`]: passive stiffness control (Sec. 5.2): the gain of eq. 5.11 for a
 //!   desired compliance, whether its loop converges (with the damping of eq. 5.12 where
 //!   the plain law does not), and the simulation of Fig. 5.3;
+//! - [`motion_limits`]: the isolated motion limits of Sec. 3.8.3 (pure translations,
+//!   pure rotations and bends from home within the strain limit), by inverse solves
+//!   along rays;
 //! - [`design`]: the non-dimensional compliance study of Sec. 4.4 (`Pi_3 = C_xx EI / L^3`
 //!   over angular offset and aspect ratio) and a least-squares surrogate of it.
 //!
@@ -22,6 +25,7 @@
 
 pub mod design;
 pub mod indices;
+pub mod motion_limits;
 pub mod pose;
 pub mod sensing;
 pub mod sensing_experiment;

@@ -29,6 +29,7 @@ mod design_study;
 mod emulate;
 mod experiment;
 mod limits;
+mod motion_limits;
 mod record;
 mod report;
 mod session;
@@ -96,9 +97,13 @@ enum Command {
     /// Compare the approximate IK models of seed Sec. 4.2.1 with the Cosserat model along
     /// test paths: the pose error each causes and its time per solve.
     CompareModels(compare::CompareArgs),
-    /// Sweep the actuation space: reachable and strain-limited workspace, strains and
-    /// actuator forces (seed Sec. 3.8.3); `merge` combines the parts of a sharded sweep.
+    /// Sweep the actuation space from home: reachable and strain-limited workspace,
+    /// strains, actuator forces, stability and dexterity (seed Sec. 3.8.3); `merge`
+    /// combines the parts of a sharded sweep, `dexterity` maps a sweep's poses again.
     Workspace(workspace::WorkspaceArgs),
+    /// How far the end effector goes from home in each pure translation, pure rotation
+    /// and bend within the strain limit (seed Sec. 3.8.3).
+    MotionLimits(motion_limits::MotionLimitsArgs),
 }
 
 fn main() -> ExitCode {
@@ -117,6 +122,7 @@ fn main() -> ExitCode {
         Command::CompareModels(args) => compare::run(&args),
         Command::Experiment(args) => experiment::run(&args),
         Command::Workspace(args) => workspace::run(&args),
+        Command::MotionLimits(args) => motion_limits::run(&args),
     };
     match outcome {
         Ok(Outcome::Success) => ExitCode::SUCCESS,

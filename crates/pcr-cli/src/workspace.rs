@@ -8,9 +8,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nalgebra::UnitQuaternion;
 use nalgebra::{Vector3, Vector6};
 use pcr_model::Robot;
 use pcr_teleop::settings::GateSettings;
+use pcr_workspace::dexterity::{self, DexteritySettings, Hub, Pose};
 use pcr_workspace::{plot, Part, PoseRecord, Shard, SweepSpec};
 use serde::Serialize;
 
@@ -37,6 +39,22 @@ pub enum WorkspaceCommand {
     /// Merge the part files of `pcr workspace --shard K/N` runs into the whole sweep's
     /// summary (every part of one sweep, each once).
     Merge(MergeArgs),
+    /// The dexterity map (seed Fig. 3.14 d) of a sweep's `poses.csv`, without solving
+    /// again.
+    Dexterity(DexterityArgs),
+}
+
+/// Arguments of `pcr workspace dexterity`.
+#[derive(Debug, clap::Args)]
+pub struct DexterityArgs {
+    /// The `poses.csv` a sweep wrote with `--out`.
+    pub poses: PathBuf,
+    /// Write `dexterity.csv` and `dexterity.png` here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object (the map's summary) as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of a sweep.
@@ -105,7 +123,8 @@ struct Report {
     wrench: [f64; 6],
     poses: u64,
     converged: u64,
-    converged_cold: u64,
+    subdivided: u64,
+    unstable: u64,
     failed: std::collections::BTreeMap<String, u64>,
     seconds: f64,
     voxel_mm: f64,
@@ -122,12 +141,25 @@ struct Report {
     mean_actuator_force_n: f64,
     mean_pose_max_actuator_force_n: f64,
     centroid_mm: [f64; 3],
+    /// The dexterity map's summary (sweeps that keep their poses: `--out`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    dexterity: Option<DexterityReport>,
+}
+
+/// The dexterity map in numbers (docs/workspace.md: hubs 1 mm apart, clusters within 1 mm).
+#[derive(Debug, PartialEq, Serialize)]
+struct DexterityReport {
+    hubs: usize,
+    max_diameter_deg: f64,
+    mean_diameter_deg: f64,
+    mean_twist_range_deg: f64,
 }
 
 /// Runs `pcr workspace` or `pcr workspace merge`.
 pub fn run(args: &WorkspaceArgs) -> Result<Outcome, CliError> {
     match &args.command {
         Some(WorkspaceCommand::Merge(merge)) => run_merge(merge),
+        Some(WorkspaceCommand::Dexterity(args)) => run_dexterity(args),
         None => run_sweep(&args.sweep),
     }
 }
@@ -152,11 +184,13 @@ fn run_sweep(args: &SweepArgs) -> Result<Outcome, CliError> {
         let bar = progress_bar(shard_samples(&spec, shard));
         let output = spec.run(shard, keep_records, &|n| bar.inc(n));
         bar.finish_and_clear();
-        output
+        output.map_err(|e| CliError::Usage(format!("{}: {e}", config_path.display())))?
     };
     let seconds = started.elapsed().as_secs_f64();
     let part = Part::of(&spec, &limits, &output, seconds);
-    let report = report_of(&part);
+    let mut report = report_of(&part);
+    let hubs = args.out.as_ref().map(|_| dexterity_hubs(&output.records));
+    report.dexterity = hubs.as_deref().map(dexterity_report);
     if let Some(shard) = args.shard {
         let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("."));
         let name = format!("workspace-part-{}-of-{}.json", shard.index, shard.count);
@@ -169,6 +203,9 @@ fn run_sweep(args: &SweepArgs) -> Result<Outcome, CliError> {
             .map(|r| (r.position_m, r.max_strain()))
             .collect();
         write_outputs(dir, &part, &report, &points)?;
+        if let (Some(hubs), Some(dexterity)) = (&hubs, &report.dexterity) {
+            write_dexterity(dir, &part.sweep.robot, hubs, dexterity)?;
+        }
     }
     print_report(&report, args.json)?;
     Ok(Outcome::Success)
@@ -188,6 +225,79 @@ fn run_merge(args: &MergeArgs) -> Result<Outcome, CliError> {
     }
     print_report(&report, args.json)?;
     Ok(Outcome::Success)
+}
+
+fn run_dexterity(args: &DexterityArgs) -> Result<Outcome, CliError> {
+    let poses = read_poses_csv(&args.poses)?;
+    let hubs = map_dexterity(&poses);
+    let report = dexterity_report(&hubs);
+    if let Some(dir) = &args.out {
+        create_dir(dir)?;
+        let robot = args.poses.display().to_string();
+        write_dexterity(dir, &robot, &hubs, &report)?;
+    }
+    crate::print_report(args.json, &report, |out, d| {
+        writeln!(
+            out,
+            "dexterity of {} reached poses: {} hubs, orientation range in every direction max {:.1} deg, mean {:.1} deg; twist range mean {:.1} deg",
+            poses.len(), d.hubs, d.max_diameter_deg, d.mean_diameter_deg, d.mean_twist_range_deg
+        )
+    })?;
+    Ok(Outcome::Success)
+}
+
+/// The reached poses (position, orientation) of a sweep's `poses.csv`: the rows with a
+/// position (the others were not reached).
+fn read_poses_csv(path: &Path) -> Result<Vec<Pose>, CliError> {
+    let shown = path.display().to_string();
+    let mut reader =
+        csv::Reader::from_path(path).map_err(|e| CliError::Usage(format!("{shown}: {e}")))?;
+    let headers = reader
+        .headers()
+        .map_err(|e| CliError::Usage(format!("{shown}: {e}")))?
+        .clone();
+    let column = |name: &str| {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            CliError::Usage(format!(
+                "{shown}: no column {name:?}: not a poses.csv of `pcr workspace --out`"
+            ))
+        })
+    };
+    let columns = ["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"].map(column);
+    let mut indices = [0; 6];
+    for (index, found) in indices.iter_mut().zip(columns) {
+        *index = found?;
+    }
+    let mut poses = Vec::new();
+    for (row, record) in reader.records().enumerate() {
+        let line = row + 2;
+        let bad = |message: String| CliError::BatchLine {
+            path: shown.clone(),
+            line,
+            message,
+        };
+        let record = record.map_err(|e| bad(e.to_string()))?;
+        let fields = indices.map(|i| record.get(i).unwrap_or(""));
+        if fields.iter().all(|f| f.is_empty()) {
+            continue;
+        }
+        let mut values = [0.0; 6];
+        for ((value, field), name) in values
+            .iter_mut()
+            .zip(fields)
+            .zip(["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"])
+        {
+            *value = field
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("{name}: {field:?} is not a finite number")))?;
+        }
+        let position = Vector3::new(values[0], values[1], values[2]) * 1e-3;
+        let rotation = Vector3::new(values[3], values[4], values[5]).map(f64::to_radians);
+        poses.push((position, UnitQuaternion::from_scaled_axis(rotation)));
+    }
+    Ok(poses)
 }
 
 /// The configured limit first, then the extra ones; each in (0, 1).
@@ -236,9 +346,7 @@ fn sweep_spec(args: &SweepArgs, name: String, robot: Robot) -> Result<SweepSpec,
 }
 
 fn shard_samples(spec: &SweepSpec, shard: Shard) -> u64 {
-    let blocks = shard.blocks(spec.blocks());
-    let total = spec.samples().unwrap_or(0);
-    (blocks.end * spec.block_len).min(total) - (blocks.start * spec.block_len).min(total)
+    spec.samples_in(&shard.blocks(spec.grid().blocks()))
 }
 
 /// A progress bar on stderr, hidden when stderr is not a terminal.
@@ -287,7 +395,8 @@ fn report_of(part: &Part) -> Report {
         wrench: id.wrench,
         poses: s.poses,
         converged: s.converged,
-        converged_cold: s.converged_cold,
+        subdivided: s.subdivided,
+        unstable: s.unstable,
         failed: s.failures.clone(),
         seconds: part.seconds,
         voxel_mm: id.voxel_edge_m * 1e3,
@@ -309,7 +418,98 @@ fn report_of(part: &Part) -> Report {
         mean_actuator_force_n: s.mean_actuator_force_n(),
         mean_pose_max_actuator_force_n: s.mean_pose_max_force_n(),
         centroid_mm: (s.centroid_m() * 1e3).into(),
+        dexterity: None,
     }
+}
+
+/// The dexterity at every hub of the reached poses of `records` (the same poses a
+/// `poses.csv` holds, so `pcr workspace dexterity` of it gives the same map).
+fn dexterity_hubs(records: &[PoseRecord]) -> Vec<Hub> {
+    let poses: Vec<Pose> = (records.iter())
+        .filter(|r| r.status.reached())
+        .map(|r| {
+            (
+                r.position_m,
+                UnitQuaternion::from_scaled_axis(r.rotation_vector_rad),
+            )
+        })
+        .collect();
+    map_dexterity(&poses)
+}
+
+/// The dexterity at every hub of `poses`, with a progress bar on a terminal.
+fn map_dexterity(poses: &[Pose]) -> Vec<Hub> {
+    let settings = DexteritySettings::default();
+    let bar = progress_bar(dexterity::hub_count(poses, &settings) as u64);
+    let hubs = dexterity::hubs(poses, &settings, &|n| bar.inc(n));
+    bar.finish_and_clear();
+    hubs
+}
+
+fn dexterity_report(hubs: &[Hub]) -> DexterityReport {
+    let n = hubs.len().max(1) as f64;
+    let deg = |f: &dyn Fn(&Hub) -> f64| hubs.iter().map(f).sum::<f64>() / n;
+    DexterityReport {
+        hubs: hubs.len(),
+        max_diameter_deg: hubs
+            .iter()
+            .map(|h| h.diameter_rad.to_degrees())
+            .fold(0.0, f64::max),
+        mean_diameter_deg: deg(&|h| h.diameter_rad.to_degrees()),
+        mean_twist_range_deg: deg(&|h| h.twist_range_rad.to_degrees()),
+    }
+}
+
+/// `dexterity.csv` (a row per hub) and `dexterity.png` (the map, seed Fig. 3.14 d).
+fn write_dexterity(
+    dir: &Path,
+    robot: &str,
+    hubs: &[Hub],
+    report: &DexterityReport,
+) -> Result<(), CliError> {
+    let path = dir.join("dexterity.csv");
+    let csv_error = |e: csv::Error| CliError::Usage(format!("{}: {e}", path.display()));
+    let mut writer = csv::Writer::from_path(&path).map_err(csv_error)?;
+    writer
+        .write_record([
+            "x_mm",
+            "y_mm",
+            "z_mm",
+            "poses",
+            "diameter_deg",
+            "twist_range_deg",
+        ])
+        .map_err(csv_error)?;
+    for hub in hubs {
+        let p = hub.position_m * 1e3;
+        let row = [
+            p.x,
+            p.y,
+            p.z,
+            hub.poses as f64,
+            hub.diameter_rad.to_degrees(),
+            hub.twist_range_rad.to_degrees(),
+        ];
+        writer
+            .write_record(row.map(|x| format!("{x}")))
+            .map_err(csv_error)?;
+    }
+    writer.flush()?;
+    let points: Vec<(Vector3<f64>, f64)> = hubs
+        .iter()
+        .map(|h| (h.position_m, h.diameter_rad.to_degrees()))
+        .collect();
+    let scale = plot::Scale {
+        caption: "dexterity",
+        axis: "orientation range in every direction (deg)",
+        top: report.max_diameter_deg,
+        highest_on_top: true,
+        dot_px: 2,
+    };
+    let title =
+        format!("{robot}: dexterity over the workspace (hubs 1 mm apart, poses within 1 mm)");
+    plot::map(&dir.join("dexterity.png"), &title, &points, &scale)
+        .map_err(|e| CliError::Usage(e.to_string()))
 }
 
 fn print_report(report: &Report, json: bool) -> Result<(), CliError> {
@@ -327,8 +527,8 @@ fn print_report(report: &Report, json: bool) -> Result<(), CliError> {
     )?;
     writeln!(
         out,
-        "  poses {}  converged {} ({} cold)  failed {:?}  in {:.2} s",
-        r.poses, r.converged, r.converged_cold, r.failed, r.seconds
+        "  poses {}  converged {} ({} in smaller steps, {} not stable with the actuators held)  not reached {:?}  in {:.2} s",
+        r.poses, r.converged, r.subdivided, r.unstable, r.failed, r.seconds
     )?;
     writeln!(
         out,
@@ -353,6 +553,13 @@ fn print_report(report: &Report, json: bool) -> Result<(), CliError> {
     }
     writeln!(out, "  max strain {:.2} %   actuator force max {:.2} N, mean {:.2} N (mean of each pose's max {:.2} N)", r.max_strain * 100.0, r.max_actuator_force_n, r.mean_actuator_force_n, r.mean_pose_max_actuator_force_n)?;
     writeln!(out, "  centroid {:.3?} mm", r.centroid_mm)?;
+    if let Some(d) = &r.dexterity {
+        writeln!(
+            out,
+            "  dexterity  {} hubs, orientation range in every direction max {:.1} deg, mean {:.1} deg; twist range mean {:.1} deg",
+            d.hubs, d.max_diameter_deg, d.mean_diameter_deg, d.mean_twist_range_deg
+        )?;
+    }
     Ok(())
 }
 
@@ -439,6 +646,7 @@ fn write_poses_csv(dir: &Path, records: &[PoseRecord]) -> Result<(), CliError> {
     header.extend((0..legs).map(|i| format!("strain{i}")));
     header.extend((0..legs).map(|i| format!("tau{i}_n")));
     header.push("max_strain".into());
+    header.push("stable".into());
     writer.write_record(&header).map_err(csv_error)?;
     for r in records {
         writer.write_record(csv_row(r, legs)).map_err(csv_error)?;
@@ -463,5 +671,6 @@ fn csv_row(r: &PoseRecord, legs: usize) -> Vec<String> {
     row.extend((0..legs).map(|i| or_blank(&r.strain, i)));
     row.extend((0..legs).map(|i| or_blank(&r.tau_n, i)));
     row.push(number(r.max_strain()));
+    row.push(r.stable.to_string());
     row
 }

@@ -2,8 +2,8 @@
 //!
 //! A part holds what identifies the sweep (robot, grid, blocks, wrench, tolerances, voxel
 //! edge), the blocks it covers, and its [`Summary`]. Parts merge when they describe the
-//! same sweep and their blocks tile the whole order exactly once; since blocks start
-//! cold and summaries merge in any order, the merge equals the whole run's summary.
+//! same sweep and their blocks tile the whole walk exactly once; since each block is
+//! walked from home alone and summaries merge in any order, the merge equals the whole run's summary.
 
 use serde::{Deserialize, Serialize};
 
@@ -11,7 +11,7 @@ use crate::summary::Summary;
 use crate::sweep::{SweepOutput, SweepSpec};
 
 /// The format tag of part files.
-pub const PART_FORMAT: &str = "pcr-workspace-part/1";
+pub const PART_FORMAT: &str = "pcr-workspace-part/2";
 
 /// What identifies a sweep; parts merge only when theirs are equal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,8 +46,8 @@ impl SweepId {
             robot: spec.name.clone(),
             per_leg: spec.per_leg,
             legs: spec.robot.leg_count(),
-            block_len: spec.block_len,
-            blocks: spec.blocks(),
+            block_len: spec.grid().block_len(),
+            blocks: spec.grid().blocks(),
             strokes_m: (spec.robot.params().legs.iter())
                 .map(|leg| [leg.stroke.min_m, leg.stroke.max_m])
                 .collect(),

@@ -1,7 +1,8 @@
 //! Point-cloud plots of a sweep (seed Fig. 3.14 a-c): the end-effector positions in three
-//! orthogonal projections, coloured by the pose's maximum leg strain, with a colour bar.
-//! Axes in mm, strain in %. Points are drawn from the highest strain to the lowest, so a
-//! projection shows the least strain reached over each spot.
+//! orthogonal projections, coloured by the pose's maximum leg strain (or any value: the
+//! dexterity map), with a colour bar. Axes in mm, strain in %. Strain clouds are drawn
+//! from the highest strain to the lowest, so a projection shows the least strain reached
+//! over each spot; the dexterity map the other way round.
 
 use std::path::Path;
 use std::sync::OnceLock;
@@ -44,30 +45,71 @@ pub fn cloud(
     points: &[(Vector3<f64>, f64)],
     strain_max: f64,
 ) -> Result<(), PlotError> {
+    let percent: Vec<(Vector3<f64>, f64)> = points.iter().map(|(p, s)| (*p, s * 100.0)).collect();
+    let scale = Scale {
+        caption: "max strain",
+        axis: "strain (%)",
+        top: strain_max * 100.0,
+        highest_on_top: false,
+        dot_px: 1,
+    };
+    map(path, title, &percent, &scale)
+}
+
+/// What the colours of a [`map`] mean.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scale {
+    /// Above the colour bar.
+    pub caption: &'static str,
+    /// Along the colour bar, with the unit.
+    pub axis: &'static str,
+    /// The value of the brightest colour (0 is the darkest).
+    pub top: f64,
+    /// Draw the highest values last, so each spot shows the highest over it (else the
+    /// lowest: the least strain reached there).
+    pub highest_on_top: bool,
+    /// Radius of a point, pixels.
+    pub dot_px: u32,
+}
+
+/// Draws `points` (positions in m, each with a value in the unit of `scale.axis`) to the
+/// PNG `path` in three projections with a colour bar, each spot showing the lowest value
+/// over it, or the highest (`scale.highest_on_top`).
+pub fn map(
+    path: &Path,
+    title: &str,
+    points: &[(Vector3<f64>, f64)],
+    scale: &Scale,
+) -> Result<(), PlotError> {
     let fail = |message: String| PlotError {
         path: path.display().to_string(),
         message,
     };
     fonts().map_err(fail)?;
-    let mut sorted: Vec<(Vector3<f64>, f64)> =
-        points.iter().map(|(p, s)| (p * 1e3, s * 100.0)).collect();
-    sorted.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let top = (strain_max * 100.0).max(1e-6);
-    draw(path, title, &sorted, top).map_err(|e| fail(e.to_string()))
+    let mut sorted: Vec<(Vector3<f64>, f64)> = points.iter().map(|(p, v)| (p * 1e3, *v)).collect();
+    match scale.highest_on_top {
+        true => sorted.sort_by(|a, b| a.1.total_cmp(&b.1)),
+        false => sorted.sort_by(|a, b| b.1.total_cmp(&a.1)),
+    }
+    let scale = Scale {
+        top: scale.top.max(1e-6),
+        ..*scale
+    };
+    draw(path, title, &sorted, &scale).map_err(|e| fail(e.to_string()))
 }
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
-fn draw(path: &Path, title: &str, points_mm: &[(Vector3<f64>, f64)], top: f64) -> DrawResult {
+fn draw(path: &Path, title: &str, points_mm: &[(Vector3<f64>, f64)], scale: &Scale) -> DrawResult {
     let root = BitMapBackend::new(path, (1500, 540)).into_drawing_area();
     root.fill(&WHITE)?;
     let root = root.titled(title, ("sans-serif", 24))?;
     let (plots, bar) = root.split_horizontally(1380);
     let panels = plots.split_evenly((1, 3));
     for (panel, view) in panels.iter().zip(VIEWS) {
-        projection(panel, points_mm, view, top)?;
+        projection(panel, points_mm, view, scale)?;
     }
-    colour_bar(&bar, top)?;
+    colour_bar(&bar, scale)?;
     root.present()?;
     Ok(())
 }
@@ -97,7 +139,7 @@ fn projection<DB: DrawingBackend>(
     panel: &DrawingArea<DB, plotters::coord::Shift>,
     points_mm: &[(Vector3<f64>, f64)],
     (name_a, name_b, a, b): (&str, &str, usize, usize),
-    top: f64,
+    scale: &Scale,
 ) -> DrawResult
 where
     DB::ErrorType: 'static,
@@ -115,22 +157,23 @@ where
         .y_desc(format!("{name_b} (mm)"))
         .label_style(("sans-serif", 14))
         .draw()?;
-    chart.draw_series(points_mm.iter().map(|(p, strain)| {
-        let colour = ViridisRGB::get_color_normalized(*strain, 0.0, top);
-        Circle::new((p[a], p[b]), 1, colour.filled())
+    chart.draw_series(points_mm.iter().map(|(p, value)| {
+        let colour = ViridisRGB::get_color_normalized(*value, 0.0, scale.top);
+        Circle::new((p[a], p[b]), scale.dot_px, colour.filled())
     }))?;
     Ok(())
 }
 
 fn colour_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
-    top: f64,
+    scale: &Scale,
 ) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
+    let top = scale.top;
     let mut chart = ChartBuilder::on(area)
-        .caption("max strain", ("sans-serif", 14))
+        .caption(scale.caption, ("sans-serif", 14))
         .margin_top(40)
         .margin_bottom(50)
         .margin_right(10)
@@ -140,7 +183,7 @@ where
         .configure_mesh()
         .disable_x_mesh()
         .disable_x_axis()
-        .y_desc("strain (%)")
+        .y_desc(scale.axis)
         .label_style(("sans-serif", 14))
         .draw()?;
     let steps = 100;

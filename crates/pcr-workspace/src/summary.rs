@@ -27,11 +27,16 @@ pub struct Summary {
     pub fine_edge_m: f64,
     /// Samples solved.
     pub poses: u64,
-    /// Samples whose forward solve converged (warm or cold).
+    /// Samples whose forward solve converged on the branch connected to home.
     pub converged: u64,
-    /// Of those, the ones solved cold (each block's first, and where the warm start failed).
-    pub converged_cold: u64,
-    /// Samples that did not converge even cold, by the solver's reason.
+    /// Of those, the ones reached only in smaller steps or along the line from home (the
+    /// step from the neighbour failed or jumped to another branch).
+    pub subdivided: u64,
+    /// Of the converged, the equilibria that are not stable with the actuators held (past
+    /// a limit point: the robot would leave them on its own).
+    pub unstable: u64,
+    /// Samples not reached on that branch, by reason: the solver's, or `branch_jump`
+    /// (every step size landed on another equilibrium branch).
     pub failures: BTreeMap<String, u64>,
     /// Largest bending strain of any leg over the converged poses.
     pub max_strain: f64,
@@ -93,7 +98,8 @@ impl Summary {
             fine_edge_m,
             poses: 0,
             converged: 0,
-            converged_cold: 0,
+            subdivided: 0,
+            unstable: 0,
             failures: BTreeMap::new(),
             max_strain: 0.0,
             max_actuator_force_n: 0.0,
@@ -106,17 +112,17 @@ impl Summary {
     }
 
     /// Counts a converged pose: its end-effector position, largest leg strain and
-    /// actuator forces; `cold` if it was solved cold.
+    /// actuator forces; `subdivided` if it took smaller steps than the grid's.
     pub fn add_converged(
         &mut self,
         position_m: &Vector3<f64>,
         max_strain: f64,
         tau_n: impl Iterator<Item = f64>,
-        cold: bool,
+        subdivided: bool,
     ) {
         self.poses += 1;
         self.converged += 1;
-        self.converged_cold += u64::from(cold);
+        self.subdivided += u64::from(subdivided);
         self.max_strain = self.max_strain.max(max_strain);
         let mut pose_max = 0.0_f64;
         for tau in tau_n {
@@ -136,13 +142,11 @@ impl Summary {
         *least = least.min(max_strain);
     }
 
-    /// Counts a pose whose solve failed, by the solver's reason.
-    pub fn add_failure(&mut self, kind: FailureKind) {
+    /// Counts a pose that was not reached, by the reason's name ([`failure_name`], or
+    /// `branch_jump`).
+    pub fn add_failure(&mut self, reason: &str) {
         self.poses += 1;
-        *self
-            .failures
-            .entry(failure_name(kind).to_owned())
-            .or_default() += 1;
+        *self.failures.entry(reason.to_owned()).or_default() += 1;
     }
 
     /// Adds `other` (of the same voxel edge and leg count) to this summary; the result does
@@ -150,7 +154,8 @@ impl Summary {
     pub fn merge(&mut self, other: &Summary) {
         self.poses += other.poses;
         self.converged += other.converged;
-        self.converged_cold += other.converged_cold;
+        self.subdivided += other.subdivided;
+        self.unstable += other.unstable;
         for (kind, count) in &other.failures {
             *self.failures.entry(kind.clone()).or_default() += count;
         }
@@ -310,14 +315,14 @@ mod tests {
                 let (x, strain) = points[i];
                 let p = Vector3::new(x, 0.3 * x, -x) * 1e-3;
                 one.add_converged(&p, strain, [x, -0.3 * x].into_iter(), i == 0);
-                one.add_failure(FailureKind::Stalled);
+                one.add_failure(failure_name(FailureKind::Stalled));
                 total.merge(&one);
             }
             total
         };
         assert_eq!(summary_of(&[0, 1, 2, 3]), summary_of(&[3, 1, 0, 2]));
         let s = summary_of(&[0, 1, 2, 3]);
-        assert_eq!((s.poses, s.converged, s.converged_cold), (8, 4, 1));
+        assert_eq!((s.poses, s.converged, s.subdivided), (8, 4, 1));
         assert_eq!(s.failures["stalled"], 4);
         assert_eq!(s.max_actuator_force_n, 3.7);
         assert_eq!(s.voxels.len(), 4);

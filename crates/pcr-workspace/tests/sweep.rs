@@ -1,68 +1,97 @@
-//! Invariants of small workspace sweeps of the gripper PCR (3^6 and 4^6 samples): the
-//! 3-fold symmetry of the design shows in the cloud, strain-limited volumes are inside
-//! reachable ones, a +x tip load moves the cloud to +x, shards merge to the whole run.
+//! Invariants of small workspace sweeps (3^6 and 4^6 samples): the 3-fold symmetry of
+//! the design shows in the cloud, strain-limited volumes are inside reachable ones, a +x
+//! tip load moves the cloud to +x, shards merge to the whole run, and the gripper PCR's
+//! walk stays on its natural branch.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::HashMap;
 
 use nalgebra::{Rotation3, Vector3, Vector6};
 use pcr_model::{Robot, StrokeLimits};
-use pcr_workspace::{Part, PoseStatus, Shard, SweepSpec};
+use pcr_workspace::{Part, Shard, SweepSpec};
 
-/// The gripper PCR with its strokes cut to +-1.5 mm around home (short tests, far from
-/// buckling), swept at `per_leg` positions per leg in blocks of 243 samples.
-fn gripper(per_leg: usize) -> SweepSpec {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/gripper-pcr.toml");
-    let mut params = pcr_config::load(path).unwrap().robot.params;
+/// `config` (a file of `config/`) with every leg's stroke cut to `+-stroke_mm` around
+/// home, swept at `per_leg` positions per leg.
+fn robot(config: &str, stroke_mm: f64, per_leg: usize) -> SweepSpec {
+    let path = format!("{}/../../config/{config}.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut params = pcr_config::load(&path).unwrap().robot.params;
     for leg in &mut params.legs {
         leg.stroke = StrokeLimits {
-            min_m: -1.5e-3,
-            max_m: 1.5e-3,
+            min_m: -stroke_mm * 1e-3,
+            max_m: stroke_mm * 1e-3,
         };
     }
-    let mut spec = SweepSpec::new("gripper-pcr", Robot::new(params).unwrap(), per_leg);
-    spec.block_len = 243;
+    SweepSpec::new(config, Robot::new(params).unwrap(), per_leg)
+}
+
+/// Prototype-406 at +-15 mm of its 400 mm stroke, where it has one equilibrium per
+/// actuation (see the symmetry test), with 2 mm voxels (its default 10 mm would hold the
+/// whole cloud in a few).
+fn prototype(per_leg: usize) -> SweepSpec {
+    let mut spec = robot("prototype-406", 15.0, per_leg);
+    spec.voxel_edge_m = 2e-3;
     spec
 }
 
-/// Rotating the gripper by 120 deg about z maps leg i onto leg i + 2 (base holes at
-/// -12, 12, 108, 132, 228, 252 deg, platform attachments likewise). The sample whose leg
-/// i + 2 takes leg i's position must then have the end effector at the rotated position.
+/// Rotating prototype-406 by 120 deg about z maps leg i onto leg i + 2 (base holes at
+/// -10, 10, 110, 130, 230, 250 deg, platform attachments likewise). The sample whose leg
+/// i + 2 takes leg i's position must then have the end effector at the rotated position,
+/// although the walk reaches the two samples along different paths: a jump to another
+/// branch on either path would show as a mismatch of millimetres. Within +-15 mm the
+/// robot has one equilibrium per actuation; from about +-30 mm on it has several that
+/// break the symmetry (docs/workspace.md), and which one a walk finds depends on its path.
 #[test]
-#[ignore = "fails (issue 11): warm starts jump to collapsed equilibrium branches, so the cloud depends on the walk; see docs/workspace.md"]
-fn the_three_fold_symmetric_gripper_gives_a_three_fold_symmetric_cloud() {
-    let spec = gripper(3);
-    let output = spec.run(Shard::WHOLE, true, &|_| {});
-    let to_mm = |q: f64| (q * 1e4).round() as i64;
+fn the_three_fold_symmetric_prototype_gives_a_three_fold_symmetric_cloud() {
+    let spec = prototype(3);
+    let output = spec.run(Shard::WHOLE, true, &|_| {}).unwrap();
+    let to_um = |q: f64| (q * 1e6).round() as i64;
     let by_q: HashMap<Vec<i64>, Vector3<f64>> = (output.records.iter())
-        .filter(|r| !matches!(r.status, PoseStatus::Failed(_)))
-        .map(|r| (r.q_m.iter().map(|q| to_mm(*q)).collect(), r.position_m))
+        .filter(|r| r.status.reached())
+        .map(|r| (r.q_m.iter().map(|q| to_um(*q)).collect(), r.position_m))
         .collect();
-    assert_eq!(by_q.len(), 729, "every sample converges this close to home");
+    assert_eq!(
+        by_q.len(),
+        729,
+        "every sample is reached this close to home"
+    );
+    assert!(output.records.iter().all(|r| r.stable), "and stable");
     let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 120f64.to_radians());
-    let mut compared = 0;
     let mut worst = 0.0_f64;
     for (q, p) in &by_q {
         let rotated_q: Vec<i64> = (0..6).map(|i| q[(i + 4) % 6]).collect();
-        if let Some(p_rotated) = by_q.get(&rotated_q) {
-            worst = worst.max((turn * p - p_rotated).norm());
-            compared += 1;
-        }
+        worst = worst.max((turn * p - by_q[&rotated_q]).norm());
     }
-    assert_eq!(compared, 729);
-    // The solver's tolerance is 1 um on the leg tips: the poses agree to a few um,
-    // where a wrong symmetry would be off by millimetres.
+    // The solver's tolerance is 1 um on the leg tips: the poses agree to a few um.
     assert!(worst < 1e-5, "worst mismatch {worst} m");
     // The cloud is not trivially symmetric: it does move off the axis.
     let spread = by_q.values().map(|p| p.xy().norm()).fold(0.0, f64::max);
-    assert!(spread > 1e-3, "{spread}");
+    assert!(spread > 3e-3, "{spread}");
+}
+
+/// The defect the walk from home fixes: the serpentine walk's warm starts left the natural
+/// branch of the gripper PCR (strains of 14 % within +-1.5 mm, the end effector collapsed
+/// to z = 19 mm). Walking from home with the branch check, every pose reached stays
+/// upright and within the strain limit.
+#[test]
+fn the_gripper_stays_on_its_natural_branch() {
+    let s = robot("gripper-pcr", 1.5, 3)
+        .run(Shard::WHOLE, false, &|_| {})
+        .unwrap()
+        .summary;
+    assert!(s.converged >= 720, "{s:?}");
+    assert!(s.max_strain < 0.025, "{}", s.max_strain);
+    let lowest_mm = s
+        .voxels
+        .keys()
+        .map(|k| f64::from(k[2]) * s.fine_edge_m * 1e3);
+    let lowest_mm = lowest_mm.fold(f64::INFINITY, f64::min);
+    assert!(lowest_mm > 30.0, "{lowest_mm} mm");
 }
 
 #[test]
-#[ignore = "fails (issue 11): warm starts jump to collapsed equilibrium branches, so the cloud depends on the walk; see docs/workspace.md"]
 fn strain_limited_volumes_lie_within_the_reachable_one_and_shrink_with_the_limit() {
-    let spec = gripper(4);
-    let s = spec.run(Shard::WHOLE, false, &|_| {}).summary;
+    let spec = prototype(4);
+    let s = spec.run(Shard::WHOLE, false, &|_| {}).unwrap().summary;
     assert_eq!(s.poses, 4096);
     let v25 = s.volumes(0.025);
     let v10 = s.volumes(s.max_strain / 2.0);
@@ -79,7 +108,6 @@ fn strain_limited_volumes_lie_within_the_reachable_one_and_shrink_with_the_limit
         assert!(limited <= reachable, "{limited} > {reachable}");
     }
     assert!(v10.strain_limited.m3 < v25.reachable.m3);
-    // Within +-1.5 mm of stroke no pose should be on a collapsed branch (strain ~10 %).
     assert!(
         s.max_strain > 1e-4 && s.max_strain < 0.02,
         "{}",
@@ -89,28 +117,34 @@ fn strain_limited_volumes_lie_within_the_reachable_one_and_shrink_with_the_limit
 
 #[test]
 fn a_plus_x_tip_load_shifts_the_cloud_to_plus_x() {
-    let unloaded = gripper(3).run(Shard::WHOLE, false, &|_| {}).summary;
-    let mut loaded_spec = gripper(3);
+    let unloaded = prototype(3)
+        .run(Shard::WHOLE, false, &|_| {})
+        .unwrap()
+        .summary;
+    let mut loaded_spec = prototype(3);
     loaded_spec.wrench = Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    let loaded = loaded_spec.run(Shard::WHOLE, false, &|_| {}).summary;
+    let loaded = loaded_spec
+        .run(Shard::WHOLE, false, &|_| {})
+        .unwrap()
+        .summary;
     let shift = loaded.centroid_m() - unloaded.centroid_m();
-    // About 0.5 mm/N of lateral compliance at home (docs: K_xx = 1.9 N/mm in the seed).
-    assert!(shift.x > 0.2e-3, "{shift:?}");
+    // 0.91 mm/N of lateral compliance at home (`pcr analyze`, C_f).
+    assert!(shift.x > 0.3e-3, "{shift:?}");
     assert!(shift.y.abs() < 0.5 * shift.x, "{shift:?}");
     assert!(loaded.mean_actuator_force_n() > unloaded.mean_actuator_force_n());
 }
 
 #[test]
 fn three_shards_merge_into_exactly_the_whole_sweep() {
-    let spec = gripper(3);
+    let spec = prototype(3);
     let limits = [0.025, 0.01];
-    let whole = spec.run(Shard::WHOLE, false, &|_| {});
+    let whole = spec.run(Shard::WHOLE, false, &|_| {}).unwrap();
     let whole = Part::of(&spec, &limits, &whole, 0.0);
-    assert_eq!(whole.end_block, 3);
+    assert_eq!(whole.end_block, 9);
     let parts: Vec<Part> = [2, 0, 1]
         .into_iter()
         .map(|index| {
-            let output = spec.run(Shard { index, count: 3 }, false, &|_| {});
+            let output = spec.run(Shard { index, count: 3 }, false, &|_| {}).unwrap();
             let part = Part::of(&spec, &limits, &output, 0.0);
             // Through the part file format.
             serde_json::from_str(&serde_json::to_string(&part).unwrap()).unwrap()
