@@ -108,6 +108,10 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(why) = pcr_workspace::plot::register_fonts() {
+        // Only the plots need it; they report their own error if drawn.
+        eprintln!("pcr: plots cannot draw text: {why}");
+    }
     let outcome = match cli.command {
         Command::Solve(args) => args::run_solve(&args),
         Command::Bench(args) => bench::run(&args),

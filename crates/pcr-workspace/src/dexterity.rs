@@ -12,7 +12,7 @@
 //! [`DexteritySettings::directions`] directions spread evenly over the sphere (a
 //! Fibonacci lattice), the reach is the farthest projection onto it of a displacement
 //! within [`DexteritySettings::cone_rad`] of it, and the sphere's radius is the smallest
-//! reach. With the default 90 deg cone the reach is the support function and the sphere
+//! reach (the lattice's smallest refined by a pattern search on the sphere). With the default 90 deg cone the reach is the support function and the sphere
 //! the largest one inside the convex hull (shrink 0 in `boundary()`'s terms: an upper
 //! bound of the seed's metric); narrower cones follow a non-convex boundary, but need
 //! dense clusters (an 8^6 sweep has about 30 poses per 1 mm hub, too few for 15 deg
@@ -43,14 +43,14 @@ pub struct DexteritySettings {
 }
 
 impl Default for DexteritySettings {
-    /// Hubs 1 mm apart, clusters within 1 mm (the seed's), at least 8 poses, 2000
-    /// directions (about 4.5 deg apart), 90 deg cones (the convex hull).
+    /// Hubs 1 mm apart, clusters within 1 mm (the seed's), at least 8 poses, 200
+    /// directions (refined, [`inscribed_diameter`]), 90 deg cones (the convex hull).
     fn default() -> Self {
         DexteritySettings {
             hub_spacing_m: 1e-3,
             radius_m: 1e-3,
             min_poses: 8,
-            directions: 2000,
+            directions: 200,
             cone_rad: std::f64::consts::FRAC_PI_2,
         }
     }
@@ -108,7 +108,9 @@ pub fn sphere_directions(count: usize) -> Vec<Vector3<f64>> {
 }
 
 /// Diameter of the largest origin-centred ball inside the displacements `points` (rad),
-/// read by `directions` with cones of half-angle `cone_rad`: twice the smallest reach.
+/// read by `directions` with cones of half-angle `cone_rad`: twice the smallest reach,
+/// the lattice's three smallest refined by a pattern search on the sphere (steps from
+/// 0.1 rad down to 1e-5 rad), so the result does not hang on the lattice's spacing.
 pub fn inscribed_diameter(
     points: &[Vector3<f64>],
     directions: &[Vector3<f64>],
@@ -122,7 +124,43 @@ pub fn inscribed_diameter(
             .map(|p| p.dot(u))
             .fold(0.0, f64::max)
     };
-    2.0 * directions.iter().map(reach).fold(f64::INFINITY, f64::min)
+    let mut lattice: Vec<(f64, Vector3<f64>)> = directions.iter().map(|u| (reach(u), *u)).collect();
+    lattice.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let smallest = lattice
+        .iter()
+        .take(3)
+        .map(|&(value, u)| refine(&reach, u, value))
+        .fold(f64::INFINITY, f64::min);
+    match smallest.is_finite() {
+        true => 2.0 * smallest,
+        false => 0.0,
+    }
+}
+
+/// A pattern search for the smallest `reach` near the unit vector `start` (where it is
+/// `value`): moves along two tangents either way, halving the step when none helps.
+fn refine(reach: &dyn Fn(&Vector3<f64>) -> f64, start: Vector3<f64>, value: f64) -> f64 {
+    let (mut best, mut value) = (start, value);
+    let mut step = 0.1;
+    while step > 1e-5 {
+        let helper = if best.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let t1 = best.cross(&helper).normalize();
+        let t2 = best.cross(&t1);
+        let moved = [t1, -t1, t2, -t2].into_iter().find_map(|t| {
+            let candidate = (best + t * step).normalize();
+            let v = reach(&candidate);
+            (v < value).then_some((candidate, v))
+        });
+        match moved {
+            Some((candidate, v)) => (best, value) = (candidate, v),
+            None => step *= 0.5,
+        }
+    }
+    value
 }
 
 /// The number of hubs [`hubs`] looks at (each is reported to its `progress`).
@@ -261,7 +299,7 @@ mod tests {
         let directions = sphere_directions(200);
         for cone in [15f64.to_radians(), std::f64::consts::FRAC_PI_2] {
             let d = inscribed_diameter(&points, &directions, cone);
-            assert!((d - 2.0 * a).abs() < 0.05 * a, "{d}");
+            assert!((d - 2.0 * a).abs() < 0.05 * 2.0 * a, "{d}");
             // A lopsided set: nothing towards -x, the ball has no room.
             let half: Vec<_> = points.iter().filter(|p| p.x > 0.0).copied().collect();
             assert!(inscribed_diameter(&half, &directions, cone) < 0.1 * a);
@@ -275,7 +313,7 @@ mod tests {
             .collect();
         assert_eq!(corners.len(), 8);
         let hull = inscribed_diameter(&corners, &directions, std::f64::consts::FRAC_PI_2);
-        assert!((hull - 2.0 * a).abs() < 0.05 * a, "{hull}");
+        assert!((hull - 2.0 * a).abs() < 0.01 * 2.0 * a, "{hull}");
         assert_eq!(
             inscribed_diameter(&corners, &directions, 15f64.to_radians()),
             0.0

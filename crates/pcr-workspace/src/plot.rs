@@ -22,7 +22,15 @@ pub struct PlotError {
     pub message: String,
 }
 
-/// Registers the embedded DejaVu Sans as plotters' `sans-serif` (once).
+/// Registers the embedded DejaVu Sans as plotters' `sans-serif` (once per process). With
+/// plotters' `ab_glyph` text (this crate's feature, unified into every plotters user of a
+/// build) no chart can draw text before it: a program drawing other plotters charts calls
+/// this first.
+pub fn register_fonts() -> Result<(), String> {
+    fonts()
+}
+
+/// [`register_fonts`], remembered.
 fn fonts() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
