@@ -13,7 +13,7 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pcr_model::scenario::benchmark_options;
-use pcr_model::{stability_margin, Formulation, MatrixWorkspace, Robot, RobotState, Solver};
+use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver};
 use serde::Serialize;
 
 /// A motion from home, in the base frame's axes.
@@ -280,9 +280,7 @@ impl MotionLimits {
         if strain > self.settings.strain_limit {
             return Err(Stop::Strain { leg });
         }
-        let stable = (self.matrices.compliance(&state))
-            .is_some_and(|c| stability_margin(&c, &state.pose.rotation).is_finite());
-        if !stable {
+        if !self.matrices.stability_margin(&state).is_finite() {
             return Err(Stop::Unstable);
         }
         Ok(state)

@@ -246,6 +246,9 @@ fn run_dexterity(args: &DexterityArgs) -> Result<Outcome, CliError> {
     Ok(Outcome::Success)
 }
 
+/// The columns of `poses.csv` a pose is read from: position, mm; rotation vector, deg.
+const POSE_COLUMNS: [&str; 6] = ["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"];
+
 /// The reached poses (position, orientation) of a sweep's `poses.csv`: the rows with a
 /// position (the others were not reached).
 fn read_poses_csv(path: &Path) -> Result<Vec<Pose>, CliError> {
@@ -263,7 +266,7 @@ fn read_poses_csv(path: &Path) -> Result<Vec<Pose>, CliError> {
             ))
         })
     };
-    let columns = ["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"].map(column);
+    let columns = POSE_COLUMNS.map(column);
     let mut indices = [0; 6];
     for (index, found) in indices.iter_mut().zip(columns) {
         *index = found?;
@@ -282,11 +285,7 @@ fn read_poses_csv(path: &Path) -> Result<Vec<Pose>, CliError> {
             continue;
         }
         let mut values = [0.0; 6];
-        for ((value, field), name) in values
-            .iter_mut()
-            .zip(fields)
-            .zip(["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"])
-        {
+        for ((value, field), name) in values.iter_mut().zip(fields).zip(POSE_COLUMNS) {
             *value = field
                 .parse::<f64>()
                 .ok()
@@ -642,7 +641,7 @@ fn write_poses_csv(dir: &Path, records: &[PoseRecord]) -> Result<(), CliError> {
     let legs = records.first().map_or(0, |r| r.q_m.len());
     let mut header = vec!["sample".to_owned(), "status".to_owned()];
     header.extend((0..legs).map(|i| format!("q{i}_mm")));
-    header.extend(["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"].map(String::from));
+    header.extend(POSE_COLUMNS.map(String::from));
     header.extend((0..legs).map(|i| format!("strain{i}")));
     header.extend((0..legs).map(|i| format!("tau{i}_n")));
     header.push("max_strain".into());

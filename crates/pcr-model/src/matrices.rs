@@ -128,6 +128,15 @@ impl MatrixWorkspace {
         Some(matrices)
     }
 
+    /// [`stability_margin`] at a solved `state`, m/N, with no allocation: infinite when the
+    /// equilibrium is not stable with the actuators held or its compliance cannot be
+    /// computed (the gate, the referee and the workspace tools all read it so).
+    pub fn stability_margin(&mut self, state: &RobotState) -> f64 {
+        self.compliance(state).map_or(f64::INFINITY, |c| {
+            stability_margin(&c, &state.pose.rotation)
+        })
+    }
+
     /// The compliance `C` alone at a solved `state` (as in [`Self::compute`]), with no
     /// allocation: what the teleoperation gate needs on every candidate step.
     pub fn compliance(&mut self, state: &RobotState) -> Option<Matrix6<f64>> {

@@ -17,8 +17,7 @@
 use nalgebra::{Vector3, Vector6};
 use pcr_model::scenario::benchmark_options;
 use pcr_model::{
-    stability_margin, FailureKind, Formulation, MatrixWorkspace, Robot, RobotState, Solver,
-    SolverOptions,
+    FailureKind, Formulation, MatrixWorkspace, Robot, RobotState, Solver, SolverOptions,
 };
 use rayon::prelude::*;
 
@@ -375,7 +374,7 @@ impl SweepSpec {
         let mut digits = vec![0; self.robot.leg_count()];
         let mut unreported = 0;
         worker.anchored = None;
-        let statuses = &mut vec![PoseStatus::Converged; self.robot.leg_count() + 2];
+        let mut statuses = vec![PoseStatus::Converged; self.robot.leg_count() + 2];
         for step in walk.block_moves(block) {
             let (sample, slot, status) = match step {
                 Move::Solve {
@@ -554,7 +553,5 @@ impl SweepSpec {
 /// Whether the solved `state` is a stable equilibrium with the actuators held (its
 /// compliance positive definite); a compliance that cannot be computed counts as not.
 fn is_stable(matrices: &mut MatrixWorkspace, state: &RobotState) -> bool {
-    matrices
-        .compliance(state)
-        .is_some_and(|c| stability_margin(&c, &state.pose.rotation).is_finite())
+    matrices.stability_margin(state).is_finite()
 }

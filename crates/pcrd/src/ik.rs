@@ -35,10 +35,7 @@ use nalgebra::{Isometry3, Vector3};
 use pcr_model::approximate::{ApproximateError, ApproximateKind, ApproximateModel};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::{benchmark_options, cold_inverse};
-use pcr_model::{
-    stability_margin, Formulation, MatrixWorkspace, ParamError, Robot, RobotState, SolveError,
-    Solver,
-};
+use pcr_model::{Formulation, MatrixWorkspace, ParamError, Robot, RobotState, SolveError, Solver};
 use pcr_teleop::ik::{ForwardOutcome, ModelError, LEGS};
 use pcr_teleop::search::{run_job, Answer, Job};
 use pcr_teleop::settings::IkModel;
@@ -201,9 +198,7 @@ fn outcome(
 ) -> IkOutcome {
     let strains = robot.strains(state);
     let compliance_m_per_n = match status {
-        IkStatus::Converged => matrices.compliance(state).map_or(f64::INFINITY, |c| {
-            stability_margin(&c, &state.pose.rotation)
-        }),
+        IkStatus::Converged => matrices.stability_margin(state),
         _ => f64::INFINITY,
     };
     IkOutcome {

@@ -24,9 +24,7 @@ use std::ops::RangeInclusive;
 use nalgebra::Isometry3;
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::benchmark_options;
-use pcr_model::{
-    stability_margin, Formulation, MatrixWorkspace, ParamError, Robot, RobotState, Solver,
-};
+use pcr_model::{Formulation, MatrixWorkspace, ParamError, Robot, RobotState, Solver};
 use pcr_record::messages::SetpointsMsg;
 
 use super::way_back::{self, WayBack};
@@ -105,9 +103,7 @@ impl Resolver {
             .strains(&state)
             .into_iter()
             .fold(0.0, f64::max);
-        let compliance_m_per_n = self.matrices.compliance(&state).map_or(f64::INFINITY, |c| {
-            stability_margin(&c, &state.pose.rotation)
-        });
+        let compliance_m_per_n = self.matrices.stability_margin(&state);
         self.last = state;
         self.last_legs = Some(*legs_m);
         self.last_found = Resolved {
