@@ -83,6 +83,13 @@ pub struct ActuatorWiring {
     pub motor: u8,
     /// Rod position at power-up.
     pub initial_position_mm: f64,
+    /// This pot's wiper voltage at the retracted end stop, when it is mounted or made
+    /// off its model's `pot_low_mv` (an offset pot: what `pcr calibrate-pots` measures).
+    #[serde(default)]
+    pub pot_low_mv: Option<f64>,
+    /// This pot's wiper voltage at full stroke, when off its model's `pot_high_mv`.
+    #[serde(default)]
+    pub pot_high_mv: Option<f64>,
 }
 
 /// One gripper jaw: the two cable actuators around its capstan pulley.
@@ -235,8 +242,8 @@ fn actuator_params(model: &ActuatorModel, wiring: &ActuatorWiring) -> ffi::pcr_a
         start_duty: model.start_duty,
         time_constant_s: model.time_constant_ms * 1e-3,
         backlash_m: model.backlash_mm * MM,
-        pot_low_mv: model.pot_low_mv,
-        pot_high_mv: model.pot_high_mv,
+        pot_low_mv: wiring.pot_low_mv.unwrap_or(model.pot_low_mv),
+        pot_high_mv: wiring.pot_high_mv.unwrap_or(model.pot_high_mv),
         pot_linearity: model.pot_linearity,
         pot_noise_mv: model.pot_noise_mv,
         initial_position_m: wiring.initial_position_mm * MM,

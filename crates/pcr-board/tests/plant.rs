@@ -300,3 +300,30 @@ fn bad_configurations_are_refused_with_a_reason() {
         "missing fields"
     );
 }
+
+#[test]
+fn a_pot_mounted_off_its_models_span_reads_its_own_voltages_at_the_end_stops() {
+    let mut plant = plant_with(|c| {
+        c.models.get_mut("leg").unwrap().pot_noise_mv = 0.0;
+        c.actuators[1].pot_low_mv = Some(300.0);
+        c.actuators[1].pot_high_mv = Some(4700.0);
+    });
+    for (duty, own_mv, model_mv) in [(-1.0, 300.0, 100.0), (1.0, 4700.0, 4900.0)] {
+        plant.set_duty(0, duty);
+        plant.set_duty(1, duty);
+        run(&mut plant, 1.5); // 10 mm at 12 mm/s: at the end stop
+        assert!((plant.pot_mv(1) - own_mv).abs() < 1e-9, "the offset pot");
+        assert!((plant.pot_mv(0) - model_mv).abs() < 1e-9, "its neighbour keeps the model's");
+    }
+    // And the simavr host's parameter file carries it.
+    let config = {
+        let mut c = config();
+        c.actuators[1].pot_low_mv = Some(300.0);
+        c
+    };
+    let params = config.to_params().unwrap();
+    let file = std::env::temp_dir().join(format!("pcr-plant-pot-{}.txt", std::process::id()));
+    params.save(&file).unwrap();
+    assert_eq!(PlantParams::load(&file).unwrap(), params);
+    let _ = std::fs::remove_file(&file);
+}

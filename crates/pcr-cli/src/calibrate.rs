@@ -115,53 +115,32 @@ fn read_samples(path: &Path) -> Result<[Vec<JawSample>; 2], CliError> {
 /// Rewrites `teleop.gripper.pulley_diameter_mm` (and `jaw_home_deg` when fitted) in place,
 /// keeping every other byte of the file; the new text must load before it replaces the old.
 fn write_back(path: &Path, fits: &[PulleyFit], home_fitted: bool) -> Result<(), CliError> {
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
-        path: name.clone(),
-        source,
-    })?;
-    let mut document: toml_edit::DocumentMut = text
-        .parse()
-        .map_err(|e| CliError::Usage(format!("{name}: {e}")))?;
-    let gripper = document
-        .get_mut("teleop")
-        .and_then(|t| t.get_mut("gripper"))
-        .ok_or_else(|| CliError::Usage(format!("{name}: no [teleop.gripper] section")))?;
-    let diameters: Vec<f64> = fits
-        .iter()
-        .map(|f| round_to(f.diameter_m * 1e3, 4))
-        .collect();
-    set_array(gripper, "pulley_diameter_mm", &diameters);
-    if home_fitted {
-        let homes: Vec<f64> = fits
+    crate::config_edit::rewrite(path, |document, name| {
+        let gripper = document
+            .get_mut("teleop")
+            .and_then(|t| t.get_mut("gripper"))
+            .and_then(toml_edit::Item::as_table_mut)
+            .ok_or_else(|| CliError::Usage(format!("{name}: no [teleop.gripper] section")))?;
+        let diameters: Vec<f64> = fits
             .iter()
-            .map(|f| round_to(f.home_angle_rad.to_degrees(), 3))
+            .map(|f| round_to(f.diameter_m * 1e3, 4))
             .collect();
-        set_array(gripper, "jaw_home_deg", &homes);
-    }
-    let new_text = document.to_string();
-    pcr_config::parse(path, &new_text)?;
-    let temporary = path.with_extension("toml.calibrating");
-    std::fs::write(&temporary, &new_text).map_err(|source| CliError::Read {
-        path: temporary.display().to_string(),
-        source,
-    })?;
-    std::fs::rename(&temporary, path).map_err(|source| CliError::Read { path: name, source })?;
-    Ok(())
+        set_array(gripper, "pulley_diameter_mm", &diameters);
+        if home_fitted {
+            let homes: Vec<f64> = fits
+                .iter()
+                .map(|f| round_to(f.home_angle_rad.to_degrees(), 3))
+                .collect();
+            set_array(gripper, "jaw_home_deg", &homes);
+        }
+        Ok(())
+    })
 }
 
 /// Replaces the value of `key` with a float array, keeping the key's comments.
-fn set_array(table: &mut toml_edit::Item, key: &str, values: &[f64]) {
+fn set_array(table: &mut toml_edit::Table, key: &str, values: &[f64]) {
     let array: toml_edit::Array = values.iter().copied().collect();
-    let value = toml_edit::Value::Array(array);
-    match table.get_mut(key).and_then(toml_edit::Item::as_value_mut) {
-        Some(old) => {
-            let decor = old.decor().clone();
-            *old = value;
-            *old.decor_mut() = decor;
-        }
-        None => table[key] = toml_edit::Item::Value(value),
-    }
+    crate::config_edit::set_value(table, key, toml_edit::Value::Array(array));
 }
 
 /// `value` with `decimals` decimal places, as the shortest float that prints that way

@@ -82,6 +82,11 @@ pub struct EmulateArgs {
     /// Slow actuator I to a fraction of its speed, `I:SCALE` (repeatable).
     #[arg(long = "slow", value_name = "I:SCALE", value_parser = parse_slow, conflicts_with = "simavr")]
     pub slow: Vec<SlowActuator>,
+    /// Mount actuator I's pot off its model's span: `I:LOW_MV:HIGH_MV`, its wiper voltage
+    /// at the retracted end stop and at full stroke (repeatable; what `pcr calibrate-pots`
+    /// measures). Works with `--simavr` too.
+    #[arg(long = "pot-span", value_name = "I:LOW_MV:HIGH_MV", value_parser = parse_pot_span)]
+    pub pot_span: Vec<PotSpan>,
     /// Board time (s) at which the board resets itself.
     #[arg(long, conflicts_with = "simavr")]
     pub reset_at_s: Option<f64>,
@@ -125,6 +130,55 @@ fn parse_slow(text: &str) -> Result<SlowActuator, String> {
     })
 }
 
+/// A pot mounted off its model's span (`--pot-span`).
+#[derive(Debug, Clone, Copy)]
+pub struct PotSpan {
+    /// The actuator.
+    index: usize,
+    /// Wiper voltage at the retracted end stop, mV.
+    low_mv: f64,
+    /// Wiper voltage at full stroke, mV.
+    high_mv: f64,
+}
+
+fn parse_pot_span(text: &str) -> Result<PotSpan, String> {
+    let parts: Vec<&str> = text.split(':').map(str::trim).collect();
+    let [index, low, high] = parts.as_slice() else {
+        return Err("expected I:LOW_MV:HIGH_MV, e.g. 1:300:4700".into());
+    };
+    let millivolts = |v: &str| -> Result<f64, String> {
+        let mv: f64 = v.parse().map_err(|e| format!("wiper voltage: {e}"))?;
+        match mv.is_finite() {
+            true => Ok(mv),
+            false => Err(format!("{mv} is not a wiper voltage in mV")),
+        }
+    };
+    Ok(PotSpan {
+        index: index.parse().map_err(|e| format!("actuator index: {e}"))?,
+        low_mv: millivolts(low)?,
+        high_mv: millivolts(high)?,
+    })
+}
+
+/// `plant` with the pots of `spans` mounted off their models' spans; an actuator the
+/// plant does not have is bad usage (the plant's own check judges the voltages).
+fn with_pot_spans(mut plant: PlantConfig, spans: &[PotSpan]) -> Result<PlantConfig, CliError> {
+    for span in spans {
+        let count = plant.actuators.len();
+        let wiring = plant.actuators.get_mut(span.index).ok_or_else(|| {
+            usage(format!(
+                "--pot-span {}: the plant has actuators 0-{}",
+                span.index,
+                count.saturating_sub(1)
+            ))
+        })?;
+        wiring.pot_low_mv = Some(span.low_mv);
+        wiring.pot_high_mv = Some(span.high_mv);
+    }
+    plant.to_params().map_err(usage)?;
+    Ok(plant)
+}
+
 /// Time between load-cell readings, s.
 const LOAD_CELL_PERIOD_S: f64 = 0.01;
 
@@ -141,7 +195,7 @@ pub fn run_emulator(args: &EmulateArgs) -> Result<Outcome, CliError> {
     let mut signals = Signals::new(STOP_SIGNALS)
         .map_err(|e| CliError::Usage(format!("cannot watch for stop signals: {e}")))?;
     let config = pcr_config::load(&args.config)?;
-    let plant = plant_of(&config)?;
+    let plant = with_pot_spans(plant_of(&config)?, &args.pot_span)?;
     match args.simavr {
         true => serve_simavr(args, plant, &mut signals),
         false => serve_native(args, &config, plant, &mut signals),

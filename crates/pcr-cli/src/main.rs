@@ -25,6 +25,7 @@ mod buckle;
 mod calibrate;
 mod compare;
 mod compare_joints;
+mod config_edit;
 mod design_study;
 mod emulate;
 mod experiment;
@@ -71,6 +72,10 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Fit the jaws' pulley diameters from measured jaw angles (seed Sec. 3.8.2).
     CalibrateJaws(calibrate::CalibrateArgs),
+    /// Measure each actuator's pot at both end stops (driven at a low duty while a key is
+    /// held, stopped by the board's stall monitor) and write the counts into the session's
+    /// `[[board.actuators]]`. For rods free to run their full strokes (`--rods-free`).
+    CalibratePots(board::CalibratePotsArgs),
     /// Bring-up tools that talk to the actuator board directly, without pcrd: `probe`
     /// says what board is on a port (firmware, configuration, reset cause, telemetry).
     Board(board::BoardArgs),
@@ -116,6 +121,7 @@ fn main() -> ExitCode {
         Command::Solve(args) => args::run_solve(&args),
         Command::Bench(args) => bench::run(&args),
         Command::CalibrateJaws(args) => calibrate::run(&args),
+        Command::CalibratePots(args) => board::calibrate_pots(&args),
         Command::Board(args) => board::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),

@@ -6,7 +6,11 @@
 //!   and each only after the operator presses Enter, and says whether the intended pot
 //!   moved, the intended way, and no other ([`wiring`]; the verdicts are
 //!   `pcr_bringup::wiring`'s).
+//! - `pcr calibrate-pots` drives each actuator, while the operator holds a key, to both
+//!   end stops and measures its pot there ([`pots`], the enabling key in [`key`]).
 
+mod key;
+mod pots;
 mod probe;
 mod wiring;
 
@@ -31,6 +35,14 @@ enum BoardAction {
     /// `[[board.actuators]]` say: each leg, then each jaw's two cables in opposition, is
     /// stepped a little after the operator presses Enter, with every other actuator off.
     CheckWiring(wiring::CheckWiringArgs),
+}
+
+pub use pots::CalibratePotsArgs;
+
+/// Runs `pcr calibrate-pots` (a board tool, named at the top level as the lab's
+/// calibration step).
+pub fn calibrate_pots(args: &CalibratePotsArgs) -> Result<crate::Outcome, crate::CliError> {
+    pots::run(args)
 }
 
 /// Runs `pcr board`.
@@ -78,4 +90,22 @@ fn no_board(
 ) -> Result<crate::Outcome, crate::CliError> {
     eprintln!("pcr board {command}: {port}: {error}");
     Ok(crate::Outcome::Unsuccessful)
+}
+
+/// The actuators named by `--only` (all when empty).
+pub(super) fn selection(only: &[String]) -> Result<Vec<usize>, crate::CliError> {
+    if only.is_empty() {
+        return Ok((0..pcr_bringup::ACTUATORS).collect());
+    }
+    only.iter()
+        .map(|name| {
+            (0..pcr_bringup::ACTUATORS)
+                .find(|&i| pcr_bringup::actuator_name(i).replace(' ', "") == name.trim())
+                .ok_or_else(|| {
+                    crate::CliError::Usage(format!(
+                        "--only {name}: not an actuator (leg1-leg6, cable1-cable4)"
+                    ))
+                })
+        })
+        .collect()
 }

@@ -20,7 +20,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use pcr_bringup::wiring::{self, Observation, Step, StepVerdict, WiringKeys};
-use pcr_bringup::{actuator_name, ACTUATORS, LEGS};
+use pcr_bringup::{actuator_name, LEGS};
 use pcr_config::frames::{actuator_configs, board_config, positioning_configs};
 use pcr_config::Session;
 use pcr_link::message::{
@@ -32,7 +32,7 @@ use pcr_model::Robot;
 use serde::Serialize;
 
 use super::probe::{listen, Heard};
-use super::{no_board, open};
+use super::{no_board, open, selection};
 use crate::{print_report, CliError, Outcome};
 
 /// Arguments of `pcr board check-wiring`.
@@ -157,24 +157,6 @@ pub(super) fn run(args: &CheckWiringArgs) -> Result<Outcome, CliError> {
         true => Outcome::Success,
         false => Outcome::Unsuccessful,
     })
-}
-
-/// The actuators named by `--only` (all when empty).
-fn selection(only: &[String]) -> Result<Vec<usize>, CliError> {
-    if only.is_empty() {
-        return Ok((0..ACTUATORS).collect());
-    }
-    only.iter()
-        .map(|name| {
-            (0..ACTUATORS)
-                .find(|&i| actuator_name(i).replace(' ', "") == name.trim())
-                .ok_or_else(|| {
-                    CliError::Usage(format!(
-                        "--only {name}: not an actuator (leg1-leg6, cable1-cable4)"
-                    ))
-                })
-        })
-        .collect()
 }
 
 /// The check's fixed parts: how the board is configured, the robot for the strain gate.

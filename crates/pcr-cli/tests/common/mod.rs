@@ -112,3 +112,60 @@ pub fn pcr_with_input(args: &[&str], input: &str) -> Output {
     drop(stdin);
     child.wait_with_output().expect("pcr runs")
 }
+
+/// What the operator's key does on `pcr`'s stdin, in order ([`pcr_with_keys`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Key {
+    /// Held for this long: a byte every 40 ms, as a terminal repeats a held key.
+    Hold(std::time::Duration),
+    /// Up for this long: no byte.
+    Up(std::time::Duration),
+    /// Held until `pcr` exits (at most two minutes).
+    HoldToTheEnd,
+}
+
+/// Runs `pcr` with `args` from the repository root while a thread plays `keys` on its
+/// stdin, then closes it.
+pub fn pcr_with_keys(args: &[&str], keys: &[Key]) -> Output {
+    use std::io::Write;
+    use std::time::{Duration, Instant};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
+        .args(args)
+        .current_dir(repo())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("pcr runs");
+    let mut stdin = child.stdin.take().unwrap();
+    let keys = keys.to_vec();
+    let player = std::thread::spawn(move || {
+        let repeat = Duration::from_millis(40);
+        let hold = |stdin: &mut std::process::ChildStdin, length: Duration| -> bool {
+            let end = Instant::now() + length;
+            while Instant::now() < end {
+                if stdin.write_all(b" ").and_then(|()| stdin.flush()).is_err() {
+                    return false; // pcr exited
+                }
+                std::thread::sleep(repeat);
+            }
+            true
+        };
+        for key in keys {
+            let going = match key {
+                Key::Hold(length) => hold(&mut stdin, length),
+                Key::Up(length) => {
+                    std::thread::sleep(length);
+                    true
+                }
+                Key::HoldToTheEnd => hold(&mut stdin, Duration::from_secs(120)),
+            };
+            if !going {
+                return;
+            }
+        }
+    });
+    let out = child.wait_with_output().expect("pcr runs");
+    player.join().unwrap();
+    out
+}
