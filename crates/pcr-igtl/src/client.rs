@@ -404,3 +404,23 @@ async fn serve(
     };
     (why, decoder.counts().accepted > 0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_doubles_up_to_its_bound() {
+        let backoff = Backoff {
+            initial: Duration::from_millis(100),
+            max: Duration::from_millis(500),
+        };
+        let mut delay = backoff.initial;
+        let mut delays = Vec::new();
+        for _ in 0..5 {
+            delays.push(delay.as_millis());
+            delay = backoff.next(delay);
+        }
+        assert_eq!(delays, [100, 200, 400, 500, 500]);
+    }
+}

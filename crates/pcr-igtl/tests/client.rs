@@ -41,6 +41,16 @@ async fn accept(listener: &TcpListener) -> TcpStream {
         .0
 }
 
+/// Waits until `stream` is lost for a reason that `why` accepts.
+async fn assert_lost(client: &TrackerClient, stream: &str, why: impl Fn(&str) -> bool) {
+    let lost = eventually(
+        LIMIT,
+        || matches!(client.stream(&name(stream)), StreamState::Lost { why: ref w, .. } if why(w)),
+    )
+    .await;
+    assert!(lost, "{stream}: {:?}", client.stream(&name(stream)));
+}
+
 fn is_fresh(state: &StreamState) -> bool {
     matches!(state, StreamState::Fresh { .. })
 }
@@ -130,15 +140,7 @@ async fn lost_when_the_server_closes_then_fresh_again_after_reconnecting() {
         .unwrap();
     assert!(eventually(LIMIT, || is_fresh(&client.stream(&name("Tip")))).await);
     drop(server);
-    assert!(
-        eventually(LIMIT, || matches!(
-            client.stream(&name("Tip")),
-            StreamState::Lost { ref why, .. } if why == "server closed the connection"
-        ))
-        .await,
-        "{:?}",
-        client.stream(&name("Tip"))
-    );
+    assert_lost(&client, "Tip", |why| why == "server closed the connection").await;
 
     // The client comes back by itself, and the new pose is the one served.
     let mut server = accept(&listener).await;
@@ -165,27 +167,11 @@ async fn a_close_inside_a_message_and_garbage_are_reported_as_the_reason() {
     let bytes = transform("Tip", 1.0, &pose(0.0, 0.0, 0.0, Vector3::z(), 0.0));
     server.write_all(&bytes[..30]).await.unwrap();
     drop(server);
-    assert!(
-        eventually(LIMIT, || matches!(
-            client.stream(&name("Tip")),
-            StreamState::Lost { ref why, .. } if why.contains("inside a message")
-        ))
-        .await,
-        "{:?}",
-        client.stream(&name("Tip"))
-    );
+    assert_lost(&client, "Tip", |why| why.contains("inside a message")).await;
 
     let mut server = accept(&listener).await;
     server.write_all(&[0xFFu8; 100]).await.unwrap();
-    assert!(
-        eventually(LIMIT, || matches!(
-            client.stream(&name("Tip")),
-            StreamState::Lost { ref why, .. } if why.contains("malformed header")
-        ))
-        .await,
-        "{:?}",
-        client.stream(&name("Tip"))
-    );
+    assert_lost(&client, "Tip", |why| why.contains("malformed header")).await;
     // The client closed that connection itself and connects again.
     let _third = accept(&listener).await;
     assert!(eventually(LIMIT, || client.counts().connections == 3).await);
@@ -198,15 +184,7 @@ async fn a_silent_connection_is_closed_as_dead() {
     settings.silence_timeout = Duration::from_millis(300);
     let client = TrackerClient::spawn(settings);
     let _server = accept(&listener).await;
-    assert!(
-        eventually(LIMIT, || matches!(
-            client.stream(&name("Tip")),
-            StreamState::Lost { ref why, .. } if why.starts_with("no data for")
-        ))
-        .await,
-        "{:?}",
-        client.stream(&name("Tip"))
-    );
+    assert_lost(&client, "Tip", |why| why.starts_with("no data for")).await;
 }
 
 #[tokio::test]
@@ -215,14 +193,6 @@ async fn no_server_is_lost_with_the_connect_error() {
     let (listener, address) = listener().await;
     drop(listener);
     let client = TrackerClient::spawn(settings(address, Duration::from_secs(1)));
-    assert!(
-        eventually(LIMIT, || matches!(
-            client.stream(&name("Base")),
-            StreamState::Lost { ref why, .. } if why.starts_with("cannot connect")
-        ))
-        .await,
-        "{:?}",
-        client.stream(&name("Base"))
-    );
+    assert_lost(&client, "Base", |why| why.starts_with("cannot connect")).await;
     assert_eq!(client.counts().connections, 0);
 }

@@ -38,6 +38,14 @@ fn transform_of(values: [f32; 12]) -> Vec<u8> {
     raw("TRANSFORM", HeaderVersion::V1, &body)
 }
 
+/// Decodes a whole stream in one chunk: the messages and the counts.
+fn decode_all(stream: &[u8]) -> (Vec<pcr_igtl::Received>, pcr_igtl::Counts) {
+    let mut decoder = Decoder::new();
+    let messages = decoder.feed(stream).unwrap();
+    decoder.finish().unwrap();
+    (messages, decoder.counts())
+}
+
 const IDENTITY: [f32; 12] = [1., 0., 0., 0., 1., 0., 0., 0., 1., 0., 0., 0.];
 
 #[test]
@@ -47,12 +55,10 @@ fn bad_crc_is_dropped_and_the_next_message_decodes() {
     corrupted[last] ^= 0x01;
     let mut stream = corrupted;
     stream.extend(good(2));
-    let mut decoder = Decoder::new();
-    let messages = decoder.feed(&stream).unwrap();
+    let (messages, counts) = decode_all(&stream);
     assert_eq!(messages.len(), 1);
     assert_eq!(messages[0].header.timestamp, at(2.0));
-    assert_eq!(decoder.counts().crc, 1);
-    assert_eq!(decoder.counts().accepted, 1);
+    assert_eq!((counts.crc, counts.accepted), (1, 1));
 }
 
 #[test]
@@ -70,10 +76,8 @@ fn nan_infinite_and_non_rotation_matrices_are_dropped_and_counted() {
         stream.extend(transform_of(values));
     }
     stream.extend(good(3));
-    let mut decoder = Decoder::new();
-    let messages = decoder.feed(&stream).unwrap();
+    let (messages, counts) = decode_all(&stream);
     assert_eq!(messages.len(), 1);
-    let counts = decoder.counts();
     assert_eq!((counts.non_finite, counts.not_rotation), (2, 2));
     assert_eq!(counts.dropped(), 4);
 }
@@ -85,10 +89,8 @@ fn wrong_content_sizes_and_bad_version_2_bodies_are_dropped() {
     stream.extend(raw("TRANSFORM", HeaderVersion::V2, &[0u8; 5]));
     stream.extend(raw("TRANSFORM", HeaderVersion::V1, &[]));
     stream.extend(good(4));
-    let mut decoder = Decoder::new();
-    let messages = decoder.feed(&stream).unwrap();
+    let (messages, counts) = decode_all(&stream);
     assert_eq!(messages.len(), 1);
-    let counts = decoder.counts();
     assert_eq!((counts.malformed, counts.extended), (3, 1));
 }
 
