@@ -133,7 +133,7 @@ pub enum StreamError {
     Header(#[from] HeaderError),
     /// A body size above the cap.
     #[error(
-        "{type_name} message from {device:?} announces a body of {size} bytes, the cap is {max}"
+        "{type_name} message of device `{device}` announces a body of {size} bytes, the cap is {max}"
     )]
     BodyTooLarge {
         /// Type name of the message.
