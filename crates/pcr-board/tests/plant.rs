@@ -313,7 +313,10 @@ fn a_pot_mounted_off_its_models_span_reads_its_own_voltages_at_the_end_stops() {
         plant.set_duty(1, duty);
         run(&mut plant, 1.5); // 10 mm at 12 mm/s: at the end stop
         assert!((plant.pot_mv(1) - own_mv).abs() < 1e-9, "the offset pot");
-        assert!((plant.pot_mv(0) - model_mv).abs() < 1e-9, "its neighbour keeps the model's");
+        assert!(
+            (plant.pot_mv(0) - model_mv).abs() < 1e-9,
+            "its neighbour keeps the model's"
+        );
     }
     // And the simavr host's parameter file carries it.
     let config = {

@@ -60,6 +60,8 @@ pub struct KeyHold {
 
 #[derive(Debug, Clone, Copy)]
 struct Press {
+    /// The key's byte.
+    byte: u8,
     last: Duration,
     repeated: bool,
 }
@@ -74,22 +76,24 @@ impl KeyHold {
         }
     }
 
-    /// A byte of the key arrived at `now`: a press when up, a repeat when pressed.
-    pub fn key(&mut self, now: Duration) {
+    /// `byte` arrived at `now`: a repeat when that key is pressed, else a press of it (a
+    /// terminal repeats only the key pressed last, so another byte means another key).
+    pub fn key(&mut self, now: Duration, byte: u8) {
         if self.ended {
             return;
         }
         self.expire(now);
-        self.press = Some(match self.press {
-            None => Press {
-                last: now,
-                repeated: false,
-            },
-            Some(_) => Press {
-                last: now,
-                repeated: true,
-            },
+        let repeated = self.press.is_some_and(|p| p.byte == byte);
+        self.press = Some(Press {
+            byte,
+            last: now,
+            repeated,
         });
+    }
+
+    /// The byte of the key pressed or held, if any (as of the last [`KeyHold::state`]).
+    pub fn byte(&self) -> Option<u8> {
+        self.press.map(|p| p.byte)
     }
 
     /// The input ended: the key is released and stays so.
@@ -165,6 +169,11 @@ impl Deadman {
         }
     }
 
+    /// The byte of the key pressed or held, if any.
+    pub fn byte(&self) -> Option<u8> {
+        self.key.byte()
+    }
+
     /// Disengages until the key is released and pressed again.
     pub fn stop(&mut self) {
         self.armed = false;
@@ -188,7 +197,7 @@ mod tests {
     fn hold(deadman: &mut Deadman, from: u64, to: u64, every: u64) {
         let mut t = from;
         while t <= to {
-            deadman.key_mut().key(ms(t));
+            deadman.key_mut().key(ms(t), b' ');
             t += every;
         }
     }
@@ -197,11 +206,11 @@ mod tests {
     fn a_press_holds_only_once_the_key_repeats_and_a_late_repeat_releases() {
         let mut key = KeyHold::new(HoldTiming::default());
         assert_eq!(key.state(ms(0)), Hold::Released);
-        key.key(ms(0));
+        key.key(ms(0), b' ');
         assert_eq!(key.state(ms(700)), Hold::Pressed);
-        key.key(ms(700));
+        key.key(ms(700), b' ');
         assert_eq!(key.state(ms(700)), Hold::Held);
-        key.key(ms(740));
+        key.key(ms(740), b' ');
         assert_eq!(key.state(ms(890)), Hold::Held);
         assert_eq!(key.state(ms(891)), Hold::Released);
     }
@@ -209,19 +218,31 @@ mod tests {
     #[test]
     fn a_first_repeat_later_than_allowed_is_a_new_press() {
         let mut key = KeyHold::new(HoldTiming::default());
-        key.key(ms(0));
+        key.key(ms(0), b' ');
         assert_eq!(key.state(ms(751)), Hold::Released);
-        key.key(ms(800));
+        key.key(ms(800), b' ');
         assert_eq!(key.state(ms(800)), Hold::Pressed);
+    }
+
+    #[test]
+    fn another_key_is_a_new_press_of_that_key() {
+        let mut key = KeyHold::new(HoldTiming::default());
+        key.key(ms(0), b'+');
+        key.key(ms(40), b'+');
+        assert_eq!((key.state(ms(40)), key.byte()), (Hold::Held, Some(b'+')));
+        key.key(ms(80), b'-');
+        assert_eq!((key.state(ms(80)), key.byte()), (Hold::Pressed, Some(b'-')));
+        key.key(ms(120), b'-');
+        assert_eq!((key.state(ms(120)), key.byte()), (Hold::Held, Some(b'-')));
     }
 
     #[test]
     fn the_end_of_input_releases_for_good() {
         let mut key = KeyHold::new(HoldTiming::default());
-        key.key(ms(0));
-        key.key(ms(40));
+        key.key(ms(0), b' ');
+        key.key(ms(40), b' ');
         key.end();
-        key.key(ms(80));
+        key.key(ms(80), b' ');
         assert_eq!(key.state(ms(80)), Hold::Released);
         assert!(key.ended());
     }

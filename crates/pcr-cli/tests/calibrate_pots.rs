@@ -172,9 +172,9 @@ fn a_release_brakes_a_fresh_press_goes_on_and_the_result_is_the_same() {
         &["--only", "leg2", "--duty-percent", "60", "--write"],
         &[
             Key::Up(Duration::from_millis(300)),
-            Key::Hold(held),
+            Key::HoldSpace(held),
             Key::Up(up),
-            Key::Hold(held),
+            Key::HoldSpace(held),
             Key::Up(up),
             Key::HoldToTheEnd,
         ],
@@ -205,7 +205,7 @@ fn without_a_held_key_nothing_moves_and_nothing_is_written() {
         &["--only", "leg2", "--write", "--json"],
         &[
             Key::Up(Duration::from_millis(300)),
-            Key::Hold(Duration::from_millis(10)),
+            Key::HoldSpace(Duration::from_millis(10)),
             Key::Up(Duration::from_millis(600)),
         ],
     );

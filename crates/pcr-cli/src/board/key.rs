@@ -22,14 +22,26 @@ const STOP_BYTES: [u8; 3] = [0x03, 0x04, b'q'];
 /// What the reader thread saw.
 enum KeyEvent {
     /// A byte arrived at this instant.
-    Byte(Instant),
+    Byte(Instant, u8),
     /// The input ended.
     End,
+}
+
+/// Which bytes hold (the others are commands, kept for [`HeldKey::commands`]).
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Holding {
+    /// Any key holds.
+    AnyKey,
+    /// Only these bytes hold.
+    Only(&'static [u8]),
 }
 
 /// The operator's held key, fed into a [`Deadman`].
 pub(super) struct HeldKey {
     events: Receiver<KeyEvent>,
+    holding: Holding,
+    /// Bytes that do not hold, in order, not yet taken.
+    commands: Vec<u8>,
     deadman: Deadman,
     start: Instant,
     /// The terminal's settings before we changed them, to restore on drop.
@@ -41,8 +53,9 @@ pub(super) struct HeldKey {
 }
 
 impl HeldKey {
-    /// Starts reading standard input (switching a terminal to byte-at-a-time input).
-    pub(super) fn start() -> Self {
+    /// Starts reading standard input (switching a terminal to byte-at-a-time input);
+    /// `holding` says which bytes are the held key.
+    pub(super) fn start(holding: Holding) -> Self {
         let restore = raw_terminal();
         let (sender, events) = mpsc::channel();
         std::thread::spawn(move || {
@@ -51,7 +64,10 @@ impl HeldKey {
             loop {
                 match stdin.read(&mut byte) {
                     Ok(1) if !STOP_BYTES.contains(&byte[0]) => {
-                        if sender.send(KeyEvent::Byte(Instant::now())).is_err() {
+                        if sender
+                            .send(KeyEvent::Byte(Instant::now(), byte[0]))
+                            .is_err()
+                        {
                             return;
                         }
                     }
@@ -65,6 +81,8 @@ impl HeldKey {
         });
         Self {
             events,
+            holding,
+            commands: Vec::new(),
             deadman: Deadman::new(HoldTiming::default()),
             start: Instant::now(),
             restore,
@@ -79,9 +97,13 @@ impl HeldKey {
         self.drain();
         let now = self.start.elapsed();
         let engaged = self.deadman.engaged(now);
-        let unarmed = !engaged && self.deadman.key_mut().state(now) == Hold::Held;
+        let held = self.deadman.key_mut().state(now) == Hold::Held;
+        let unarmed = !engaged && held;
         match (self.was_engaged, engaged) {
             (false, true) => eprintln!("key held: driving"),
+            (true, false) if held => {
+                eprintln!("stopped, braked: release the key and press it again to go on")
+            }
             (true, false) => eprintln!("key released: braked (hold a key again to go on)"),
             (false, false) if unarmed && !self.told_unarmed => eprintln!(
                 "key held since before the prompt or through a stop: release it and press again to drive"
@@ -96,6 +118,17 @@ impl HeldKey {
     /// Disengages until the key is released and pressed again.
     pub(super) fn stop(&mut self) {
         self.deadman.stop();
+    }
+
+    /// The byte of the key held (or pressed), if any.
+    pub(super) fn held_byte(&self) -> Option<u8> {
+        self.deadman.byte()
+    }
+
+    /// The bytes read since the last call that are not the held key, in order.
+    pub(super) fn commands(&mut self) -> Vec<u8> {
+        self.drain();
+        std::mem::take(&mut self.commands)
     }
 
     /// True once the input ended: nothing will engage again.
@@ -129,10 +162,13 @@ impl HeldKey {
 
     fn take(&mut self, event: KeyEvent) {
         match event {
-            KeyEvent::Byte(at) => {
-                let t = at.saturating_duration_since(self.start);
-                self.deadman.key_mut().key(t);
-            }
+            KeyEvent::Byte(at, byte) => match self.holding {
+                Holding::Only(bytes) if !bytes.contains(&byte) => self.commands.push(byte),
+                _ => {
+                    let t = at.saturating_duration_since(self.start);
+                    self.deadman.key_mut().key(t, byte);
+                }
+            },
             KeyEvent::End => self.deadman.key_mut().end(),
         }
     }

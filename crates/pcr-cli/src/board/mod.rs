@@ -6,17 +6,19 @@
 //!   and each only after the operator presses Enter, and says whether the intended pot
 //!   moved, the intended way, and no other ([`wiring`]; the verdicts are
 //!   `pcr_bringup::wiring`'s).
+//! - `jog` moves one leg or one jaw's cable pair while a direction key is held ([`jog`]).
 //! - `pcr calibrate-pots` drives each actuator, while the operator holds a key, to both
 //!   end stops and measures its pot there ([`pots`], the enabling key in [`key`]).
 
+mod jog;
 mod key;
 mod pots;
 mod probe;
 mod wiring;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use pcr_link::message::Ready;
+use pcr_link::message::{BoardState, Ready, Telemetry};
 use pcr_link::{BoardLink, LinkError, LinkSettings};
 
 /// Arguments of `pcr board`.
@@ -35,6 +37,9 @@ enum BoardAction {
     /// `[[board.actuators]]` say: each leg, then each jaw's two cables in opposition, is
     /// stepped a little after the operator presses Enter, with every other actuator off.
     CheckWiring(wiring::CheckWiringArgs),
+    /// Move one leg, or one jaw's cable pair, at a capped speed while a direction key is
+    /// held (+ out, - in), through the session's strain, stability, stroke and jaw limits.
+    Jog(jog::JogArgs),
 }
 
 pub use pots::CalibratePotsArgs;
@@ -50,6 +55,7 @@ pub fn run(args: &BoardArgs) -> Result<crate::Outcome, crate::CliError> {
     match &args.action {
         BoardAction::Probe(probe_args) => probe::run(probe_args),
         BoardAction::CheckWiring(check_args) => wiring::run(check_args),
+        BoardAction::Jog(jog_args) => jog::run(jog_args),
     }
 }
 
@@ -108,4 +114,33 @@ pub(super) fn selection(only: &[String]) -> Result<Vec<usize>, crate::CliError> 
                 })
         })
         .collect()
+}
+
+/// Longest wait for telemetry while driving.
+const TELEMETRY_TIMEOUT: Duration = Duration::from_millis(300);
+
+/// The newest telemetry within `period` (waiting up to [`TELEMETRY_TIMEOUT`] for one), and
+/// whether the board has a fault (latched, or reported meanwhile); a board silent that
+/// long is lost.
+fn next_telemetry(link: &mut BoardLink, period: Duration) -> Result<(Telemetry, bool), LinkError> {
+    let started = Instant::now();
+    let mut heard = probe::listen(link, period)?;
+    while heard.telemetry.is_empty() && started.elapsed() < TELEMETRY_TIMEOUT {
+        heard = probe::listen(link, period)?;
+    }
+    let new_fault = !heard.faults.is_empty();
+    match heard.telemetry.pop() {
+        Some((_, last)) => {
+            let faulted = new_fault || last.state == BoardState::Faulted;
+            Ok((last, faulted))
+        }
+        None => Err(LinkError::Lost(pcr_link::session::Loss::Silent(
+            TELEMETRY_TIMEOUT,
+        ))),
+    }
+}
+
+/// Every actuator's measured position in `t`, um.
+fn positions(t: &Telemetry) -> Vec<i32> {
+    t.actuators.iter().map(|a| a.position_um).collect()
 }

@@ -17,22 +17,21 @@
 use std::io::Write;
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use pcr_bringup::pots::{self, CountSpace, End, PotCalibration, PotEnds, UM_PER_COUNT};
 use pcr_bringup::{actuator_name, LEGS};
 use pcr_config::frames::{actuator_configs, board_config, positioning_configs};
 use pcr_config::Session;
 use pcr_link::message::{
-    ActuatorConfig, BoardState, FaultAck, Faults, PositioningConfig, Setpoints, Telemetry,
-    NO_LEADER,
+    ActuatorConfig, FaultAck, Faults, PositioningConfig, Setpoints, Telemetry, NO_LEADER,
 };
 use pcr_link::{BoardLink, LinkError, Message};
 use serde::Serialize;
 
-use super::key::HeldKey;
+use super::key::{HeldKey, Holding};
 use super::probe::listen;
-use super::{no_board, open, selection};
+use super::{next_telemetry, no_board, open, positions, selection};
 use crate::{print_report, CliError, Outcome};
 
 /// Arguments of `pcr calibrate-pots`.
@@ -87,8 +86,6 @@ const STALL_COUNTS: i32 = 4;
 /// The slowest a rod may run, mm/s: an end not reached in a stroke at this speed (of
 /// driving, not counting the time released) was not found.
 const SLOWEST_MM_S: f64 = 0.5;
-/// Longest wait for the first telemetry after configuring, and between telemetry frames.
-const TELEMETRY_TIMEOUT: Duration = Duration::from_millis(300);
 /// Within this many counts of the middle, the rod is back.
 const MIDDLE_COUNTS: f64 = 3.0;
 
@@ -145,7 +142,7 @@ pub fn run(args: &CalibratePotsArgs) -> Result<Outcome, CliError> {
     };
     let duty = (args.duty_percent / 100.0 * 4095.0).round() as u16;
     let bench = Bench::new(&session, duty);
-    let mut key = HeldKey::start();
+    let mut key = HeldKey::start(Holding::AnyKey);
     let report = match bench.calibrate(&mut link, &selected, &args.port, &mut key) {
         Ok(report) => report,
         Err(error) => {
@@ -400,7 +397,7 @@ impl Bench {
             let mut targets = positions(&at);
             targets[i] = end.target_um(at.actuators[i].position_um);
             link.send(&Message::Setpoints(Setpoints { target_um: targets }))?;
-            let (last, faulted) = next_telemetry(link)?;
+            let (last, faulted) = next_telemetry(link, PERIOD)?;
             at = last;
             driven_s += PERIOD.as_secs_f64();
             if faulted {
@@ -495,7 +492,7 @@ impl Bench {
                 End::Retracted => lead.max(goal_um),
             };
             link.send(&Message::Setpoints(Setpoints { target_um: targets }))?;
-            let (last, faulted) = next_telemetry(link)?;
+            let (last, faulted) = next_telemetry(link, PERIOD)?;
             at = last;
             driven_s += PERIOD.as_secs_f64();
             if faulted || driven_s > limit_s {
@@ -512,7 +509,7 @@ impl Bench {
 fn hold_braked(link: &mut BoardLink, key: &mut HeldKey) -> Result<Telemetry, LinkError> {
     link.send(&Message::Brake)?;
     key.wait(PERIOD);
-    Ok(next_telemetry(link)?.0)
+    Ok(next_telemetry(link, PERIOD)?.0)
 }
 
 /// Brakes for good: the operator ended the input.
@@ -521,33 +518,9 @@ fn brake_stopped(link: &mut BoardLink) -> Result<Drive, LinkError> {
     Ok(Drive::Stopped("end of input (or q, Ctrl-C)".into()))
 }
 
-/// Where the actuators stand now (the first telemetry within [`TELEMETRY_TIMEOUT`]).
+/// Where the actuators stand now (the newest telemetry of a period).
 fn standing(link: &mut BoardLink) -> Result<Telemetry, LinkError> {
-    Ok(next_telemetry(link)?.0)
-}
-
-/// The newest telemetry within a period (waiting up to [`TELEMETRY_TIMEOUT`] for one),
-/// and whether the board faulted meanwhile.
-fn next_telemetry(link: &mut BoardLink) -> Result<(Telemetry, bool), LinkError> {
-    let started = Instant::now();
-    let mut heard = listen(link, PERIOD)?;
-    while heard.telemetry.is_empty() && started.elapsed() < TELEMETRY_TIMEOUT {
-        heard = listen(link, PERIOD)?;
-    }
-    let faulted = !heard.faults.is_empty();
-    match heard.telemetry.pop() {
-        Some((_, last)) => {
-            let faulted = faulted || last.state == BoardState::Faulted;
-            Ok((last, faulted))
-        }
-        None => Err(LinkError::Lost(pcr_link::session::Loss::Silent(
-            TELEMETRY_TIMEOUT,
-        ))),
-    }
-}
-
-fn positions(t: &Telemetry) -> Vec<i32> {
-    t.actuators.iter().map(|a| a.position_um).collect()
+    Ok(next_telemetry(link, PERIOD)?.0)
 }
 
 fn switched_off(c: ActuatorConfig) -> ActuatorConfig {

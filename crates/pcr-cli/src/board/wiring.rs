@@ -32,7 +32,7 @@ use pcr_model::Robot;
 use serde::Serialize;
 
 use super::probe::{listen, Heard};
-use super::{no_board, open, selection};
+use super::{no_board, open, positions, selection};
 use crate::{print_report, CliError, Outcome};
 
 /// Arguments of `pcr board check-wiring`.
@@ -437,10 +437,6 @@ fn fault_words(last: &Telemetry, heard: &Heard) -> String {
             false => format!(" on {}", actuators.join(", ")),
         }
     )
-}
-
-fn positions(t: &Telemetry) -> Vec<i32> {
-    t.actuators.iter().map(|a| a.position_um).collect()
 }
 
 /// What one drive saw.

@@ -116,8 +116,13 @@ pub fn pcr_with_input(args: &[&str], input: &str) -> Output {
 /// What the operator's key does on `pcr`'s stdin, in order ([`pcr_with_keys`]).
 #[derive(Debug, Clone, Copy)]
 pub enum Key {
-    /// Held for this long: a byte every 40 ms, as a terminal repeats a held key.
-    Hold(std::time::Duration),
+    /// The space bar held for this long: a byte every 40 ms, as a terminal repeats a
+    /// held key.
+    HoldSpace(std::time::Duration),
+    /// This key held for this long.
+    Hold(u8, std::time::Duration),
+    /// These keys typed once each.
+    Type(&'static str),
     /// Up for this long: no byte.
     Up(std::time::Duration),
     /// Held until `pcr` exits (at most two minutes).
@@ -141,10 +146,14 @@ pub fn pcr_with_keys(args: &[&str], keys: &[Key]) -> Output {
     let keys = keys.to_vec();
     let player = std::thread::spawn(move || {
         let repeat = Duration::from_millis(40);
-        let hold = |stdin: &mut std::process::ChildStdin, length: Duration| -> bool {
+        let hold = |stdin: &mut std::process::ChildStdin, byte: u8, length: Duration| -> bool {
             let end = Instant::now() + length;
             while Instant::now() < end {
-                if stdin.write_all(b" ").and_then(|()| stdin.flush()).is_err() {
+                if stdin
+                    .write_all(&[byte])
+                    .and_then(|()| stdin.flush())
+                    .is_err()
+                {
                     return false; // pcr exited
                 }
                 std::thread::sleep(repeat);
@@ -153,12 +162,17 @@ pub fn pcr_with_keys(args: &[&str], keys: &[Key]) -> Output {
         };
         for key in keys {
             let going = match key {
-                Key::Hold(length) => hold(&mut stdin, length),
+                Key::HoldSpace(length) => hold(&mut stdin, b' ', length),
+                Key::Hold(byte, length) => hold(&mut stdin, byte, length),
+                Key::Type(text) => stdin
+                    .write_all(text.as_bytes())
+                    .and_then(|()| stdin.flush())
+                    .is_ok(),
                 Key::Up(length) => {
                     std::thread::sleep(length);
                     true
                 }
-                Key::HoldToTheEnd => hold(&mut stdin, Duration::from_secs(120)),
+                Key::HoldToTheEnd => hold(&mut stdin, b' ', Duration::from_secs(120)),
             };
             if !going {
                 return;

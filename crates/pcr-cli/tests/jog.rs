@@ -1,0 +1,339 @@
+//! `pcr board jog` against the emulated board (the firmware's C++ core on a pty) and the
+//! real sketch in simavr: a joint moves only while its direction key is held, at the
+//! jog's speed, carrying the cables that run through it; the strain gate, the jaws'
+//! virtual limits and the board's monitors stop it; a fault needs a clear and a fresh
+//! press.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of tests
+
+mod common;
+
+use std::time::Duration;
+
+use common::{pcr_with_keys, simavr_built, Emulator, Key};
+
+fn ms(t: u64) -> Duration {
+    Duration::from_millis(t)
+}
+
+/// `pcr board jog --json` of `config` on `link` with `extra` arguments and `keys`: exit
+/// code, the report, stderr.
+fn jog(
+    link: &str,
+    config: &str,
+    extra: &[&str],
+    keys: &[Key],
+) -> (Option<i32>, serde_json::Value, String) {
+    let mut args = vec![
+        "board",
+        "jog",
+        "--config",
+        config,
+        "--port",
+        link,
+        "--reset-grace-ms",
+        "300",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let out = pcr_with_keys(&args, keys);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let report = serde_json::from_str(stdout.lines().last().unwrap_or("null"))
+        .unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
+    (out.status.code(), report, stderr)
+}
+
+/// How far each actuator moved over the jog, mm.
+fn moved_mm(report: &serde_json::Value) -> Vec<f64> {
+    let at = |key: &str| -> Vec<f64> {
+        report[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap() * 1e-3)
+            .collect()
+    };
+    at("end_um")
+        .iter()
+        .zip(at("start_um"))
+        .map(|(b, a)| b - a)
+        .collect()
+}
+
+/// Seconds the report says joint `index` of the jogs drove.
+fn driven_s(report: &serde_json::Value) -> f64 {
+    report["jogs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["driven_s"].as_f64().unwrap())
+        .sum()
+}
+
+const SHIPPED: &str = "config/gripper-pcr.toml";
+
+#[test]
+fn a_held_key_jogs_one_leg_at_its_speed_carrying_its_cable_and_nothing_else_moves() {
+    let emulator = Emulator::start(&["--config", SHIPPED]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        SHIPPED,
+        &[],
+        &[
+            Key::Up(ms(300)),
+            Key::Type("2"),
+            Key::Up(ms(200)),
+            Key::Hold(b'+', ms(2000)),
+            Key::Up(ms(600)),
+            Key::Type("q"),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let moved = moved_mm(&report);
+    let driven = driven_s(&report);
+    assert!((1.5..=2.0).contains(&driven), "driven {driven} s: {err}");
+    // 0.5 mm/s while driven; the rod follows to within the board's deadband.
+    assert!(
+        (moved[1] - 0.5 * driven).abs() < 0.1,
+        "leg 2 moved {moved:?} in {driven} s"
+    );
+    // Cable 2 runs through leg 2 (cable_legs = [0, 1, 3, 4]): it moved with it, so the
+    // jaw kept its angle.
+    assert!((moved[7] - moved[1]).abs() < 0.07, "cable 2 {moved:?}");
+    for (i, m) in moved
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| ![1, 7].contains(i))
+    {
+        assert!(m.abs() < 0.05, "actuator {i} moved {m} mm: {moved:?}");
+    }
+    assert!(err.contains("leg 2 chosen"), "{err}");
+    assert!(err.contains("leg 2 +: driving"), "{err}");
+}
+
+#[test]
+fn a_release_brakes_and_each_press_goes_on_from_where_the_rod_stands() {
+    let emulator = Emulator::start(&["--config", SHIPPED]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        SHIPPED,
+        &["--speed-mm-s", "1"],
+        &[
+            Key::Up(ms(300)),
+            Key::Type("4"),
+            Key::Up(ms(200)),
+            Key::Hold(b'-', ms(1000)),
+            Key::Up(ms(1000)),
+            Key::Hold(b'-', ms(1000)),
+            Key::Up(ms(600)),
+            Key::Type("q"),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(report["jogs"].as_array().unwrap().len(), 2, "{report}");
+    assert_eq!(err.matches("key released: braked").count(), 2, "{err}");
+    let moved = moved_mm(&report);
+    let driven = driven_s(&report);
+    // Nothing moved while the key was up: the travel is the driven time's alone.
+    assert!(
+        (moved[3] + 1.0 * driven).abs() < 0.12,
+        "leg 4 {moved:?} in {driven} s"
+    );
+}
+
+#[test]
+fn a_jaw_opens_with_its_cables_in_opposition_and_stops_at_its_virtual_limit() {
+    let emulator = Emulator::start(&["--config", SHIPPED]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        SHIPPED,
+        &[],
+        &[
+            Key::Up(ms(300)),
+            Key::Type("7"),
+            Key::Up(ms(200)),
+            Key::Hold(b'+', ms(1000)),
+            Key::Up(ms(400)),
+            // The shipped home has the jaws at their minimum gap: closing jaw 1 by
+            // more than it opened passes the limit, and the jog stops there.
+            Key::Hold(b'-', ms(2500)),
+            Key::Up(ms(600)),
+            Key::Type("q"),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let refusals = report["refusals"].as_array().unwrap();
+    assert_eq!(refusals.len(), 1, "{report}");
+    assert!(
+        refusals[0]
+            .as_str()
+            .unwrap()
+            .contains("jaw 1 (cables 1 and 2): a jaw would pass its virtual limit"),
+        "{report}"
+    );
+    let moved = moved_mm(&report);
+    assert!(
+        (moved[6] + moved[7]).abs() < 0.07,
+        "in opposition: {moved:?}"
+    );
+    for (i, m) in moved.iter().enumerate().take(6) {
+        assert!(m.abs() < 0.05, "leg {} moved {m} mm", i + 1);
+    }
+}
+
+#[test]
+fn the_strain_gate_stops_a_leg_before_a_tube_passes_the_sessions_limit() {
+    let dir = common::scratch("jog-strain");
+    for file in ["gripper-pcr.toml", "gamepad-xbox-analog.toml"] {
+        std::fs::copy(common::repo().join("config").join(file), dir.join(file)).unwrap();
+    }
+    let config = dir.join("gripper-pcr.toml");
+    let text = std::fs::read_to_string(&config).unwrap();
+    // Home bends the tubes to 0.31 %, leg 2 at +0.5 mm to 0.43 %, at +1 mm to 0.65 %.
+    let tight = text.replacen("strain_limit = 0.025", "strain_limit = 0.005", 1);
+    assert_ne!(tight, text);
+    std::fs::write(&config, tight).unwrap();
+    let config = config.to_str().unwrap();
+    let emulator = Emulator::start(&["--config", SHIPPED]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        config,
+        &["--speed-mm-s", "1"],
+        &[
+            Key::Up(ms(300)),
+            Key::Type("2"),
+            Key::Up(ms(200)),
+            Key::Hold(b'+', ms(2000)),
+            Key::Up(ms(600)),
+            Key::Type("q"),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let refusals = report["refusals"].as_array().unwrap();
+    assert!(
+        refusals.len() == 1
+            && refusals[0]
+                .as_str()
+                .unwrap()
+                .contains("strain (limit 0.50 %)"),
+        "{report}"
+    );
+    let moved = moved_mm(&report)[1];
+    assert!(
+        (0.4..0.9).contains(&moved),
+        "leg 2 stopped after {moved} mm: {err}"
+    );
+}
+
+#[test]
+fn a_jammed_leg_faults_braked_and_moves_again_only_after_a_clear_and_a_fresh_press() {
+    let emulator = Emulator::start(&["--config", SHIPPED, "--stuck", "2"]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        SHIPPED,
+        &["--speed-mm-s", "1"],
+        &[
+            Key::Up(ms(300)),
+            Key::Type("3"),
+            Key::Up(ms(200)),
+            Key::Hold(b'+', ms(2500)),
+            Key::Up(ms(300)),
+            Key::Type("c"),
+            Key::Up(ms(300)),
+            Key::Type("1"),
+            Key::Up(ms(200)),
+            Key::Hold(b'+', ms(800)),
+            Key::Up(ms(600)),
+            Key::Type("q"),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    // The board's stall monitor stops the jammed leg (0.3 mm of lead drives it at its
+    // stall duty: 500 ms without 50 um of motion).
+    let faults = report["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 1, "{report}");
+    assert!(faults[0].as_str().unwrap().contains("stall"), "{report}");
+    assert!(err.contains("stopped, braked: release the key"), "{err}");
+    assert!(err.contains("fault cleared"), "{err}");
+    assert_eq!(report["fault_latched"], false);
+    let moved = moved_mm(&report);
+    assert!(moved[2].abs() < 0.05, "the jammed leg 3 {moved:?}");
+    assert!(
+        moved[0] > 0.3,
+        "leg 1 moved after the clear: {moved:?}\n{err}"
+    );
+}
+
+#[test]
+fn without_a_held_key_nothing_moves() {
+    let emulator = Emulator::start(&["--config", SHIPPED]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        SHIPPED,
+        &[],
+        // A choice, and a direction key typed once (a press that never repeats).
+        &[
+            Key::Up(ms(300)),
+            Key::Type("2"),
+            Key::Up(ms(100)),
+            Key::Type("+"),
+            Key::Up(ms(900)),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(report["jogs"].as_array().unwrap().is_empty(), "{report}");
+    assert!(moved_mm(&report).iter().all(|m| m.abs() < 0.05), "{report}");
+}
+
+#[test]
+fn simavr_the_real_firmware_jogs_a_leg() {
+    if !simavr_built() {
+        return;
+    }
+    let emulator = Emulator::start(&["--config", SHIPPED, "--simavr"]);
+    let (code, report, err) = jog(
+        &emulator.link,
+        SHIPPED,
+        &["--speed-mm-s", "1"],
+        &[
+            // The sketch boots and is configured in a few seconds; a key held from
+            // before the prompt does not drive.
+            Key::Up(ms(4000)),
+            Key::Type("5"),
+            Key::Up(ms(200)),
+            Key::Hold(b'+', ms(1500)),
+            Key::Up(ms(600)),
+            Key::Type("q"),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let moved = moved_mm(&report);
+    let driven = driven_s(&report);
+    assert!(
+        (moved[4] - driven).abs() < 0.15,
+        "leg 5 {moved:?} in {driven} s"
+    );
+}
+
+#[test]
+fn bad_speeds_exit_2_before_the_port_is_opened() {
+    for speed in ["0", "-1", "2.5", "NaN", "inf"] {
+        let out = common::pcr(&[
+            "board",
+            "jog",
+            "--config",
+            SHIPPED,
+            "--port",
+            "/dev/null",
+            "--speed-mm-s",
+            speed,
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{speed}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
