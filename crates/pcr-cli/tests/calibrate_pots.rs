@@ -11,6 +11,13 @@ use std::time::Duration;
 
 use common::{pcr_with_keys, simavr_built, Emulator, Key};
 
+fn ms(t: u64) -> Duration {
+    Duration::from_millis(t)
+}
+
+/// A key held from shortly after the start until `pcr` exits.
+const HELD: [Key; 2] = [Key::Up(Duration::from_millis(300)), Key::HoldToTheEnd];
+
 /// The shipped bench session copied to a scratch directory, and its path.
 fn session(name: &str) -> String {
     let dir = common::scratch(name);
@@ -20,37 +27,52 @@ fn session(name: &str) -> String {
     dir.join("gripper-pcr.toml").to_str().unwrap().to_owned()
 }
 
-/// The mean count the board reads at a wiper voltage: the plant's ADC floors
-/// `mv * 1024 / 5000`, and its noise dithers that to a mean half a count lower.
-fn counts_at(mv: f64) -> f64 {
-    mv * 1024.0 / 5000.0 - 0.5
+/// What one run printed.
+struct Run {
+    code: Option<i32>,
+    out: String,
+    err: String,
+    /// The session file it ran on.
+    config: String,
+    /// That file's text before the run.
+    before: String,
 }
 
-/// `pcr calibrate-pots` of `config` on `link` with `extra` arguments and `keys`; its exit
-/// code, stdout and stderr.
-fn calibrate(
-    link: &str,
-    config: &str,
-    extra: &[&str],
-    keys: &[Key],
-) -> (Option<i32>, String, String) {
-    let mut args = vec![
+impl Run {
+    /// The file's text now.
+    fn after(&self) -> String {
+        std::fs::read_to_string(&self.config).unwrap()
+    }
+}
+
+/// `pcr calibrate-pots --duty-percent 60 ARGS` on a copy of the session (`name`), with
+/// `pcr emulate --config ... EMULATOR` as the board and `keys` on stdin.
+fn calibrate(name: &str, emulator: &[&str], args: &[&str], keys: &[Key]) -> Run {
+    let emulator_args = [&["--config", "config/gripper-pcr.toml"], emulator].concat();
+    let emulator = Emulator::start(&emulator_args);
+    let config = session(name);
+    let before = std::fs::read_to_string(&config).unwrap();
+    let mut all = vec![
         "calibrate-pots",
         "--config",
-        config,
+        &config,
         "--port",
-        link,
+        &emulator.link,
         "--reset-grace-ms",
         "300",
         "--rods-free",
+        "--duty-percent",
+        "60",
     ];
-    args.extend_from_slice(extra);
-    let out = pcr_with_keys(&args, keys);
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    all.extend_from_slice(args);
+    let out = pcr_with_keys(&all, keys);
+    Run {
+        code: out.status.code(),
+        out: String::from_utf8_lossy(&out.stdout).into_owned(),
+        err: String::from_utf8_lossy(&out.stderr).into_owned(),
+        config,
+        before,
+    }
 }
 
 /// The `[[board.actuators]]` entry `entry` (1-based) of the session file at `path`, as
@@ -63,203 +85,129 @@ fn points(path: &str, entry: usize) -> (i64, i64, i64, i64) {
     (get("adc_a"), get("um_a"), get("adc_b"), get("um_b"))
 }
 
+/// Entry `entry`'s counts are within 2 of the plant's mean reading at wiper voltages
+/// `low_mv` (retracted) and `high_mv` (extended): the plant's ADC floors
+/// `mv * 1024 / 5000`, and its noise dithers that to a mean half a count lower.
+fn assert_counts(path: &str, entry: usize, low_mv: f64, high_mv: f64) {
+    let counts_at = |mv: f64| mv * 1024.0 / 5000.0 - 0.5;
+    let (adc_a, _, adc_b, _) = points(path, entry);
+    let near = |adc: i64, mv: f64| (adc as f64 - counts_at(mv)).abs() <= 2.0;
+    assert!(
+        near(adc_a, low_mv) && near(adc_b, high_mv),
+        "entry {entry}: {adc_a}, {adc_b}"
+    );
+}
+
 #[test]
 fn offset_pots_are_measured_within_two_counts_and_written_keeping_the_file() {
-    let emulator = Emulator::start(&[
-        "--config",
-        "config/gripper-pcr.toml",
-        "--pot-span",
-        "1:300:4700",
-        "--pot-span",
-        "7:450:4550",
-    ]);
-    let config = session("pots-offset");
-    let before = std::fs::read_to_string(&config).unwrap();
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
-        &[
-            "--only",
-            "leg2,cable2",
-            "--duty-percent",
-            "60",
-            "--write",
-            "--json",
-        ],
-        &[Key::Up(Duration::from_millis(300)), Key::HoldToTheEnd],
+    let run = calibrate(
+        "pots-offset",
+        &["--pot-span", "1:300:4700", "--pot-span", "7:450:4550"],
+        &["--only", "leg2,cable2", "--write", "--json"],
+        &HELD,
     );
-    assert_eq!(code, Some(0), "{out}\n{err}");
-    let report: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
-    assert_eq!(report["written"], true, "{out}");
-
-    let (adc_a, um_a, adc_b, um_b) = points(&config, 2);
-    assert!(
-        (adc_a as f64 - counts_at(300.0)).abs() <= 2.0,
-        "leg 2 adc_a {adc_a}"
-    );
-    assert!(
-        (adc_b as f64 - counts_at(4700.0)).abs() <= 2.0,
-        "leg 2 adc_b {adc_b}"
-    );
-    assert_eq!((um_a, um_b), (0, 10_000));
-    let (adc_a, _, adc_b, um_b) = points(&config, 8);
-    assert!(
-        (adc_a as f64 - counts_at(450.0)).abs() <= 2.0,
-        "cable 2 adc_a {adc_a}"
-    );
-    assert!(
-        (adc_b as f64 - counts_at(4550.0)).abs() <= 2.0,
-        "cable 2 adc_b {adc_b}"
-    );
-    assert_eq!(um_b, 50_000);
-
+    assert_eq!(run.code, Some(0), "{}\n{}", run.out, run.err);
+    let report: serde_json::Value = serde_json::from_str(run.out.lines().last().unwrap()).unwrap();
+    assert_eq!(report["written"], true, "{}", run.out);
+    assert_counts(&run.config, 2, 300.0, 4700.0);
+    assert_counts(&run.config, 8, 450.0, 4550.0);
+    let strokes = |entry| {
+        let (_, um_a, _, um_b) = points(&run.config, entry);
+        (um_a, um_b)
+    };
+    assert_eq!((strokes(2), strokes(8)), ((0, 10_000), (0, 50_000)));
     // Only those eight values changed: every comment and every other line is kept.
-    let after = std::fs::read_to_string(&config).unwrap();
-    let changed: Vec<(&str, &str)> = before
+    let after = run.after();
+    let changed: Vec<(&str, &str)> = run
+        .before
         .lines()
         .zip(after.lines())
         .filter(|(a, b)| a != b)
         .collect();
-    assert_eq!(before.lines().count(), after.lines().count());
+    assert_eq!(run.before.lines().count(), after.lines().count());
     assert_eq!(changed.len(), 8, "{changed:?}");
+    let keys = ["adc_a = ", "um_a = ", "adc_b = ", "um_b = "];
     assert!(changed
         .iter()
-        .all(|(_, b)| ["adc_a = ", "um_a = ", "adc_b = ", "um_b = "]
-            .iter()
-            .any(|k| b.starts_with(k))));
-}
-
-#[test]
-fn a_pot_reading_end_for_end_is_found_and_nothing_is_written() {
-    // Leg 2's pot reads 4.6 V retracted, 0.4 V extended; the session calibrates it rising.
-    let emulator = Emulator::start(&[
-        "--config",
-        "config/gripper-pcr.toml",
-        "--pot-span",
-        "1:4600:400",
-    ]);
-    let config = session("pots-backwards");
-    let before = std::fs::read_to_string(&config).unwrap();
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
-        &["--only", "leg2", "--duty-percent", "60", "--write"],
-        &[Key::Up(Duration::from_millis(300)), Key::HoldToTheEnd],
-    );
-    assert_eq!(code, Some(1), "{out}\n{err}");
-    assert!(
-        out.contains("leg 2: its pot's counts fell as the rod was driven out"),
-        "{out}"
-    );
-    assert!(out.contains("nothing written"), "{out}");
-    assert_eq!(std::fs::read_to_string(&config).unwrap(), before);
+        .all(|(_, b)| keys.iter().any(|k| b.starts_with(k))));
 }
 
 #[test]
 fn a_release_brakes_a_fresh_press_goes_on_and_the_result_is_the_same() {
-    let emulator = Emulator::start(&[
-        "--config",
-        "config/gripper-pcr.toml",
-        "--pot-span",
-        "1:300:4700",
-    ]);
-    let config = session("pots-release");
-    let held = Duration::from_millis(1200);
-    let up = Duration::from_millis(800);
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
-        &["--only", "leg2", "--duty-percent", "60", "--write"],
-        &[
-            Key::Up(Duration::from_millis(300)),
-            Key::HoldSpace(held),
-            Key::Up(up),
-            Key::HoldSpace(held),
-            Key::Up(up),
-            Key::HoldToTheEnd,
-        ],
+    let held = Key::HoldSpace(ms(1200));
+    let up = Key::Up(ms(800));
+    let keys = [Key::Up(ms(300)), held, up, held, up, Key::HoldToTheEnd];
+    let run = calibrate(
+        "pots-release",
+        &["--pot-span", "1:300:4700"],
+        &["--only", "leg2", "--write"],
+        &keys,
     );
-    assert_eq!(code, Some(0), "{out}\n{err}");
-    assert_eq!(err.matches("key released: braked").count(), 2, "{err}");
-    assert_eq!(err.matches("key held: driving").count(), 3, "{err}");
-    let (adc_a, _, adc_b, _) = points(&config, 2);
-    assert!(
-        (adc_a as f64 - counts_at(300.0)).abs() <= 2.0,
-        "adc_a {adc_a}"
+    assert_eq!(run.code, Some(0), "{}\n{}", run.out, run.err);
+    assert_eq!(
+        run.err.matches("key released: braked").count(),
+        2,
+        "{}",
+        run.err
     );
-    assert!(
-        (adc_b as f64 - counts_at(4700.0)).abs() <= 2.0,
-        "adc_b {adc_b}"
+    assert_eq!(
+        run.err.matches("key held: driving").count(),
+        3,
+        "{}",
+        run.err
     );
+    assert_counts(&run.config, 2, 300.0, 4700.0);
 }
 
 #[test]
 fn without_a_held_key_nothing_moves_and_nothing_is_written() {
-    let emulator = Emulator::start(&["--config", "config/gripper-pcr.toml"]);
-    let config = session("pots-no-key");
-    let before = std::fs::read_to_string(&config).unwrap();
     // A single byte is a press that never repeats (not a hold), then the input ends.
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
+    let keys = [Key::Up(ms(300)), Key::Type(" "), Key::Up(ms(600))];
+    let run = calibrate(
+        "pots-no-key",
+        &[],
         &["--only", "leg2", "--write", "--json"],
-        &[
-            Key::Up(Duration::from_millis(300)),
-            Key::HoldSpace(Duration::from_millis(10)),
-            Key::Up(Duration::from_millis(600)),
-        ],
+        &keys,
     );
-    assert_eq!(code, Some(1), "{out}\n{err}");
-    assert!(!err.contains("key held: driving"), "{err}");
-    let report: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(run.code, Some(1), "{}\n{}", run.out, run.err);
+    assert!(!run.err.contains("key held: driving"), "{}", run.err);
+    let report: serde_json::Value = serde_json::from_str(run.out.lines().last().unwrap()).unwrap();
     assert_eq!(report["written"], false);
-    assert!(report["actuators"][0]["ends"].is_null(), "{out}");
+    assert!(report["actuators"][0]["ends"].is_null(), "{}", run.out);
     assert!(
         report["stopped"].as_str().unwrap().contains("end of input"),
-        "{out}"
+        "{}",
+        run.out
     );
-    assert_eq!(std::fs::read_to_string(&config).unwrap(), before);
+    assert_eq!(run.after(), run.before);
 }
 
+/// Each pot leg 2 cannot be calibrated with: its span, and what the tool says.
 #[test]
-fn a_pot_that_hardly_moves_is_named_and_not_calibrated() {
-    // A wiper that spans 2.4-2.6 V: 41 counts over the stroke.
-    let emulator = Emulator::start(&[
-        "--config",
-        "config/gripper-pcr.toml",
-        "--pot-span",
-        "1:2400:2600",
-    ]);
-    let config = session("pots-short");
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
-        &["--only", "leg2", "--duty-percent", "60"],
-        &[Key::Up(Duration::from_millis(300)), Key::HoldToTheEnd],
-    );
-    assert_eq!(code, Some(1), "{out}\n{err}");
-    assert!(out.contains("leg 2: its pot moved only"), "{out}");
-}
-
-#[test]
-fn a_pot_that_reaches_the_open_wire_margin_is_named_with_the_key() {
-    // 20 mV at the retracted end: 4 counts, inside `pot_margin_counts = 10`.
-    let emulator = Emulator::start(&[
-        "--config",
-        "config/gripper-pcr.toml",
-        "--pot-span",
-        "1:20:4700",
-    ]);
-    let config = session("pots-margin");
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
-        &["--only", "leg2", "--duty-percent", "60"],
-        &[Key::Up(Duration::from_millis(300)), Key::HoldToTheEnd],
-    );
-    assert_eq!(code, Some(1), "{out}\n{err}");
-    assert!(out.contains("leg 2: the board faulted (sensor"), "{out}");
-    assert!(out.contains("`pot_margin_counts = 10`"), "{out}");
+fn pots_that_cannot_be_calibrated_are_named_and_nothing_is_written() {
+    let cases = [
+        // 4.6 V retracted, 0.4 V extended; the session calibrates it rising.
+        (
+            "1:4600:400",
+            "leg 2: its pot's counts fell as the rod was driven out",
+        ),
+        // A wiper spanning 2.4-2.6 V: 41 counts over the stroke.
+        ("1:2400:2600", "leg 2: its pot moved only"),
+        // 20 mV at the retracted end: 4 counts, inside `pot_margin_counts = 10`.
+        ("1:20:4700", "leg 2: the board faulted (sensor"),
+    ];
+    for (k, (span, words)) in cases.into_iter().enumerate() {
+        let run = calibrate(
+            &format!("pots-bad-{k}"),
+            &["--pot-span", span],
+            &["--only", "leg2", "--write"],
+            &HELD,
+        );
+        assert_eq!(run.code, Some(1), "{span}: {}\n{}", run.out, run.err);
+        assert!(run.out.contains(words), "{span}: {}", run.out);
+        assert!(run.out.contains("nothing written"), "{span}: {}", run.out);
+        assert_eq!(run.after(), run.before, "{span}");
+    }
 }
 
 #[test]
@@ -267,90 +215,43 @@ fn simavr_the_real_firmware_measures_an_offset_pot() {
     if !simavr_built() {
         return;
     }
-    let emulator = Emulator::start(&[
-        "--config",
-        "config/gripper-pcr.toml",
-        "--simavr",
-        "--pot-span",
-        "2:250:4750",
-    ]);
-    let config = session("pots-simavr");
     // The sketch takes a few seconds to boot and be configured in simavr: a key held from
     // before the prompt does not drive, so the press comes after.
-    let (code, out, err) = calibrate(
-        &emulator.link,
-        &config,
-        &["--only", "leg3", "--duty-percent", "60", "--write"],
-        &[Key::Up(Duration::from_secs(4)), Key::HoldToTheEnd],
+    let keys = [Key::Up(ms(4000)), Key::HoldToTheEnd];
+    let run = calibrate(
+        "pots-simavr",
+        &["--simavr", "--pot-span", "2:250:4750"],
+        &["--only", "leg3", "--write"],
+        &keys,
     );
-    assert_eq!(code, Some(0), "{out}\n{err}");
-    let (adc_a, _, adc_b, _) = points(&config, 3);
-    assert!(
-        (adc_a as f64 - counts_at(250.0)).abs() <= 2.0,
-        "adc_a {adc_a}"
-    );
-    assert!(
-        (adc_b as f64 - counts_at(4750.0)).abs() <= 2.0,
-        "adc_b {adc_b}"
-    );
+    assert_eq!(run.code, Some(0), "{}\n{}", run.out, run.err);
+    assert_counts(&run.config, 3, 250.0, 4750.0);
 }
 
 #[test]
 fn bad_usage_exits_2_before_the_port_is_opened() {
     let config = session("pots-usage");
-    for args in [
-        vec![
-            "calibrate-pots",
-            "--config",
-            config.as_str(),
-            "--port",
-            "/dev/null",
-        ],
-        vec![
-            "calibrate-pots",
-            "--config",
-            config.as_str(),
-            "--port",
-            "/dev/null",
-            "--rods-free",
-            "--duty-percent",
-            "90",
-        ],
-        vec![
-            "calibrate-pots",
-            "--config",
-            config.as_str(),
-            "--port",
-            "/dev/null",
-            "--rods-free",
-            "--only",
-            "leg7",
-        ],
-        vec![
-            "calibrate-pots",
-            "--config",
-            config.as_str(),
-            "--port",
-            "/dev/null",
-            "--rods-free",
-            "--duty-percent",
-            "NaN",
-        ],
-    ] {
-        let out = common::pcr(&args);
-        assert_eq!(
-            out.status.code(),
-            Some(2),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    let out = common::pcr(&[
+    let base = [
         "calibrate-pots",
         "--config",
         config.as_str(),
         "--port",
         "/dev/null",
-    ]);
+    ];
+    for extra in [
+        &[][..],
+        &["--rods-free", "--duty-percent", "90"],
+        &["--rods-free", "--only", "leg7"],
+        &["--rods-free", "--duty-percent", "NaN"],
+    ] {
+        let out = common::pcr(&[&base[..], extra].concat());
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = common::pcr(&base);
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rods-free"));
 }

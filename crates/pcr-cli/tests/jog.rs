@@ -73,6 +73,22 @@ fn driven_s(report: &serde_json::Value) -> f64 {
 
 const SHIPPED: &str = "config/gripper-pcr.toml";
 
+/// The keys of a jog session: after `wait_ms`, each `(typed, direction key, held ms)` in
+/// turn (the typed keys 200 ms before the hold, 600 ms up after it), then `q`.
+fn keys(wait_ms: u64, jogs: &[(&'static str, u8, u64)]) -> Vec<Key> {
+    let mut keys = vec![Key::Up(ms(wait_ms))];
+    for &(typed, direction, held_ms) in jogs {
+        keys.extend([
+            Key::Type(typed),
+            Key::Up(ms(200)),
+            Key::Hold(direction, ms(held_ms)),
+            Key::Up(ms(600)),
+        ]);
+    }
+    keys.push(Key::Type("q"));
+    keys
+}
+
 #[test]
 fn a_held_key_jogs_one_leg_at_its_speed_carrying_its_cable_and_nothing_else_moves() {
     let emulator = Emulator::start(&["--config", SHIPPED]);
@@ -80,14 +96,7 @@ fn a_held_key_jogs_one_leg_at_its_speed_carrying_its_cable_and_nothing_else_move
         &emulator.link,
         SHIPPED,
         &[],
-        &[
-            Key::Up(ms(300)),
-            Key::Type("2"),
-            Key::Up(ms(200)),
-            Key::Hold(b'+', ms(2000)),
-            Key::Up(ms(600)),
-            Key::Type("q"),
-        ],
+        &keys(300, &[("2", b'+', 2000)]),
     );
     assert_eq!(code, Some(0), "{err}");
     let moved = moved_mm(&report);
@@ -119,16 +128,7 @@ fn a_release_brakes_and_each_press_goes_on_from_where_the_rod_stands() {
         &emulator.link,
         SHIPPED,
         &["--speed-mm-s", "1"],
-        &[
-            Key::Up(ms(300)),
-            Key::Type("4"),
-            Key::Up(ms(200)),
-            Key::Hold(b'-', ms(1000)),
-            Key::Up(ms(1000)),
-            Key::Hold(b'-', ms(1000)),
-            Key::Up(ms(600)),
-            Key::Type("q"),
-        ],
+        &keys(300, &[("4", b'-', 1000), ("", b'-', 1000)]),
     );
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(report["jogs"].as_array().unwrap().len(), 2, "{report}");
@@ -149,18 +149,9 @@ fn a_jaw_opens_with_its_cables_in_opposition_and_stops_at_its_virtual_limit() {
         &emulator.link,
         SHIPPED,
         &[],
-        &[
-            Key::Up(ms(300)),
-            Key::Type("7"),
-            Key::Up(ms(200)),
-            Key::Hold(b'+', ms(1000)),
-            Key::Up(ms(400)),
-            // The shipped home has the jaws at their minimum gap: closing jaw 1 by
-            // more than it opened passes the limit, and the jog stops there.
-            Key::Hold(b'-', ms(2500)),
-            Key::Up(ms(600)),
-            Key::Type("q"),
-        ],
+        // The shipped home has the jaws at their minimum gap: closing jaw 1 by more
+        // than it opened passes the limit, and the jog stops there.
+        &keys(300, &[("7", b'+', 1000), ("", b'-', 2500)]),
     );
     assert_eq!(code, Some(0), "{err}");
     let refusals = report["refusals"].as_array().unwrap();
@@ -200,14 +191,7 @@ fn the_strain_gate_stops_a_leg_before_a_tube_passes_the_sessions_limit() {
         &emulator.link,
         config,
         &["--speed-mm-s", "1"],
-        &[
-            Key::Up(ms(300)),
-            Key::Type("2"),
-            Key::Up(ms(200)),
-            Key::Hold(b'+', ms(2000)),
-            Key::Up(ms(600)),
-            Key::Type("q"),
-        ],
+        &keys(300, &[("2", b'+', 2000)]),
     );
     assert_eq!(code, Some(0), "{err}");
     let refusals = report["refusals"].as_array().unwrap();
@@ -233,20 +217,8 @@ fn a_jammed_leg_faults_braked_and_moves_again_only_after_a_clear_and_a_fresh_pre
         &emulator.link,
         SHIPPED,
         &["--speed-mm-s", "1"],
-        &[
-            Key::Up(ms(300)),
-            Key::Type("3"),
-            Key::Up(ms(200)),
-            Key::Hold(b'+', ms(2500)),
-            Key::Up(ms(300)),
-            Key::Type("c"),
-            Key::Up(ms(300)),
-            Key::Type("1"),
-            Key::Up(ms(200)),
-            Key::Hold(b'+', ms(800)),
-            Key::Up(ms(600)),
-            Key::Type("q"),
-        ],
+        // `c` clears the fault (the key is up), `1` chooses leg 1.
+        &keys(300, &[("3", b'+', 2500), ("c1", b'+', 800)]),
     );
     assert_eq!(code, Some(0), "{err}");
     // The board's stall monitor stops the jammed leg (0.3 mm of lead drives it at its
@@ -296,16 +268,9 @@ fn simavr_the_real_firmware_jogs_a_leg() {
         &emulator.link,
         SHIPPED,
         &["--speed-mm-s", "1"],
-        &[
-            // The sketch boots and is configured in a few seconds; a key held from
-            // before the prompt does not drive.
-            Key::Up(ms(4000)),
-            Key::Type("5"),
-            Key::Up(ms(200)),
-            Key::Hold(b'+', ms(1500)),
-            Key::Up(ms(600)),
-            Key::Type("q"),
-        ],
+        // The sketch boots and is configured in a few seconds; a key held from before
+        // the prompt does not drive.
+        &keys(4000, &[("5", b'+', 1500)]),
     );
     assert_eq!(code, Some(0), "{err}");
     let moved = moved_mm(&report);

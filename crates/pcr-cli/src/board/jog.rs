@@ -39,18 +39,11 @@ pub(super) struct JogArgs {
     /// The session whose board, robot and limits the jog uses (config/*.toml).
     #[arg(long)]
     config: PathBuf,
-    /// The board's serial port or pseudo-terminal.
-    #[arg(long)]
-    port: String,
-    /// UART baud rate (ignored by pseudo-terminals).
-    #[arg(long, default_value_t = 115_200)]
-    baud: u32,
+    #[command(flatten)]
+    board: super::PortArgs,
     /// Jog speed, mm/s (above 0, at most 2 and at most the session's actuator speeds).
     #[arg(long, default_value_t = 0.5)]
     speed_mm_s: f64,
-    /// After opening, wait this long for the boot READY of a board that resets on open, ms.
-    #[arg(long, default_value_t = 2000)]
-    reset_grace_ms: u64,
     /// Print one JSON object at the end instead of words.
     #[arg(long)]
     json: bool,
@@ -111,17 +104,17 @@ pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
         )));
     }
     let robot = Robot::new(config.robot.params).map_err(|e| CliError::Usage(e.to_string()))?;
-    let (mut link, _) = match open(&args.port, args.baud, args.reset_grace_ms)? {
+    let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("jog", &args.port, &error),
+        Err(error) => return no_board("jog", &args.board.port, &error),
     };
     let mut key = HeldKey::start(Holding::Only(&DIRECTION_KEYS));
     let mut jogger = Jogger::new(&session, robot, args.speed_mm_s);
-    let report = match jogger.run(&mut link, &session, &args.port, &mut key) {
+    let report = match jogger.run(&mut link, &session, &args.board.port, &mut key) {
         Ok(report) => report,
         Err(error) => {
             let _ = link.send(&Message::Brake);
-            return no_board("jog", &args.port, &error);
+            return no_board("jog", &args.board.port, &error);
         }
     };
     drop(key);

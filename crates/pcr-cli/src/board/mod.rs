@@ -68,22 +68,36 @@ fn actuator_name(i: usize, count: u8) -> String {
     }
 }
 
-/// Opens the board on `port` and starts a session. A port that cannot be a board (a
+/// Where the board is and how to open it: the arguments every board tool shares.
+#[derive(Debug, clap::Args)]
+pub(super) struct PortArgs {
+    /// The board's serial port or pseudo-terminal (e.g. /dev/ttyACM0, or the path
+    /// `pcr emulate` prints).
+    #[arg(long)]
+    port: String,
+    /// UART baud rate (ignored by pseudo-terminals).
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// After opening, wait this long for the boot READY of a board that resets on open
+    /// (an Arduino Mega's bootloader takes about 2 s), ms.
+    #[arg(long, default_value_t = 2000)]
+    reset_grace_ms: u64,
+}
+
+/// Opens the board on `args.port` and starts a session. A port that cannot be a board (a
 /// missing path, `/dev/null`) is bad input; one that opens but does not answer as a
 /// board is the inner error, for [`no_board`].
-fn open(
-    port: &str,
-    baud: u32,
-    reset_grace_ms: u64,
-) -> Result<Result<(BoardLink, Ready), LinkError>, crate::CliError> {
+fn open(args: &PortArgs) -> Result<Result<(BoardLink, Ready), LinkError>, crate::CliError> {
     let settings = LinkSettings {
-        baud_rate: baud,
-        reset_grace: Duration::from_millis(reset_grace_ms.min(10_000)),
+        baud_rate: args.baud,
+        reset_grace: Duration::from_millis(args.reset_grace_ms.min(10_000)),
         ..LinkSettings::default()
     };
-    match BoardLink::open(port, &settings) {
+    match BoardLink::open(&args.port, &settings) {
         Ok(opened) => Ok(Ok(opened)),
-        Err(LinkError::Open { source }) => Err(crate::CliError::Usage(format!("{port}: {source}"))),
+        Err(LinkError::Open { source }) => {
+            Err(crate::CliError::Usage(format!("{}: {source}", args.port)))
+        }
         Err(other) => Ok(Err(other)),
     }
 }

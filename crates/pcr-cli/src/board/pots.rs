@@ -40,12 +40,8 @@ pub struct CalibratePotsArgs {
     /// The bench session whose `[[board.actuators]]` calibrations are measured.
     #[arg(long)]
     config: PathBuf,
-    /// The board's serial port or pseudo-terminal.
-    #[arg(long)]
-    port: String,
-    /// UART baud rate (ignored by pseudo-terminals).
-    #[arg(long, default_value_t = 115_200)]
-    baud: u32,
+    #[command(flatten)]
+    board: super::PortArgs,
     /// The operator's word that every rod calibrated may run its full stroke: the legs
     /// unclamped from the platform (or the actuators off the robot), the jaw cables
     /// unhooked. Required.
@@ -58,9 +54,6 @@ pub struct CalibratePotsArgs {
     /// L12 100:1).
     #[arg(long, default_value_t = 35.0)]
     duty_percent: f64,
-    /// After opening, wait this long for the boot READY of a board that resets on open, ms.
-    #[arg(long, default_value_t = 2000)]
-    reset_grace_ms: u64,
     /// Write the calibrations into the session file (comments and layout are kept; the
     /// new file is validated before it replaces the old one). Only when every actuator
     /// selected was calibrated.
@@ -136,18 +129,18 @@ pub fn run(args: &CalibratePotsArgs) -> Result<Outcome, CliError> {
     }
     let selected = selection(&args.only)?;
     let (_, session) = pcr_config::load_session(&args.config)?;
-    let (mut link, _) = match open(&args.port, args.baud, args.reset_grace_ms)? {
+    let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("calibrate-pots", &args.port, &error),
+        Err(error) => return no_board("calibrate-pots", &args.board.port, &error),
     };
     let duty = (args.duty_percent / 100.0 * 4095.0).round() as u16;
     let bench = Bench::new(&session, duty);
     let mut key = HeldKey::start(Holding::AnyKey);
-    let report = match bench.calibrate(&mut link, &selected, &args.port, &mut key) {
+    let report = match bench.calibrate(&mut link, &selected, &args.board.port, &mut key) {
         Ok(report) => report,
         Err(error) => {
             let _ = link.send(&Message::Brake);
-            return no_board("calibrate-pots", &args.port, &error);
+            return no_board("calibrate-pots", &args.board.port, &error);
         }
     };
     drop(key);

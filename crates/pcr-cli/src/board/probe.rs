@@ -20,20 +20,11 @@ use crate::{print_report, CliError, Outcome};
 /// Arguments of `pcr board probe`.
 #[derive(Debug, clap::Args)]
 pub(super) struct ProbeArgs {
-    /// The board's serial port or pseudo-terminal (e.g. /dev/ttyACM0, or the path
-    /// `pcr emulate` prints).
-    #[arg(long)]
-    port: String,
-    /// UART baud rate (ignored by pseudo-terminals).
-    #[arg(long, default_value_t = 115_200)]
-    baud: u32,
+    #[command(flatten)]
+    board: super::PortArgs,
     /// How long to listen to the board's telemetry, s (0.1-60).
     #[arg(long, default_value_t = 1.0)]
     seconds: f64,
-    /// After opening, wait this long for the boot READY of a board that resets on
-    /// open (an Arduino Mega's bootloader takes about 2 s), ms.
-    #[arg(long, default_value_t = 2000)]
-    reset_grace_ms: u64,
     /// Print one JSON object instead of words.
     #[arg(long)]
     json: bool,
@@ -113,25 +104,25 @@ pub(super) fn run(args: &ProbeArgs) -> Result<Outcome, CliError> {
             WINDOW_S.end()
         )));
     }
-    let (mut link, ready) = match open(&args.port, args.baud, args.reset_grace_ms)? {
+    let (mut link, ready) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("probe", &args.port, &error),
+        Err(error) => return no_board("probe", &args.board.port, &error),
     };
     let window = Duration::from_secs_f64(args.seconds);
     let telemetry = match listen(&mut link, window) {
         Ok(heard) => heard.telemetry,
-        Err(error) => return no_board("probe", &args.port, &error),
+        Err(error) => return no_board("probe", &args.board.port, &error),
     };
     let dropped = link.counters().decode_drops.total();
     let Some(summary) = summarize(&telemetry, window, dropped) else {
         eprintln!(
             "pcr board probe: {}: the board answered HELLO but sent no telemetry in {} s",
-            args.port, args.seconds
+            args.board.port, args.seconds
         );
         return Ok(Outcome::Unsuccessful);
     };
     let report = ProbeReport {
-        port: args.port.clone(),
+        port: args.board.port.clone(),
         firmware: format!(
             "{}.{}.{}",
             ready.firmware_major, ready.firmware_minor, ready.firmware_patch

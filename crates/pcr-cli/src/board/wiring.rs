@@ -41,12 +41,8 @@ pub(super) struct CheckWiringArgs {
     /// The bench session whose `[board]` wiring is checked (config/*.toml).
     #[arg(long)]
     config: PathBuf,
-    /// The board's serial port or pseudo-terminal.
-    #[arg(long)]
-    port: String,
-    /// UART baud rate (ignored by pseudo-terminals).
-    #[arg(long, default_value_t = 115_200)]
-    baud: u32,
+    #[command(flatten)]
+    board: super::PortArgs,
     /// How far each actuator is stepped, mm (0.1-1).
     #[arg(long, default_value_t = 0.3)]
     step_mm: f64,
@@ -54,9 +50,6 @@ pub(super) struct CheckWiringArgs {
     /// pair); all by default.
     #[arg(long, value_delimiter = ',')]
     only: Vec<String>,
-    /// After opening, wait this long for the boot READY of a board that resets on open, ms.
-    #[arg(long, default_value_t = 2000)]
-    reset_grace_ms: u64,
     /// Print one JSON object instead of words.
     #[arg(long)]
     json: bool,
@@ -129,15 +122,15 @@ pub(super) fn run(args: &CheckWiringArgs) -> Result<Outcome, CliError> {
     let selected = selection(&args.only)?;
     let (config, session) = pcr_config::load_session(&args.config)?;
     let robot = Robot::new(config.robot.params).map_err(|e| CliError::Usage(e.to_string()))?;
-    let (mut link, _) = match open(&args.port, args.baud, args.reset_grace_ms)? {
+    let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("check-wiring", &args.port, &error),
+        Err(error) => return no_board("check-wiring", &args.board.port, &error),
     };
     let check = Check::new(&session, robot, (args.step_mm * 1e3).round() as i32);
     let mut stdin = std::io::stdin().lock();
-    let report = match check.run(&mut link, &selected, &args.port, &mut stdin) {
+    let report = match check.run(&mut link, &selected, &args.board.port, &mut stdin) {
         Ok(report) => report,
-        Err(error) => return no_board("check-wiring", &args.port, &error),
+        Err(error) => return no_board("check-wiring", &args.board.port, &error),
     };
     print_report(args.json, &report, |out, r| {
         for step in &r.steps {

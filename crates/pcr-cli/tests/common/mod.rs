@@ -95,17 +95,22 @@ pub fn simavr_built() -> bool {
     built
 }
 
-/// Runs `pcr` with `args` from the repository root, `input` on its stdin (closed after).
-pub fn pcr_with_input(args: &[&str], input: &str) -> Output {
-    use std::io::Write;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
+/// `pcr ARGS` started from the repository root with every stream piped.
+fn spawn_piped(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_pcr"))
         .args(args)
         .current_dir(repo())
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("pcr runs");
+        .expect("pcr runs")
+}
+
+/// Runs `pcr` with `args` from the repository root, `input` on its stdin (closed after).
+pub fn pcr_with_input(args: &[&str], input: &str) -> Output {
+    use std::io::Write;
+    let mut child = spawn_piped(args);
     let mut stdin = child.stdin.take().unwrap();
     // A child that exits before reading it all closes the pipe: not an error here.
     let _ = stdin.write_all(input.as_bytes());
@@ -134,14 +139,7 @@ pub enum Key {
 pub fn pcr_with_keys(args: &[&str], keys: &[Key]) -> Output {
     use std::io::Write;
     use std::time::{Duration, Instant};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
-        .args(args)
-        .current_dir(repo())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("pcr runs");
+    let mut child = spawn_piped(args);
     let mut stdin = child.stdin.take().unwrap();
     let keys = keys.to_vec();
     let player = std::thread::spawn(move || {
