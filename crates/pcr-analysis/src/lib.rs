@@ -17,6 +17,10 @@
 //! - [`motion_limits`]: the isolated motion limits of Sec. 3.8.3 (pure translations,
 //!   pure rotations and bends from home within the strain limit), by inverse solves
 //!   along rays;
+//! - [`rod_stiffness`]: Young's modulus from a cantilever test (Sec. 5.1.5), with its
+//!   confidence interval;
+//! - [`tip_marker`]: the tip-marker calibration of Sec. 3.8.4 (Table 3.5) and the pose
+//!   error statistics of Tables 3.6-3.8;
 //! - [`design`]: the non-dimensional compliance study of Sec. 4.4 (`Pi_3 = C_xx EI / L^3`
 //!   over angular offset and aspect ratio) and a least-squares surrogate of it.
 //!
@@ -27,9 +31,11 @@ pub mod design;
 pub mod indices;
 pub mod motion_limits;
 pub mod pose;
+pub mod rod_stiffness;
 pub mod sensing;
 pub mod sensing_experiment;
 pub mod stiffness;
+pub mod tip_marker;
 
 /// Made-up kinetostatic matrices for the unit tests of the modules that take them.
 #[cfg(test)]

@@ -84,7 +84,7 @@ pub struct ActuatorWiring {
     /// Rod position at power-up.
     pub initial_position_mm: f64,
     /// This pot's wiper voltage at the retracted end stop, when it is mounted or made
-    /// off its model's `pot_low_mv` (an offset pot: what `pcr calibrate-pots` measures).
+    /// off its model's `pot_low_mv` (an offset pot: what `pcr calibrate pots` measures).
     #[serde(default)]
     pub pot_low_mv: Option<f64>,
     /// This pot's wiper voltage at full stroke, when off its model's `pot_high_mv`.

@@ -83,7 +83,7 @@ pub struct EmulateArgs {
     #[arg(long = "slow", value_name = "I:SCALE", value_parser = parse_slow, conflicts_with = "simavr")]
     pub slow: Vec<SlowActuator>,
     /// Mount actuator I's pot off its model's span: `I:LOW_MV:HIGH_MV`, its wiper voltage
-    /// at the retracted end stop and at full stroke (repeatable; what `pcr calibrate-pots`
+    /// at the retracted end stop and at full stroke (repeatable; what `pcr calibrate pots`
     /// measures). Works with `--simavr` too.
     #[arg(long = "pot-span", value_name = "I:LOW_MV:HIGH_MV", value_parser = parse_pot_span)]
     pub pot_span: Vec<PotSpan>,

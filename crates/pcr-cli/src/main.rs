@@ -4,7 +4,8 @@
 //!   of a configured robot and prints the solution with its J, C, K, W matrices;
 //!   `--batch FILE` solves JSON lines warm-started along the file.
 //! - `pcr bench` measures the solver on the published benchmark and a teleoperation step.
-//! - `pcr calibrate-jaws` fits the jaws' pulley diameters from measured jaw angles.
+//! - `pcr calibrate jaws|pots|stiffness|tip-marker` fits what the config holds from
+//!   measurements.
 //! - `pcr record summarize|recover` inspects and repairs `pcrd`'s MCAP recordings.
 //! - `pcr emulate` runs the emulated actuator board (native, or the ELF in simavr).
 //! - `pcr experiment sensing` repeats the seed's force-sensing experiment (Table 5.1)
@@ -70,12 +71,9 @@ enum Command {
     Solve(args::SolveArgs),
     /// Benchmark the solver: the published inverse benchmark and a teleoperation step.
     Bench(bench::BenchArgs),
-    /// Fit the jaws' pulley diameters from measured jaw angles (seed Sec. 3.8.2).
-    CalibrateJaws(calibrate::CalibrateArgs),
-    /// Measure each actuator's pot at both end stops (driven at a low duty while a key is
-    /// held, stopped by the board's stall monitor) and write the counts into the session's
-    /// `[[board.actuators]]`. For rods free to run their full strokes (`--rods-free`).
-    CalibratePots(board::CalibratePotsArgs),
+    /// Calibrations from measurements: jaws, pots, stiffness, tip-marker (each with
+    /// `--write` into the config).
+    Calibrate(calibrate::CalibrateArgs),
     /// Bring-up tools that talk to the actuator board directly, without pcrd: `probe`
     /// says what board is on a port (firmware, configuration, reset cause, telemetry).
     Board(board::BoardArgs),
@@ -120,8 +118,7 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Solve(args) => args::run_solve(&args),
         Command::Bench(args) => bench::run(&args),
-        Command::CalibrateJaws(args) => calibrate::run(&args),
-        Command::CalibratePots(args) => board::calibrate_pots(&args),
+        Command::Calibrate(args) => calibrate::run(&args),
         Command::Board(args) => board::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Emulate(args) => emulate::run_emulator(&args),

@@ -1,4 +1,4 @@
-//! `pcr calibrate-jaws`: fitting pulley diameters and writing them back into a config.
+//! `pcr calibrate jaws`: fitting pulley diameters and writing them back into a config.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
@@ -41,10 +41,11 @@ fn fixture(name: &str, d_mm: [f64; 2], home_deg: [f64; 2]) -> (PathBuf, PathBuf)
     (config, samples)
 }
 
-/// Runs `pcr calibrate-jaws` on `config` with `samples` and the `extra` flags.
+/// Runs `pcr calibrate jaws` on `config` with `samples` and the `extra` flags.
 fn calibrate(config: &Path, samples: &Path, extra: &[&str]) -> std::process::Output {
     let mut args = vec![
-        "calibrate-jaws",
+        "calibrate",
+        "jaws",
         "--config",
         config.to_str().unwrap(),
         "--samples",

@@ -1,4 +1,4 @@
-//! `pcr calibrate-pots` against the emulated board (the firmware's C++ core on a pty) and
+//! `pcr calibrate pots` against the emulated board (the firmware's C++ core on a pty) and
 //! the real sketch in simavr, whose plant mounts pots off their nominal span on purpose
 //! (`pcr emulate --pot-span`): the counts written are the plant's at its end stops, only
 //! while a key is held, and nothing is written unless every actuator was calibrated.
@@ -45,7 +45,7 @@ impl Run {
     }
 }
 
-/// `pcr calibrate-pots --duty-percent 60 ARGS` on a copy of the session (`name`), with
+/// `pcr calibrate pots --duty-percent 60 ARGS` on a copy of the session (`name`), with
 /// `pcr emulate --config ... EMULATOR` as the board and `keys` on stdin.
 fn calibrate(name: &str, emulator: &[&str], args: &[&str], keys: &[Key]) -> Run {
     let emulator_args = [&["--config", "config/gripper-pcr.toml"], emulator].concat();
@@ -53,7 +53,8 @@ fn calibrate(name: &str, emulator: &[&str], args: &[&str], keys: &[Key]) -> Run 
     let config = session(name);
     let before = std::fs::read_to_string(&config).unwrap();
     let mut all = vec![
-        "calibrate-pots",
+        "calibrate",
+        "pots",
         "--config",
         &config,
         "--port",
@@ -232,7 +233,8 @@ fn simavr_the_real_firmware_measures_an_offset_pot() {
 fn bad_usage_exits_2_before_the_port_is_opened() {
     let config = session("pots-usage");
     let base = [
-        "calibrate-pots",
+        "calibrate",
+        "pots",
         "--config",
         config.as_str(),
         "--port",

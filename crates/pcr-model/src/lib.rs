@@ -21,6 +21,7 @@
 
 pub mod approximate;
 pub mod buckling;
+pub mod cantilever;
 pub mod linalg;
 pub mod matrices;
 pub mod params;

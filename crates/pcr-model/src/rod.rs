@@ -456,35 +456,9 @@ mod tests {
         }
     }
 
-    /// Cantilever clamped at s = 0 along +z with a dead tip force: shoot on the base moment
-    /// until the tip moment vanishes, ramping the load so large deflections converge.
     fn cantilever_tip(rod: &RodParams, length_m: f64, tip_force_n: Vector3<f64>) -> RodState {
-        let model = RodModel::new(rod, None);
-        let steps = 400;
-        let mut m0 = Vector3::zeros();
-        for ramp in 1..=20 {
-            let f = tip_force_n * (ramp as f64 / 20.0);
-            let tip_moment = |m: &Vector3<f64>| {
-                model
-                    .integrate(&clamped(f, *m), length_m, steps, |_, _| {})
-                    .moment_nm
-            };
-            for _ in 0..30 {
-                let r = tip_moment(&m0);
-                if r.norm() < 1e-14 {
-                    break;
-                }
-                let mut jac = Matrix3::zeros();
-                let h = 1e-7 * (1.0 + m0.norm());
-                for c in 0..3 {
-                    let mut mp = m0;
-                    mp[c] += h;
-                    jac.set_column(c, &((tip_moment(&mp) - r) / h));
-                }
-                m0 -= jac.try_inverse().unwrap() * r;
-            }
-        }
-        model.integrate(&clamped(tip_force_n, m0), length_m, steps, |_, _| {})
+        crate::cantilever::cantilever_tip(rod, length_m, tip_force_n)
+            .expect("the cantilever solves")
     }
 
     #[test]

@@ -106,7 +106,7 @@ pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
     let robot = Robot::new(config.robot.params).map_err(|e| CliError::Usage(e.to_string()))?;
     let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("jog", &args.board.port, &error),
+        Err(error) => return no_board("board jog", &args.board.port, &error),
     };
     let mut key = HeldKey::start(Holding::Only(&DIRECTION_KEYS));
     let mut jogger = Jogger::new(&session, robot, args.speed_mm_s);
@@ -114,7 +114,7 @@ pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
         Ok(report) => report,
         Err(error) => {
             let _ = link.send(&Message::Brake);
-            return no_board("jog", &args.board.port, &error);
+            return no_board("board jog", &args.board.port, &error);
         }
     };
     drop(key);

@@ -7,7 +7,7 @@
 //!   moved, the intended way, and no other ([`wiring`]; the verdicts are
 //!   `pcr_bringup::wiring`'s).
 //! - `jog` moves one leg or one jaw's cable pair while a direction key is held ([`jog`]).
-//! - `pcr calibrate-pots` drives each actuator, while the operator holds a key, to both
+//! - `pcr calibrate pots` drives each actuator, while the operator holds a key, to both
 //!   end stops and measures its pot there ([`pots`], the enabling key in [`key`]).
 
 mod jog;
@@ -44,7 +44,7 @@ enum BoardAction {
 
 pub use pots::CalibratePotsArgs;
 
-/// Runs `pcr calibrate-pots` (a board tool, named at the top level as the lab's
+/// Runs `pcr calibrate pots` (a board tool, named at the top level as the lab's
 /// calibration step).
 pub fn calibrate_pots(args: &CalibratePotsArgs) -> Result<crate::Outcome, crate::CliError> {
     pots::run(args)
@@ -102,13 +102,13 @@ fn open(args: &PortArgs) -> Result<Result<(BoardLink, Ready), LinkError>, crate:
     }
 }
 
-/// A board that did not behave, said on stderr: `pcr board COMMAND` exits 1.
+/// A board that did not behave, said on stderr: `pcr COMMAND` exits 1.
 fn no_board(
     command: &str,
     port: &str,
     error: &LinkError,
 ) -> Result<crate::Outcome, crate::CliError> {
-    eprintln!("pcr board {command}: {port}: {error}");
+    eprintln!("pcr {command}: {port}: {error}");
     Ok(crate::Outcome::Unsuccessful)
 }
 

@@ -1,4 +1,4 @@
-//! `pcr calibrate-pots --config SESSION --port PATH --rods-free`: the counts of each
+//! `pcr calibrate pots --config SESSION --port PATH --rods-free`: the counts of each
 //! actuator's pot at both end stops, written into the session's `[[board.actuators]]`.
 //!
 //! Each selected actuator in turn is switched on alone in count space
@@ -34,7 +34,7 @@ use super::probe::listen;
 use super::{next_telemetry, no_board, open, positions, selection};
 use crate::{print_report, CliError, Outcome};
 
-/// Arguments of `pcr calibrate-pots`.
+/// Arguments of `pcr calibrate pots`.
 #[derive(Debug, clap::Args)]
 pub struct CalibratePotsArgs {
     /// The bench session whose `[[board.actuators]]` calibrations are measured.
@@ -82,7 +82,7 @@ const SLOWEST_MM_S: f64 = 0.5;
 /// Within this many counts of the middle, the rod is back.
 const MIDDLE_COUNTS: f64 = 3.0;
 
-/// What `pcr calibrate-pots` found.
+/// What `pcr calibrate pots` found.
 #[derive(Debug, Serialize)]
 struct PotsReport {
     /// The port.
@@ -112,7 +112,7 @@ struct ActuatorReport {
     problem: Option<String>,
 }
 
-/// Runs `pcr calibrate-pots`.
+/// Runs `pcr calibrate pots`.
 pub fn run(args: &CalibratePotsArgs) -> Result<Outcome, CliError> {
     if !DUTY_PERCENT.contains(&args.duty_percent) {
         return Err(CliError::Usage(format!(
@@ -124,14 +124,14 @@ pub fn run(args: &CalibratePotsArgs) -> Result<Outcome, CliError> {
     }
     if !args.rods_free {
         return Err(CliError::Usage(
-            "pcr calibrate-pots drives each rod to both ends of its stroke: on the assembled robot that bends the tubes past their strain limit. Unclamp the legs from the platform and unhook the jaw cables, then say so with --rods-free".into(),
+            "pcr calibrate pots drives each rod to both ends of its stroke: on the assembled robot that bends the tubes past their strain limit. Unclamp the legs from the platform and unhook the jaw cables, then say so with --rods-free".into(),
         ));
     }
     let selected = selection(&args.only)?;
     let (_, session) = pcr_config::load_session(&args.config)?;
     let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("calibrate-pots", &args.board.port, &error),
+        Err(error) => return no_board("calibrate pots", &args.board.port, &error),
     };
     let duty = (args.duty_percent / 100.0 * 4095.0).round() as u16;
     let bench = Bench::new(&session, duty);
@@ -140,7 +140,7 @@ pub fn run(args: &CalibratePotsArgs) -> Result<Outcome, CliError> {
         Ok(report) => report,
         Err(error) => {
             let _ = link.send(&Message::Brake);
-            return no_board("calibrate-pots", &args.board.port, &error);
+            return no_board("calibrate pots", &args.board.port, &error);
         }
     };
     drop(key);

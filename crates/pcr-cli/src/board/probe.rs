@@ -106,12 +106,12 @@ pub(super) fn run(args: &ProbeArgs) -> Result<Outcome, CliError> {
     }
     let (mut link, ready) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("probe", &args.board.port, &error),
+        Err(error) => return no_board("board probe", &args.board.port, &error),
     };
     let window = Duration::from_secs_f64(args.seconds);
     let telemetry = match listen(&mut link, window) {
         Ok(heard) => heard.telemetry,
-        Err(error) => return no_board("probe", &args.board.port, &error),
+        Err(error) => return no_board("board probe", &args.board.port, &error),
     };
     let dropped = link.counters().decode_drops.total();
     let Some(summary) = summarize(&telemetry, window, dropped) else {

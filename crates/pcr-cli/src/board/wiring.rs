@@ -124,13 +124,13 @@ pub(super) fn run(args: &CheckWiringArgs) -> Result<Outcome, CliError> {
     let robot = Robot::new(config.robot.params).map_err(|e| CliError::Usage(e.to_string()))?;
     let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
-        Err(error) => return no_board("check-wiring", &args.board.port, &error),
+        Err(error) => return no_board("board check-wiring", &args.board.port, &error),
     };
     let check = Check::new(&session, robot, (args.step_mm * 1e3).round() as i32);
     let mut stdin = std::io::stdin().lock();
     let report = match check.run(&mut link, &selected, &args.board.port, &mut stdin) {
         Ok(report) => report,
-        Err(error) => return no_board("check-wiring", &args.board.port, &error),
+        Err(error) => return no_board("board check-wiring", &args.board.port, &error),
     };
     print_report(args.json, &report, |out, r| {
         for step in &r.steps {

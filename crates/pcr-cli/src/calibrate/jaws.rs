@@ -1,4 +1,4 @@
-//! `pcr calibrate-jaws`: fits each jaw's effective pulley diameter (pulley plus Kevlar
+//! `pcr calibrate jaws` (also `pcr calibrate jaws`): fits each jaw's effective pulley diameter (pulley plus Kevlar
 //! thread) from measured jaw angles, as the seed does in Sec. 3.8.2, and optionally
 //! writes the result back into the configuration file.
 //!
@@ -13,11 +13,12 @@ use std::path::{Path, PathBuf};
 use pcr_teleop::calibration::{fit_pulley_diameter, HomeAngle, JawSample, PulleyFit};
 use serde::Deserialize;
 
+use super::round_to;
 use crate::{CliError, Outcome};
 
-/// Arguments of `pcr calibrate-jaws`.
+/// Arguments of `pcr calibrate jaws`.
 #[derive(Debug, clap::Args)]
-pub struct CalibrateArgs {
+pub struct CalibrateJawsArgs {
     /// Configuration file with a `[teleop.gripper]` section.
     #[arg(long)]
     pub config: PathBuf,
@@ -41,8 +42,8 @@ struct SampleRow {
     angle_deg: f64,
 }
 
-/// Runs `pcr calibrate-jaws`.
-pub fn run(args: &CalibrateArgs) -> Result<Outcome, CliError> {
+/// Runs `pcr calibrate jaws`.
+pub fn run(args: &CalibrateJawsArgs) -> Result<Outcome, CliError> {
     let config = pcr_config::load(&args.config)?;
     let gripper = config
         .session
@@ -141,10 +142,4 @@ fn write_back(path: &Path, fits: &[PulleyFit], home_fitted: bool) -> Result<(), 
 fn set_array(table: &mut toml_edit::Table, key: &str, values: &[f64]) {
     let array: toml_edit::Array = values.iter().copied().collect();
     crate::config_edit::set_value(table, key, toml_edit::Value::Array(array));
-}
-
-/// `value` with `decimals` decimal places, as the shortest float that prints that way
-/// (so the file says `4.1`, not `4.1000000000000005`).
-fn round_to(value: f64, decimals: usize) -> f64 {
-    format!("{value:.decimals$}").parse().unwrap_or(value)
 }

@@ -1,0 +1,248 @@
+//! `pcr calibrate tip-marker --poses FILE.csv --base-marker-in-robot P --initial P`: the
+//! tip marker's transform to the end-effector frame `3T4` that best explains tracked poses
+//! (seed Sec. 3.8.4, Table 3.5), `pcr_analysis::tip_marker`, with the pose errors before
+//! and after as the seed's Tables 3.6-3.8 give them.
+//!
+//! The poses file is a CSV with, per pose, the model's end-effector pose in the robot's
+//! frame (`predicted_*`) and the tracker's base and tip marker poses (`base_*`, `tip_*`):
+//! positions in mm (`_x_mm`, `_y_mm`, `_z_mm`) and rotation vectors in degrees (`_rx_deg`,
+//! `_ry_deg`, `_rz_deg`, as `pcr solve --pose` takes them), and an optional `label`.
+//! Transforms on the command line are `x,y,z,theta_x,theta_y,theta_z` in mm and degrees,
+//! XYZ Euler angles as in Table 3.5.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use pcr_analysis::tip_marker::{
+    EulerPose, MarkerSample, PoseErrorStats, TipMarkerCalibration, TipMarkerSet,
+    SEED_CHARACTERISTIC_LENGTH_M, SEED_NOMINAL_LENGTH_M,
+};
+use serde::{Deserialize, Serialize};
+
+use super::read_rows;
+use crate::{print_report, CliError, Outcome};
+
+/// Arguments of `pcr calibrate tip-marker`.
+#[derive(Debug, clap::Args)]
+pub struct TipMarkerArgs {
+    /// CSV of tracked poses (`predicted_*`, `base_*`, `tip_*` columns; see the docs).
+    #[arg(long)]
+    poses: PathBuf,
+    /// `1T2`, the base marker in the robot's frame: x,y,z mm, theta_x,theta_y,theta_z deg
+    /// (XYZ Euler; measured with a stylus on the base plate, seed Sec. 3.8.4).
+    #[arg(long, value_parser = parse_euler, allow_hyphen_values = true)]
+    base_marker_in_robot: EulerPose,
+    /// The drawings' `3T4` to start from: x,y,z mm, theta_x,theta_y,theta_z deg (the seed's
+    /// gripper: -22,0,8,0,90,90).
+    #[arg(long, value_parser = parse_euler, allow_hyphen_values = true)]
+    initial: EulerPose,
+    /// `S`, the length that scales the rotation error against the position error, mm (the
+    /// seed's 8.25: the end-effector origin to the jaws' axis).
+    #[arg(long, default_value_t = SEED_CHARACTERISTIC_LENGTH_M * 1e3)]
+    characteristic_length_mm: f64,
+    /// Print one JSON object instead of words.
+    #[arg(long)]
+    json: bool,
+}
+
+/// One row of the poses file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Row {
+    #[serde(default)]
+    label: Option<String>,
+    predicted_x_mm: f64,
+    predicted_y_mm: f64,
+    predicted_z_mm: f64,
+    predicted_rx_deg: f64,
+    predicted_ry_deg: f64,
+    predicted_rz_deg: f64,
+    base_x_mm: f64,
+    base_y_mm: f64,
+    base_z_mm: f64,
+    base_rx_deg: f64,
+    base_ry_deg: f64,
+    base_rz_deg: f64,
+    tip_x_mm: f64,
+    tip_y_mm: f64,
+    tip_z_mm: f64,
+    tip_rx_deg: f64,
+    tip_ry_deg: f64,
+    tip_rz_deg: f64,
+}
+
+/// What `pcr calibrate tip-marker` found.
+#[derive(Debug, Serialize)]
+struct TipMarkerReport {
+    /// The calibration (SI: m, rad).
+    calibration: TipMarkerCalibration,
+    /// Pose errors with the initial `3T4`.
+    before: PoseErrorStats,
+    /// Pose errors with the calibrated `3T4`.
+    after: PoseErrorStats,
+    /// Each pose's error with the calibrated `3T4`, in the file's order.
+    poses: Vec<PoseReport>,
+}
+
+/// One pose's error after calibration.
+#[derive(Debug, Serialize)]
+struct PoseReport {
+    /// The file's label, or its row number.
+    label: String,
+    /// Position error, m.
+    position_m: f64,
+    /// Rotation error, rad.
+    rotation_rad: f64,
+}
+
+/// Runs `pcr calibrate tip-marker`.
+pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
+    let s = args.characteristic_length_mm;
+    if !(s.is_finite() && s >= 0.0) {
+        return Err(CliError::Usage(format!(
+            "--characteristic-length-mm {s} is not a length >= 0 mm"
+        )));
+    }
+    let set = TipMarkerSet {
+        base_marker_in_robot: args.base_marker_in_robot.isometry(),
+        characteristic_length_m: s * 1e-3,
+        samples: Vec::new(),
+    };
+    let (labels, samples) = read_poses(&args.poses)?;
+    let set = TipMarkerSet { samples, ..set };
+    let calibration = set
+        .calibrate(&args.initial)
+        .map_err(|e| CliError::Usage(format!("{}: {e}", args.poses.display())))?;
+    let stats =
+        |pose: &EulerPose| PoseErrorStats::of(&set.errors(&pose.isometry()), SEED_NOMINAL_LENGTH_M);
+    let poses = labels
+        .into_iter()
+        .zip(set.errors(&calibration.calibrated.isometry()))
+        .map(|(label, e)| PoseReport {
+            label,
+            position_m: e.position_m,
+            rotation_rad: e.rotation_rad,
+        })
+        .collect();
+    let report = TipMarkerReport {
+        before: stats(&calibration.initial),
+        after: stats(&calibration.calibrated),
+        calibration,
+        poses,
+    };
+    print_report(args.json, &report, print_words)?;
+    Ok(Outcome::Success)
+}
+
+fn print_words(out: &mut impl Write, r: &TipMarkerReport) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "tip marker to end effector (Table 3.5), from {} poses",
+        r.after.poses
+    )?;
+    writeln!(
+        out,
+        "              theta_x   theta_y   theta_z     x [mm]    y [mm]    z [mm]"
+    )?;
+    for (name, p) in [
+        ("initial", &r.calibration.initial),
+        ("calibrated", &r.calibration.calibrated),
+    ] {
+        let [a, b, c] = p.euler_xyz_rad.map(f64::to_degrees);
+        let [x, y, z] = p.position_m.map(|v| v * 1e3);
+        writeln!(
+            out,
+            "{name:<12} {a:>8.2}  {b:>8.2}  {c:>8.2}   {x:>8.2}  {y:>8.2}  {z:>8.2}"
+        )?;
+    }
+    writeln!(out, "pose error      position mean / std / max [mm] (% of 42 mm)   rotation mean / std / max [deg]")?;
+    for (name, e) in [("initial", &r.before), ("calibrated", &r.after)] {
+        let p = e.position_m;
+        let q = e.rotation_rad;
+        writeln!(
+            out,
+            "{name:<12} {:.2} / {:.2} / {:.2} ({:.2} / {:.2} / {:.2} %)       {:.2} / {:.2} / {:.2}",
+            p.mean * 1e3,
+            p.std * 1e3,
+            p.max * 1e3,
+            e.position_percent.mean,
+            e.position_percent.std,
+            e.position_percent.max,
+            q.mean.to_degrees(),
+            q.std.to_degrees(),
+            q.max.to_degrees()
+        )?;
+    }
+    let worst = r
+        .poses
+        .iter()
+        .max_by(|a, b| a.position_m.total_cmp(&b.position_m));
+    if let Some(p) = worst {
+        writeln!(
+            out,
+            "largest position error after calibration: {} ({:.2} mm, {:.2} deg)",
+            p.label,
+            p.position_m * 1e3,
+            p.rotation_rad.to_degrees()
+        )?;
+    }
+    Ok(())
+}
+
+/// `x,y,z,theta_x,theta_y,theta_z` in mm and degrees.
+fn parse_euler(text: &str) -> Result<EulerPose, String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    let [x, y, z, a, b, c] = values.as_slice() else {
+        return Err(format!(
+            "expected x,y,z,theta_x,theta_y,theta_z (6 numbers), got {}",
+            values.len()
+        ));
+    };
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err("every value must be a finite number".into());
+    }
+    Ok(EulerPose {
+        position_m: [x * 1e-3, y * 1e-3, z * 1e-3],
+        euler_xyz_rad: [a.to_radians(), b.to_radians(), c.to_radians()],
+    })
+}
+
+/// A pose from mm and a rotation vector in degrees.
+fn pose(xyz_mm: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(Vector3::from(xyz_mm.map(|v| v * 1e-3))),
+        UnitQuaternion::from_scaled_axis(Vector3::from(rotation_deg.map(f64::to_radians))),
+    )
+}
+
+/// Each pose's label (its row number when it has none) and its sample.
+fn read_poses(path: &Path) -> Result<(Vec<String>, Vec<MarkerSample>), CliError> {
+    let rows: Vec<Row> = read_rows(path)?;
+    let labels = rows
+        .iter()
+        .enumerate()
+        .map(|(k, r)| r.label.clone().unwrap_or_else(|| format!("row {}", k + 1)))
+        .collect();
+    let samples = rows
+        .iter()
+        .map(|r| MarkerSample {
+            predicted: pose(
+                [r.predicted_x_mm, r.predicted_y_mm, r.predicted_z_mm],
+                [r.predicted_rx_deg, r.predicted_ry_deg, r.predicted_rz_deg],
+            ),
+            base_marker: pose(
+                [r.base_x_mm, r.base_y_mm, r.base_z_mm],
+                [r.base_rx_deg, r.base_ry_deg, r.base_rz_deg],
+            ),
+            tip_marker: pose(
+                [r.tip_x_mm, r.tip_y_mm, r.tip_z_mm],
+                [r.tip_rx_deg, r.tip_ry_deg, r.tip_rz_deg],
+            ),
+        })
+        .collect();
+    Ok((labels, samples))
+}
