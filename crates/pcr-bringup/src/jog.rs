@@ -177,6 +177,7 @@ mod tests {
         assert_eq!(led_target(1290, 20, 1000, 300), 1300);
         assert_eq!(led_target(1310, 20, 1000, 300), 1310, "never back");
         assert_eq!(led_target(1000, -20, 1000, 300), 980);
-        assert_eq!(led_target(710, -20, 1000, 300), 710);
+        assert_eq!(led_target(710, -20, 1000, 300), 700);
+        assert_eq!(led_target(700, -20, 1000, 300), 700);
     }
 }
