@@ -1,5 +1,5 @@
 //! The bounds of the session's safety keys that belong to the daemon's edges (board,
-//! link, record, live view), each a named constant with the reason it has its value,
+//! link, record, live view, tracker), each a named constant with the reason it has its value,
 //! and the checks that report a value outside its bound at its key.
 //!
 //! The teleoperation core's bounds live with its settings
@@ -132,8 +132,14 @@ pub const QUEUE_CAPACITY_MAX: i64 = 1_000_000;
 /// Recording flush intervals, ms.
 pub const FLUSH_INTERVAL_MS: (i64, i64) = (10, 60_000);
 
-/// Smallest live-view port: ports below 1024 need root.
+/// Smallest live-view (and pose-publisher) port: ports below 1024 need root.
 pub const LIVE_VIEW_PORT_MIN: i64 = 1024;
+
+/// Tracker stale limits, ms: at least a few frame periods of the fastest trackers PLUS
+/// relays (NDI Vega, OptiTrack: 2.5-4 ms a frame), so a pose is not stale between two
+/// frames; at most 0.5 s, the bound every fault latches within, so a tracker that stopped
+/// is reported as soon as anything else would be.
+pub const TRACKER_STALE_MS: (i64, i64) = (10, 500);
 
 /// `lo <= value <= hi` for the integer key `key`, else an error saying why.
 pub fn int_in(key: &str, value: i64, (lo, hi): (i64, i64), why: &str) -> Result<(), KeyError> {

@@ -17,6 +17,7 @@ pub mod bounds;
 mod cross;
 pub mod error;
 pub mod frames;
+pub mod igtl;
 pub mod robot;
 pub mod session;
 pub mod source;
@@ -62,6 +63,8 @@ struct ConfigFile {
     log: Option<session::LogSection>,
     record: Option<session::RecordSection>,
     live_view: Option<session::LiveViewSection>,
+    tracker: Option<igtl::TrackerSection>,
+    pose_publisher: Option<igtl::PosePublisherSection>,
 }
 
 /// Reads and validates the configuration file at `path`.
@@ -134,6 +137,8 @@ fn parse_with(path: &Path, text: &str, overrides: &Overrides) -> Result<Config, 
         log: file.log,
         record: file.record,
         live_view: file.live_view,
+        tracker: file.tracker,
+        pose_publisher: file.pose_publisher,
     }
     .into_session(path, text, &file.robot.actuation)?;
     Ok(Config {

@@ -1,6 +1,7 @@
 //! The daemon's sections of a configuration file: everything around the robot that a
 //! lab bench session needs (`[teleop]`, `[input]`, `[link]`, `[board]`, `[log]`,
-//! `[record]`, `[live_view]`).
+//! `[record]`, `[live_view]`, and the OpenIGTLink sections `[tracker]` and
+//! `[pose_publisher]` of [`crate::igtl`]).
 //!
 //! The teleoperation settings are pcr-teleop's own serde structs; this module adds the
 //! sections that belong to the daemon's edges (serial link, board calibration, input
@@ -23,6 +24,9 @@ use crate::bounds::{
 };
 use crate::cross::Sections;
 use crate::error::{self, ConfigError, KeyError};
+use crate::igtl::{
+    check_distinct, PosePublisherConfig, PosePublisherSection, TrackerConfig, TrackerSection,
+};
 use crate::robot::ActuationSection;
 use crate::source::{KeyPath, SourceMap};
 
@@ -336,6 +340,10 @@ pub struct Session {
     pub record: RecordSection,
     /// Live view.
     pub live_view: LiveViewSection,
+    /// The optical tracker to read and record, when `[tracker]` is enabled.
+    pub tracker: Option<TrackerConfig>,
+    /// The end-effector pose publisher for 3D Slicer, when `[pose_publisher]` is enabled.
+    pub pose_publisher: Option<PosePublisherConfig>,
 }
 
 /// Where the keys of a pcr-teleop section's `validate()` errors may live: the
@@ -383,6 +391,8 @@ pub(crate) struct SessionSections {
     pub(crate) log: Option<LogSection>,
     pub(crate) record: Option<RecordSection>,
     pub(crate) live_view: Option<LiveViewSection>,
+    pub(crate) tracker: Option<TrackerSection>,
+    pub(crate) pose_publisher: Option<PosePublisherSection>,
 }
 
 /// `section.rest`, or `rest` for the top level.
@@ -413,6 +423,8 @@ impl SessionSections {
                 ("log", self.log.is_some()),
                 ("record", self.record.is_some()),
                 ("live_view", self.live_view.is_some()),
+                ("tracker", self.tracker.is_some()),
+                ("pose_publisher", self.pose_publisher.is_some()),
             ];
             return match stray.iter().find(|(_, present)| *present) {
                 Some((key, _)) => Err(located(KeyError::new(
@@ -451,6 +463,15 @@ impl SessionSections {
         record.validate().map_err(located)?;
         let live_view = self.live_view.unwrap_or_default();
         live_view.validate().map_err(located)?;
+        let tracker = match self.tracker {
+            Some(section) => section.into_config().map_err(located)?,
+            None => None,
+        };
+        let pose_publisher = match self.pose_publisher {
+            Some(section) => section.into_config().map_err(located)?,
+            None => None,
+        };
+        check_distinct(tracker.as_ref(), pose_publisher.as_ref()).map_err(located)?;
         Sections {
             teleop: &teleop,
             link: &link,
@@ -470,6 +491,8 @@ impl SessionSections {
             log: self.log.unwrap_or_default(),
             record,
             live_view,
+            tracker,
+            pose_publisher,
         }))
     }
 }
