@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::messages::{
     CommandMsg, FaultMsg, GateMsg, IkMsg, InputMsg, InputStatsMsg, LinkStatsMsg, SetpointsMsg,
-    StateMsg, TargetMsg, TelemetryMsg,
+    StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
 };
 use crate::wellknown::{FrameTransforms, SceneUpdate};
 
@@ -45,11 +45,14 @@ pub enum Channel {
     LinkStats,
     /// `/pcr/input_stats`: [`InputStatsMsg`], the input's counters once a second.
     InputStats,
+    /// `/pcr/tracker`: [`TrackerMsg`], the optical tracker's streams every tick of a
+    /// session with a tracker.
+    Tracker,
 }
 
 impl Channel {
     /// Every channel, in channel-id order.
-    pub const ALL: [Channel; 13] = [
+    pub const ALL: [Channel; 14] = [
         Channel::State,
         Channel::Target,
         Channel::Ik,
@@ -63,6 +66,7 @@ impl Channel {
         Channel::Scene,
         Channel::LinkStats,
         Channel::InputStats,
+        Channel::Tracker,
     ];
 
     /// The topic.
@@ -81,6 +85,7 @@ impl Channel {
             Channel::Scene => "/scene",
             Channel::LinkStats => "/pcr/link",
             Channel::InputStats => "/pcr/input_stats",
+            Channel::Tracker => "/pcr/tracker",
         }
     }
 
@@ -100,6 +105,7 @@ impl Channel {
             Channel::Scene => "foxglove.SceneUpdate",
             Channel::LinkStats => "pcr.LinkStats",
             Channel::InputStats => "pcr.InputStats",
+            Channel::Tracker => "pcr.Tracker",
         }
     }
 
@@ -130,6 +136,7 @@ impl Channel {
             Channel::Scene => schemars::schema_for!(SceneUpdate),
             Channel::LinkStats => schemars::schema_for!(LinkStatsMsg),
             Channel::InputStats => schemars::schema_for!(InputStatsMsg),
+            Channel::Tracker => schemars::schema_for!(TrackerMsg),
         }
     }
 
@@ -183,6 +190,7 @@ stamped_message! {
     InputMsg => Channel::Input,
     LinkStatsMsg => Channel::LinkStats,
     InputStatsMsg => Channel::InputStats,
+    TrackerMsg => Channel::Tracker,
 }
 
 impl Message for FrameTransforms {

@@ -658,3 +658,61 @@ pub struct InputStatsMsg {
     /// Times the device or its connection went away.
     pub losses: u64,
 }
+
+/// The optical tracker as a tick saw it, on `/pcr/tracker` every tick of a session with
+/// a `[tracker]`: a measurement of the gripper (calibration, accuracy experiments), never
+/// an input of the control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TrackerMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The tracker server, `ip:port`.
+    pub server: String,
+    /// The base marker's stream.
+    pub base: TrackerStream,
+    /// The tip marker's stream.
+    pub tip: TrackerStream,
+}
+
+/// One tracker stream (a marker's TRANSFORMs, by device name) at the tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TrackerStream {
+    /// The OpenIGTLink device name, e.g. `BaseToTracker`.
+    pub device: String,
+    /// What is known of it.
+    pub state: TrackerStreamState,
+}
+
+/// What is known of a tracker stream: a pose only while it is fresh, never an old one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum TrackerStreamState {
+    /// A pose received within the stale limit on a live connection.
+    Fresh {
+        /// The marker's frame in the tracker's reference frame (metres).
+        pose: PoseMsg,
+        /// The device's timestamp of the pose, ns since the Unix epoch (of the tracker's
+        /// clock as the server relays it; never the host's).
+        device_time_ns: u64,
+        /// Host time since it was received, ns.
+        age_ns: u64,
+    },
+    /// The newest pose is older than the stale limit (the marker is out of view, or the
+    /// server stopped sending it): no pose.
+    Stale {
+        /// The device's timestamp of the newest pose, ns since the Unix epoch.
+        device_time_ns: u64,
+        /// Host time since it was received, ns.
+        age_ns: u64,
+    },
+    /// The connection to the server is down: no pose.
+    Lost {
+        /// Why (the connect error, how the connection ended).
+        why: String,
+        /// For how long, ns.
+        down_for_ns: u64,
+    },
+    /// Connected, but no pose of this stream has arrived since pcrd started.
+    NeverSeen,
+}

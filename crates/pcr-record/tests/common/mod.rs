@@ -160,6 +160,7 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
             },
         });
     }
+    rec.record(&tracker_msg(stamp));
     let view = RobotView {
         stamp,
         ee_pose: pose,
@@ -183,6 +184,45 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
     };
     rec.record(&view.transforms());
     rec.record(&view.scene());
+}
+
+/// The tracker on tick `tick`: the base fresh, then stale; the tip never seen, then
+/// lost (every state of a stream appears in a recording of 50 ticks or more).
+fn tracker_msg(stamp: Stamp) -> TrackerMsg {
+    let device_time_ns = 1_766_000_000_250_000_000 + stamp.tick * 16_666_667;
+    let base = match stamp.tick % 50 < 25 {
+        true => TrackerStreamState::Fresh {
+            pose: PoseMsg {
+                position_m: [0.1, -0.05, 1.2],
+                orientation_xyzw: [0.0, 0.0, 0.149, 0.989],
+            },
+            device_time_ns,
+            age_ns: 3_000_000,
+        },
+        false => TrackerStreamState::Stale {
+            device_time_ns,
+            age_ns: 120_000_000,
+        },
+    };
+    let tip = match stamp.tick % 50 < 40 {
+        true => TrackerStreamState::NeverSeen,
+        false => TrackerStreamState::Lost {
+            why: "server closed the connection".into(),
+            down_for_ns: 40_000_000,
+        },
+    };
+    TrackerMsg {
+        stamp,
+        server: "127.0.0.1:18944".into(),
+        base: TrackerStream {
+            device: "BaseToTracker".into(),
+            state: base,
+        },
+        tip: TrackerStream {
+            device: "TipToTracker".into(),
+            state: tip,
+        },
+    }
 }
 
 /// Records `ticks` ticks to `path`, pausing `pause` after each so the writer
