@@ -5,7 +5,9 @@ it sends COUNT rounds of two TRANSFORMs, BaseToTracker (header version 1) and
 TipToTracker (header version 2 with metadata), with a STRING between them (a type the
 client must skip), then prints {"sent": {device: {"timestamp": s, "matrix": 4x4 mm}}}
 with the last values of each device. Then it sends nothing more and exits when a line
-arrives on stdin (the process exit closes the connection). Usage: pyigtl_server.py COUNT
+arrives on stdin (the process exit closes the connection). With PERIOD_S it waits that
+long after each round, as a tracker streaming at 1/PERIOD_S Hz (pcrd's test); without,
+it sends the rounds back to back. Usage: pyigtl_server.py COUNT [PERIOD_S]
 """
 
 import json
@@ -38,6 +40,7 @@ def matrix(axis, angle, translation_mm):
 
 def main():
     count = int(sys.argv[1])
+    period_s = float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
     server = pyigtl.OpenIGTLinkServer(port=0, local_server=True)
     print(json.dumps({"port": server.server_address[1]}), flush=True)
     deadline = time.time() + CONNECT_TIMEOUT_S
@@ -62,6 +65,7 @@ def main():
         server.send_message(message, wait=True)
         sent["BaseToTracker"] = {"timestamp": stamp, "matrix": base.tolist()}
         sent["TipToTracker"] = {"timestamp": stamp + 0.5, "matrix": tip.tolist()}
+        time.sleep(period_s)
     print(json.dumps({"sent": sent}), flush=True)
     sys.stdin.readline()
     os._exit(0)

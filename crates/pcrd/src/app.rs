@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use pcr_config::igtl::PosePublisherConfig;
 use pcr_config::session::relative_to;
 use pcr_config::{ConfigError, Session};
 use pcr_teleop::Teleop;
@@ -17,8 +18,10 @@ use crate::link::{Link, LinkOptions};
 use crate::outcome::SessionOutcome;
 use crate::record::{RecordOptions, TickRecorder};
 use crate::replay::{RecordedSource, Replay, TICK_HZ_KEY};
+use crate::slicer::SlicerPublisher;
 use crate::sources::{spacenav_socket, InputSpec, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
+use crate::tracker::Tracker;
 
 /// A failure with the exit code it maps to.
 #[derive(Debug, thiserror::Error)]
@@ -252,6 +255,7 @@ impl Daemon {
                 rods,
                 spare_rods: Rods::default(),
                 recording: None,
+                tracker: session.tracker.as_ref().map(Tracker::spawn),
             },
             emulator,
             printer,
@@ -305,6 +309,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     let recording = record.path.is_some() || record.live_view_port.is_some();
     let strain_limit = prepared.session.teleop.gate.strain_limit;
     let source = format!("{:?}", prepared.input);
+    let mut slicer = bind_publisher(prepared.session.pose_publisher.as_ref())?;
     let mut daemon = Daemon::start(&args.config, board, prepared).await?;
     let mut recorder = match recording {
         true => Some(TickRecorder::start(record, strain_limit, source).map_err(runtime)?),
@@ -317,18 +322,14 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     let mut stats = TickStats::new(daemon.tick.period);
     let mut outcome = SessionOutcome::default();
     let timed = daemon.tick.source.is_timed();
-    let reason = match recorder.as_mut() {
-        Some(recorder) => {
-            daemon
-                .run(&mut [&mut stats, &mut outcome, recorder], shutdown_signal())
-                .await
-        }
-        None => {
-            daemon
-                .run(&mut [&mut stats, &mut outcome], shutdown_signal())
-                .await
-        }
-    };
+    let mut observers: Vec<&mut dyn TickObserver> = vec![&mut stats, &mut outcome];
+    if let Some(recorder) = recorder.as_mut() {
+        observers.push(recorder);
+    }
+    if let Some(slicer) = slicer.as_mut() {
+        observers.push(slicer);
+    }
+    let reason = daemon.run(&mut observers, shutdown_signal()).await;
     let (jitter, compute, ik) = (stats.jitter(), stats.compute(), stats.ik());
     tracing::info!(
         ticks = compute.count,
@@ -345,6 +346,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         eprintln!("pcrd: {why}");
     }
     log_counters(&link, daemon.tick.source.stats());
+    log_igtl_counters(daemon.tick.tracker.as_ref(), slicer.as_ref());
     daemon.finish().await?;
     let mut code = outcome.exit_code(reason, timed);
     if let Some(recorder) = recorder {
@@ -395,6 +397,49 @@ fn log_counters(link: &crate::link::LinkSnapshot, input: crate::sources::InputSt
         losses = input.losses,
         "input counters"
     );
+}
+
+/// The pose publisher of `[pose_publisher]`, listening before anything else starts (a
+/// port it cannot have ends the session before the board is touched).
+fn bind_publisher(
+    config: Option<&PosePublisherConfig>,
+) -> Result<Option<SlicerPublisher>, AppError> {
+    config
+        .map(|config| {
+            SlicerPublisher::bind(config).map_err(|e| {
+                AppError::Runtime(format!(
+                    "pose_publisher: cannot listen on {}: {e}",
+                    config.bind
+                ))
+            })
+        })
+        .transpose()
+}
+
+/// The closing log lines of the tracker client's and the pose publisher's counters,
+/// for those that ran.
+fn log_igtl_counters(tracker: Option<&Tracker>, slicer: Option<&SlicerPublisher>) {
+    if let Some(tracker) = tracker {
+        let c = tracker.counts();
+        tracing::info!(
+            connections = c.connections,
+            accepted = c.decoded.accepted,
+            dropped = c.decoded.dropped(),
+            ignored = c.ignored,
+            statuses = c.statuses,
+            "tracker counters"
+        );
+    }
+    if let Some(slicer) = slicer {
+        let s = slicer.stats();
+        tracing::info!(
+            published = s.published,
+            clients_accepted = s.accepted,
+            clients_dropped_slow = s.dropped_slow,
+            clients_disconnected = s.disconnected,
+            "pose publisher counters"
+        );
+    }
 }
 
 fn record_options(args: &Args, session: &Session) -> RecordOptions {

@@ -15,6 +15,7 @@ use crate::ik::{IkThread, Rods, TimedResult};
 use crate::link::{Link, LinkSnapshot};
 use crate::sources::Source;
 use crate::status::StatusLine;
+use crate::tracker::{Tracker, TrackerReading};
 
 /// Fraction of the tick period the IK thread has to answer a step.
 pub const IK_DEADLINE_FRACTION: f64 = 0.6;
@@ -58,6 +59,9 @@ pub struct TickReport {
     pub lateness: Duration,
     /// Tick start to setpoints handed to the link writer.
     pub compute: Duration,
+    /// The optical tracker's streams, read after the setpoints went out (a measurement,
+    /// no input of the tick), when a tracker is configured.
+    pub tracker: Option<TrackerReading>,
 }
 
 /// Something that sees every tick; must not block (queue and drop instead).
@@ -102,6 +106,8 @@ pub struct TickLoop {
     pub spare_rods: Rods,
     /// The recorder's file failure, shown on the status line (none when not recording).
     pub recording: Option<pcr_record::FailureProbe>,
+    /// The optical tracker, when `[tracker]` is enabled.
+    pub tracker: Option<Tracker>,
 }
 
 impl std::fmt::Debug for TickLoop {
@@ -197,6 +203,7 @@ impl TickLoop {
                 rods: std::mem::take(&mut self.rods),
                 lateness: started.saturating_duration_since(scheduled),
                 compute,
+                tracker: self.tracker.as_mut().map(Tracker::read),
             };
             let mut status = StatusLine::of(&report);
             status.recording_failed = self.recording.as_ref().and_then(|r| r.failure());

@@ -10,7 +10,10 @@
 //!        │ pcr_teleop::Teleop::complete (the gate) ──► link::Link (serial threads:
 //!        │                               READY, CONFIG, SETPOINTS, TELEMETRY, loss)
 //!        └► status line (watch channel), tracing (non-blocking writer), observers
-//!           (record::TickRecorder: MCAP + Foxglove live view through pcr-record)
+//!           (record::TickRecorder: MCAP + Foxglove live view through pcr-record;
+//!           slicer::SlicerPublisher: the end-effector pose over OpenIGTLink)
+//!  tracker::Tracker (pcr-igtl client of a PLUS server), read each tick: recorded and
+//!        shown, never an input of the control
 //! ```
 //!
 //! `app` wires them from a configuration file (`pcr_config::load_session`).
@@ -24,5 +27,7 @@ pub mod link;
 pub mod outcome;
 pub mod record;
 pub mod replay;
+pub mod slicer;
 pub mod sources;
 pub mod status;
+pub mod tracker;

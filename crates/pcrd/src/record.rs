@@ -7,11 +7,13 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use nalgebra::Isometry3;
+use pcr_igtl::StreamState;
 use pcr_record::messages::{
     AcceptedSolution, ActuatorRef, CommandMsg, DecodeDrops, Fault, FaultAction, FaultMsg,
     GateDecision, GateMsg, IkMsg, IkSolution, InputEvent, InputMsg, InputStatsMsg, JawCommandMsg,
     JawLimitKind, LinkState, LinkStatsMsg, MotionCommand, PoseMsg, Rejection as RecRejection,
-    SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg, TelemetryMsg,
+    SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
+    TrackerStream, TrackerStreamState,
 };
 use pcr_record::scene::{RobotView, Rod, SceneStyle};
 use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
@@ -27,6 +29,7 @@ use crate::daemon::{TickObserver, TickReport};
 use crate::ik::Rods;
 use crate::link::LinkSnapshot;
 use crate::sources::RawInput;
+use crate::tracker::{StreamReading, TrackerReading};
 
 /// Where to record.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -186,6 +189,9 @@ impl TickObserver for TickRecorder {
         };
         rec.record(&view.transforms());
         rec.record(&view.scene());
+        if let Some(tracker) = &report.tracker {
+            rec.record(&tracker_msg(stamp, tracker));
+        }
         self.record_stats(stamp, report);
         self.check_failure();
     }
@@ -252,6 +258,44 @@ fn link_stats(stamp: Stamp, link: &LinkSnapshot) -> LinkStatsMsg {
         fault_acks_sent: c.fault_acks_sent,
         outgoing_dropped: c.outgoing_dropped + link.queue_dropped,
         write_failures: c.write_failures,
+    }
+}
+
+fn tracker_msg(stamp: Stamp, tracker: &TrackerReading) -> TrackerMsg {
+    TrackerMsg {
+        stamp,
+        server: tracker.server.to_string(),
+        base: tracker_stream(&tracker.base),
+        tip: tracker_stream(&tracker.tip),
+    }
+}
+
+/// A stream's state; a stream the client was not configured for cannot occur (the
+/// daemon asks only for the two it configured) and would read as never seen.
+fn tracker_stream(stream: &StreamReading) -> TrackerStream {
+    let state = match &stream.state {
+        StreamState::Fresh {
+            pose,
+            device_time,
+            age,
+        } => TrackerStreamState::Fresh {
+            pose: pose_msg(pose),
+            device_time_ns: nanos(device_time.to_duration()),
+            age_ns: nanos(*age),
+        },
+        StreamState::Stale { device_time, age } => TrackerStreamState::Stale {
+            device_time_ns: nanos(device_time.to_duration()),
+            age_ns: nanos(*age),
+        },
+        StreamState::Lost { why, down_for } => TrackerStreamState::Lost {
+            why: why.clone(),
+            down_for_ns: nanos(*down_for),
+        },
+        StreamState::NeverSeen | StreamState::NotConfigured => TrackerStreamState::NeverSeen,
+    };
+    TrackerStream {
+        device: stream.device.to_string(),
+        state,
     }
 }
 

@@ -35,6 +35,9 @@ pub struct StatusLine {
     pub trouble: String,
     /// Why the recording's file failed (`file: cause`), once it has.
     pub recording_failed: Option<String>,
+    /// The tracker's streams that have no pose, in words (`TRACKER TipToTracker stale
+    /// 0.3 s`), while any has none.
+    pub tracker: Option<String>,
 }
 
 impl StatusLine {
@@ -73,6 +76,7 @@ impl StatusLine {
                 &report.input_stats,
             ),
             recording_failed: None,
+            tracker: report.tracker.as_ref().and_then(|t| t.trouble()),
         }
     }
 
@@ -88,6 +92,9 @@ impl StatusLine {
         };
         if let Some(why) = &self.recording_failed {
             trouble.push_str(&format!(" | RECORDING FAILED {why}"));
+        }
+        if let Some(tracker) = &self.tracker {
+            trouble.push_str(&format!(" | {tracker}"));
         }
         format!(
             "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}{trouble}",
@@ -196,5 +203,12 @@ mod tests {
         assert!(StatusLine::default()
             .render(25.0, 0.025)
             .ends_with("fault -"));
+        let tracker = StatusLine {
+            tracker: Some("TRACKER TipToTracker stale 0.3 s".into()),
+            ..StatusLine::default()
+        };
+        assert!(tracker
+            .render(25.0, 0.025)
+            .ends_with("fault - | TRACKER TipToTracker stale 0.3 s"));
     }
 }
