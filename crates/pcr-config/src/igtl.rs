@@ -2,8 +2,9 @@
 //! server (a measurement, never a control input), and `[pose_publisher]`, the
 //! OpenIGTLink server that sends the end-effector pose to 3D Slicer (docs/tracker.md).
 //!
-//! Both are optional and off unless `enabled = true`. Addresses are IP literals on
-//! loopback or a private lab network ([`lab_address`]): a hostname would be resolved by
+//! Both are optional; a section that is written says whether it runs (`enabled`,
+//! required), and its other keys are checked either way. Addresses are IP literals on
+//! loopback or a private lab network (`lab_address`): a hostname would be resolved by
 //! the OS at start-up (a slow or failing DNS), and a public address would put the
 //! tracker's stream or the robot's pose on a network the lab does not control.
 
