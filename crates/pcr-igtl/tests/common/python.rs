@@ -1,9 +1,10 @@
 //! Whether the Python packages a test drives are installed: a test without them is
-//! skipped locally and fails when `CI=true`. Shared with pcrd's OpenIGTLink test
-//! (`crates/pcrd/tests/openigtlink.rs` includes this file by path).
+//! skipped locally and fails when `CI=true`. Shared by path with pcrd's OpenIGTLink
+//! test (`crates/pcrd/tests/openigtlink.rs`) and pcr-record's Python reader test
+//! (`crates/pcr-record/tests/python_reader.rs`).
 
 /// Whether `python3` runs `import {modules}`; explains why not.
-fn python_ready(modules: &str) -> Result<(), String> {
+pub fn python_ready(modules: &str) -> Result<(), String> {
     let probe = std::process::Command::new("python3")
         .args(["-c", &format!("import {modules}")])
         .output()
