@@ -80,20 +80,26 @@ impl EulerPose {
         }
     }
 
-    /// As the 6 parameters the optimiser moves: mm and degrees, so that a step of one
-    /// means about as much in each.
-    fn to_params(self) -> Vec<f64> {
-        let p = self.position_m.map(|v| v * 1e3);
-        let e = self.euler_xyz_rad.map(f64::to_degrees);
-        vec![p[0], p[1], p[2], e[0], e[1], e[2]]
-    }
+}
 
-    fn from_params(p: &[f64]) -> Self {
+/// The optimiser's 6 parameters around a centre pose: a position change in mm and a
+/// rotation vector in degrees applied in the centre's frame (`R = R0 exp(delta)`), so that
+/// a step of one means about as much in each, and the search never meets the Euler angles'
+/// singularity (`theta_y` = 90 deg, where the seed's `3T4` nearly is).
+#[derive(Debug, Clone, Copy)]
+struct Chart {
+    centre: Isometry3<f64>,
+}
+
+impl Chart {
+    fn pose(&self, p: &[f64]) -> Isometry3<f64> {
         let at = |i: usize| p.get(i).copied().unwrap_or(f64::NAN);
-        Self {
-            position_m: [at(0) * 1e-3, at(1) * 1e-3, at(2) * 1e-3],
-            euler_xyz_rad: [at(3).to_radians(), at(4).to_radians(), at(5).to_radians()],
-        }
+        let dp = Vector3::new(at(0), at(1), at(2)) * 1e-3;
+        let dr = Vector3::new(at(3), at(4), at(5)).map(f64::to_radians);
+        Isometry3::from_parts(
+            Translation3::from(self.centre.translation.vector + dp),
+            self.centre.rotation * UnitQuaternion::from_scaled_axis(dr),
+        )
     }
 }
 
@@ -232,39 +238,44 @@ impl TipMarkerSet {
 
     /// One Nelder-Mead run from `start`: the result, its cost and the iterations.
     fn nelder_mead(&self, start: &EulerPose) -> Result<(EulerPose, f64, u64), CalibrationError> {
-        let x0 = start.to_params();
+        let chart = Chart {
+            centre: start.isometry(),
+        };
         let steps = [2.0, 2.0, 2.0, 5.0, 5.0, 5.0];
-        let mut simplex = vec![x0.clone()];
+        let mut simplex = vec![vec![0.0; 6]];
         for (i, step) in steps.iter().enumerate() {
-            let mut vertex = x0.clone();
-            vertex[i] += step;
+            let mut vertex = vec![0.0; 6];
+            vertex[i] = *step;
             simplex.push(vertex);
         }
         let solver = NelderMead::new(simplex)
-            .with_sd_tolerance(1e-14)
+            .with_sd_tolerance(1e-16)
             .map_err(|e| CalibrationError::Optimiser(e.to_string()))?;
-        let result = Executor::new(Objective(self), solver)
+        let result = Executor::new(Objective { set: self, chart }, solver)
             .configure(|state| state.max_iters(20_000))
             .run()
             .map_err(|e| CalibrationError::Optimiser(e.to_string()))?;
         let state = result.state();
         let best = state
             .get_best_param()
-            .map(|p| EulerPose::from_params(p))
+            .map(|p| EulerPose::of(&chart.pose(p)))
             .unwrap_or(*start);
         Ok((best, state.get_best_cost(), state.get_iter()))
     }
 }
 
-/// The objective as argmin takes it, in the optimiser's parameters.
-struct Objective<'a>(&'a TipMarkerSet);
+/// The objective as argmin takes it, in the optimiser's parameters around a centre.
+struct Objective<'a> {
+    set: &'a TipMarkerSet,
+    chart: Chart,
+}
 
 impl CostFunction for Objective<'_> {
     type Param = Vec<f64>;
     type Output = f64;
 
     fn cost(&self, p: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(self.0.cost(&EulerPose::from_params(p).isometry()))
+        Ok(self.set.cost(&self.chart.pose(p)))
     }
 }
 

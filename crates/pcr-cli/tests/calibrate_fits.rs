@@ -127,16 +127,22 @@ fn columns(p: &Isometry3<f64>) -> String {
     format!("{},{},{},{},{},{}", t.x, t.y, t.z, r.x, r.y, r.z)
 }
 
-#[test]
-fn tracked_poses_give_the_tip_markers_transform_of_table_3_5() {
-    let truth = EulerPose {
+/// The seed's calibrated `3T4` (Table 3.5).
+fn table_3_5() -> EulerPose {
+    EulerPose {
         position_m: [-22.51e-3, -1.86e-3, 6.63e-3],
         euler_xyz_rad: [
             7.5f64.to_radians(),
             87.95f64.to_radians(),
             84.46f64.to_radians(),
         ],
-    };
+    }
+}
+
+/// A poses file of eight exact poses with `3T4` = Table 3.5's and `1T2` = (0, -30, 0) mm,
+/// 90 deg about z.
+fn poses_file(test: &str) -> String {
+    let truth = table_3_5();
     let base_in_robot = pose([0.0, -30.0, 0.0], [0.0, 0.0, 90.0]);
     let base = pose([100.0, 20.0, 500.0], [0.0, 180.0, 0.0]);
     let mut csv = String::from("label,predicted_x_mm,predicted_y_mm,predicted_z_mm,predicted_rx_deg,predicted_ry_deg,predicted_rz_deg,base_x_mm,base_y_mm,base_z_mm,base_rx_deg,base_ry_deg,base_rz_deg,tip_x_mm,tip_y_mm,tip_z_mm,tip_rx_deg,tip_ry_deg,tip_rz_deg\n");
@@ -161,7 +167,13 @@ fn tracked_poses_give_the_tip_markers_transform_of_table_3_5() {
             columns(&tip)
         );
     }
-    let poses = write("tip-marker", "poses.csv", &csv);
+    write(test, "poses.csv", &csv)
+}
+
+#[test]
+fn tracked_poses_give_the_tip_markers_transform_of_table_3_5() {
+    let truth = table_3_5();
+    let poses = poses_file("tip-marker");
     let out = common::pcr(&[
         "calibrate",
         "tip-marker",
@@ -239,4 +251,50 @@ fn bad_pose_files_and_transforms_exit_2() {
         ]);
         assert_eq!(out.status.code(), Some(2), "{transform}");
     }
+}
+
+#[test]
+fn the_config_gives_the_start_and_write_puts_the_calibrated_transform_there() {
+    let config = config_copy(
+        "tip-marker-config",
+        "gripper-pcr.toml",
+        (
+            "base_in_robot = { position_mm = [0.0, 0.0, 0.0], euler_xyz_deg = [0.0, 0.0, 0.0] }",
+            "base_in_robot = { position_mm = [0.0, -30.0, 0.0], euler_xyz_deg = [0.0, 0.0, 90.0] }",
+        ),
+    );
+    for file in ["gamepad-xbox-analog.toml"] {
+        let dir = std::path::Path::new(&config).parent().unwrap().to_owned();
+        std::fs::copy(common::repo().join("config").join(file), dir.join(file)).unwrap();
+    }
+    let poses = poses_file("tip-marker-config");
+    let before = std::fs::read_to_string(&config).unwrap();
+    let out = common::pcr(&[
+        "calibrate",
+        "tip-marker",
+        "--poses",
+        &poses,
+        "--config",
+        &config,
+        "--write",
+        "--json",
+    ]);
+    common::assert_success(&out);
+    let after = std::fs::read_to_string(&config).unwrap();
+    let changed: Vec<_> = before
+        .lines()
+        .zip(after.lines())
+        .filter(|(a, b)| a != b)
+        .collect();
+    assert_eq!(
+        changed,
+        [(
+            "ee_in_tip = { position_mm = [-22.0, 0.0, 8.0], euler_xyz_deg = [0.0, 90.0, 90.0] }",
+            "ee_in_tip = { position_mm = [-22.51, -1.86, 6.63], euler_xyz_deg = [7.5, 87.95, 84.46] }"
+        )]
+    );
+    // Without a config or the flags, the start is missing.
+    let out = common::pcr(&["calibrate", "tip-marker", "--poses", &poses]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("[robot.markers]"));
 }

@@ -18,6 +18,7 @@ mod cross;
 pub mod error;
 pub mod frames;
 pub mod igtl;
+pub mod markers;
 pub mod robot;
 pub mod session;
 pub mod source;
@@ -49,6 +50,8 @@ pub struct Robot {
     pub description: String,
     /// Model parameters, validated.
     pub params: RobotParams,
+    /// Where a tracker's markers sit on it (`[robot.markers]`), when given.
+    pub markers: Option<markers::Markers>,
 }
 
 /// The file as written, before conversion.
@@ -129,6 +132,10 @@ fn parse_with(path: &Path, text: &str, overrides: &Overrides) -> Result<Config, 
     }
     let located = |e| error::locate(path, text, e);
     let params = file.robot.to_params().map_err(located)?;
+    let markers = match &file.robot.markers {
+        Some(section) => Some(section.to_markers().map_err(located)?),
+        None => None,
+    };
     let session = session::SessionSections {
         teleop: file.teleop,
         input: file.input,
@@ -146,6 +153,7 @@ fn parse_with(path: &Path, text: &str, overrides: &Overrides) -> Result<Config, 
             name: file.robot.name,
             description: file.robot.description,
             params,
+            markers,
         },
         session,
     })

@@ -34,6 +34,8 @@ pub struct RobotSection {
     pub actuation: ActuationSection,
     /// `[robot.self_weight]`; absent means no distributed load.
     pub self_weight: Option<SelfWeightSection>,
+    /// `[robot.markers]`: a tracker's markers on the robot; absent without a tracker.
+    pub markers: Option<crate::markers::MarkersSection>,
 }
 
 /// `[robot.rod]`: material and cross-section of the legs. Give exactly one of

@@ -20,7 +20,7 @@ use pcr_analysis::tip_marker::{
 };
 use serde::{Deserialize, Serialize};
 
-use super::read_rows;
+use super::{read_rows, round_to};
 use crate::{print_report, CliError, Outcome};
 
 /// Arguments of `pcr calibrate tip-marker`.
@@ -29,21 +29,77 @@ pub struct TipMarkerArgs {
     /// CSV of tracked poses (`predicted_*`, `base_*`, `tip_*` columns; see the docs).
     #[arg(long)]
     poses: PathBuf,
+    /// The robot (or session) file whose `[robot.markers]` give `1T2`, the start `3T4` and
+    /// `S`, and where `--write` puts the calibrated `3T4`.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// `1T2`, the base marker in the robot's frame: x,y,z mm, theta_x,theta_y,theta_z deg
-    /// (XYZ Euler; measured with a stylus on the base plate, seed Sec. 3.8.4).
+    /// (XYZ Euler; measured with a stylus on the base plate, seed Sec. 3.8.4); instead of
+    /// the config's.
     #[arg(long, value_parser = parse_euler, allow_hyphen_values = true)]
-    base_marker_in_robot: EulerPose,
-    /// The drawings' `3T4` to start from: x,y,z mm, theta_x,theta_y,theta_z deg (the seed's
-    /// gripper: -22,0,8,0,90,90).
+    base_marker_in_robot: Option<EulerPose>,
+    /// The `3T4` to start from: x,y,z mm, theta_x,theta_y,theta_z deg (the seed's gripper
+    /// drawing: -22,0,8,0,90,90); instead of the config's.
     #[arg(long, value_parser = parse_euler, allow_hyphen_values = true)]
-    initial: EulerPose,
-    /// `S`, the length that scales the rotation error against the position error, mm (the
-    /// seed's 8.25: the end-effector origin to the jaws' axis).
-    #[arg(long, default_value_t = SEED_CHARACTERISTIC_LENGTH_M * 1e3)]
-    characteristic_length_mm: f64,
+    initial: Option<EulerPose>,
+    /// `S`, the length that scales the rotation error against the position error, mm;
+    /// instead of the config's (the seed's 8.25 without one).
+    #[arg(long)]
+    characteristic_length_mm: Option<f64>,
+    /// Write the calibrated `3T4` into the config's `[robot.markers] ee_in_tip` (comments
+    /// and layout kept; the new file is validated before it replaces the old one).
+    #[arg(long, requires = "config")]
+    write: bool,
     /// Print one JSON object instead of words.
     #[arg(long)]
     json: bool,
+}
+
+/// What the calibration starts from, each from a flag or the config.
+struct Start {
+    base_in_robot: EulerPose,
+    initial: EulerPose,
+    characteristic_length_m: f64,
+}
+
+impl TipMarkerArgs {
+    /// The flags, filled in from `[robot.markers]` of `--config`; a value in neither is bad
+    /// usage naming both places.
+    fn start(&self) -> Result<Start, CliError> {
+        let markers = match &self.config {
+            Some(path) => pcr_config::load(path)?.robot.markers,
+            None => None,
+        };
+        let from_config = |t: &pcr_config::markers::MarkerTransform| EulerPose {
+            position_m: t.position_m,
+            euler_xyz_rad: t.euler_xyz_rad,
+        };
+        let missing = |flag: &str| {
+            CliError::Usage(format!(
+                "give {flag}, or --config with a [robot.markers] section"
+            ))
+        };
+        let s_mm = self.characteristic_length_mm;
+        if let Some(s) = s_mm.filter(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(CliError::Usage(format!(
+                "--characteristic-length-mm {s} is not a length above 0 mm"
+            )));
+        }
+        Ok(Start {
+            base_in_robot: self
+                .base_marker_in_robot
+                .or(markers.map(|m| from_config(&m.base_in_robot)))
+                .ok_or_else(|| missing("--base-marker-in-robot"))?,
+            initial: self
+                .initial
+                .or(markers.map(|m| from_config(&m.ee_in_tip)))
+                .ok_or_else(|| missing("--initial"))?,
+            characteristic_length_m: s_mm
+                .map(|s| s * 1e-3)
+                .or(markers.map(|m| m.characteristic_length_m))
+                .unwrap_or(SEED_CHARACTERISTIC_LENGTH_M),
+        })
+    }
 }
 
 /// One row of the poses file.
@@ -83,6 +139,8 @@ struct TipMarkerReport {
     after: PoseErrorStats,
     /// Each pose's error with the calibrated `3T4`, in the file's order.
     poses: Vec<PoseReport>,
+    /// The config was rewritten.
+    written: bool,
 }
 
 /// One pose's error after calibration.
@@ -98,21 +156,16 @@ struct PoseReport {
 
 /// Runs `pcr calibrate tip-marker`.
 pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
-    let s = args.characteristic_length_mm;
-    if !(s.is_finite() && s >= 0.0) {
-        return Err(CliError::Usage(format!(
-            "--characteristic-length-mm {s} is not a length >= 0 mm"
-        )));
-    }
+    let start = args.start()?;
     let set = TipMarkerSet {
-        base_marker_in_robot: args.base_marker_in_robot.isometry(),
-        characteristic_length_m: s * 1e-3,
+        base_marker_in_robot: start.base_in_robot.isometry(),
+        characteristic_length_m: start.characteristic_length_m,
         samples: Vec::new(),
     };
     let (labels, samples) = read_poses(&args.poses)?;
     let set = TipMarkerSet { samples, ..set };
     let calibration = set
-        .calibrate(&args.initial)
+        .calibrate(&start.initial)
         .map_err(|e| CliError::Usage(format!("{}: {e}", args.poses.display())))?;
     let stats =
         |pose: &EulerPose| PoseErrorStats::of(&set.errors(&pose.isometry()), SEED_NOMINAL_LENGTH_M);
@@ -125,12 +178,17 @@ pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
             rotation_rad: e.rotation_rad,
         })
         .collect();
-    let report = TipMarkerReport {
+    let mut report = TipMarkerReport {
         before: stats(&calibration.initial),
         after: stats(&calibration.calibrated),
         calibration,
         poses,
+        written: false,
     };
+    if let (true, Some(path)) = (args.write, &args.config) {
+        write_back(path, &calibration.calibrated)?;
+        report.written = true;
+    }
     print_report(args.json, &report, print_words)?;
     Ok(Outcome::Success)
 }
@@ -187,7 +245,37 @@ fn print_words(out: &mut impl Write, r: &TipMarkerReport) -> std::io::Result<()>
             p.rotation_rad.to_degrees()
         )?;
     }
+    if r.written {
+        writeln!(out, "wrote [robot.markers] ee_in_tip")?;
+    }
     Ok(())
+}
+
+/// Sets `[robot.markers] ee_in_tip` to `calibrated` (mm and degrees to 3 decimals),
+/// keeping every other byte of the file.
+fn write_back(path: &Path, calibrated: &EulerPose) -> Result<(), CliError> {
+    crate::config_edit::rewrite(path, |document, name| {
+        let markers = document
+            .get_mut("robot")
+            .and_then(|r| r.get_mut("markers"))
+            .and_then(toml_edit::Item::as_table_mut)
+            .ok_or_else(|| CliError::Usage(format!("{name}: no [robot.markers] section")))?;
+        let array = |values: [f64; 3]| -> toml_edit::Value {
+            toml_edit::Value::Array(values.iter().map(|v| round_to(*v, 3)).collect())
+        };
+        let mut transform = toml_edit::InlineTable::new();
+        transform.insert("position_mm", array(calibrated.position_m.map(|v| v * 1e3)));
+        transform.insert(
+            "euler_xyz_deg",
+            array(calibrated.euler_xyz_rad.map(f64::to_degrees)),
+        );
+        crate::config_edit::set_value(
+            markers,
+            "ee_in_tip",
+            toml_edit::Value::InlineTable(transform),
+        );
+        Ok(())
+    })
 }
 
 /// `x,y,z,theta_x,theta_y,theta_z` in mm and degrees.
