@@ -79,7 +79,6 @@ impl EulerPose {
             euler_xyz_rad: [a, b, c],
         }
     }
-
 }
 
 /// The optimiser's 6 parameters around a centre pose: a position change in mm and a
