@@ -18,6 +18,11 @@
 //! * [`emulate`]: the shipped plant with the jaws wired as a pcr-teleop
 //!   `[teleop.gripper]` says ([`emulate::plant_for`]), and that board started
 //!   behind a pty ([`emulate::start`]): what `pcrd --emulate` and `pcr emulate` run.
+//! * [`EmulatedTracker`]: the emulated optical tracker, sans-IO: a true robot perturbed
+//!   from the model ([`pcr_config::TrackerTruth`]) solved for the plant's legs, and the
+//!   base and tip marker poses with the MicronTracker's noise; [`TrackerServer`] streams
+//!   them over OpenIGTLink like PLUS, reading the plant of a running [`Emulator`] through
+//!   its [`PlantProbe`] on a thread of its own (docs/tracker.md).
 //! * [`LoadCells`]: hook mapping actuator positions to load-cell forces; forces
 //!   reach TELEMETRY and load the plant. [`KinetostaticLoadCells`] computes
 //!   them with the kinetostatics model for an applied tip wrench.
@@ -37,6 +42,8 @@ mod plant;
 mod pty;
 mod run;
 mod simavr;
+mod tracker;
+mod tracker_server;
 mod uart;
 
 pub use board::{
@@ -49,5 +56,15 @@ pub use plant::{
     ActuatorModel, ActuatorWiring, JawConfig, Plant, PlantConfig, PlantError, PlantParams,
     MAX_ACTUATORS, MAX_JAWS, SHIPPED_PLANT_TOML,
 };
-pub use run::{run, Command, Emulator, EmulatorOptions, Pacing, RunError, RunReport};
+pub use run::{
+    run, Command, Emulator, EmulatorOptions, Pacing, PlantProbe, PlantSample, RunError, RunReport,
+};
 pub use simavr::{SimavrBoard, SimavrError, SimavrOptions, ELF_IN_FIRMWARE, HOST_IN_FIRMWARE};
+pub use tracker::{
+    marker_poses, true_params, EmulatedTracker, MarkerNoise, MarkerPoses, SolveCounts,
+    TrackerError, TrueRobot, MAX_RATE_HZ,
+};
+pub use tracker_server::{
+    PlantSource, TrackerCounts, TrackerServer, TrackerStreams, DEFAULT_BASE_DEVICE,
+    DEFAULT_RATE_HZ, DEFAULT_TIP_DEVICE,
+};

@@ -20,6 +20,13 @@ use rand_xorshift::XorShiftRng;
 
 use crate::board::LoadCells;
 
+/// A standard normal draw from `rng` (Box-Muller): the noise of every emulated sensor.
+pub(crate) fn standard_normal(rng: &mut XorShiftRng) -> f64 {
+    let u: f64 = 1.0 - rng.random::<f64>(); // (0, 1]: ln is finite
+    let v: f64 = rng.random();
+    (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+}
+
 /// Load cells on the first `n` actuators (the legs) of a robot, in leg order.
 #[derive(Debug)]
 pub struct KinetostaticLoadCells {
@@ -164,11 +171,9 @@ impl<C: LoadCells> ImperfectLoadCells<C> {
         &mut self.cells
     }
 
-    /// A standard normal draw (Box-Muller).
+    /// A standard normal draw.
     fn gaussian(&mut self) -> f64 {
-        let u: f64 = 1.0 - self.rng.random::<f64>(); // (0, 1]: ln is finite
-        let v: f64 = self.rng.random();
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        standard_normal(&mut self.rng)
     }
 
     /// Draws the per-cell drift rates the first time `n` cells are read.

@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
@@ -80,9 +81,44 @@ pub struct RunReport {
     pub to_host: LineStats,
 }
 
+/// The plant's true actuator positions at one moment of board time.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlantSample {
+    /// Board time, s (the emulator's clock: wall time since start when paced to it).
+    pub time_s: f64,
+    /// Every actuator's rod position from its retracted end, m, in board order.
+    pub positions_m: Vec<f64>,
+}
+
+/// Reads the running emulator's plant from another thread: the positions as the board
+/// thread last stepped them (every I/O period, 0.5 ms). What an instrument beside the
+/// board (the emulated tracker) measures, without ever running in the board's step.
+#[derive(Clone, Debug, Default)]
+pub struct PlantProbe(Arc<Mutex<PlantSample>>);
+
+impl PlantProbe {
+    /// The newest sample (time 0 and no positions before the board's first step).
+    pub fn sample(&self) -> PlantSample {
+        self.0
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
+    /// Keeps the board's present time and plant positions.
+    fn store(&self, board: &EmulatedBoard) {
+        let sample = PlantSample {
+            time_s: board.time_s(),
+            positions_m: board.plant().positions_m(),
+        };
+        *self.0.lock().unwrap_or_else(PoisonError::into_inner) = sample;
+    }
+}
+
 /// A running emulator thread.
 pub struct Emulator {
     link: PathBuf,
+    probe: PlantProbe,
     commands: Sender<Message>,
     thread: JoinHandle<Result<RunReport, RunError>>,
 }
@@ -102,12 +138,15 @@ impl Emulator {
         let pty = Pty::open(options.link.as_deref())?;
         let link = pty.link_path().to_path_buf();
         let (commands, inbox) = mpsc::channel();
-        let session = Session::new(board, pty, options.link.clone(), options.pacing);
+        let probe = PlantProbe::default();
+        probe.store(&board);
+        let session = Session::new(board, pty, options, probe.clone());
         let thread = thread::Builder::new()
             .name("pcr-board".into())
             .spawn(move || session.run(&inbox))?;
         Ok(Self {
             link,
+            probe,
             commands,
             thread,
         })
@@ -116,6 +155,11 @@ impl Emulator {
     /// The path a client opens (the symlink if one was asked for, else the pty).
     pub fn link_path(&self) -> &Path {
         &self.link
+    }
+
+    /// A reader of the plant's true positions, for instruments on their own threads.
+    pub fn plant_probe(&self) -> PlantProbe {
+        self.probe.clone()
     }
 
     /// Hand the running board a command (ignored if it has stopped).
@@ -166,18 +210,20 @@ struct Session {
     connected: bool,
     replug_at: Option<Instant>,
     report: RunReport,
+    probe: PlantProbe,
 }
 
 impl Session {
-    fn new(board: EmulatedBoard, pty: Pty, link: Option<PathBuf>, pacing: Pacing) -> Self {
+    fn new(board: EmulatedBoard, pty: Pty, options: &EmulatorOptions, probe: PlantProbe) -> Self {
         Self {
             board,
             pty: Some(pty),
-            link,
-            pacing,
+            link: options.link.clone(),
+            pacing: options.pacing,
             connected: false,
             replug_at: None,
             report: RunReport::default(),
+            probe,
         }
     }
 
@@ -208,6 +254,7 @@ impl Session {
             };
             let before = self.board.time_s();
             self.board.run_until(target)?;
+            self.probe.store(&self.board);
             self.report.steps +=
                 ((self.board.time_s() - before) / self.board.step_s()).round() as u64;
             self.exchange_output()?;

@@ -1,20 +1,26 @@
 //! `pcr emulate`: the emulated actuator board on a pseudo-terminal, for `pcrd`, the test
 //! clients and anyone without the hardware. The firmware's own C++ logic runs natively
 //! against simulated L12 actuators (or, with `--simavr`, the real Mega ELF runs in
-//! simavr); the first line of stdout is `link: <pty path>`. It runs until SIGTERM,
+//! simavr); the first line of stdout is `link: <pty path>`, with `--tracker` the second
+//! `tracker: <address>` (the emulated tracker, docs/tracker.md). It runs until SIGTERM,
 //! SIGINT or SIGHUP, then stops the board (and the simavr host), removes its `--link`
 //! and exits 0 with one closing line on stderr; a board that stops by itself exits 1.
 
 use std::io::Write;
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use nalgebra::Vector6;
 use pcr_board::{
-    BoardOptions, Emulator, EmulatorOptions, FaultOptions, ImperfectLoadCells,
+    BoardOptions, EmulatedTracker, Emulator, EmulatorOptions, FaultOptions, ImperfectLoadCells,
     KinetostaticLoadCells, LineFaults, LoadCells, Pacing, PlantConfig, RunReport, SensorErrors,
-    SimavrBoard, SimavrOptions, SlowActuator,
+    SimavrBoard, SimavrOptions, SlowActuator, TrackerCounts, TrackerServer, TrackerStreams,
+    TrueRobot, DEFAULT_BASE_DEVICE, DEFAULT_RATE_HZ, DEFAULT_TIP_DEVICE,
 };
+use pcr_config::tracker::{SHIPPED_TRACKER_TRUTH, SHIPPED_TRACKER_TRUTH_NAME};
+use pcr_config::TrackerTruth;
+use pcr_igtl::DeviceName;
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
@@ -96,6 +102,34 @@ pub struct EmulateArgs {
     /// Board time (s) from which no telemetry is sent.
     #[arg(long, conflicts_with = "simavr")]
     pub mute_telemetry_at_s: Option<f64>,
+    /// Run the emulated tracker: an OpenIGTLink server on this loopback address (port 0
+    /// picks a free one; stdout's second line is `tracker: ADDR`) streaming the base and
+    /// tip marker poses of a true robot perturbed from the model (docs/tracker.md). Not
+    /// with `--simavr`: the plant's positions are then in the simavr host process.
+    #[arg(long, value_name = "ADDR", conflicts_with = "simavr")]
+    pub tracker: Option<SocketAddr>,
+    /// With `--tracker`: the truth file (perturbations, markers, noise); default the
+    /// shipped `config/tracker-truth.toml`.
+    #[arg(long, value_name = "FILE", requires = "tracker")]
+    pub tracker_truth: Option<PathBuf>,
+    /// With `--tracker`: measurements per second.
+    #[arg(long, default_value_t = DEFAULT_RATE_HZ, requires = "tracker")]
+    pub tracker_rate_hz: f64,
+    /// With `--tracker`: device name of the base marker's stream.
+    #[arg(long, default_value = DEFAULT_BASE_DEVICE, value_parser = parse_device, requires = "tracker")]
+    pub tracker_base_device: DeviceName,
+    /// With `--tracker`: device name of the tip marker's stream.
+    #[arg(long, default_value = DEFAULT_TIP_DEVICE, value_parser = parse_device, requires = "tracker")]
+    pub tracker_tip_device: DeviceName,
+    /// With `--tracker`: board time (s) from which both markers are out of view (nothing
+    /// is streamed, the connection stays: clients see the streams go stale).
+    #[arg(long, value_name = "S", requires = "tracker")]
+    pub tracker_occlude_at_s: Option<f64>,
+}
+
+/// An OpenIGTLink device name: at most 20 printable ASCII characters.
+fn parse_device(text: &str) -> Result<DeviceName, String> {
+    DeviceName::new(text).map_err(|e| e.to_string())
 }
 
 /// A probability: a finite number in 0..=1.
@@ -226,19 +260,116 @@ fn serve_native(
         pacing: Pacing::WallClock,
     };
     let load_cells = load_cells_of(args, config)?;
+    let tracker = tracker_of(args, config)?;
     let emulator = Emulator::start(&options, load_cells).map_err(usage)?;
+    let tracker = tracker
+        .map(|(tracker, streams)| TrackerServer::start(tracker, emulator.plant_probe(), streams))
+        .transpose()
+        .map_err(usage)?;
     announce(emulator.link_path());
+    if let Some(tracker) = &tracker {
+        announce_tracker(tracker.local_addr());
+    }
     let stopped_by = watch(signals, || Ok(emulator.has_stopped()))?;
+    let tracker_counts = tracker
+        .map(TrackerServer::stop)
+        .transpose()
+        .map_err(usage)?;
+    let counts = tracker_counts
+        .as_ref()
+        .map_or(String::new(), tracker_summary);
     let Some(signal) = stopped_by else {
         match emulator.wait() {
-            Ok(report) => eprintln!("pcr emulate: the board stopped; {}", summary(&report)),
-            Err(e) => eprintln!("pcr emulate: the board stopped: {e}"),
+            Ok(report) => eprintln!(
+                "pcr emulate: the board stopped; {}{counts}",
+                summary(&report)
+            ),
+            Err(e) => eprintln!("pcr emulate: the board stopped: {e}{counts}"),
         }
         return Ok(Outcome::Unsuccessful);
     };
     let report = emulator.stop().map_err(usage)?;
-    eprintln!("pcr emulate: {signal}: stopped; {}", summary(&report));
+    eprintln!(
+        "pcr emulate: {signal}: stopped; {}{counts}",
+        summary(&report)
+    );
     Ok(Outcome::Success)
+}
+
+/// The second line of stdout with `--tracker`, after `link:`: where the tracker listens.
+fn announce_tracker(address: SocketAddr) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "tracker: {address}").and_then(|()| out.flush());
+}
+
+/// The closing line's tracker counts.
+fn tracker_summary(counts: &TrackerCounts) -> String {
+    format!(
+        "; tracker: {} measurement(s), {} streamed, {} not solved, {} occluded, {} client(s) \
+         (solves: {} warm, {} cold, {} warm failed)",
+        counts.samples,
+        counts.streamed,
+        counts.unsolved,
+        counts.occluded,
+        counts.clients,
+        counts.solves.warm,
+        counts.solves.cold,
+        counts.solves.warm_failed
+    )
+}
+
+/// The emulated tracker `--tracker` asks for (None without it): the truth loaded for the
+/// config's robot, the address checked to be loopback.
+fn tracker_of(
+    args: &EmulateArgs,
+    config: &pcr_config::Config,
+) -> Result<Option<(EmulatedTracker, TrackerStreams)>, CliError> {
+    let Some(bind) = args.tracker else {
+        return Ok(None);
+    };
+    if !bind.ip().is_loopback() {
+        return Err(usage(format!(
+            "--tracker {bind}: the emulated tracker listens on loopback only (127.0.0.1 or \
+             [::1]): its clients run on this machine"
+        )));
+    }
+    let params = &config.robot.params;
+    let truth = load_truth(args.tracker_truth.as_deref(), params.legs.len())?;
+    let tip_wrench = tip_wrench_of(args)?.unwrap_or_else(Vector6::zeros);
+    let robot = TrueRobot::new(params, &truth, &leg_home_m(config), tip_wrench).map_err(usage)?;
+    let tracker = EmulatedTracker::new(robot, &truth);
+    let streams = TrackerStreams {
+        rate_hz: args.tracker_rate_hz,
+        base_device: args.tracker_base_device.clone(),
+        tip_device: args.tracker_tip_device.clone(),
+        occluded_from_s: args.tracker_occlude_at_s,
+        ..TrackerStreams::new(bind).map_err(usage)?
+    };
+    Ok(Some((tracker, streams)))
+}
+
+/// The truth file `path`, or the shipped one, for a robot of `legs` legs.
+fn load_truth(path: Option<&Path>, legs: usize) -> Result<TrackerTruth, CliError> {
+    let truth = match path {
+        Some(path) => pcr_config::load_tracker_truth(path, legs)?,
+        None => pcr_config::parse_tracker_truth(
+            Path::new(SHIPPED_TRACKER_TRUTH_NAME),
+            SHIPPED_TRACKER_TRUTH,
+            legs,
+        )?,
+    };
+    Ok(truth)
+}
+
+/// Each leg's actuator position at `q = 0`, m: the session's `[teleop.actuators]
+/// leg_home_mm`, or for a robot-only file the robot's home in its stroke (pcr-config
+/// checks that the two agree when both are given).
+fn leg_home_m(config: &pcr_config::Config) -> Vec<f64> {
+    let legs = &config.robot.params.legs;
+    match &config.session {
+        Some(session) => vec![session.teleop.actuators.leg_home_mm * 1e-3; legs.len()],
+        None => legs.iter().map(|leg| -leg.stroke.min_m).collect(),
+    }
 }
 
 /// The closing line's counts.
@@ -323,10 +454,8 @@ fn faults_of(args: &EmulateArgs) -> FaultOptions {
     }
 }
 
-fn load_cells_of(
-    args: &EmulateArgs,
-    config: &pcr_config::Config,
-) -> Result<Option<Box<dyn LoadCells>>, CliError> {
+/// `--tip-wrench` as a wrench, when given.
+fn tip_wrench_of(args: &EmulateArgs) -> Result<Option<Vector6<f64>>, CliError> {
     let Some(wrench) = &args.tip_wrench else {
         return Ok(None);
     };
@@ -336,6 +465,16 @@ fn load_cells_of(
             wrench.len()
         ))
     })?;
+    Ok(Some(Vector6::from(wrench)))
+}
+
+fn load_cells_of(
+    args: &EmulateArgs,
+    config: &pcr_config::Config,
+) -> Result<Option<Box<dyn LoadCells>>, CliError> {
+    let Some(wrench) = tip_wrench_of(args)? else {
+        return Ok(None);
+    };
     let errors = SensorErrors {
         noise_n: args.load_cell_noise_n,
         drift_n_per_min: args.load_cell_drift_n_per_min,
@@ -348,8 +487,7 @@ fn load_cells_of(
             errors.noise_n, errors.drift_n_per_min, errors.repeatability_n
         ))
     })?;
-    let cells = KinetostaticLoadCells::new(config.robot.params.clone(), Vector6::from(wrench))
-        .map_err(usage)?;
+    let cells = KinetostaticLoadCells::new(config.robot.params.clone(), wrench).map_err(usage)?;
     let imperfect = ImperfectLoadCells::new(cells, errors, LOAD_CELL_PERIOD_S, args.fault_seed);
     Ok(Some(Box::new(imperfect)))
 }

@@ -79,8 +79,9 @@ enum Command {
     /// Bring-up tools that talk to the actuator board directly, without pcrd: `probe`
     /// says what board is on a port (firmware, configuration, reset cause, telemetry).
     Board(board::BoardArgs),
-    /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first)
-    /// until SIGTERM, SIGINT or SIGHUP: then stop it, remove `--link` and exit 0.
+    /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first;
+    /// with `--tracker`, an emulated optical tracker too, `tracker: ADDR` second) until
+    /// SIGTERM, SIGINT or SIGHUP: then stop it, remove `--link` and exit 0.
     Emulate(emulate::EmulateArgs),
     /// Summarize or recover an MCAP recording of `pcrd`.
     Record(record::RecordArgs),

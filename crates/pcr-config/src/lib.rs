@@ -20,6 +20,7 @@ pub mod frames;
 pub mod robot;
 pub mod session;
 pub mod source;
+pub mod tracker;
 
 use std::path::Path;
 
@@ -28,6 +29,7 @@ use serde::Deserialize;
 
 pub use error::{ConfigError, KeyError, Location};
 pub use session::{load_gamepad_mapping, load_timeline, Session};
+pub use tracker::{load_tracker_truth, parse_tracker_truth, TrackerNoise, TrackerTruth};
 
 /// A loaded and validated configuration file.
 #[derive(Debug, Clone)]

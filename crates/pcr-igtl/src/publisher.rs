@@ -168,6 +168,17 @@ impl PosePublisher {
     /// `time` for every client, without waiting; returns how many clients it was queued
     /// for. Only a pose that cannot be encoded (non-finite) is an error.
     pub fn publish(&self, pose: &Isometry3<f64>, time: Timestamp) -> Result<usize, EncodeError> {
+        self.publish_as(&self.device, pose, time)
+    }
+
+    /// [`PosePublisher::publish`] under another device name: one server sending several
+    /// streams, as PLUS sends each tool of a tracker (`BaseToTracker`, `TipToTracker`).
+    pub fn publish_as(
+        &self,
+        device: &DeviceName,
+        pose: &Isometry3<f64>,
+        time: Timestamp,
+    ) -> Result<usize, EncodeError> {
         let mut shared = lock(&self.shared);
         let envelope = match self.version {
             HeaderVersion::V1 => Envelope::V1,
@@ -176,8 +187,7 @@ impl PosePublisher {
                 metadata: Vec::new(),
             },
         };
-        let frame: Arc<[u8]> =
-            encode(&self.device, time, &envelope, &Message::Transform(*pose))?.into();
+        let frame: Arc<[u8]> = encode(device, time, &envelope, &Message::Transform(*pose))?.into();
         shared.next_message = shared.next_message.wrapping_add(1);
         shared.stats.published += 1;
         let (mut slow, mut gone) = (0, 0);

@@ -52,6 +52,27 @@ fn nth_pose(i: usize) -> Isometry3<f64> {
 }
 
 #[tokio::test]
+async fn one_publisher_sends_several_named_streams_in_the_order_published() {
+    let publisher = publisher(HeaderVersion::V1, 64);
+    let mut client = TcpStream::connect(publisher.local_addr()).await.unwrap();
+    assert!(eventually(LIMIT, || publisher.stats().connected == 1).await);
+    let tip = name("TipMarkerToTracker");
+    publisher.publish(&nth_pose(1), at(5.0)).unwrap();
+    assert_eq!(
+        publisher.publish_as(&tip, &nth_pose(2), at(5.0)).unwrap(),
+        1
+    );
+    let got = read_messages(&mut client, &mut Decoder::new(), 2).await;
+    let devices: Vec<&str> = got.iter().map(|r| r.header.device.as_str()).collect();
+    assert_eq!(devices, ["GripperToRobotBase", "TipMarkerToTracker"]);
+    let Message::Transform(p) = &got[1].message else {
+        panic!("{:?}", got[1]);
+    };
+    assert!(close(p, &nth_pose(2), 2e-6));
+    assert_eq!(publisher.stats().published, 2);
+}
+
+#[tokio::test]
 async fn every_client_receives_every_pose_in_either_header_version() {
     for version in [HeaderVersion::V1, HeaderVersion::V2] {
         let publisher = publisher(version, 64);

@@ -16,6 +16,7 @@ mod common;
 use std::process::Stdio;
 use std::time::Duration;
 
+use common::python::require_python;
 use common::{close, eventually, name};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, UnitQuaternion, Vector3};
 use pcr_igtl::header::HeaderVersion;
@@ -30,34 +31,6 @@ const SERVER_SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/pyigtl_s
 const CLIENT_SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/pyigtl_client.py");
 /// Generous bound on every wait; nothing here depends on a deadline being tight.
 const LIMIT: Duration = Duration::from_secs(20);
-
-/// Whether `python3` can import pyigtl; explains why not.
-fn python_ready() -> Result<(), String> {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import pyigtl"])
-        .output()
-        .map_err(|e| format!("python3 not runnable: {e}"))?;
-    if probe.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "python3 cannot import pyigtl (python3 -m pip install pyigtl): {}",
-            String::from_utf8_lossy(&probe.stderr)
-        ))
-    }
-}
-
-/// Skips (returns false) without pyigtl, except under `CI=true` where it fails.
-fn require_python() -> bool {
-    match python_ready() {
-        Ok(()) => true,
-        Err(why) if std::env::var("CI").is_ok_and(|v| v == "true") => panic!("CI=true and {why}"),
-        Err(why) => {
-            eprintln!("SKIPPED (not CI): {why}");
-            false
-        }
-    }
-}
 
 fn spawn_python(args: &[&str]) -> (Child, Lines<BufReader<ChildStdout>>) {
     let mut child = Command::new("python3")
@@ -207,8 +180,8 @@ async fn pyigtl_client_receives_published_poses(version: HeaderVersion) {
     let (mut child, mut lines) = spawn_python(&[
         CLIENT_SCRIPT,
         &port,
-        "GripperToRobotBase",
         &wanted.to_string(),
+        "GripperToRobotBase",
     ]);
 
     // Publish a new pose every 5 ms while the script prints what it receives.

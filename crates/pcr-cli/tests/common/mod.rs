@@ -60,16 +60,42 @@ pub struct Emulator {
 impl Emulator {
     /// Starts `pcr emulate ARGS` and waits for its `link:` line.
     pub fn start(args: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_pcr"))
-            .arg("emulate")
-            .args(args)
-            .current_dir(repo())
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("pcr emulate starts");
+        let mut child = spawn_emulator(args, Stdio::inherit());
         let link = announced_link(&mut child);
         Self { child, link }
     }
+
+    /// Starts `pcr emulate ARGS --tracker ...` with stderr piped (its closing line) and
+    /// waits for its two lines, `link: PATH` then `tracker: ADDR`: the address.
+    pub fn start_with_tracker(args: &[&str]) -> (Self, std::net::SocketAddr) {
+        let mut child = spawn_emulator(args, Stdio::piped());
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let mut line = || {
+            let mut text = String::new();
+            stdout.read_line(&mut text).unwrap();
+            text
+        };
+        let (first, second) = (line(), line());
+        let field = |text: &str, prefix: &str| match text.strip_prefix(prefix) {
+            Some(rest) => rest.trim().to_owned(),
+            None => panic!("expected {prefix:?}, got {text:?}"),
+        };
+        let link = field(&first, "link: ");
+        let tracker = field(&second, "tracker: ").parse().unwrap();
+        (Self { child, link }, tracker)
+    }
+}
+
+/// `pcr emulate ARGS` from the repository root with stdout piped.
+fn spawn_emulator(args: &[&str], stderr: Stdio) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_pcr"))
+        .arg("emulate")
+        .args(args)
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .expect("pcr emulate starts")
 }
 
 impl Drop for Emulator {
