@@ -222,7 +222,7 @@ fn pose_of_matrix(value: &serde_json::Value) -> Isometry3<f64> {
 
 #[test]
 fn pyigtl_receives_both_marker_streams_under_their_configured_names() {
-    if !igtl::python::require_python() {
+    if !igtl::python::require_python("pyigtl") {
         return;
     }
     let names = [
@@ -239,9 +239,8 @@ fn pyigtl_receives_both_marker_streams_under_their_configured_names() {
         .args([
             PYIGTL_CLIENT,
             &address.port().to_string(),
+            "RobotBase,Gripper",
             "3",
-            "RobotBase",
-            "Gripper",
         ])
         .stderr(Stdio::inherit())
         .output()

@@ -1,10 +1,11 @@
 """A pyigtl OpenIGTLink client: the independent peer of pcr-igtl's publisher test and of
 the emulated tracker's (crates/pcr-cli/tests/emulate_tracker.rs).
 
-Connects to 127.0.0.1:PORT, receives COUNT TRANSFORMs of each DEVICE and prints each as a
-JSON line {"device", "timestamp", "header_version", "matrix" (4x4, mm)}; exits 0 once every
-device has sent COUNT, 1 when they do not come within the time limit.
-Usage: pyigtl_client.py PORT COUNT DEVICE [DEVICE ...]
+Connects to 127.0.0.1:PORT, receives COUNT TRANSFORMs of each DEVICE (one name, or several
+separated by commas) and prints each as a JSON line {"device", "timestamp",
+"header_version", "matrix" (4x4, mm)}; exits 0 once every device has sent COUNT, 1 when
+they do not come within the time limit.
+Usage: pyigtl_client.py PORT DEVICE[,DEVICE...] COUNT
 """
 
 import json
@@ -17,7 +18,7 @@ TIME_LIMIT_S = 20.0
 
 
 def main():
-    port, count, devices = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3:]
+    port, devices, count = int(sys.argv[1]), sys.argv[2].split(","), int(sys.argv[3])
     client = pyigtl.OpenIGTLinkClient(host="127.0.0.1", port=port)
     deadline = time.time() + TIME_LIMIT_S
     received = {device: 0 for device in devices}

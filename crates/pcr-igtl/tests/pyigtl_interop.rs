@@ -75,7 +75,7 @@ fn seconds(timestamp: Timestamp) -> f64 {
 
 #[tokio::test]
 async fn our_client_reads_a_pyigtl_server_then_reports_stale_then_lost() {
-    if !require_python() {
+    if !require_python("pyigtl") {
         return;
     }
     let rounds = 20;
@@ -180,8 +180,8 @@ async fn pyigtl_client_receives_published_poses(version: HeaderVersion) {
     let (mut child, mut lines) = spawn_python(&[
         CLIENT_SCRIPT,
         &port,
-        &wanted.to_string(),
         "GripperToRobotBase",
+        &wanted.to_string(),
     ]);
 
     // Publish a new pose every 5 ms while the script prints what it receives.
@@ -234,14 +234,14 @@ async fn pyigtl_client_receives_published_poses(version: HeaderVersion) {
 
 #[tokio::test]
 async fn a_pyigtl_client_receives_our_version_1_transforms() {
-    if require_python() {
+    if require_python("pyigtl") {
         pyigtl_client_receives_published_poses(HeaderVersion::V1).await;
     }
 }
 
 #[tokio::test]
 async fn a_pyigtl_client_receives_our_version_2_transforms() {
-    if require_python() {
+    if require_python("pyigtl") {
         pyigtl_client_receives_published_poses(HeaderVersion::V2).await;
     }
 }
