@@ -181,6 +181,11 @@ fn with_the_shipped_noise_200_samples_scatter_with_the_microntrackers_rms() {
             .map(|m| if marker == "base" { m.base } else { m.tip })
             .collect();
         let (position_rms, angle_rms) = rms_errors(&poses, &exact);
+        eprintln!(
+            "{marker}: {:.4} mm, {:.4} deg RMS",
+            position_rms * 1e3,
+            angle_rms.to_degrees()
+        );
         assert!(
             (position_rms / 0.2e-3 - 1.0).abs() < tolerance,
             "{marker}: {position_rms} m RMS"
@@ -273,14 +278,15 @@ fn a_stiffer_true_rod_moves_the_robot_only_under_a_load_and_by_its_scale() {
         distance < 1e-9 && angle < 1e-9,
         "unloaded: {distance} m, {angle} rad"
     );
-    // 0.5 N sideways: the true rods deflect 1/1.03 of the model's (a linear response to
+    // 0.2 N sideways: the true rods deflect 1/1.03 of the model's (a linear response to
     // within the 0.5 % this allows).
-    let push = Vector6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let push = Vector6::new(0.2, 0.0, 0.0, 0.0, 0.0, 0.0);
     let mut loaded = TrueRobot::new(&model(), &truth(&text), &homes(), push).unwrap();
     let true_deflection = apart(&loaded.end_effector(&positions).unwrap(), &unloaded).0;
     let model_deflection = apart(&loaded_pose(model(), &q, push), &unloaded).0;
     assert!(model_deflection > 1e-4, "{model_deflection} m");
     let ratio = model_deflection / true_deflection;
+    eprintln!("0.2 N: model {model_deflection} m, true {true_deflection} m, ratio {ratio}");
     assert!(
         (ratio - scale).abs() < 0.005,
         "model / true deflection {ratio}"

@@ -59,11 +59,11 @@ fn start_quiet(name: &str, more: &[&str]) -> (Emulator, SocketAddr, PathBuf) {
 }
 
 /// The markers the truth at `path` puts the robot of CONFIG at home (where the plant
-/// starts: every leg at 5 mm, `[teleop.actuators] leg_home_mm`).
-fn markers_at_home(path: &Path) -> MarkerPoses {
+/// starts: every leg at 5 mm, `[teleop.actuators] leg_home_mm`), carrying `wrench`.
+fn markers_at_home(path: &Path, wrench: Vector6<f64>) -> MarkerPoses {
     let model = pcr_config::load(repo().join(CONFIG)).unwrap().robot.params;
     let truth = pcr_config::load_tracker_truth(path, 6).unwrap();
-    let robot = TrueRobot::new(&model, &truth, &[0.005; 6], Vector6::zeros()).unwrap();
+    let robot = TrueRobot::new(&model, &truth, &[0.005; 6], wrench).unwrap();
     let mut tracker = EmulatedTracker::new(robot, &truth);
     tracker.measure(&[0.005; 6]).unwrap()
 }
@@ -105,7 +105,7 @@ async fn the_streams_are_fresh_with_the_truth_then_stale_once_occluded_then_lost
         Duration::from_millis(300),
     );
     let client = TrackerClient::spawn(settings);
-    let home = markers_at_home(&truth);
+    let home = markers_at_home(&truth, Vector6::zeros());
     for (stream, want) in [(&base, home.base), (&tip, home.tip)] {
         let mut seen = None;
         let fresh = eventually(|| {
@@ -246,7 +246,7 @@ fn pyigtl_receives_both_marker_streams_under_their_configured_names() {
         .output()
         .unwrap();
     assert!(out.status.success(), "pyigtl client failed");
-    let home = markers_at_home(&truth);
+    let home = markers_at_home(&truth, Vector6::zeros());
     let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout)
         .unwrap()
         .lines()
@@ -268,4 +268,28 @@ fn pyigtl_receives_both_marker_streams_under_their_configured_names() {
     }
     let closing = stop(emulator);
     assert!(closing.contains("1 client(s)"), "{closing}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+async fn the_true_robot_carries_the_tip_wrench() {
+    let wrench = ["--tip-wrench", "0.2,0,0,0,0,0"];
+    let (emulator, address, truth) = start_quiet("tracker-wrench", &wrench);
+    let tip = igtl::name("TipMarkerToTracker");
+    let settings = TrackerSettings::new(address.to_string(), vec![tip.clone()], LIMIT);
+    let client = TrackerClient::spawn(settings);
+    let mut seen = None;
+    let fresh = eventually(|| {
+        if let StreamState::Fresh { pose, .. } = client.stream(&tip) {
+            seen = Some(pose);
+        }
+        seen.is_some()
+    })
+    .await;
+    assert!(fresh, "{:?}", client.stream(&tip));
+    let pushed = markers_at_home(&truth, Vector6::new(0.2, 0.0, 0.0, 0.0, 0.0, 0.0)).tip;
+    let free = markers_at_home(&truth, Vector6::zeros()).tip;
+    let pose = seen.unwrap();
+    assert!(close(&pose, &pushed), "{pose:?} vs {pushed:?}");
+    assert!(!close(&pose, &free), "the load moves the tip marker");
+    drop(emulator);
 }
