@@ -7,6 +7,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of tests
 
 mod common;
+#[path = "../../pcr-igtl/tests/common/python.rs"]
+mod python;
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -18,21 +20,8 @@ const SCRIPT: &str = concat!(
     "/tests/read_with_python_mcap.py"
 );
 
-/// Whether `python3` can import the script's packages; explains why not.
-fn python_ready() -> Result<(), String> {
-    let probe = Command::new("python3")
-        .args(["-c", "import mcap.reader, jsonschema"])
-        .output()
-        .map_err(|e| format!("python3 not runnable: {e}"))?;
-    if probe.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "python3 cannot import mcap/jsonschema (python3 -m pip install mcap jsonschema): {}",
-            String::from_utf8_lossy(&probe.stderr)
-        ))
-    }
-}
+/// What the script imports (PyPI `mcap` and `jsonschema`).
+const PACKAGES: &str = "mcap.reader, jsonschema";
 
 fn read_with_python(path: &Path) -> Result<BTreeMap<String, u64>, String> {
     let out = Command::new("python3")
@@ -48,11 +37,7 @@ fn read_with_python(path: &Path) -> Result<BTreeMap<String, u64>, String> {
 
 #[test]
 fn python_mcap_reads_every_channel_and_validates_every_message() {
-    if let Err(why) = python_ready() {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("CI=true and {why}");
-        }
-        eprintln!("SKIPPED (not CI): {why}");
+    if !python::require_python(PACKAGES) {
         return;
     }
     let (_dir, path) = common::temp_path("python.mcap");
@@ -84,7 +69,7 @@ fn python_mcap_reads_every_channel_and_validates_every_message() {
 
 #[test]
 fn python_reader_rejects_a_message_that_breaks_its_schema() {
-    if python_ready().is_err() {
+    if python::python_ready(PACKAGES).is_err() {
         return; // reported by the test above
     }
     // A recording written behind our back: a /pcr/setpoints channel with our schema
