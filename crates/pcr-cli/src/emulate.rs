@@ -329,8 +329,8 @@ fn tracker_of(
     };
     if !bind.ip().is_loopback() {
         return Err(usage(format!(
-            "--tracker {bind}: the emulated tracker listens on loopback only (127.0.0.1 or \
-             [::1]): its clients run on this machine"
+            "--tracker {bind}: the emulated tracker listens on a loopback address only \
+             (e.g. 127.0.0.1): its clients run on this machine"
         )));
     }
     let params = &config.robot.params;
