@@ -23,7 +23,7 @@
 
 use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
-use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 /// The seed's characteristic length: the end-effector origin to the jaws' axis, m.
@@ -55,14 +55,7 @@ pub struct EulerPose {
 impl EulerPose {
     /// The rigid transform.
     pub fn isometry(&self) -> Isometry3<f64> {
-        let [a, b, c] = self.euler_xyz_rad;
-        let r = Rotation3::from_axis_angle(&Vector3::x_axis(), a)
-            * Rotation3::from_axis_angle(&Vector3::y_axis(), b)
-            * Rotation3::from_axis_angle(&Vector3::z_axis(), c);
-        Isometry3::from_parts(
-            Translation3::from(Vector3::from(self.position_m)),
-            UnitQuaternion::from_rotation_matrix(&r),
-        )
+        pcr_model::pose_from_xyz_euler(Vector3::from(self.position_m), self.euler_xyz_rad)
     }
 
     /// The parameters of `pose` (the XYZ Euler angles with `theta_y` in [-pi/2, pi/2]).

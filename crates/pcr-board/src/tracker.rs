@@ -225,7 +225,7 @@ impl MarkerPoses {
 pub fn marker_poses(truth: &TrackerTruth, end_effector: &Isometry3<f64>) -> MarkerPoses {
     MarkerPoses {
         base: truth.base_marker,
-        tip: truth.base_marker * end_effector * truth.tip_marker,
+        tip: truth.base_marker * end_effector * truth.ee_in_tip.inverse(),
     }
 }
 

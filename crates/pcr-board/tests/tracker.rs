@@ -117,7 +117,7 @@ fn expected_markers(text: &str, positions_m: &[f64]) -> (Isometry3<f64>, Isometr
     let base = pose_of_section(text, "base_marker");
     (
         base,
-        base * state.pose * pose_of_section(text, "tip_marker"),
+        base * state.pose * pose_of_section(text, "ee_in_tip").inverse(),
     )
 }
 

@@ -263,10 +263,10 @@ fn the_config_gives_the_start_and_write_puts_the_calibrated_transform_there() {
             "base_in_robot = { position_mm = [0.0, -30.0, 0.0], euler_xyz_deg = [0.0, 0.0, 90.0] }",
         ),
     );
-    for file in ["gamepad-xbox-analog.toml"] {
-        let dir = std::path::Path::new(&config).parent().unwrap().to_owned();
-        std::fs::copy(common::repo().join("config").join(file), dir.join(file)).unwrap();
-    }
+    // The session names its gamepad mapping, which is looked up beside it.
+    let dir = std::path::Path::new(&config).parent().unwrap().to_owned();
+    let mapping = "gamepad-xbox-analog.toml";
+    std::fs::copy(common::repo().join("config").join(mapping), dir.join(mapping)).unwrap();
     let poses = poses_file("tip-marker-config");
     let before = std::fs::read_to_string(&config).unwrap();
     let out = common::pcr(&[

@@ -10,10 +10,12 @@
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
+use pcr_model::pose_from_xyz_euler;
 use serde::Deserialize;
 
 use crate::error::{self, ConfigError, KeyError};
+use crate::markers::TransformSection;
 
 const MM: f64 = 1e-3;
 
@@ -45,9 +47,9 @@ pub struct TrackerTruth {
     /// Each true rod's length over the model's, leg order, m: with a base plate, the free
     /// length at every actuator position is longer by this.
     pub rod_length_delta_m: Vec<f64>,
-    /// The tip marker's frame in the end-effector frame (`4T3`, the inverse of the seed's
-    /// `3T4`).
-    pub tip_marker: Isometry3<f64>,
+    /// The end-effector frame in the tip marker's (`3T4`, as `[robot.markers] ee_in_tip`
+    /// and the seed's Table 3.5 give it).
+    pub ee_in_tip: Isometry3<f64>,
     /// The base marker's frame (the robot's base frame) in the tracker's frame.
     pub base_marker: Isometry3<f64>,
     /// The tracker's noise.
@@ -71,8 +73,8 @@ pub struct TrackerNoise {
 #[serde(deny_unknown_fields)]
 struct TruthFile {
     robot: RobotPerturbation,
-    tip_marker: PoseSection,
-    base_marker: PoseSection,
+    ee_in_tip: TransformSection,
+    base_marker: TransformSection,
     #[serde(default)]
     noise: NoiseSection,
 }
@@ -83,14 +85,6 @@ struct TruthFile {
 struct RobotPerturbation {
     youngs_modulus_scale: f64,
     rod_length_delta_mm: Vec<f64>,
-}
-
-/// A pose at the edge: position in mm, XYZ Euler angles in deg.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PoseSection {
-    position_mm: [f64; 3],
-    euler_xyz_deg: [f64; 3],
 }
 
 /// `[noise]`: every key optional (the MicronTracker's figures, seed 0).
@@ -123,29 +117,15 @@ fn default_orientation_rms_deg() -> f64 {
     DEFAULT_ORIENTATION_RMS_DEG
 }
 
-/// The pose `R = Rx(θx) · Ry(θy) · Rz(θz)` (angles in rad), translated by `position_m`.
-pub fn pose_from_xyz_euler(position_m: Vector3<f64>, euler_xyz_rad: [f64; 3]) -> Isometry3<f64> {
-    let [x, y, z] = euler_xyz_rad;
-    let rotation = Rotation3::from_axis_angle(&Vector3::x_axis(), x)
-        * Rotation3::from_axis_angle(&Vector3::y_axis(), y)
-        * Rotation3::from_axis_angle(&Vector3::z_axis(), z);
-    Isometry3::from_parts(
-        Translation3::from(position_m),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    )
-}
-
-impl PoseSection {
-    /// The pose in SI, or the first key that is not finite.
-    fn to_pose(&self, section: &str) -> Result<Isometry3<f64>, KeyError> {
-        finite_all(section, "position_mm", &self.position_mm)?;
-        finite_all(section, "euler_xyz_deg", &self.euler_xyz_deg)?;
-        let position = Vector3::from(self.position_mm) * MM;
-        Ok(pose_from_xyz_euler(
-            position,
-            self.euler_xyz_deg.map(f64::to_radians),
-        ))
-    }
+/// The pose of `written` in SI, or the first key of `section` that is not finite.
+fn to_pose(written: &TransformSection, section: &str) -> Result<Isometry3<f64>, KeyError> {
+    finite_all(section, "position_mm", &written.position_mm)?;
+    finite_all(section, "euler_xyz_deg", &written.euler_xyz_deg)?;
+    let position = Vector3::from(written.position_mm) * MM;
+    Ok(pose_from_xyz_euler(
+        position,
+        written.euler_xyz_deg.map(f64::to_radians),
+    ))
 }
 
 /// Every element of `values` finite, or an error at `section.key[i]`.
@@ -234,8 +214,8 @@ impl TruthFile {
                 .iter()
                 .map(|d| d * MM)
                 .collect(),
-            tip_marker: self.tip_marker.to_pose("tip_marker")?,
-            base_marker: self.base_marker.to_pose("base_marker")?,
+            ee_in_tip: to_pose(&self.ee_in_tip, "ee_in_tip")?,
+            base_marker: to_pose(&self.base_marker, "base_marker")?,
             noise: self.noise.to_noise()?,
         })
     }
@@ -279,20 +259,16 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_tip_marker_is_the_inverse_of_the_seeds_calibrated_transform() {
+    fn the_shipped_tip_marker_is_the_seeds_calibrated_transform() {
         let truth = parse_tracker_truth(Path::new("shipped"), SHIPPED_TRACKER_TRUTH, 6).unwrap();
         assert_eq!(truth.noise.position_rms_m, 0.2e-3);
         assert_eq!(truth.rod_length_delta_m.len(), 6);
         // Table 3.5, calibrated 3T4: the end effector in the tip marker's frame.
         let deg = [7.5f64, 87.95, 84.46].map(f64::to_radians);
         let ee_in_marker = pose_from_xyz_euler(Vector3::new(-22.51, -1.86, 6.63) * MM, deg);
-        let residual = truth.tip_marker * ee_in_marker;
-        // The file rounds to 1 um and 0.001 deg.
-        assert!(residual.translation.vector.norm() < 2e-6, "{residual:?}");
-        assert!(
-            residual.rotation.angle() < 0.002f64.to_radians(),
-            "{residual:?}"
-        );
+        let residual = truth.ee_in_tip.inverse() * ee_in_marker;
+        assert!(residual.translation.vector.norm() < 1e-12, "{residual:?}");
+        assert!(residual.rotation.angle() < 1e-12, "{residual:?}");
     }
 
     #[test]
@@ -311,7 +287,7 @@ mod tests {
 [robot]
 youngs_modulus_scale = 1.03
 rod_length_delta_mm = [0.1, 0.0, 0.0, 0.0, 0.0, -0.1]
-[tip_marker]
+[ee_in_tip]
 position_mm = [1.0, -7.5, 22.0]
 euler_xyz_deg = [-90.0, 0.0, -90.0]
 [base_marker]
@@ -358,18 +334,14 @@ euler_xyz_deg = [180.0, 0.0, 0.0]
             (
                 "[1.0, -7.5, 22.0]",
                 "[1.0, nan, 22.0]",
-                "tip_marker.position_mm[1]",
+                "ee_in_tip.position_mm[1]",
             ),
             (
                 "[180.0, 0.0, 0.0]",
                 "[180.0, 0.0, inf]",
                 "base_marker.euler_xyz_deg[2]",
             ),
-            (
-                "[tip_marker]",
-                "[tip_marker]\nscale = 1.0",
-                "tip_marker.scale",
-            ),
+            ("[ee_in_tip]", "[ee_in_tip]\nscale = 1.0", "ee_in_tip.scale"),
         ];
         for (from, to, key) in cases {
             assert_eq!(error_of(&GOOD.replacen(from, to, 1)).0, key, "{to}");

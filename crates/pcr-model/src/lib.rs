@@ -33,7 +33,9 @@ pub mod solver;
 
 pub use matrices::{stability_margin, KinetostaticMatrices, MatrixWorkspace};
 pub use params::*;
-pub use robot::{body_twist, retract_pose, LegState, Quantity, Robot, RobotState};
+pub use robot::{
+    body_twist, pose_from_xyz_euler, retract_pose, LegState, Quantity, Robot, RobotState,
+};
 pub use rod::{RodModel, RodState, RodTangent};
 pub use solver::{
     FailureKind, Formulation, ResidualSummary, SolveError, SolveStats, Solver, SolverOptions,

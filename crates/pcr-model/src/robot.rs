@@ -109,6 +109,20 @@ pub fn exp_so3(theta: &Vector3<f64>) -> Matrix3<f64> {
     *Rotation3::new(*theta).matrix()
 }
 
+/// The pose `R = Rx(theta_x) Ry(theta_y) Rz(theta_z)` (XYZ Euler angles about the moving
+/// axes, rad; the convention of the seed's Table 3.5 and MATLAB's `eul2rotm(.., 'XYZ')`),
+/// translated by `position_m`.
+pub fn pose_from_xyz_euler(position_m: Vector3<f64>, euler_xyz_rad: [f64; 3]) -> Isometry3<f64> {
+    let [x, y, z] = euler_xyz_rad;
+    let rotation = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), x)
+        * nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), y)
+        * nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), z);
+    Isometry3::from_parts(
+        nalgebra::Translation3::from(position_m),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
 /// Rotation vector of a rotation matrix, `log(R)^v`, accurate near the identity and finite
 /// near a half turn.
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
