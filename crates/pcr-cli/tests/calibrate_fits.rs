@@ -266,7 +266,11 @@ fn the_config_gives_the_start_and_write_puts_the_calibrated_transform_there() {
     // The session names its gamepad mapping, which is looked up beside it.
     let dir = std::path::Path::new(&config).parent().unwrap().to_owned();
     let mapping = "gamepad-xbox-analog.toml";
-    std::fs::copy(common::repo().join("config").join(mapping), dir.join(mapping)).unwrap();
+    std::fs::copy(
+        common::repo().join("config").join(mapping),
+        dir.join(mapping),
+    )
+    .unwrap();
     let poses = poses_file("tip-marker-config");
     let before = std::fs::read_to_string(&config).unwrap();
     let out = common::pcr(&[
