@@ -82,7 +82,7 @@ pub fn cantilever_tip(
 }
 
 /// The clamp's state: at the origin, along +z, with the force and moment it carries.
-fn clamped(force_n: Vector3<f64>, moment_nm: Vector3<f64>) -> RodState {
+pub(crate) fn clamped(force_n: Vector3<f64>, moment_nm: Vector3<f64>) -> RodState {
     RodState {
         position_m: Vector3::zeros(),
         rotation: Matrix3::identity(),

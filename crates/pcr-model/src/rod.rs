@@ -434,6 +434,7 @@ fn combine<T: Stage>(
 mod tests {
     use super::*;
 
+    use crate::cantilever::clamped;
     use crate::params::{CrossSection, Material, ShearSpec};
     use approx::assert_relative_eq;
 
@@ -444,15 +445,6 @@ mod tests {
                 shear: ShearSpec::PoissonRatio(0.3),
             },
             section: CrossSection::SolidWire { radius_m },
-        }
-    }
-
-    fn clamped(force_n: Vector3<f64>, moment_nm: Vector3<f64>) -> RodState {
-        RodState {
-            position_m: Vector3::zeros(),
-            rotation: Matrix3::identity(),
-            force_n,
-            moment_nm,
         }
     }
 

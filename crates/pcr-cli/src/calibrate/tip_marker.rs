@@ -13,7 +13,6 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pcr_analysis::tip_marker::{
     EulerPose, MarkerSample, PoseErrorStats, TipMarkerCalibration, TipMarkerSet,
     SEED_CHARACTERISTIC_LENGTH_M, SEED_NOMINAL_LENGTH_M,
@@ -21,6 +20,7 @@ use pcr_analysis::tip_marker::{
 use serde::{Deserialize, Serialize};
 
 use super::{read_rows, round_to};
+use crate::args::pose_mm_deg;
 use crate::{print_report, CliError, Outcome};
 
 /// Arguments of `pcr calibrate tip-marker`.
@@ -299,14 +299,6 @@ fn parse_euler(text: &str) -> Result<EulerPose, String> {
     })
 }
 
-/// A pose from mm and a rotation vector in degrees.
-fn pose(xyz_mm: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(xyz_mm.map(|v| v * 1e-3))),
-        UnitQuaternion::from_scaled_axis(Vector3::from(rotation_deg.map(f64::to_radians))),
-    )
-}
-
 /// Each pose's label (its row number when it has none) and its sample.
 fn read_poses(path: &Path) -> Result<(Vec<String>, Vec<MarkerSample>), CliError> {
     let rows: Vec<Row> = read_rows(path)?;
@@ -318,15 +310,15 @@ fn read_poses(path: &Path) -> Result<(Vec<String>, Vec<MarkerSample>), CliError>
     let samples = rows
         .iter()
         .map(|r| MarkerSample {
-            predicted: pose(
+            predicted: pose_mm_deg(
                 [r.predicted_x_mm, r.predicted_y_mm, r.predicted_z_mm],
                 [r.predicted_rx_deg, r.predicted_ry_deg, r.predicted_rz_deg],
             ),
-            base_marker: pose(
+            base_marker: pose_mm_deg(
                 [r.base_x_mm, r.base_y_mm, r.base_z_mm],
                 [r.base_rx_deg, r.base_ry_deg, r.base_rz_deg],
             ),
-            tip_marker: pose(
+            tip_marker: pose_mm_deg(
                 [r.tip_x_mm, r.tip_y_mm, r.tip_z_mm],
                 [r.tip_rx_deg, r.tip_ry_deg, r.tip_rz_deg],
             ),
