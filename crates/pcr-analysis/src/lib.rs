@@ -31,6 +31,7 @@ pub mod design;
 pub mod indices;
 pub mod motion_limits;
 pub mod pose;
+pub mod poses_file;
 pub mod rod_stiffness;
 pub mod sensing;
 pub mod sensing_experiment;

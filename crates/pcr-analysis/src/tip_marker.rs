@@ -282,6 +282,8 @@ pub struct ErrorStats {
     pub rms: f64,
     /// Largest.
     pub max: f64,
+    /// Smallest.
+    pub min: f64,
 }
 
 impl ErrorStats {
@@ -294,6 +296,7 @@ impl ErrorStats {
                 std: 0.0,
                 rms: 0.0,
                 max: 0.0,
+                min: 0.0,
             };
         }
         let count = n as f64;
@@ -307,7 +310,8 @@ impl ErrorStats {
                 _ => (spread / (count - 1.0)).sqrt(),
             },
             rms: square.sqrt(),
-            max: values.fold(f64::NEG_INFINITY, f64::max),
+            max: values.clone().fold(f64::NEG_INFINITY, f64::max),
+            min: values.fold(f64::INFINITY, f64::min),
         }
     }
 }

@@ -3,7 +3,7 @@
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Vector6};
 use serde::Deserialize;
 
 use pcr_teleop::settings::GateSettings;
@@ -163,17 +163,10 @@ impl Request {
 /// `x,y,z` mm and a rotation vector in deg to a pose.
 fn pose_from_mm_deg(values: &[f64]) -> Result<Isometry3<f64>, RequestError> {
     let v = fixed::<6>("pose", values)?;
-    Ok(pose_mm_deg([v[0], v[1], v[2]], [v[3], v[4], v[5]]))
-}
-
-/// The pose at `xyz_mm` turned by the rotation vector `rotation_deg`: how the command line
-/// and its files write a pose.
-pub(crate) fn pose_mm_deg(xyz_mm: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
-    let rotation = Vector3::from(rotation_deg).map(f64::to_radians);
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(xyz_mm) * MM),
-        UnitQuaternion::from_scaled_axis(rotation),
-    )
+    Ok(pcr_model::pose_from_mm_deg(
+        [v[0], v[1], v[2]],
+        [v[3], v[4], v[5]],
+    ))
 }
 
 fn fixed<const N: usize>(name: &'static str, values: &[f64]) -> Result<[f64; N], RequestError> {

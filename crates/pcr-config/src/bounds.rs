@@ -181,3 +181,8 @@ pub fn monitor_on(key: &str, value: i64, monitor: &str) -> Result<(), KeyError> 
 pub fn to_um(metres: f64) -> i64 {
     (metres * 1e6).round() as i64
 }
+
+/// Fastest bench-mode experiment, mm/s and deg/s (`[experiment] bench_speed_mm_s`,
+/// `bench_speed_deg_s`): with nobody holding an input, a playlist moves no faster than
+/// the way back's legs (1 mm/s) and the default jog rotation (5 deg/s).
+pub const BENCH_SPEED_MAX: (f64, f64) = (1.0, 5.0);

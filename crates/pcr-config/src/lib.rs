@@ -16,6 +16,7 @@ pub mod board;
 pub mod bounds;
 mod cross;
 pub mod error;
+pub mod experiment;
 pub mod frames;
 pub mod igtl;
 pub mod markers;
@@ -30,7 +31,7 @@ use pcr_model::params::RobotParams;
 use serde::Deserialize;
 
 pub use error::{ConfigError, KeyError, Location};
-pub use session::{load_gamepad_mapping, load_timeline, Session};
+pub use session::{load_gamepad_mapping, load_playlist, load_timeline, Session};
 pub use tracker::{load_tracker_truth, parse_tracker_truth, TrackerNoise, TrackerTruth};
 
 /// A loaded and validated configuration file.
@@ -70,6 +71,7 @@ struct ConfigFile {
     live_view: Option<session::LiveViewSection>,
     tracker: Option<igtl::TrackerSection>,
     pose_publisher: Option<igtl::PosePublisherSection>,
+    experiment: Option<experiment::ExperimentSection>,
 }
 
 /// Reads and validates the configuration file at `path`.
@@ -148,6 +150,7 @@ fn parse_with(path: &Path, text: &str, overrides: &Overrides) -> Result<Config, 
         live_view: file.live_view,
         tracker: file.tracker,
         pose_publisher: file.pose_publisher,
+        experiment: file.experiment,
     }
     .into_session(path, text, &file.robot.actuation)?;
     Ok(Config {

@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use pcr_teleop::input::gamepad::GamepadMapping;
+use pcr_teleop::input::playlist::Playlist;
 use pcr_teleop::input::pose_stream::PoseStreamSettings;
 use pcr_teleop::input::script::Timeline;
 use pcr_teleop::input::spacemouse::SpaceMouseSettings;
@@ -24,6 +25,7 @@ use crate::bounds::{
 };
 use crate::cross::Sections;
 use crate::error::{self, ConfigError, KeyError};
+use crate::experiment::{ExperimentHold, ExperimentSection};
 use crate::igtl::{
     check_distinct, PosePublisherConfig, PosePublisherSection, TrackerConfig, TrackerSection,
 };
@@ -344,6 +346,8 @@ pub struct Session {
     pub tracker: Option<TrackerConfig>,
     /// The end-effector pose publisher for 3D Slicer, when `[pose_publisher]` is enabled.
     pub pose_publisher: Option<PosePublisherConfig>,
+    /// What enables an experiment's playlist (`[experiment]`).
+    pub experiment: ExperimentHold,
 }
 
 /// Where the keys of a pcr-teleop section's `validate()` errors may live: the
@@ -393,6 +397,7 @@ pub(crate) struct SessionSections {
     pub(crate) live_view: Option<LiveViewSection>,
     pub(crate) tracker: Option<TrackerSection>,
     pub(crate) pose_publisher: Option<PosePublisherSection>,
+    pub(crate) experiment: Option<ExperimentSection>,
 }
 
 /// `section.rest`, or `rest` for the top level.
@@ -425,6 +430,7 @@ impl SessionSections {
                 ("live_view", self.live_view.is_some()),
                 ("tracker", self.tracker.is_some()),
                 ("pose_publisher", self.pose_publisher.is_some()),
+                ("experiment", self.experiment.is_some()),
             ];
             return match stray.iter().find(|(_, present)| *present) {
                 Some((key, _)) => Err(located(KeyError::new(
@@ -472,6 +478,11 @@ impl SessionSections {
             None => None,
         };
         check_distinct(tracker.as_ref(), pose_publisher.as_ref()).map_err(located)?;
+        let experiment = self
+            .experiment
+            .unwrap_or_default()
+            .into_hold()
+            .map_err(located)?;
         Sections {
             teleop: &teleop,
             link: &link,
@@ -493,6 +504,7 @@ impl SessionSections {
             live_view,
             tracker,
             pose_publisher,
+            experiment,
         }))
     }
 }
@@ -554,6 +566,24 @@ pub fn load_timeline(path: impl AsRef<Path>) -> Result<Timeline, ConfigError> {
         error::locate(path, &text, located)
     })?;
     Ok(timeline)
+}
+
+/// Reads and validates an experiment's playlist file.
+pub fn load_playlist(path: impl AsRef<Path>) -> Result<Playlist, ConfigError> {
+    let path = path.as_ref();
+    let text = read(path)?;
+    let playlist: Playlist =
+        toml::from_str(&text).map_err(|e| error::from_toml(path, &text, &e))?;
+    playlist.validate().map_err(|e| {
+        let located = match (e.key.strip_prefix("pose"), playlist.failing_pose()) {
+            (Some(rest), Some(index)) if !rest.is_empty() => {
+                KeyError::new(&format!("pose[{index}]{rest}"), e.problem)
+            }
+            _ => settings_key_error(&text, "", &[""], &e),
+        };
+        error::locate(path, &text, located)
+    })?;
+    Ok(playlist)
 }
 
 /// The step a timeline's `validate()` error is about: the first one whose inclusion

@@ -34,7 +34,8 @@ pub mod solver;
 pub use matrices::{stability_margin, KinetostaticMatrices, MatrixWorkspace};
 pub use params::*;
 pub use robot::{
-    body_twist, pose_from_xyz_euler, retract_pose, LegState, Quantity, Robot, RobotState,
+    body_twist, pose_from_mm_deg, pose_from_xyz_euler, pose_to_mm_deg, retract_pose, LegState,
+    Quantity, Robot, RobotState,
 };
 pub use rod::{RodModel, RodState, RodTangent};
 pub use solver::{

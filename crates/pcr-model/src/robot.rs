@@ -123,6 +123,25 @@ pub fn pose_from_xyz_euler(position_m: Vector3<f64>, euler_xyz_rad: [f64; 3]) ->
     )
 }
 
+/// The pose at `xyz_mm` turned by the rotation vector `rotation_deg`: how the command line,
+/// playlists and the poses file write a pose at the edge (mm, deg).
+pub fn pose_from_mm_deg(xyz_mm: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        nalgebra::Translation3::from(Vector3::from(xyz_mm) * 1e-3),
+        nalgebra::UnitQuaternion::from_scaled_axis(
+            Vector3::from(rotation_deg).map(f64::to_radians),
+        ),
+    )
+}
+
+/// The position (mm) and rotation vector (deg) of `pose`, the inverse of
+/// [`pose_from_mm_deg`].
+pub fn pose_to_mm_deg(pose: &Isometry3<f64>) -> ([f64; 3], [f64; 3]) {
+    let position = pose.translation.vector * 1e3;
+    let rotation = log_so3(pose.rotation.to_rotation_matrix().matrix()).map(f64::to_degrees);
+    (position.into(), rotation.into())
+}
+
 /// Rotation vector of a rotation matrix, `log(R)^v`, accurate near the identity and finite
 /// near a half turn.
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {

@@ -454,6 +454,16 @@ pub enum MotionCommand {
         /// The device pose.
         pose: PoseMsg,
     },
+    /// A pose of the robot's base frame to move towards at these speeds (an
+    /// experiment's playlist).
+    Toward {
+        /// Where to go.
+        pose: PoseMsg,
+        /// Translation speed, m/s.
+        speed_m_s: f64,
+        /// Rotation speed, rad/s.
+        speed_rad_s: f64,
+    },
 }
 
 /// Requested motion of one jaw. Tagged by `kind`.

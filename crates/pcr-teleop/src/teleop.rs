@@ -73,6 +73,16 @@ use crate::workspace::clamp;
 /// way back tries every tick (along the legs' path only: a tick's worth of solving).
 pub const SEED_RETRY_MOVE_M: f64 = 100e-6;
 
+/// A requested speed within `[0, cap]`; a speed that is not a finite number is none (a
+/// NaN must never read as "no limit").
+fn capped_speed(requested: f64, cap: f64) -> f64 {
+    if requested.is_finite() {
+        requested.clamp(0.0, cap)
+    } else {
+        0.0
+    }
+}
+
 /// The state of the core, as recorded on `/pcr/state`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -933,19 +943,24 @@ impl Teleop {
     }
 
     /// The pose the operator asks for this tick: towards home at the jog speed while
-    /// the go-home control is held, else the integrated twist or the clutched device.
+    /// the go-home control is held, else the integrated twist, the clutched device or a
+    /// step towards a playlist's pose.
     fn proposed_pose(&mut self, command: &OperatorCommand) -> Option<Isometry3<f64>> {
+        let jog_m_s = self.settings.jog_speed_mm_s * 1e-3;
+        let jog_rad_s = self.settings.jog_speed_deg_s.to_radians();
         if command.go_home {
-            self.clutch.release();
-            let dt = self.dt_s();
-            return Some(step_toward(
-                &self.accepted,
-                &self.home,
-                self.settings.jog_speed_mm_s * 1e-3 * dt,
-                self.settings.jog_speed_deg_s.to_radians() * dt,
-            ));
+            return Some(self.jog_toward(self.home, jog_m_s, jog_rad_s));
         }
         match command.motion {
+            Motion::Toward {
+                pose,
+                linear_m_s,
+                angular_rad_s,
+            } => Some(self.jog_toward(
+                pose,
+                capped_speed(linear_m_s, jog_m_s),
+                capped_speed(angular_rad_s, jog_rad_s),
+            )),
             Motion::Velocity(twist) if twist.is_finite() && !twist.is_zero() => Some(integrate(
                 &self.accepted,
                 &twist,
@@ -955,6 +970,19 @@ impl Teleop {
             Motion::Velocity(_) => None,
             Motion::DevicePose(device) => Some(self.clutch.map(&device, &self.accepted)),
         }
+    }
+
+    /// One tick's step from the accepted pose towards `pose` at these speeds (a move
+    /// that is not the clutched device's: the clutch lets go).
+    fn jog_toward(
+        &mut self,
+        pose: Isometry3<f64>,
+        linear_m_s: f64,
+        angular_rad_s: f64,
+    ) -> Isometry3<f64> {
+        self.clutch.release();
+        let dt = self.dt_s();
+        step_toward(&self.accepted, &pose, linear_m_s * dt, angular_rad_s * dt)
     }
 
     fn propose(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) -> Option<IkJob> {

@@ -22,7 +22,7 @@ fn fixture(name: &str) -> String {
 fn twist_of(pad: &Gamepad, now: Duration) -> [f64; 6] {
     match pad.command(now).motion {
         Motion::Velocity(t) => t.components(),
-        Motion::DevicePose(_) => panic!("gamepads command velocities"),
+        other => panic!("gamepads command velocities, not {other:?}"),
     }
 }
 

@@ -4,7 +4,8 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::{
-    clear, drive, home, jaws, Bench, EdgeAtOneMillimetre, NeverConverges, StewartGough, TICK,
+    clear, drive, gripper, home, jaws, Bench, EdgeAtOneMillimetre, NeverConverges, StewartGough,
+    TICK,
 };
 use nalgebra::{Isometry3, Vector3};
 use pcr_teleop::board::LinkStatus;
@@ -12,7 +13,7 @@ use pcr_teleop::gate::Rejection;
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
 use pcr_teleop::search::{Answer, Job};
 use pcr_teleop::teleop::{Actuator, Event, FaultReason, TeleopState, TickInput, TickOutput};
-use pcr_teleop::{BoardCommand, Setpoints};
+use pcr_teleop::{BoardCommand, Setpoints, TeleopSettings};
 use std::time::Duration;
 
 #[test]
@@ -709,4 +710,56 @@ fn device_at_x(x: f64) -> OperatorCommand {
         clear_fault: false,
         go_home: false,
     }
+}
+
+/// A playlist's move towards `x` (m) on the x axis at `speed` (m/s).
+fn toward_x(x: f64, speed_m_s: f64) -> OperatorCommand {
+    OperatorCommand {
+        enabled: true,
+        motion: Motion::Toward {
+            pose: home() * Isometry3::translation(x, 0.0, 0.0),
+            linear_m_s: speed_m_s,
+            angular_rad_s: 0.1,
+        },
+        jaws: [JawCommand::Hold; 2],
+        clear_fault: false,
+        go_home: false,
+    }
+}
+
+#[test]
+fn a_move_toward_a_pose_goes_at_most_the_jog_speed_and_stops_there() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    let settings = TeleopSettings::with_gripper(gripper());
+    let jog_m_s = settings.jog_speed_mm_s * 1e-3;
+    let dt = 1.0 / settings.tick_hz;
+    // Asked for 100 times the jog speed: the core caps it.
+    let out = bench.tick(toward_x(0.001, 100.0 * jog_m_s));
+    let moved = out.target.translation.x - home().translation.x;
+    assert_relative_eq!(moved, jog_m_s * dt, epsilon = 1e-12);
+    // Asked for half the jog speed: half as far a tick.
+    let out = bench.tick(toward_x(0.001, 0.5 * jog_m_s));
+    let step = out.target.translation.x - home().translation.x - moved;
+    assert_relative_eq!(step, 0.5 * jog_m_s * dt, epsilon = 1e-12);
+    for _ in 0..100 {
+        bench.tick(toward_x(0.001, jog_m_s));
+    }
+    let there = bench.core.target().translation.x - home().translation.x;
+    assert_relative_eq!(there, 0.001, epsilon = 1e-12);
+    let out = bench.tick(toward_x(0.001, jog_m_s));
+    assert_eq!(out.search, None, "at the pose, nothing more to solve");
+}
+
+#[test]
+fn a_move_toward_a_pose_at_a_speed_that_is_not_a_number_moves_nothing() {
+    let mut bench = Bench::new(StewartGough::new());
+    bench.connect();
+    for speed in [f64::NAN, f64::INFINITY, -1.0] {
+        let out = bench.tick(toward_x(0.001, speed));
+        assert_eq!((out.target, out.search), (home(), None), "speed {speed}");
+    }
+    // A pose that is not a number moves nothing either.
+    let out = bench.tick(toward_x(f64::NAN, 1e-3));
+    assert_eq!((out.target, out.search), (home(), None));
 }

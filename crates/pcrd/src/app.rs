@@ -5,21 +5,24 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use pcr_config::experiment::ExperimentHold;
 use pcr_config::igtl::PosePublisherConfig;
 use pcr_config::session::relative_to;
 use pcr_config::{ConfigError, Session};
+use pcr_teleop::input::playlist::{Hold, Playlist, PlaylistPlayer};
 use pcr_teleop::Teleop;
 use tokio::sync::watch;
 
 use crate::cli::{Args, EXIT_CONFIG, EXIT_OK, EXIT_RUNTIME};
 use crate::daemon::{StopReason, TickLoop, TickObserver, TickStats};
+use crate::experiment::PosesWriter;
 use crate::ik::{IkThread, ModelIk, Rods};
 use crate::link::{Link, LinkOptions};
 use crate::outcome::SessionOutcome;
 use crate::record::{RecordOptions, TickRecorder};
 use crate::replay::{RecordedSource, Replay, TICK_HZ_KEY};
 use crate::slicer::SlicerPublisher;
-use crate::sources::{spacenav_socket, InputSpec, Source, SourceSettings};
+use crate::sources::{spacenav_socket, InputSpec, InputSpecError, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
 use crate::tracker::Tracker;
 
@@ -61,6 +64,8 @@ pub enum TimedInput {
     Script(pcr_teleop::input::script::Timeline),
     /// The input of a recording.
     Replay(Replay),
+    /// An experiment's playlist and the input that enables it (none in bench mode).
+    Experiment(Playlist, Option<InputSpec>),
 }
 
 /// Everything loaded and checked before anything starts.
@@ -100,11 +105,16 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
         InputSpec::Replay(file) => Some(TimedInput::Replay(
             Replay::load(file).map_err(|e| AppError::Config(e.to_string()))?,
         )),
+        InputSpec::Experiment(file) => Some(experiment_input(args, &session, file)?),
         _ => None,
     };
     let replays_gamepad =
         matches!(&timed, Some(TimedInput::Replay(r)) if r.source == RecordedSource::Gamepad);
-    let needs_gamepad = input == InputSpec::Gamepad || replays_gamepad;
+    let held_by_gamepad = matches!(
+        &timed,
+        Some(TimedInput::Experiment(_, Some(InputSpec::Gamepad)))
+    );
+    let needs_gamepad = input == InputSpec::Gamepad || replays_gamepad || held_by_gamepad;
     if needs_gamepad {
         session.load_gamepad()?;
     }
@@ -122,6 +132,44 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
     })
 }
 
+/// The playlist of `experiment:FILE` and its hold, checked: the session must read a
+/// tracker (an experiment measures) and say where the poses go, and the hold must be a
+/// live device.
+fn experiment_input(args: &Args, session: &Session, file: &Path) -> Result<TimedInput, AppError> {
+    let config = args.config.display();
+    if session.tracker.is_none() {
+        return Err(AppError::Config(format!(
+            "{config}: key `tracker.enabled`: an experiment measures with the tracker: enable [tracker]"
+        )));
+    }
+    if args.poses_out.is_none() {
+        return Err(AppError::Config(
+            "an experiment needs --poses-out FILE.csv for its measurements".into(),
+        ));
+    }
+    let playlist = pcr_config::load_playlist(file)?;
+    let hold = match &session.experiment {
+        ExperimentHold::Bench { .. } => None,
+        ExperimentHold::Input(text) => {
+            let bad =
+                |why: String| AppError::Config(format!("{config}: key `experiment.hold`: {why}"));
+            let spec: InputSpec = text
+                .parse()
+                .map_err(|e: InputSpecError| bad(e.to_string()))?;
+            if matches!(
+                spec,
+                InputSpec::Script(_) | InputSpec::Replay(_) | InputSpec::Experiment(_)
+            ) {
+                return Err(bad(format!(
+                    "`{text}`: an experiment is held by an operator's device (gamepad, spacemouse, pose:ADDR, stdin)"
+                )));
+            }
+            Some(spec)
+        }
+    };
+    Ok(TimedInput::Experiment(playlist, hold))
+}
+
 /// `[input] source`, a script path taken relative to the config file.
 fn configured_input(config: &Path, session: &Session) -> Result<InputSpec, AppError> {
     let text = session.input.source.as_deref().unwrap_or("gamepad");
@@ -131,6 +179,7 @@ fn configured_input(config: &Path, session: &Session) -> Result<InputSpec, AppEr
     Ok(match spec {
         InputSpec::Script(file) => InputSpec::Script(relative_to(config, &file)),
         InputSpec::Replay(file) => InputSpec::Replay(relative_to(config, &file)),
+        InputSpec::Experiment(file) => InputSpec::Experiment(relative_to(config, &file)),
         other => other,
     })
 }
@@ -239,6 +288,28 @@ impl Daemon {
             Some(TimedInput::Replay(replay)) => {
                 Source::replay(replay, period, &settings).map_err(runtime)?
             }
+            Some(TimedInput::Experiment(playlist, hold_spec)) => {
+                let hold = match &hold_spec {
+                    Some(spec) => Some(Source::live(spec, &settings).await.map_err(runtime)?),
+                    None => None,
+                };
+                let mode = match session.experiment {
+                    ExperimentHold::Bench {
+                        linear_m_s,
+                        angular_rad_s,
+                    } => Hold::Bench {
+                        linear_m_s,
+                        angular_rad_s,
+                    },
+                    ExperimentHold::Input(_) => Hold::Held,
+                };
+                let jog = (
+                    session.teleop.jog_speed_mm_s * 1e-3,
+                    session.teleop.jog_speed_deg_s.to_radians(),
+                );
+                let player = PlaylistPlayer::new(&playlist, &home, mode, jog);
+                Source::experiment(player, hold, home)
+            }
             None => Source::live(&input, &settings).await.map_err(runtime)?,
         };
         let (status, status_rx) = watch::channel(StatusLine::default());
@@ -316,6 +387,15 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         false => None,
     };
     daemon.tick.recording = recorder.as_ref().map(TickRecorder::failure_probe);
+    let mut poses = match (&args.poses_out, daemon.tick.source.experiment_visits()) {
+        (Some(path), Some(visits)) => Some(PosesWriter::create(path, visits).map_err(|e| {
+            AppError::Runtime(format!(
+                "{}: cannot write the poses file: {e}",
+                path.display()
+            ))
+        })?),
+        _ => None,
+    };
     if let Some(port) = recorder.as_ref().and_then(TickRecorder::live_view_port) {
         tracing::info!(port, "live view on ws://127.0.0.1:{port}");
     }
@@ -328,6 +408,9 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     }
     if let Some(slicer) = slicer.as_mut() {
         observers.push(slicer);
+    }
+    if let Some(poses) = poses.as_mut() {
+        observers.push(poses);
     }
     let reason = daemon.run(&mut observers, shutdown_signal()).await;
     let (jitter, compute, ik) = (stats.jitter(), stats.compute(), stats.ik());
@@ -347,8 +430,12 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     }
     log_counters(&link, daemon.tick.source.stats());
     log_igtl_counters(daemon.tick.tracker.as_ref(), slicer.as_ref());
+    let aborted = daemon.tick.source.experiment_aborted();
     daemon.finish().await?;
     let mut code = outcome.exit_code(reason, timed);
+    if let Some(poses) = &poses {
+        code = code.max(close_experiment(poses, aborted));
+    }
     if let Some(recorder) = recorder {
         let written = recorder.finish().map_err(runtime)?;
         tracing::info!(
@@ -363,6 +450,29 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         }
     }
     Ok(code)
+}
+
+/// The closing log line of an experiment: what became of its visits; the exit code it
+/// asks for (a runtime failure when the poses file could not be written, a faulted
+/// session when a bench-mode fault ended it).
+fn close_experiment(poses: &PosesWriter, aborted: bool) -> u8 {
+    let tally = poses.tally();
+    tracing::info!(
+        measured = tally.measured,
+        untracked = tally.untracked,
+        unreachable = tally.unreachable,
+        aborted,
+        "experiment finished"
+    );
+    if let Some(why) = poses.failure() {
+        eprintln!("pcrd: the poses file is incomplete: {why}");
+        return EXIT_RUNTIME;
+    }
+    if aborted {
+        eprintln!("pcrd: a fault ended the bench-mode experiment (nobody to clear it)");
+        return crate::cli::EXIT_SESSION_FAULTED;
+    }
+    EXIT_OK
 }
 
 /// The closing log line of the link's and the input's counters.

@@ -38,9 +38,10 @@ pub struct Args {
     /// Start the emulated board in-process and connect to its pseudo-terminal.
     #[arg(long)]
     pub emulate: bool,
-    /// Input source: gamepad, spacemouse, pose:[tcp:|udp:]ADDR, stdin, script:FILE or
+    /// Input source: gamepad, spacemouse, pose:[tcp:|udp:]ADDR, stdin, script:FILE,
     /// replay:FILE.mcap (the /pcr/input events of a recording on their original
-    /// timing) (overrides [input] source).
+    /// timing) or experiment:FILE (a playlist, enabled by [experiment]; needs
+    /// [tracker] and --poses-out) (overrides [input] source).
     #[arg(long, value_name = "SOURCE")]
     pub input: Option<InputSpec>,
     /// Tick (setpoint) rate, Hz (overrides [teleop] tick_hz).
@@ -53,6 +54,10 @@ pub struct Args {
     /// overrides [live_view]).
     #[arg(long, value_name = "ADDR", value_parser = parse_live_view)]
     pub live_view: Option<u16>,
+    /// Where an experiment writes its poses file (CSV: the commanded pose and the
+    /// tracker's base and tip markers at each measured dwell).
+    #[arg(long, value_name = "FILE.csv")]
+    pub poses_out: Option<PathBuf>,
     /// Log as JSON lines instead of text (overrides [log] format).
     #[arg(long)]
     pub log_json: bool,

@@ -62,6 +62,8 @@ pub struct TickReport {
     /// The optical tracker's streams, read after the setpoints went out (a measurement,
     /// no input of the tick), when a tracker is configured.
     pub tracker: Option<TrackerReading>,
+    /// An experiment's playlist this tick, when the input is one.
+    pub experiment: Option<pcr_teleop::input::playlist::PlaylistTick>,
 }
 
 /// Something that sees every tick; must not block (queue and drop instead).
@@ -177,6 +179,7 @@ impl TickLoop {
             };
             let ik = answer.as_ref().map(|a| a.timed);
             let output = self.core.complete(plan.pending, ik.map(|t| t.result));
+            self.source.observe_core(output.state, output.target);
             if let Some(answer) = answer {
                 self.adopt_rods(answer.rods, &output);
             }
@@ -204,6 +207,7 @@ impl TickLoop {
                 lateness: started.saturating_duration_since(scheduled),
                 compute,
                 tracker: self.tracker.as_mut().map(Tracker::read),
+                experiment: self.source.experiment_tick(),
             };
             let mut status = StatusLine::of(&report);
             status.recording_failed = self.recording.as_ref().and_then(|r| r.failure());

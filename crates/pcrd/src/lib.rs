@@ -22,6 +22,7 @@ pub mod app;
 pub mod board_frames;
 pub mod cli;
 pub mod daemon;
+pub mod experiment;
 pub mod ik;
 pub mod link;
 pub mod outcome;

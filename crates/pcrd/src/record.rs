@@ -482,6 +482,15 @@ fn command_msg(stamp: Stamp, report: &TickReport) -> CommandMsg {
         Motion::DevicePose(pose) => MotionCommand::DevicePose {
             pose: pose_msg(&pose),
         },
+        Motion::Toward {
+            pose,
+            linear_m_s,
+            angular_rad_s,
+        } => MotionCommand::Toward {
+            pose: pose_msg(&pose),
+            speed_m_s: linear_m_s,
+            speed_rad_s: angular_rad_s,
+        },
     };
     CommandMsg {
         stamp,

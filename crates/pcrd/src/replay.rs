@@ -54,6 +54,10 @@ pub struct Replay {
     pub end: Duration,
 }
 
+/// How an experiment's input is named on `/pcr/input` (`InputSpec::Experiment`'s debug
+/// form, as the recorder writes every source).
+const EXPERIMENT_SOURCE: &str = "Experiment(";
+
 /// Why a recording cannot be replayed.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: cannot replay: {reason}", path.display())]
@@ -77,6 +81,16 @@ impl Replay {
             pcr_record::read_messages(path).map_err(|e| fail(e.to_string()))?;
         let session = pcr_record::read_session(path).map_err(|e| fail(e.to_string()))?;
         let period = tick_period(&session, &states).map_err(fail)?;
+        if inputs
+            .iter()
+            .any(|m| m.source.starts_with(EXPERIMENT_SOURCE))
+        {
+            return Err(fail(
+                "an experiment's recording: its playlist follows the robot and is not replayed; \
+                 play the playlist again (pcr experiment run)"
+                    .into(),
+            ));
+        }
         let first_event = inputs
             .first()
             .ok_or_else(|| fail("the recording has no input events".into()))?

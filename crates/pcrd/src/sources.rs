@@ -14,11 +14,13 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use nalgebra::Isometry3;
 use pcr_teleop::input::gamepad::{Gamepad, GamepadEvent, GamepadMapping};
+use pcr_teleop::input::playlist::{CoreFeedback, PlaylistPlayer, PlaylistTick, Visit};
 use pcr_teleop::input::pose_stream::{LineError, LineFramer, PoseStream, PoseStreamSettings};
 use pcr_teleop::input::script::{ScriptPlayer, StepCommand, Timeline};
 use pcr_teleop::input::spacemouse::{SpaceMouse, SpaceMouseSettings, SpnavEvent, SpnavFramer};
-use pcr_teleop::OperatorCommand;
+use pcr_teleop::{OperatorCommand, TeleopState};
 use tokio::io::{AsyncRead, AsyncReadExt};
 use tokio::sync::mpsc;
 
@@ -41,6 +43,9 @@ pub enum InputSpec {
     Script(PathBuf),
     /// The input of a recording (MCAP file), replayed on its original timing.
     Replay(PathBuf),
+    /// An experiment's playlist (TOML file), enabled by `[experiment]`'s hold or bench
+    /// mode.
+    Experiment(PathBuf),
 }
 
 /// Where a pose stream listens (loopback only).
@@ -54,7 +59,7 @@ pub enum PoseAddr {
 
 /// A `--input` value that is not one of the forms.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("input `{0}`: expected gamepad, spacemouse, pose:[tcp:|udp:]ADDR (loopback), stdin, script:FILE or replay:FILE.mcap")]
+#[error("input `{0}`: expected gamepad, spacemouse, pose:[tcp:|udp:]ADDR (loopback), stdin, script:FILE, replay:FILE.mcap or experiment:FILE")]
 pub struct InputSpecError(String);
 
 impl FromStr for InputSpec {
@@ -73,6 +78,9 @@ impl FromStr for InputSpec {
         }
         if let Some(file) = s.strip_prefix("replay:").filter(|f| !f.is_empty()) {
             return Ok(Self::Replay(PathBuf::from(file)));
+        }
+        if let Some(file) = s.strip_prefix("experiment:").filter(|f| !f.is_empty()) {
+            return Ok(Self::Experiment(PathBuf::from(file)));
         }
         let addr = s.strip_prefix("pose:").ok_or_else(bad)?;
         let (udp, addr) = match addr.split_once(':') {
@@ -233,6 +241,13 @@ enum Kind {
         decoder: ReplayDecoder,
         clock: ReplayClock,
     },
+    Experiment {
+        player: PlaylistPlayer,
+        /// The input whose deadman enables the playlist (none in bench mode).
+        hold: Option<Box<Source>>,
+        /// The core after the last tick.
+        core: CoreFeedback,
+    },
 }
 
 /// The active input source: what it is, its counters and its raw events of the last
@@ -314,6 +329,55 @@ impl Source {
         Ok(Self::of(Kind::Replay { decoder, clock }))
     }
 
+    /// An experiment's playlist, enabled by the deadman of `hold` (a live source) or,
+    /// with none, by the player's bench mode.
+    pub fn experiment(player: PlaylistPlayer, hold: Option<Source>, home: Isometry3<f64>) -> Self {
+        let counters = hold
+            .as_ref()
+            .map_or_else(Arc::default, |h| h.counters.clone());
+        let core = CoreFeedback {
+            state: TeleopState::Disconnected,
+            target: home,
+        };
+        Self::with_counters(
+            Kind::Experiment {
+                player,
+                hold: hold.map(Box::new),
+                core,
+            },
+            counters,
+        )
+    }
+
+    /// Tells an experiment's playlist where the core stands after a tick (nothing for
+    /// other sources).
+    pub fn observe_core(&mut self, state: TeleopState, target: Isometry3<f64>) {
+        if let Kind::Experiment { core, .. } = &mut self.kind {
+            *core = CoreFeedback { state, target };
+        }
+    }
+
+    /// An experiment's playlist state after the last command (none for other sources).
+    pub fn experiment_tick(&self) -> Option<PlaylistTick> {
+        match &self.kind {
+            Kind::Experiment { player, .. } => Some(player.tick()),
+            _ => None,
+        }
+    }
+
+    /// An experiment's visits in playing order (none for other sources).
+    pub fn experiment_visits(&self) -> Option<&[Visit]> {
+        match &self.kind {
+            Kind::Experiment { player, .. } => Some(player.visits()),
+            _ => None,
+        }
+    }
+
+    /// True when a bench-mode experiment was ended by a fault.
+    pub fn experiment_aborted(&self) -> bool {
+        matches!(&self.kind, Kind::Experiment { player, .. } if player.is_aborted())
+    }
+
     fn of(kind: Kind) -> Self {
         Self::with_counters(kind, Arc::default())
     }
@@ -331,7 +395,9 @@ impl Source {
     /// Starts the device side of a live source (needs a tokio runtime).
     pub async fn live(spec: &InputSpec, settings: &SourceSettings) -> Result<Self, SourceError> {
         let decoder = match spec {
-            InputSpec::Script(_) | InputSpec::Replay(_) => return Err(SourceError::NotLive),
+            InputSpec::Script(_) | InputSpec::Replay(_) | InputSpec::Experiment(_) => {
+                return Err(SourceError::NotLive)
+            }
             InputSpec::Gamepad => DeviceDecoder::Gamepad(Gamepad::new(gamepad_mapping(settings)?)),
             InputSpec::SpaceMouse => {
                 DeviceDecoder::SpaceMouse(SpaceMouse::new(settings.spacemouse.clone()))
@@ -361,7 +427,7 @@ impl Source {
         match &mut self.kind {
             Kind::Script(player) => player.start(now),
             Kind::Replay { clock, .. } => clock.start(),
-            Kind::Live { .. } => {}
+            Kind::Live { .. } | Kind::Experiment { .. } => {}
         }
     }
 
@@ -380,6 +446,12 @@ impl Source {
             }
             Kind::Live { task, .. } => {
                 due.extend(std::iter::from_fn(|| task.events.try_recv().ok()))
+            }
+            Kind::Experiment { hold, .. } => {
+                if let Some(hold) = hold {
+                    hold.drain(now);
+                    self.last_events.append(&mut hold.last_events);
+                }
             }
         }
         for event in due.drain(..) {
@@ -460,6 +532,12 @@ impl Source {
             return OperatorCommand::stop();
         }
         match &mut self.kind {
+            Kind::Experiment { player, hold, core } => {
+                let held = hold
+                    .as_mut()
+                    .map_or_else(OperatorCommand::stop, |h| h.command(now));
+                player.command(now, &held, core)
+            }
             Kind::Script(player) => player.command(now),
             Kind::Replay {
                 decoder: ReplayDecoder::Steps(in_force),
@@ -479,6 +557,7 @@ impl Source {
         match &self.kind {
             Kind::Replay { clock, .. } => clock.is_finished(),
             Kind::Script(player) => player.is_finished(now),
+            Kind::Experiment { player, .. } => player.is_finished(),
             Kind::Live { .. } => false,
         }
     }
@@ -558,7 +637,9 @@ async fn start_device(
                 feed.send(RawInput::Lost);
             });
         }
-        InputSpec::Script(_) | InputSpec::Replay(_) => return Err(SourceError::NotLive),
+        InputSpec::Script(_) | InputSpec::Replay(_) | InputSpec::Experiment(_) => {
+            return Err(SourceError::NotLive)
+        }
     }
     Ok(())
 }

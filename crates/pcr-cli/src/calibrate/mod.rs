@@ -11,7 +11,7 @@
 
 pub mod jaws;
 mod stiffness;
-mod tip_marker;
+pub(crate) mod tip_marker;
 
 use crate::{CliError, Outcome};
 

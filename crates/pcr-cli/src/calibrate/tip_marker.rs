@@ -13,14 +13,14 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use pcr_analysis::poses_file::PoseRow;
 use pcr_analysis::tip_marker::{
     EulerPose, MarkerSample, PoseErrorStats, TipMarkerCalibration, TipMarkerSet,
     SEED_CHARACTERISTIC_LENGTH_M, SEED_NOMINAL_LENGTH_M,
 };
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use super::{read_rows, round_to};
-use crate::args::pose_mm_deg;
 use crate::{print_report, CliError, Outcome};
 
 /// Arguments of `pcr calibrate tip-marker`.
@@ -100,32 +100,6 @@ impl TipMarkerArgs {
                 .unwrap_or(SEED_CHARACTERISTIC_LENGTH_M),
         })
     }
-}
-
-/// One row of the poses file.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Row {
-    #[serde(default)]
-    label: Option<String>,
-    predicted_x_mm: f64,
-    predicted_y_mm: f64,
-    predicted_z_mm: f64,
-    predicted_rx_deg: f64,
-    predicted_ry_deg: f64,
-    predicted_rz_deg: f64,
-    base_x_mm: f64,
-    base_y_mm: f64,
-    base_z_mm: f64,
-    base_rx_deg: f64,
-    base_ry_deg: f64,
-    base_rz_deg: f64,
-    tip_x_mm: f64,
-    tip_y_mm: f64,
-    tip_z_mm: f64,
-    tip_rx_deg: f64,
-    tip_ry_deg: f64,
-    tip_rz_deg: f64,
 }
 
 /// What `pcr calibrate tip-marker` found.
@@ -300,29 +274,12 @@ fn parse_euler(text: &str) -> Result<EulerPose, String> {
 }
 
 /// Each pose's label (its row number when it has none) and its sample.
-fn read_poses(path: &Path) -> Result<(Vec<String>, Vec<MarkerSample>), CliError> {
-    let rows: Vec<Row> = read_rows(path)?;
+pub(crate) fn read_poses(path: &Path) -> Result<(Vec<String>, Vec<MarkerSample>), CliError> {
+    let rows: Vec<PoseRow> = read_rows(path)?;
     let labels = rows
         .iter()
         .enumerate()
         .map(|(k, r)| r.label.clone().unwrap_or_else(|| format!("row {}", k + 1)))
         .collect();
-    let samples = rows
-        .iter()
-        .map(|r| MarkerSample {
-            predicted: pose_mm_deg(
-                [r.predicted_x_mm, r.predicted_y_mm, r.predicted_z_mm],
-                [r.predicted_rx_deg, r.predicted_ry_deg, r.predicted_rz_deg],
-            ),
-            base_marker: pose_mm_deg(
-                [r.base_x_mm, r.base_y_mm, r.base_z_mm],
-                [r.base_rx_deg, r.base_ry_deg, r.base_rz_deg],
-            ),
-            tip_marker: pose_mm_deg(
-                [r.tip_x_mm, r.tip_y_mm, r.tip_z_mm],
-                [r.tip_rx_deg, r.tip_ry_deg, r.tip_rz_deg],
-            ),
-        })
-        .collect();
-    Ok((labels, samples))
+    Ok((labels, rows.iter().map(PoseRow::sample).collect()))
 }

@@ -207,3 +207,64 @@ pub fn pcr_with_keys(args: &[&str], keys: &[Key]) -> Output {
     player.join().unwrap();
     out
 }
+
+/// The home pose (every leg at q = 0) of the robot of `config`, as `pcr solve` finds it.
+pub fn home_pose(config: &str) -> nalgebra::Isometry3<f64> {
+    let out = pcr(&[
+        "solve",
+        "--config",
+        config,
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--json",
+    ]);
+    assert_success(&out);
+    let solved: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let number = |v: &serde_json::Value| v.as_f64().unwrap();
+    let p = &solved["pose"]["position_m"];
+    let r = &solved["pose"]["rotation"];
+    let rotation = nalgebra::Matrix3::from_fn(|i, j| number(&r[i][j]));
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(number(&p[0]), number(&p[1]), number(&p[2])),
+        nalgebra::UnitQuaternion::from_matrix(&rotation),
+    )
+}
+
+/// The `pcrd` built beside `pcr` (`pcr experiment run` runs it; the workspace's tests
+/// build both).
+pub fn pcrd_binary() -> PathBuf {
+    let pcrd = Path::new(env!("CARGO_BIN_EXE_pcr")).with_file_name("pcrd");
+    assert!(
+        pcrd.is_file(),
+        "{}: build pcrd (cargo build -p pcrd)",
+        pcrd.display()
+    );
+    pcrd
+}
+
+/// `pcr solve --batch` of `targets` on the robot of `config`, each pose solved warm from
+/// `home` (the line before it), in a file of test `name`: what `pcrd` reaches by moving
+/// there continuously, where a batch jumping from one pose to the next (30 deg apart)
+/// may stall. Every other output line is a target's solution.
+pub fn solve_from_home(
+    name: &str,
+    config: &str,
+    home: &nalgebra::Isometry3<f64>,
+    targets: &[nalgebra::Isometry3<f64>],
+) -> Output {
+    let line = |pose: &nalgebra::Isometry3<f64>| {
+        let (xyz, rot) = pcr_model::pose_to_mm_deg(pose);
+        let pose: Vec<f64> = xyz.iter().chain(&rot).copied().collect();
+        format!("{{\"pose\": {pose:?}}}\n")
+    };
+    let lines: String = targets.iter().flat_map(|t| [line(home), line(t)]).collect();
+    let batch = scratch(name).join("targets.jsonl");
+    std::fs::write(&batch, lines).unwrap();
+    pcr(&[
+        "solve",
+        "--config",
+        config,
+        "--batch",
+        batch.to_str().unwrap(),
+    ])
+}

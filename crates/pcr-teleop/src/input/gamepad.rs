@@ -385,7 +385,7 @@ mod tests {
     fn twist_of(c: OperatorCommand) -> [f64; 6] {
         match c.motion {
             Motion::Velocity(t) => t.components(),
-            Motion::DevicePose(_) => panic!("a gamepad commands velocities"),
+            other => panic!("a gamepad commands velocities, not {other:?}"),
         }
     }
 

@@ -7,6 +7,7 @@
 
 pub mod buttons;
 pub mod gamepad;
+pub mod playlist;
 pub mod pose_stream;
 pub mod script;
 pub mod spacemouse;
@@ -56,6 +57,18 @@ pub enum Motion {
     /// The absolute pose of a tracked device (haptic stylus, tracker) in its own frame;
     /// mapped relative to the clutch by [`pose_stream::Clutch`].
     DevicePose(Isometry3<f64>),
+    /// A pose of the robot's base frame to move towards (an experiment's playlist,
+    /// [`playlist`]): each tick the target steps along the straight line and the
+    /// rotation's geodesic at these speeds, each capped at the jog speed
+    /// (`[teleop] jog_speed_mm_s`, `jog_speed_deg_s`), as a move home does.
+    Toward {
+        /// Where to go.
+        pose: Isometry3<f64>,
+        /// Translation speed, m/s (capped at the jog speed).
+        linear_m_s: f64,
+        /// Rotation speed, rad/s (capped at the jog speed).
+        angular_rad_s: f64,
+    },
 }
 
 /// Requested motion of one jaw.

@@ -264,7 +264,7 @@ mod tests {
                 assert_relative_eq!(t.linear.x, 0.001);
                 assert_relative_eq!(t.angular.z, std::f64::consts::FRAC_PI_2);
             }
-            Motion::DevicePose(_) => panic!("scripts command velocities"),
+            other => panic!("scripts command velocities, not {other:?}"),
         }
         let released = player.command(t0 + Duration::from_secs(2));
         assert!(!released.enabled);

@@ -458,7 +458,7 @@ mod tests {
     fn twist(c: &OperatorCommand) -> [f64; 6] {
         match c.motion {
             Motion::Velocity(t) => t.components(),
-            Motion::DevicePose(_) => panic!("velocity device"),
+            other => panic!("a velocity device, not {other:?}"),
         }
     }
 
