@@ -83,6 +83,9 @@ measure = false
 [[pose]]
 label = "tilt-x+8"
 rotation_deg = [8.0, 0.0, 0.0]
+[[pose]]
+label = "legs up"
+legs_mm = [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
 "#;
 
 fn playlist(name: &str) -> PathBuf {
@@ -120,7 +123,7 @@ fn a_bench_playlist_writes_the_commanded_pose_and_the_markers_at_each_measured_d
     assert!(out.status.success(), "{log}");
     let rows = rows(&poses);
     let labels: Vec<_> = rows.iter().map(|r| r.label.clone().unwrap()).collect();
-    assert_eq!(labels, ["neutral", "x+2", "tilt-x+8"]);
+    assert_eq!(labels, ["neutral", "x+2", "tilt-x+8", "legs up"]);
     let home = home();
     let commanded = [
         home,
@@ -134,6 +137,12 @@ fn a_bench_playlist_writes_the_commanded_pose_and_the_markers_at_each_measured_d
         assert!((got.translation.vector - want.translation.vector).norm() < 1e-6);
         assert!(got.rotation.angle_to(&want.rotation) < 1e-6);
     }
+    // Equal legs 0.5 mm out lift the platform straight up by about as much: the pose
+    // the model finds for them, commanded like any other.
+    let up = rows[3].predicted();
+    let lift = up.translation.vector - home.translation.vector;
+    assert!((0.4e-3..0.51e-3).contains(&lift.z), "{lift}");
+    assert!(lift.xy().norm() < 1e-6 && up.rotation.angle_to(&home.rotation) < 1e-6);
     // The tip marker moved with the robot, as the tracker saw it: about 2 mm for x+2
     // (the markers are averaged over 0.4 s of 0.2 mm RMS noise), the base stayed.
     let samples: Vec<_> = rows.iter().map(PoseRow::sample).collect();
@@ -163,7 +172,7 @@ fn a_bench_playlist_writes_the_commanded_pose_and_the_markers_at_each_measured_d
     let text = String::from_utf8_lossy(&report.stdout);
     assert!(report.status.success(), "{text}");
     assert!(
-        text.contains("3 poses") && text.contains("Std. dev."),
+        text.contains("4 poses") && text.contains("Std. dev."),
         "{text}"
     );
     drop(emulator);
@@ -232,7 +241,7 @@ fn a_held_playlist_waits_for_the_clutch_and_measures_while_it_is_held() {
     std::io::Read::read_to_string(&mut daemon.stderr.take().unwrap(), &mut log).unwrap();
     assert!(status.success(), "{log}");
     let labels: Vec<_> = rows(&poses).into_iter().map(|r| r.label.unwrap()).collect();
-    assert_eq!(labels, ["neutral", "x+2", "tilt-x+8"], "{log}");
+    assert_eq!(labels, ["neutral", "x+2", "tilt-x+8", "legs up"], "{log}");
     // The recording holds the hold's inputs; it is not replayed as if they had driven.
     let mut replay = std::ffi::OsString::from("replay:");
     replay.push(&recording);
@@ -289,6 +298,17 @@ fn an_experiment_without_a_tracker_or_a_poses_file_or_with_a_bad_playlist_is_ref
     let err = refused(&bad, &bench);
     assert!(
         err.contains("bad.toml") && err.contains("pose[1].repeats"),
+        "{err}"
+    );
+    let far = dir.join("far.toml");
+    std::fs::write(
+        &far,
+        "[[pose]]\nlabel = \"a\"\n[[pose]]\nlabel = \"far\"\nlegs_mm = [20.0, 20.0, -20.0, 0.0, 0.0, 0.0]\n",
+    )
+    .unwrap();
+    let err = refused(&far, &bench);
+    assert!(
+        err.contains("far.toml:5:") && err.contains("pose[1].legs_mm"),
         "{err}"
     );
     let fast = session(

@@ -11,6 +11,7 @@ use pcr_config::session::relative_to;
 use pcr_config::{ConfigError, Session};
 use pcr_teleop::input::playlist::{Hold, Playlist, PlaylistPlayer};
 use pcr_teleop::Teleop;
+use pcr_teleop::{IkStatus, InverseKinetostatics};
 use tokio::sync::watch;
 
 use crate::cli::{Args, EXIT_CONFIG, EXIT_OK, EXIT_RUNTIME};
@@ -105,7 +106,12 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
         InputSpec::Replay(file) => Some(TimedInput::Replay(
             Replay::load(file).map_err(|e| AppError::Config(e.to_string()))?,
         )),
-        InputSpec::Experiment(file) => Some(experiment_input(args, &session, file)?),
+        InputSpec::Experiment(file) => Some(experiment_input(
+            args,
+            &session,
+            &config.robot.params,
+            file,
+        )?),
         _ => None,
     };
     let replays_gamepad =
@@ -135,7 +141,12 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
 /// The playlist of `experiment:FILE` and its hold, checked: the session must read a
 /// tracker (an experiment measures) and say where the poses go, and the hold must be a
 /// live device.
-fn experiment_input(args: &Args, session: &Session, file: &Path) -> Result<TimedInput, AppError> {
+fn experiment_input(
+    args: &Args,
+    session: &Session,
+    params: &pcr_model::params::RobotParams,
+    file: &Path,
+) -> Result<TimedInput, AppError> {
     let config = args.config.display();
     if session.tracker.is_none() {
         return Err(AppError::Config(format!(
@@ -147,7 +158,8 @@ fn experiment_input(args: &Args, session: &Session, file: &Path) -> Result<Timed
             "an experiment needs --poses-out FILE.csv for its measurements".into(),
         ));
     }
-    let playlist = pcr_config::load_playlist(file)?;
+    let mut playlist = pcr_config::load_playlist(file)?;
+    place_legs(&mut playlist, session, params, file)?;
     let hold = match &session.experiment {
         ExperimentHold::Bench { .. } => None,
         ExperimentHold::Input(text) => {
@@ -168,6 +180,48 @@ fn experiment_input(args: &Args, session: &Session, file: &Path) -> Result<Timed
         }
     };
     Ok(TimedInput::Experiment(playlist, hold))
+}
+
+/// Turns the playlist's poses given by their legs into poses with the session's model (a
+/// forward solve from home each, as the robot would go there); a pose it cannot place, or
+/// places over the strain limit, is a configuration error at its key.
+fn place_legs(
+    playlist: &mut Playlist,
+    session: &Session,
+    params: &pcr_model::params::RobotParams,
+    file: &Path,
+) -> Result<(), AppError> {
+    if playlist.poses.iter().all(|p| p.legs_mm.is_none()) {
+        return Ok(());
+    }
+    let (mut solver, home) =
+        ModelIk::at_home_with(params.clone(), session.teleop.ik_model).map_err(runtime)?;
+    let limit = session.teleop.gate.strain_limit;
+    playlist
+        .resolve_legs(&home, |legs_m| {
+            let solved = solver.forward(legs_m);
+            let strain = solved
+                .outcome
+                .max_strain
+                .iter()
+                .fold(0.0, |a: f64, b| a.max(*b));
+            match solved.status {
+                IkStatus::Converged if strain <= limit => Ok(solved.pose),
+                IkStatus::Converged => Err(format!(
+                    "the model puts these legs at {:.2} % strain, over the {:.2} % limit",
+                    strain * 100.0,
+                    limit * 100.0
+                )),
+                status => Err(format!(
+                    "the model finds no pose for these legs ({status:?})"
+                )),
+            }
+        })
+        .map_err(|(index, why)| {
+            let text = std::fs::read_to_string(file).unwrap_or_default();
+            let key = pcr_config::KeyError::new(&format!("pose[{index}].legs_mm"), why);
+            AppError::from(pcr_config::error::locate(file, &text, key))
+        })
 }
 
 /// `[input] source`, a script path taken relative to the config file.

@@ -31,7 +31,8 @@
 //!
 //! Poses are written relative to home: `offset_mm` is the position change in the home
 //! frame, `rotation_deg` a rotation vector in the home frame (the pose is
-//! `home * (offset, rotation)`).
+//! `home * (offset, rotation)`); or by the legs' actuations, `legs_mm`, which the daemon
+//! turns into the pose the model finds for them before it plays the list.
 
 use std::time::Duration;
 
@@ -39,6 +40,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
 use super::{JawCommand, Motion, OperatorCommand};
+use crate::ik::LEGS;
 use crate::settings_error::{check_range, SettingsError};
 use crate::teleop::TeleopState;
 
@@ -79,6 +81,11 @@ pub struct PlaylistPose {
     /// Rotation from home as a rotation vector in the home frame, deg. Default 0.
     #[serde(default)]
     pub rotation_deg: [f64; 3],
+    /// Instead of `offset_mm` and `rotation_deg`: each leg's actuation from home, mm; the
+    /// pose is where the model puts the end effector for these legs
+    /// ([`Playlist::resolve_legs`], before playing).
+    #[serde(default)]
+    pub legs_mm: Option<[f64; LEGS]>,
     /// How long the robot stays still at this pose, s; the file's `dwell_s` when
     /// absent.
     #[serde(default)]
@@ -188,6 +195,19 @@ impl Playlist {
         for v in pose.offset_mm {
             check_range("pose.offset_mm", v, -100.0, 100.0, "within +-100 mm")?;
         }
+        if let Some(legs) = pose.legs_mm {
+            for v in legs {
+                check_range("pose.legs_mm", v, -100.0, 100.0, "within +-100 mm")?;
+            }
+            if pose.offset_mm != [0.0; 3] || pose.rotation_deg != [0.0; 3] {
+                return Err(SettingsError {
+                    key: "pose.legs_mm",
+                    problem:
+                        "a pose is given by legs_mm or by offset_mm and rotation_deg, not both"
+                            .into(),
+                });
+            }
+        }
         let angle_deg = Vector3::from(pose.rotation_deg).norm();
         check_range(
             "pose.rotation_deg",
@@ -216,8 +236,30 @@ impl Playlist {
         )
     }
 
+    /// Turns every pose given by its legs into the pose `pose_of` finds for them (the
+    /// model's forward solve), written relative to `home` like the others. On the first
+    /// pose it cannot place, its index and why.
+    pub fn resolve_legs(
+        &mut self,
+        home: &Isometry3<f64>,
+        mut pose_of: impl FnMut(&[f64; LEGS]) -> Result<Isometry3<f64>, String>,
+    ) -> Result<(), (usize, String)> {
+        for (index, pose) in self.poses.iter_mut().enumerate() {
+            let Some(legs_mm) = pose.legs_mm else {
+                continue;
+            };
+            let legs_m = legs_mm.map(|v| v * 1e-3);
+            let placed = pose_of(&legs_m).map_err(|why| (index, why))?;
+            let relative = home.inverse() * placed;
+            pose.offset_mm = (relative.translation.vector * 1e3).into();
+            pose.rotation_deg = relative.rotation.scaled_axis().map(f64::to_degrees).into();
+            pose.legs_mm = None;
+        }
+        Ok(())
+    }
+
     /// The visits in playing order: round `r` visits, in file order, every pose with
-    /// more than `r` repeats.
+    /// more than `r` repeats (poses given by their legs resolved first).
     pub fn visits(&self, home: &Isometry3<f64>) -> Vec<Visit> {
         let rounds = self.poses.iter().map(|p| p.repeats).max().unwrap_or(0);
         (0..rounds)
@@ -798,6 +840,34 @@ mod tests {
     }
 
     #[test]
+    fn poses_given_by_their_legs_become_the_poses_the_model_finds_for_them() {
+        let mut playlist: Playlist = toml::from_str(
+            "[[pose]]\nlabel = \"up\"\nlegs_mm = [1, 1, 1, 1, 1, 1]\n[[pose]]\nlabel = \"x\"\noffset_mm = [1, 0, 0]",
+        )
+        .unwrap();
+        playlist.validate().unwrap();
+        let home = Isometry3::translation(0.0, 0.0, 0.04);
+        // A stand-in model: equal legs lift the platform by as much, turned 3 deg.
+        let placed = |legs: &[f64; LEGS]| {
+            Ok(Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, 0.04 + legs[0]),
+                UnitQuaternion::from_scaled_axis(Vector3::z() * 3f64.to_radians()),
+            ))
+        };
+        playlist.resolve_legs(&home, placed).unwrap();
+        let visits = playlist.visits(&home);
+        let up = visits[0].target;
+        assert!((up.translation.vector - Vector3::new(0.0, 0.0, 0.041)).norm() < 1e-15);
+        assert!((up.rotation.angle() - 3f64.to_radians()).abs() < 1e-12);
+        assert!((visits[1].target.translation.x - 0.001).abs() < 1e-15);
+        let mut unplaceable = playlist.clone();
+        unplaceable.poses[1].legs_mm = Some([50.0; LEGS]);
+        unplaceable.poses[1].offset_mm = [0.0; 3];
+        let refused = unplaceable.resolve_legs(&home, |_| Err("no equilibrium".into()));
+        assert_eq!(refused, Err((1, "no equilibrium".into())));
+    }
+
+    #[test]
     fn bad_playlists_name_the_key() {
         let bad = |text: &str| {
             let p: Playlist = toml::from_str(text).unwrap();
@@ -819,6 +889,14 @@ mod tests {
             "pose.dwell_s"
         );
         assert_eq!(bad("[[pose]]\nlabel = \"a\"\nrepeats = 0"), "pose.repeats");
+        assert_eq!(
+            bad("[[pose]]\nlabel = \"a\"\nlegs_mm = [1, 0, 0, 0, 0, 0]\noffset_mm = [1, 0, 0]"),
+            "pose.legs_mm"
+        );
+        assert_eq!(
+            bad("[[pose]]\nlabel = \"a\"\nlegs_mm = [1, 0, 0, 0, 0, inf]"),
+            "pose.legs_mm"
+        );
         let p: Playlist =
             toml::from_str("[[pose]]\nlabel = \"a\"\n[[pose]]\nlabel = \"\"").unwrap();
         assert_eq!(p.failing_pose(), Some(1));
