@@ -160,17 +160,8 @@ fn a_bench_playlist_writes_the_commanded_pose_and_the_markers_at_each_measured_d
         .angle_to(&samples[0].tip_marker.rotation)
         .to_degrees();
     assert!((6.0..10.0).contains(&tilt), "{tilt}");
-    let report = pcr(&[
-        "experiment",
-        "report",
-        "accuracy",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--config",
-        CONFIG,
-    ]);
+    let report = common::experiment_report("accuracy", &poses, &repo().join(CONFIG), &[]);
     let text = String::from_utf8_lossy(&report.stdout);
-    assert!(report.status.success(), "{text}");
     assert!(
         text.contains("4 poses") && text.contains("Std. dev."),
         "{text}"
@@ -242,6 +233,37 @@ fn a_held_playlist_waits_for_the_clutch_and_measures_while_it_is_held() {
     assert!(status.success(), "{log}");
     let labels: Vec<_> = rows(&poses).into_iter().map(|r| r.label.unwrap()).collect();
     assert_eq!(labels, ["neutral", "x+2", "tilt-x+8", "legs up"], "{log}");
+    // The recording has the playlist's moments: each measured visit arrived, opened its
+    // window and was measured, in that order; the passed one only arrived and passed.
+    let moments: Vec<pcr_record::messages::ExperimentMsg> =
+        pcr_record::read_messages(&recording).unwrap();
+    let story: Vec<(String, String)> = moments
+        .iter()
+        .map(|m| {
+            let event = serde_json::to_value(m.event).unwrap();
+            (m.label.clone(), event.as_str().unwrap().to_owned())
+        })
+        .collect();
+    let expected: Vec<(String, String)> = [
+        ("neutral", "arrived"),
+        ("neutral", "window_opened"),
+        ("neutral", "measured"),
+        ("x+2", "arrived"),
+        ("x+2", "window_opened"),
+        ("x+2", "measured"),
+        ("pass", "arrived"),
+        ("pass", "passed"),
+        ("tilt-x+8", "arrived"),
+        ("tilt-x+8", "window_opened"),
+        ("tilt-x+8", "measured"),
+        ("legs up", "arrived"),
+        ("legs up", "window_opened"),
+        ("legs up", "measured"),
+    ]
+    .iter()
+    .map(|(l, e)| (l.to_string(), e.to_string()))
+    .collect();
+    assert_eq!(story, expected);
     // The recording holds the hold's inputs; it is not replayed as if they had driven.
     let mut replay = std::ffi::OsString::from("replay:");
     replay.push(&recording);

@@ -180,21 +180,7 @@ fn the_accuracy_report_is_the_true_robots_error_against_the_commanded_poses() {
     assert_eq!(visits.len(), 42);
     let (poses, true_poses) = measure("accuracy-truth", &truth, &visits);
     let config = config_with_true_tip_marker("accuracy-truth");
-    let out = pcr(&[
-        "experiment",
-        "report",
-        "accuracy",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--config",
-        config.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::experiment_report("accuracy", &poses, &config, &["--json"]);
     let report: Value = serde_json::from_slice(&out.stdout).unwrap();
     let stats = &report[0]["stats"];
     let direct: Vec<_> = visits
@@ -225,21 +211,7 @@ fn the_repeatability_report_compares_each_return_to_a_reference_with_the_one_bef
     let visits = measured_visits("experiments/repeatability.toml");
     let (poses, _) = measure("repeatability-truth", &truth, &visits);
     let config = config_with_true_tip_marker("repeatability-truth");
-    let out = pcr(&[
-        "experiment",
-        "report",
-        "repeatability",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--config",
-        config.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::experiment_report("repeatability", &poses, &config, &["--json"]);
     let groups: Vec<Value> = serde_json::from_slice(&out.stdout).unwrap();
     let summary: Vec<(&str, u64)> = groups
         .iter()

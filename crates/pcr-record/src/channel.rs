@@ -5,8 +5,8 @@ use schemars::{JsonSchema, Schema};
 use serde::Serialize;
 
 use crate::messages::{
-    CommandMsg, FaultMsg, GateMsg, IkMsg, InputMsg, InputStatsMsg, LinkStatsMsg, SetpointsMsg,
-    StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
+    CommandMsg, ExperimentMsg, FaultMsg, GateMsg, IkMsg, InputMsg, InputStatsMsg, LinkStatsMsg,
+    SetpointsMsg, StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
 };
 use crate::wellknown::{FrameTransforms, SceneUpdate};
 
@@ -48,11 +48,13 @@ pub enum Channel {
     /// `/pcr/tracker`: [`TrackerMsg`], the optical tracker's streams every tick of a
     /// session with a tracker.
     Tracker,
+    /// `/pcr/experiment`: [`ExperimentMsg`], each moment of an experiment's playlist.
+    Experiment,
 }
 
 impl Channel {
     /// Every channel, in channel-id order.
-    pub const ALL: [Channel; 14] = [
+    pub const ALL: [Channel; 15] = [
         Channel::State,
         Channel::Target,
         Channel::Ik,
@@ -67,6 +69,7 @@ impl Channel {
         Channel::LinkStats,
         Channel::InputStats,
         Channel::Tracker,
+        Channel::Experiment,
     ];
 
     /// The topic.
@@ -86,6 +89,7 @@ impl Channel {
             Channel::LinkStats => "/pcr/link",
             Channel::InputStats => "/pcr/input_stats",
             Channel::Tracker => "/pcr/tracker",
+            Channel::Experiment => "/pcr/experiment",
         }
     }
 
@@ -106,6 +110,7 @@ impl Channel {
             Channel::LinkStats => "pcr.LinkStats",
             Channel::InputStats => "pcr.InputStats",
             Channel::Tracker => "pcr.Tracker",
+            Channel::Experiment => "pcr.Experiment",
         }
     }
 
@@ -137,6 +142,7 @@ impl Channel {
             Channel::LinkStats => schemars::schema_for!(LinkStatsMsg),
             Channel::InputStats => schemars::schema_for!(InputStatsMsg),
             Channel::Tracker => schemars::schema_for!(TrackerMsg),
+            Channel::Experiment => schemars::schema_for!(ExperimentMsg),
         }
     }
 
@@ -191,6 +197,7 @@ stamped_message! {
     LinkStatsMsg => Channel::LinkStats,
     InputStatsMsg => Channel::InputStats,
     TrackerMsg => Channel::Tracker,
+    ExperimentMsg => Channel::Experiment,
 }
 
 impl Message for FrameTransforms {

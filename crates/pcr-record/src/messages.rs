@@ -685,6 +685,45 @@ pub struct TrackerMsg {
     pub tip: TrackerStream,
 }
 
+/// An experiment's playlist at one of its moments, on `/pcr/experiment`: with
+/// `/pcr/tracker`, what the poses file was made from (a measurement window opens and is
+/// measured: average the fresh tracker poses between the two stamps).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ExperimentMsg {
+    /// When.
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The visit's index in playing order.
+    pub visit: u64,
+    /// The pose's label.
+    pub label: String,
+    /// The round (0 for a pose's first visit).
+    pub round: u32,
+    /// What happened.
+    pub event: VisitEventKind,
+    /// The commanded end-effector pose of the visit (robot base frame).
+    pub target: PoseMsg,
+}
+
+/// What happened to a visit of a playlist.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum VisitEventKind {
+    /// The pose was reached; the dwell started.
+    Arrived,
+    /// The measurement window (the dwell's last `measure_s`) opened.
+    WindowOpened,
+    /// The dwell ended at the pose: measured (a row of the poses file, if the tracker saw
+    /// the markers).
+    Measured,
+    /// The dwell ended at a pose that is not measured.
+    Passed,
+    /// The dwell was cut short (released, a fault): it starts again.
+    Interrupted,
+    /// Given up: the target came no closer for `unreachable_after_s`.
+    Unreachable,
+}
+
 /// One tracker stream (a marker's TRANSFORMs, by device name) at the tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TrackerStream {

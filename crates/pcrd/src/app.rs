@@ -441,6 +441,11 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         false => None,
     };
     daemon.tick.recording = recorder.as_ref().map(TickRecorder::failure_probe);
+    if let (Some(recorder), Some(visits)) =
+        (recorder.as_mut(), daemon.tick.source.experiment_visits())
+    {
+        recorder.record_experiment(visits);
+    }
     let mut poses = match (&args.poses_out, daemon.tick.source.experiment_visits()) {
         (Some(path), Some(visits)) => Some(PosesWriter::create(path, visits).map_err(|e| {
             AppError::Runtime(format!(

@@ -9,17 +9,18 @@ use std::time::Duration;
 use nalgebra::Isometry3;
 use pcr_igtl::StreamState;
 use pcr_record::messages::{
-    AcceptedSolution, ActuatorRef, CommandMsg, DecodeDrops, Fault, FaultAction, FaultMsg,
-    GateDecision, GateMsg, IkMsg, IkSolution, InputEvent, InputMsg, InputStatsMsg, JawCommandMsg,
-    JawLimitKind, LinkState, LinkStatsMsg, MotionCommand, PoseMsg, Rejection as RecRejection,
-    SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
-    TrackerStream, TrackerStreamState,
+    AcceptedSolution, ActuatorRef, CommandMsg, DecodeDrops, ExperimentMsg, Fault, FaultAction,
+    FaultMsg, GateDecision, GateMsg, IkMsg, IkSolution, InputEvent, InputMsg, InputStatsMsg,
+    JawCommandMsg, JawLimitKind, LinkState, LinkStatsMsg, MotionCommand, PoseMsg,
+    Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
+    TelemetryMsg, TrackerMsg, TrackerStream, TrackerStreamState, VisitEventKind,
 };
 use pcr_record::scene::{RobotView, Rod, SceneStyle};
 use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::gripper::JawLimit;
 use pcr_teleop::input::gamepad::GamepadEvent;
+use pcr_teleop::input::playlist::{PlaylistTick, Visit, VisitEvent};
 use pcr_teleop::input::spacemouse::SpnavEvent;
 use pcr_teleop::input::{JawCommand, Motion};
 use pcr_teleop::teleop::{Actuator, Event, FaultReason};
@@ -58,6 +59,16 @@ pub struct TickRecorder {
     stats_at: Option<Duration>,
     /// The file's write failure, once reported.
     failure: Option<String>,
+    /// An experiment's visits, when the input is a playlist.
+    experiment: Option<ExperimentLog>,
+}
+
+/// What `/pcr/experiment` needs of a playlist: each visit's label, round and target, and
+/// whether the last tick was inside a measurement window.
+#[derive(Debug, Default)]
+struct ExperimentLog {
+    visits: Vec<(String, u32, PoseMsg)>,
+    measuring: bool,
 }
 
 impl std::fmt::Debug for TickRecorder {
@@ -88,7 +99,45 @@ impl TickRecorder {
             source,
             stats_at: None,
             failure: None,
+            experiment: None,
         })
+    }
+
+    /// Records an experiment's moments on `/pcr/experiment`: its `visits` in playing
+    /// order.
+    pub fn record_experiment(&mut self, visits: &[Visit]) {
+        self.experiment = Some(ExperimentLog {
+            visits: visits
+                .iter()
+                .map(|v| (v.label.clone(), v.round, pose_msg(&v.target)))
+                .collect(),
+            measuring: false,
+        });
+    }
+
+    fn record_playlist(&mut self, stamp: Stamp, tick: &PlaylistTick) {
+        let Some(log) = &mut self.experiment else {
+            return;
+        };
+        let record = |visit: usize, event: VisitEventKind| {
+            if let Some((label, round, target)) = log.visits.get(visit) {
+                self.recorder.record(&ExperimentMsg {
+                    stamp,
+                    visit: visit as u64,
+                    label: label.clone(),
+                    round: *round,
+                    event,
+                    target: *target,
+                });
+            }
+        };
+        if let Some((visit, event)) = tick.event {
+            record(visit, visit_event(event));
+        }
+        if tick.measuring && !log.measuring {
+            record(tick.visit, VisitEventKind::WindowOpened);
+        }
+        log.measuring = tick.measuring;
     }
 
     /// The live view's bound port, when it runs.
@@ -192,6 +241,9 @@ impl TickObserver for TickRecorder {
         if let Some(tracker) = &report.tracker {
             rec.record(&tracker_msg(stamp, tracker));
         }
+        if let Some(tick) = &report.experiment {
+            self.record_playlist(stamp, tick);
+        }
         self.record_stats(stamp, report);
         self.check_failure();
     }
@@ -258,6 +310,16 @@ fn link_stats(stamp: Stamp, link: &LinkSnapshot) -> LinkStatsMsg {
         fault_acks_sent: c.fault_acks_sent,
         outgoing_dropped: c.outgoing_dropped + link.queue_dropped,
         write_failures: c.write_failures,
+    }
+}
+
+fn visit_event(event: VisitEvent) -> VisitEventKind {
+    match event {
+        VisitEvent::Arrived => VisitEventKind::Arrived,
+        VisitEvent::Measured => VisitEventKind::Measured,
+        VisitEvent::Passed => VisitEventKind::Passed,
+        VisitEvent::Interrupted => VisitEventKind::Interrupted,
+        VisitEvent::Unreachable => VisitEventKind::Unreachable,
     }
 }
 

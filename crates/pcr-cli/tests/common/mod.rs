@@ -268,3 +268,20 @@ pub fn solve_from_home(
         batch.to_str().unwrap(),
     ])
 }
+
+/// `pcr experiment report TABLE --poses POSES --config CONFIG` and `more` flags, failing
+/// the test unless it exits 0.
+pub fn experiment_report(table: &str, poses: &Path, config: &Path, more: &[&str]) -> Output {
+    let args = [
+        "experiment",
+        "report",
+        table,
+        "--poses",
+        poses.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+    ];
+    let out = pcr(&[&args[..], more].concat());
+    assert_success(&out);
+    out
+}
