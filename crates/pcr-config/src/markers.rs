@@ -41,6 +41,13 @@ pub struct MarkerTransform {
     pub euler_xyz_rad: [f64; 3],
 }
 
+impl MarkerTransform {
+    /// The rigid transform (`R = Rx Ry Rz`, as [`pcr_model::pose_from_xyz_euler`]).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        pcr_model::pose_from_xyz_euler(self.position_m.into(), self.euler_xyz_rad)
+    }
+}
+
 /// `[robot.markers]`, validated, in SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Markers {

@@ -153,10 +153,20 @@ fn experiment_input(
             "{config}: key `tracker.enabled`: an experiment measures with the tracker: enable [tracker]"
         )));
     }
-    if args.poses_out.is_none() {
-        return Err(AppError::Config(
-            "an experiment needs --poses-out FILE.csv for its measurements".into(),
-        ));
+    match &args.poses_out {
+        None => {
+            return Err(AppError::Config(
+                "an experiment needs --poses-out FILE.csv for its measurements".into(),
+            ))
+        }
+        // An experiment's measurements are never overwritten by the next one.
+        Some(out) if out.exists() => {
+            return Err(AppError::Config(format!(
+                "--poses-out {}: the file exists; give a new name (an experiment never overwrites measurements)",
+                out.display()
+            )))
+        }
+        Some(_) => {}
     }
     let mut playlist = pcr_config::load_playlist(file)?;
     place_legs(&mut playlist, session, params, file)?;
@@ -447,7 +457,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         recorder.record_experiment(visits);
     }
     let mut poses = match (&args.poses_out, daemon.tick.source.experiment_visits()) {
-        (Some(path), Some(visits)) => Some(PosesWriter::create(path, visits).map_err(|e| {
+        (Some(path), Some(visits)) => Some(PosesWriter::create_new(path, visits).map_err(|e| {
             AppError::Runtime(format!(
                 "{}: cannot write the poses file: {e}",
                 path.display()

@@ -88,9 +88,10 @@ impl PoseMean {
 }
 
 impl PosesWriter {
-    /// Creates (or truncates) `path` and writes the header; `visits` are the player's.
-    pub fn create(path: &Path, visits: &[Visit]) -> std::io::Result<Self> {
-        let file = File::create(path)?;
+    /// Creates `path`, which must not exist (measurements are never overwritten), and
+    /// writes the header; `visits` are the player's.
+    pub fn create_new(path: &Path, visits: &[Visit]) -> std::io::Result<Self> {
+        let file = File::create_new(path)?;
         let out = csv::Writer::from_writer(file);
         Ok(Self {
             visits: visits.iter().map(|v| (v.label.clone(), v.target)).collect(),

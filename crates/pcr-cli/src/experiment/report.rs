@@ -78,11 +78,11 @@ pub fn run(args: &ReportArgs) -> Result<Outcome, CliError> {
         )));
     }
     let set = TipMarkerSet {
-        base_marker_in_robot: isometry(&markers.base_in_robot),
+        base_marker_in_robot: markers.base_in_robot.isometry(),
         characteristic_length_m: markers.characteristic_length_m,
         samples: Vec::new(),
     };
-    let tip_to_ee = isometry(&markers.ee_in_tip);
+    let tip_to_ee = markers.ee_in_tip.isometry();
     let sensed = |s: &MarkerSample| set.sensed(s, &tip_to_ee);
     let groups = match args.table {
         Table::Accuracy => {
@@ -137,11 +137,6 @@ fn repeatability(
             (!errors.is_empty()).then(|| group(label, &errors, &names))
         })
         .collect()
-}
-
-/// The rigid transform a `[robot.markers]` entry holds.
-fn isometry(t: &pcr_config::markers::MarkerTransform) -> nalgebra::Isometry3<f64> {
-    pcr_model::pose_from_xyz_euler(nalgebra::Vector3::from(t.position_m), t.euler_xyz_rad)
 }
 
 fn group(label: &str, errors: &[PoseError], labels: &[String]) -> Group {
