@@ -333,6 +333,21 @@ fn an_experiment_without_a_tracker_or_a_poses_file_or_with_a_bad_playlist_is_ref
         err.contains("far.toml:5:") && err.contains("pose[1].legs_mm"),
         "{err}"
     );
+    // A poses file that cannot be created stops the session before it starts.
+    let out = pcr(&[
+        "experiment",
+        "run",
+        list.to_str().unwrap(),
+        "--config",
+        bench.to_str().unwrap(),
+        "--port",
+        "/dev/null",
+        "--poses-out",
+        dir.join("no-such-dir/p.csv").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("cannot create"), "{err}");
     // An existing poses file is never overwritten.
     let earlier = dir.join("earlier.csv");
     std::fs::write(&earlier, "label\nmeasured before\n").unwrap();

@@ -445,7 +445,27 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     let strain_limit = prepared.session.teleop.gate.strain_limit;
     let source = format!("{:?}", prepared.input);
     let mut slicer = bind_publisher(prepared.session.pose_publisher.as_ref())?;
-    let mut daemon = Daemon::start(&args.config, board, prepared).await?;
+    let poses_file = match (&args.poses_out, &prepared.timed) {
+        (Some(path), Some(TimedInput::Experiment(..))) => {
+            Some(PosesWriter::create_file(path).map_err(|e| {
+                AppError::Config(format!(
+                    "--poses-out {}: cannot create it: {e}",
+                    path.display()
+                ))
+            })?)
+        }
+        _ => None,
+    };
+    let mut daemon = match Daemon::start(&args.config, board, prepared).await {
+        Ok(daemon) => daemon,
+        Err(e) => {
+            // The poses file was created empty for this session: nothing to keep.
+            if let (Some(path), Some(_)) = (&args.poses_out, &poses_file) {
+                let _ = std::fs::remove_file(path);
+            }
+            return Err(e);
+        }
+    };
     let mut recorder = match recording {
         true => Some(TickRecorder::start(record, strain_limit, source).map_err(runtime)?),
         false => None,
@@ -456,13 +476,8 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     {
         recorder.record_experiment(visits);
     }
-    let mut poses = match (&args.poses_out, daemon.tick.source.experiment_visits()) {
-        (Some(path), Some(visits)) => Some(PosesWriter::create_new(path, visits).map_err(|e| {
-            AppError::Runtime(format!(
-                "{}: cannot write the poses file: {e}",
-                path.display()
-            ))
-        })?),
+    let mut poses = match (poses_file, daemon.tick.source.experiment_visits()) {
+        (Some(file), Some(visits)) => Some(PosesWriter::new(file, visits)),
         _ => None,
     };
     if let Some(port) = recorder.as_ref().and_then(TickRecorder::live_view_port) {

@@ -88,18 +88,24 @@ impl PoseMean {
 }
 
 impl PosesWriter {
-    /// Creates `path`, which must not exist (measurements are never overwritten), and
-    /// writes the header; `visits` are the player's.
-    pub fn create_new(path: &Path, visits: &[Visit]) -> std::io::Result<Self> {
-        let file = File::create_new(path)?;
+    /// Creates the poses file at `path`, which must not exist (measurements are never
+    /// overwritten): before the session starts, so a path that cannot be written stops
+    /// it before the board is touched.
+    pub fn create_file(path: &Path) -> std::io::Result<File> {
+        File::create_new(path)
+    }
+
+    /// A writer of the rows of `visits` (the player's) into `file`, from
+    /// [`Self::create_file`].
+    pub fn new(file: File, visits: &[Visit]) -> Self {
         let out = csv::Writer::from_writer(file);
-        Ok(Self {
+        Self {
             visits: visits.iter().map(|v| (v.label.clone(), v.target)).collect(),
             out,
             window: Window::default(),
             tally: Tally::default(),
             failure: None,
-        })
+        }
     }
 
     /// What became of the visits so far.
