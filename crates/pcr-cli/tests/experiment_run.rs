@@ -222,8 +222,16 @@ fn a_held_playlist_waits_for_the_clutch_and_measures_while_it_is_held() {
             std::thread::sleep(Duration::from_millis(20));
         }
     };
-    // Released for 3 s: the board is up after about 1 s, and nothing is measured.
-    send(false, 3.0);
+    // Held from before the board is up (about 1 s): nothing moves for 3 s, as a deadman
+    // held through the start must first be released.
+    send(true, 3.0);
+    assert_eq!(
+        rows(&poses).len(),
+        0,
+        "nothing measured on a hold from before the start"
+    );
+    // Released: still nothing.
+    send(false, 1.0);
     assert_eq!(rows(&poses).len(), 0, "nothing measured without the hold");
     // Held: the four visits take about 1.2 s of dwell each plus the moves (10 s).
     send(true, 30.0);

@@ -388,6 +388,34 @@ pub struct PlaylistPlayer {
     phase: Phase,
     progress: Progress,
     last: PlaylistTick,
+    press: Press,
+}
+
+/// The deadman rule for the hold, kept by the player itself: the playlist moves only on a
+/// press seen after a release while the core is up (idle or engaged), so a hold held
+/// since before the board came up, or through a fault, needs a release and a fresh
+/// press. (The daemon gives the core a released command until the board is up, which the
+/// core alone could take for the operator's release.)
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Press {
+    released_while_up: bool,
+    pressed: bool,
+}
+
+impl Press {
+    /// This tick's hold state; whether the playlist may move.
+    fn update(&mut self, held: bool, state: TeleopState) -> bool {
+        let up = matches!(state, TeleopState::Idle | TeleopState::Engaged);
+        if !up {
+            *self = Self::default();
+            return false;
+        }
+        if !held {
+            self.released_while_up = true;
+        }
+        self.pressed = held && (self.pressed || self.released_while_up);
+        self.pressed
+    }
 }
 
 /// The closest the target came to the visit's pose, and when it last came closer.
@@ -425,6 +453,7 @@ impl PlaylistPlayer {
                 measuring: false,
                 event: None,
             },
+            press: Press::default(),
         }
     }
 
@@ -485,11 +514,12 @@ impl PlaylistPlayer {
         command
     }
 
-    /// Whether the playlist may move this tick: the hold is enabled, or in bench mode
-    /// the core is up and not faulted (a fault in bench mode ends the playlist).
+    /// Whether the playlist may move this tick: the hold is pressed (see
+    /// [`Press`]), or in bench mode the core is up and not faulted (a fault in bench mode
+    /// ends the playlist).
     fn enabled(&mut self, held: &OperatorCommand, core: &CoreFeedback) -> bool {
         match self.hold {
-            Hold::Held => held.enabled,
+            Hold::Held => self.press.update(held.enabled, core.state),
             Hold::Bench { .. } => {
                 if matches!(core.state, TeleopState::Fault(_)) && !self.is_finished() {
                     self.phase = Phase::Aborted;
@@ -673,6 +703,15 @@ mod tests {
         }
     }
 
+    /// A held player whose hold was seen released with the core up (as an operator
+    /// does before pressing).
+    fn held_player() -> PlaylistPlayer {
+        let mut player =
+            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        player.command(Duration::ZERO, &held(false), &FakeCore::new().feedback);
+        player
+    }
+
     fn run(
         player: &mut PlaylistPlayer,
         core: &mut FakeCore,
@@ -692,6 +731,36 @@ mod tests {
     }
 
     #[test]
+    fn a_hold_held_since_before_the_board_was_up_moves_nothing_until_pressed_again() {
+        let mut player =
+            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        let starting = CoreFeedback {
+            state: TeleopState::Starting,
+            target: Isometry3::identity(),
+        };
+        let idle = CoreFeedback {
+            state: TeleopState::Idle,
+            ..starting
+        };
+        assert!(!player.command(TICK, &held(true), &starting).enabled);
+        for k in 2..10 {
+            let c = player.command(TICK * k, &held(true), &idle);
+            assert!(!c.enabled, "held through the start: no motion at tick {k}");
+        }
+        assert!(!player.command(TICK * 10, &held(false), &idle).enabled);
+        assert!(player.command(TICK * 11, &held(true), &idle).enabled);
+        // Through a fault: a release and a fresh press again.
+        let fault = CoreFeedback {
+            state: TeleopState::Fault(crate::teleop::FaultReason::TelemetryStale),
+            ..starting
+        };
+        player.command(TICK * 12, &held(true), &fault);
+        assert!(!player.command(TICK * 13, &held(true), &idle).enabled);
+        assert!(!player.command(TICK * 14, &held(false), &idle).enabled);
+        assert!(player.command(TICK * 15, &held(true), &idle).enabled);
+    }
+
+    #[test]
     fn visits_go_round_by_round_relative_to_home() {
         let home = Isometry3::translation(0.0, 0.0, 0.04);
         let visits = playlist().visits(&home);
@@ -705,8 +774,7 @@ mod tests {
 
     #[test]
     fn a_held_playlist_measures_each_pose_at_the_end_of_its_dwell() {
-        let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        let mut player = held_player();
         let mut core = FakeCore::new();
         let events = run(&mut player, &mut core, 60, |_| true, 0);
         let kinds: Vec<_> = events.iter().map(|e| (e.1, e.2)).collect();
@@ -732,8 +800,7 @@ mod tests {
 
     #[test]
     fn the_measurement_window_is_the_last_part_of_the_dwell() {
-        let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        let mut player = held_player();
         let mut core = FakeCore::new();
         let mut measuring = Vec::new();
         for k in 0..12 {
@@ -748,8 +815,7 @@ mod tests {
 
     #[test]
     fn a_release_pauses_and_restarts_the_dwell_and_nothing_moves_meanwhile() {
-        let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        let mut player = held_player();
         let mut core = FakeCore::new();
         let before = run(&mut player, &mut core, 5, |_| true, 0);
         assert_eq!(before, [(1, 0, VisitEvent::Arrived)]);
@@ -810,8 +876,7 @@ mod tests {
 
     #[test]
     fn a_pose_the_core_never_reaches_is_given_up_and_the_next_one_played() {
-        let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        let mut player = held_player();
         let mut core = FakeCore::new();
         core.refuse_beyond_m = 0.5e-3;
         let events = run(&mut player, &mut core, 80, |_| true, 0);
@@ -823,8 +888,7 @@ mod tests {
 
     #[test]
     fn a_fault_while_held_pauses_until_cleared_and_the_clear_request_passes_through() {
-        let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        let mut player = held_player();
         let fault = CoreFeedback {
             state: TeleopState::Fault(crate::teleop::FaultReason::TelemetryStale),
             target: Isometry3::identity(),
