@@ -301,7 +301,9 @@ fn an_experiment_without_a_tracker_or_a_poses_file_or_with_a_bad_playlist_is_ref
             + "\n[experiment]\nbench_mode = true\n",
     )
     .unwrap();
-    let refused = |playlist: &Path, config: &Path| {
+    let p_csv = dir.join("p.csv");
+    // Exit 2 for `playlist` under `config` writing `poses`; the error's words.
+    let refused_to = |playlist: &Path, config: &Path, poses: &Path| {
         let out = pcr(&[
             "experiment",
             "run",
@@ -311,11 +313,15 @@ fn an_experiment_without_a_tracker_or_a_poses_file_or_with_a_bad_playlist_is_ref
             "--port",
             "/dev/null",
             "--poses-out",
-            dir.join("p.csv").to_str().unwrap(),
+            poses.to_str().unwrap(),
         ]);
         let err = String::from_utf8_lossy(&out.stderr).into_owned();
         assert_eq!(out.status.code(), Some(2), "{err}");
-        assert!(!dir.join("p.csv").exists(), "nothing written");
+        err
+    };
+    let refused = |playlist: &Path, config: &Path| {
+        let err = refused_to(playlist, config, &p_csv);
+        assert!(!p_csv.exists(), "nothing written");
         err
     };
     assert!(refused(&list, &no_tracker).contains("tracker.enabled"));
@@ -342,36 +348,12 @@ fn an_experiment_without_a_tracker_or_a_poses_file_or_with_a_bad_playlist_is_ref
         "{err}"
     );
     // A poses file that cannot be created stops the session before it starts.
-    let out = pcr(&[
-        "experiment",
-        "run",
-        list.to_str().unwrap(),
-        "--config",
-        bench.to_str().unwrap(),
-        "--port",
-        "/dev/null",
-        "--poses-out",
-        dir.join("no-such-dir/p.csv").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = refused_to(&list, &bench, &dir.join("no-such-dir/p.csv"));
     assert!(err.contains("cannot create"), "{err}");
     // An existing poses file is never overwritten.
     let earlier = dir.join("earlier.csv");
     std::fs::write(&earlier, "label\nmeasured before\n").unwrap();
-    let out = pcr(&[
-        "experiment",
-        "run",
-        list.to_str().unwrap(),
-        "--config",
-        bench.to_str().unwrap(),
-        "--port",
-        "/dev/null",
-        "--poses-out",
-        earlier.to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = refused_to(&list, &bench, &earlier);
     assert!(err.contains("exists"), "{err}");
     assert_eq!(
         std::fs::read_to_string(&earlier).unwrap(),
