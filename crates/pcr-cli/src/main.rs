@@ -8,8 +8,11 @@
 //!   measurements.
 //! - `pcr record summarize|recover` inspects and repairs `pcrd`'s MCAP recordings.
 //! - `pcr emulate` runs the emulated actuator board (native, or the ELF in simavr).
-//! - `pcr experiment sensing` repeats the seed's force-sensing experiment (Table 5.1)
-//!   against the emulated board's load cells.
+//! - `pcr experiment run` plays an experiment's playlist through `pcrd` (the seed's
+//!   calibration, repeatability and accuracy poses, measured by the tracker);
+//!   `pcr experiment report` turns its poses file into Tables 3.6-3.8; `pcr experiment
+//!   sensing` repeats the seed's force-sensing experiment (Table 5.1) against the emulated
+//!   board's load cells.
 //!
 //! Exit codes: 0 success; 1 the result is a failure (a solve did not converge, a
 //! recording is incomplete or misses ticks, the emulated board stopped by itself: the
@@ -95,8 +98,9 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// The non-dimensional compliance study of seed Sec. 4.4 and its surrogate fit.
     DesignStudy(design_study::DesignStudyArgs),
-    /// Repeat an experiment of the seed against the emulated board: `sensing` is Table
-    /// 5.1's force sensing from the load cells.
+    /// The seed's experiments: `run` a playlist through `pcrd` with the tracker, `report`
+    /// its Tables 3.6-3.8, `sensing` (Table 5.1's force sensing from the emulated load
+    /// cells), `stiffness` (Fig. 5.3's passive stiffness control).
     Experiment(experiment::ExperimentArgs),
     /// Compare the approximate IK models of seed Sec. 4.2.1 with the Cosserat model along
     /// test paths: the pose error each causes and its time per solve.
