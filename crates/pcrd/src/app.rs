@@ -16,7 +16,7 @@ use tokio::sync::watch;
 
 use crate::cli::{Args, EXIT_CONFIG, EXIT_OK, EXIT_RUNTIME};
 use crate::daemon::{StopReason, TickLoop, TickObserver, TickStats};
-use crate::experiment::PosesWriter;
+use crate::experiment::{PosesWriter, Tally};
 use crate::ik::{IkThread, ModelIk, Rods};
 use crate::link::{Link, LinkOptions};
 use crate::outcome::SessionOutcome;
@@ -445,9 +445,9 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     let strain_limit = prepared.session.teleop.gate.strain_limit;
     let source = format!("{:?}", prepared.input);
     let mut slicer = bind_publisher(prepared.session.pose_publisher.as_ref())?;
-    let poses_file = match (&args.poses_out, &prepared.timed) {
+    let mut poses = match (&args.poses_out, &prepared.timed) {
         (Some(path), Some(TimedInput::Experiment(..))) => {
-            Some(PosesWriter::create_file(path).map_err(|e| {
+            Some(PosesWriter::create(path).map_err(|e| {
                 AppError::Config(format!(
                     "--poses-out {}: cannot create it: {e}",
                     path.display()
@@ -460,7 +460,8 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         Ok(daemon) => daemon,
         Err(e) => {
             // The poses file was created empty for this session: nothing to keep.
-            if let (Some(path), Some(_)) = (&args.poses_out, &poses_file) {
+            if let (Some(path), Some(poses)) = (&args.poses_out, poses) {
+                poses.finish();
                 let _ = std::fs::remove_file(path);
             }
             return Err(e);
@@ -476,10 +477,9 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     {
         recorder.record_experiment(visits);
     }
-    let mut poses = match (poses_file, daemon.tick.source.experiment_visits()) {
-        (Some(file), Some(visits)) => Some(PosesWriter::new(file, visits)),
-        _ => None,
-    };
+    if let (Some(poses), Some(visits)) = (poses.as_mut(), daemon.tick.source.experiment_visits()) {
+        poses.set_visits(visits);
+    }
     if let Some(port) = recorder.as_ref().and_then(TickRecorder::live_view_port) {
         tracing::info!(port, "live view on ws://127.0.0.1:{port}");
     }
@@ -517,8 +517,8 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
     let aborted = daemon.tick.source.experiment_aborted();
     daemon.finish().await?;
     let mut code = outcome.exit_code(reason, timed);
-    if let Some(poses) = &poses {
-        code = code.max(close_experiment(poses, aborted));
+    if let Some(poses) = poses {
+        code = code.max(close_experiment(poses.finish(), aborted));
     }
     if let Some(recorder) = recorder {
         let written = recorder.finish().map_err(runtime)?;
@@ -539,8 +539,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
 /// The closing log line of an experiment: what became of its visits; the exit code it
 /// asks for (a runtime failure when the poses file could not be written, a faulted
 /// session when a bench-mode fault ended it).
-fn close_experiment(poses: &PosesWriter, aborted: bool) -> u8 {
-    let tally = poses.tally();
+fn close_experiment((tally, failure): (Tally, Option<String>), aborted: bool) -> u8 {
     tracing::info!(
         measured = tally.measured,
         untracked = tally.untracked,
@@ -548,7 +547,7 @@ fn close_experiment(poses: &PosesWriter, aborted: bool) -> u8 {
         aborted,
         "experiment finished"
     );
-    if let Some(why) = poses.failure() {
+    if let Some(why) = failure {
         eprintln!("pcrd: the poses file is incomplete: {why}");
         return EXIT_RUNTIME;
     }

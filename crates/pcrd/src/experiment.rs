@@ -9,9 +9,14 @@
 //! reads the newest pose at 25 Hz, the tracker sends at its own rate). A dwell during
 //! which the tracker saw no fresh base and tip pose writes no row and says so: a pose
 //! is never made up.
+//!
+//! The rows are written and flushed on the file's own thread: the tick hands each over
+//! without waiting (a slow disk never delays a setpoint).
 
 use std::fs::File;
 use std::path::Path;
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
+use std::thread::JoinHandle;
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector4};
 use pcr_analysis::poses_file::PoseRow;
@@ -27,16 +32,81 @@ use crate::daemon::{TickObserver, TickReport};
 pub struct PosesWriter {
     /// Each visit's label and commanded pose, in playing order.
     visits: Vec<(String, Isometry3<f64>)>,
-    out: csv::Writer<File>,
+    rows: RowWriter,
     window: Window,
     tally: Tally,
     failure: Option<String>,
 }
 
+/// Rows the tick may hand over before the file's thread has written them: one comes per
+/// measured dwell (seconds apart), so a full queue means the disk has stopped.
+const ROW_QUEUE: usize = 64;
+
+/// The poses file's thread and the queue to it.
+#[derive(Debug)]
+struct RowWriter {
+    rows: Option<SyncSender<PoseRow>>,
+    thread: Option<JoinHandle<Option<String>>>,
+}
+
+impl RowWriter {
+    /// Starts the thread that serialises and flushes each row into `file`; it returns the
+    /// first write failure when the queue closes (and writes nothing after one).
+    fn start(file: File) -> std::io::Result<Self> {
+        let (rows, queue) = sync_channel::<PoseRow>(ROW_QUEUE);
+        let thread = std::thread::Builder::new()
+            .name("pcrd-poses".into())
+            .spawn(move || {
+                let mut out = csv::Writer::from_writer(file);
+                let mut failure = None;
+                for row in queue {
+                    if failure.is_some() {
+                        continue;
+                    }
+                    let written = out
+                        .serialize(&row)
+                        .and_then(|()| out.flush().map_err(csv::Error::from));
+                    if let Err(e) = written {
+                        tracing::error!(error = %e, "cannot write the poses file");
+                        failure = Some(e.to_string());
+                    }
+                }
+                failure
+            })?;
+        Ok(Self {
+            rows: Some(rows),
+            thread: Some(thread),
+        })
+    }
+
+    /// Hands `row` to the thread without waiting; why not, when it cannot take it.
+    fn send(&self, row: PoseRow) -> Result<(), String> {
+        let Some(rows) = &self.rows else {
+            return Err("the poses file is closed".into());
+        };
+        rows.try_send(row).map_err(|e| match e {
+            TrySendError::Full(_) => {
+                "the poses file's writer fell behind: a row was dropped".into()
+            }
+            TrySendError::Disconnected(_) => "the poses file's writer stopped".into(),
+        })
+    }
+
+    /// Closes the queue, waits for the rows in it to be written; the first failure.
+    fn finish(&mut self) -> Option<String> {
+        self.rows = None;
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(failure)) => failure,
+            Some(Err(_)) => Some("the poses file's writer panicked".into()),
+            None => None,
+        }
+    }
+}
+
 /// What became of the visits so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Tally {
-    /// Rows written.
+    /// Rows handed to the file (written unless the file reports a failure).
     pub measured: usize,
     /// Measured dwells the tracker did not see (no row).
     pub untracked: usize,
@@ -89,33 +159,29 @@ impl PoseMean {
 
 impl PosesWriter {
     /// Creates the poses file at `path`, which must not exist (measurements are never
-    /// overwritten): before the session starts, so a path that cannot be written stops
-    /// it before the board is touched.
-    pub fn create_file(path: &Path) -> std::io::Result<File> {
-        File::create_new(path)
-    }
-
-    /// A writer of the rows of `visits` (the player's) into `file`, from
-    /// [`Self::create_file`].
-    pub fn new(file: File, visits: &[Visit]) -> Self {
-        let out = csv::Writer::from_writer(file);
-        Self {
-            visits: visits.iter().map(|v| (v.label.clone(), v.target)).collect(),
-            out,
+    /// overwritten), and starts its thread: before the session starts, so a path that
+    /// cannot be written stops it before the board is touched.
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let rows = RowWriter::start(File::create_new(path)?)?;
+        Ok(Self {
+            visits: Vec::new(),
+            rows,
             window: Window::default(),
             tally: Tally::default(),
             failure: None,
-        }
+        })
     }
 
-    /// What became of the visits so far.
-    pub fn tally(&self) -> Tally {
-        self.tally
+    /// The visits whose measurements become rows (the player's, in playing order).
+    pub fn set_visits(&mut self, visits: &[Visit]) {
+        self.visits = visits.iter().map(|v| (v.label.clone(), v.target)).collect();
     }
 
-    /// The first write failure, if the file could not be written.
-    pub fn failure(&self) -> Option<&str> {
-        self.failure.as_deref()
+    /// Waits for every row to be written; what became of the visits, and the first
+    /// failure if the file could not be written in full.
+    pub fn finish(mut self) -> (Tally, Option<String>) {
+        let written = self.rows.finish();
+        (self.tally, self.failure.or(written))
     }
 
     fn sample(&mut self, report: &TickReport) {
@@ -168,12 +234,7 @@ impl PosesWriter {
                 tip_marker,
             },
         );
-        let written = self
-            .out
-            .serialize(&row)
-            .map_err(|e| e.to_string())
-            .and_then(|()| self.out.flush().map_err(|e| e.to_string()));
-        match written {
+        match self.rows.send(row) {
             Ok(()) => {
                 self.tally.measured += 1;
                 tracing::info!(visit, %label, samples = window.tip.count, "pose measured");
