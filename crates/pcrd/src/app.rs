@@ -371,7 +371,8 @@ impl Daemon {
                     session.teleop.jog_speed_mm_s * 1e-3,
                     session.teleop.jog_speed_deg_s.to_radians(),
                 );
-                let player = PlaylistPlayer::new(&playlist, &home, mode, jog);
+                let player = PlaylistPlayer::new(&playlist, &home, mode, jog)
+                    .map_err(|e| AppError::Config(format!("the playlist: {e}")))?;
                 Source::experiment(player, hold, home)
             }
             None => Source::live(&input, &settings).await.map_err(runtime)?,

@@ -273,7 +273,7 @@ impl Playlist {
                         round,
                         label: p.label.clone(),
                         target: home * relative_pose(p.offset_mm, p.rotation_deg),
-                        dwell: Duration::from_secs_f64(p.dwell_s.unwrap_or(self.dwell_s)),
+                        dwell: seconds(p.dwell_s.unwrap_or(self.dwell_s)),
                         measure: p.measure,
                     })
             })
@@ -287,6 +287,12 @@ fn relative_pose(offset_mm: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> 
         Translation3::from(Vector3::from(offset_mm) * 1e-3),
         UnitQuaternion::from_scaled_axis(Vector3::from(rotation_deg).map(f64::to_radians)),
     )
+}
+
+/// `s` seconds; none for a value [`Playlist::validate`] refuses (negative, NaN, huge),
+/// so that an unchecked file cannot panic here.
+fn seconds(s: f64) -> Duration {
+    Duration::try_from_secs_f64(s).unwrap_or(Duration::ZERO)
 }
 
 /// One visit of a pose.
@@ -427,18 +433,25 @@ struct Progress {
 
 impl PlaylistPlayer {
     /// A player of `playlist` from `home`, enabled by `hold`, moving at the jog speed
-    /// (`jog_m_s`, `jog_rad_s`; a bench mode's caps lower it).
-    pub fn new(playlist: &Playlist, home: &Isometry3<f64>, hold: Hold, jog: (f64, f64)) -> Self {
+    /// (`jog_m_s`, `jog_rad_s`; a bench mode's caps lower it); the playlist's
+    /// [`Playlist::validate`] error when it is not one.
+    pub fn new(
+        playlist: &Playlist,
+        home: &Isometry3<f64>,
+        hold: Hold,
+        jog: (f64, f64),
+    ) -> Result<Self, SettingsError> {
+        playlist.validate()?;
         let visits = playlist.visits(home);
         let phase = if visits.is_empty() {
             Phase::Finished
         } else {
             Phase::Moving
         };
-        Self {
+        Ok(Self {
             visits,
-            measure: Duration::from_secs_f64(playlist.measure_s),
-            unreachable_after: Duration::from_secs_f64(playlist.unreachable_after_s),
+            measure: seconds(playlist.measure_s),
+            unreachable_after: seconds(playlist.unreachable_after_s),
             hold,
             jog,
             next: 0,
@@ -454,7 +467,7 @@ impl PlaylistPlayer {
                 event: None,
             },
             press: Press::default(),
-        }
+        })
     }
 
     /// The visits in playing order.
@@ -707,7 +720,8 @@ mod tests {
     /// does before pressing).
     fn held_player() -> PlaylistPlayer {
         let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1))
+                .unwrap();
         player.command(Duration::ZERO, &held(false), &FakeCore::new().feedback);
         player
     }
@@ -733,7 +747,8 @@ mod tests {
     #[test]
     fn a_hold_held_since_before_the_board_was_up_moves_nothing_until_pressed_again() {
         let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), Hold::Held, (1e-3, 0.1))
+                .unwrap();
         let starting = CoreFeedback {
             state: TeleopState::Starting,
             target: Isometry3::identity(),
@@ -844,7 +859,7 @@ mod tests {
             angular_rad_s: 0.05,
         };
         let mut player =
-            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), bench, (1e-3, 0.1));
+            PlaylistPlayer::new(&playlist(), &Isometry3::identity(), bench, (1e-3, 0.1)).unwrap();
         let starting = CoreFeedback {
             state: TeleopState::Starting,
             target: Isometry3::identity(),
@@ -929,6 +944,17 @@ mod tests {
         unplaceable.poses[1].offset_mm = [0.0; 3];
         let refused = unplaceable.resolve_legs(&home, |_| Err("no equilibrium".into()));
         assert_eq!(refused, Err((1, "no equilibrium".into())));
+    }
+
+    #[test]
+    fn a_player_of_an_unchecked_playlist_is_refused_not_a_panic() {
+        let mut bad = playlist();
+        bad.measure_s = f64::NAN;
+        let refused = PlaylistPlayer::new(&bad, &Isometry3::identity(), Hold::Held, (1e-3, 0.1));
+        assert_eq!(refused.unwrap_err().key, "measure_s");
+        bad.measure_s = 0.2;
+        bad.poses[1].dwell_s = Some(-1.0);
+        assert_eq!(bad.visits(&Isometry3::identity())[1].dwell, Duration::ZERO);
     }
 
     #[test]
