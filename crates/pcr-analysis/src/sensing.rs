@@ -102,8 +102,22 @@ pub struct WrenchBound {
 pub fn wrench_bounds(m: &KinetostaticMatrices, inputs: &InputRanges) -> Vec<WrenchBound> {
     Sensing::ALL
         .iter()
-        .map(|&s| bound(s, error_map(s, m), &input_ranges(s, m, inputs)))
+        .map(|&s| wrench_bound(s, m, inputs))
         .collect()
+}
+
+/// The bound of one formulation at the pose of `m` (the daemon's live estimate takes
+/// [`Sensing::ActuationQTau`]'s at every pose it senses at).
+pub fn wrench_bound(
+    sensing: Sensing,
+    m: &KinetostaticMatrices,
+    inputs: &InputRanges,
+) -> WrenchBound {
+    bound(
+        sensing,
+        error_map(sensing, m),
+        &input_ranges(sensing, m, inputs),
+    )
 }
 
 /// The `F_qtau` wrench's 95 % ranges found by sampling the nonlinear model rather than

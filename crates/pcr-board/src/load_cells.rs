@@ -90,6 +90,48 @@ impl LoadCells for KinetostaticLoadCells {
     }
 }
 
+/// Load cells whose tip wrench changes at given times: a weight hung and taken off
+/// mid-session (`pcr emulate --tip-wrench-at`). Time is counted in readings, one every
+/// `period_s`, as the emulated board takes them.
+#[derive(Debug)]
+pub struct ScheduledWrench {
+    cells: KinetostaticLoadCells,
+    /// `(reading index, wrench)` in time order: from that reading on, that wrench.
+    changes: Vec<(u64, Vector6<f64>)>,
+    readings: u64,
+}
+
+impl ScheduledWrench {
+    /// `cells` whose wrench becomes `wrench` at each `(at_s, wrench)` of `changes`
+    /// (any order), read every `period_s`.
+    pub fn new(
+        cells: KinetostaticLoadCells,
+        changes: &[(f64, Vector6<f64>)],
+        period_s: f64,
+    ) -> Self {
+        let mut changes: Vec<(u64, Vector6<f64>)> = changes
+            .iter()
+            .map(|(at_s, wrench)| ((at_s / period_s).ceil().max(0.0) as u64, *wrench))
+            .collect();
+        changes.sort_by_key(|(at, _)| *at);
+        Self {
+            cells,
+            changes,
+            readings: 0,
+        }
+    }
+}
+
+impl LoadCells for ScheduledWrench {
+    fn forces_n(&mut self, positions_m: &[f64]) -> Vec<Option<f64>> {
+        for (_, wrench) in self.changes.iter().filter(|(at, _)| *at == self.readings) {
+            self.cells.set_tip_wrench(*wrench);
+        }
+        self.readings += 1;
+        self.cells.forces_n(positions_m)
+    }
+}
+
 /// A load cell's errors, each a 95 % figure in newtons (as the seed states its sensors').
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensorErrors {
@@ -375,6 +417,27 @@ mod tests {
             (f[0] + f[1] + f[2]).abs() < 1e-6,
             "no external load: forces balance, {f:?}"
         );
+    }
+
+    #[test]
+    fn a_scheduled_weight_is_hung_and_taken_off_at_its_times() {
+        let home = [0.005, 0.005, 0.005];
+        let cells = KinetostaticLoadCells::new(tripod(), Vector6::zeros()).unwrap();
+        let weight = Vector6::new(0.0, 0.0, -2.0, 0.0, 0.0, 0.0);
+        let mut cells = ScheduledWrench::new(cells, &[(0.5, Vector6::zeros()), (0.2, weight)], 0.1);
+        let totals: Vec<f64> = (0..7)
+            .map(|_| {
+                cells
+                    .forces_n(&home)
+                    .iter()
+                    .map(|f| f.expect("converged"))
+                    .sum()
+            })
+            .collect();
+        for (k, total) in totals.iter().enumerate() {
+            let expected = if (2..5).contains(&k) { 2.0 } else { 0.0 };
+            assert!((total - expected).abs() < 1e-9, "reading {k}: {total}");
+        }
     }
 
     #[test]

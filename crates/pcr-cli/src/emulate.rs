@@ -14,9 +14,9 @@ use std::time::Duration;
 use nalgebra::Vector6;
 use pcr_board::{
     BoardOptions, EmulatedTracker, Emulator, EmulatorOptions, FaultOptions, ImperfectLoadCells,
-    KinetostaticLoadCells, LineFaults, LoadCells, Pacing, PlantConfig, RunReport, SensorErrors,
-    SimavrBoard, SimavrOptions, SlowActuator, TrackerCounts, TrackerServer, TrackerStreams,
-    TrueRobot, DEFAULT_BASE_DEVICE, DEFAULT_RATE_HZ, DEFAULT_TIP_DEVICE,
+    KinetostaticLoadCells, LineFaults, LoadCells, Pacing, PlantConfig, RunReport, ScheduledWrench,
+    SensorErrors, SimavrBoard, SimavrOptions, SlowActuator, TrackerCounts, TrackerServer,
+    TrackerStreams, TrueRobot, DEFAULT_BASE_DEVICE, DEFAULT_RATE_HZ, DEFAULT_TIP_DEVICE,
 };
 use pcr_config::tracker::{SHIPPED_TRACKER_TRUTH, SHIPPED_TRACKER_TRUTH_NAME};
 use pcr_config::TrackerTruth;
@@ -28,6 +28,7 @@ use crate::{CliError, Outcome};
 
 /// Arguments of `pcr emulate`.
 #[derive(Debug, clap::Args)]
+#[command(group = clap::ArgGroup::new("load_cells").multiple(true).args(["tip_wrench", "tip_wrench_at"]))]
 pub struct EmulateArgs {
     /// Robot (and session) configuration: the jaws are wired as its `[teleop.gripper]`
     /// says, the load cells use its robot, the line rate is its `[link] baud`.
@@ -54,16 +55,21 @@ pub struct EmulateArgs {
         conflicts_with = "simavr"
     )]
     pub tip_wrench: Option<Vec<f64>>,
-    /// With `--tip-wrench`: the load cells' white noise, its 95 % range (3 standard
+    /// Load cells as `--tip-wrench` (zero wrench when it is not given) whose wrench
+    /// becomes `Fx,Fy,Fz,Mx,My,Mz` from board time `S` seconds: a weight hung or taken
+    /// off mid-session, `S:Fx,Fy,Fz,Mx,My,Mz` (repeatable).
+    #[arg(long = "tip-wrench-at", value_name = "S:WRENCH", value_parser = parse_timed_wrench, allow_hyphen_values = true, conflicts_with = "simavr")]
+    pub tip_wrench_at: Vec<TimedWrench>,
+    /// With load cells: their white noise, its 95 % range (3 standard
     /// deviations), N.
-    #[arg(long, default_value_t = SensorErrors::SEED.noise_n, requires = "tip_wrench")]
+    #[arg(long, default_value_t = SensorErrors::SEED.noise_n, requires = "load_cells")]
     pub load_cell_noise_n: f64,
-    /// With `--tip-wrench`: the load cells' repeatability, the mean deviation of a
+    /// With load cells: their repeatability, the mean deviation of a
     /// configuration's reading when it is revisited, N (the seed's 0.15 N).
-    #[arg(long, default_value_t = SensorErrors::SEED.repeatability_n, requires = "tip_wrench")]
+    #[arg(long, default_value_t = SensorErrors::SEED.repeatability_n, requires = "load_cells")]
     pub load_cell_repeatability_n: f64,
-    /// With `--tip-wrench`: each load cell's zero drifts at a rate drawn within this, N/min.
-    #[arg(long, default_value_t = SensorErrors::SEED.drift_n_per_min, requires = "tip_wrench")]
+    /// With load cells: each one's zero drifts at a rate drawn within this, N/min.
+    #[arg(long, default_value_t = SensorErrors::SEED.drift_n_per_min, requires = "load_cells")]
     pub load_cell_drift_n_per_min: f64,
     /// Probability (0..=1) that a byte is dropped, in each direction.
     #[arg(long, default_value_t = 0.0, value_parser = parse_rate, allow_hyphen_values = true, conflicts_with = "simavr")]
@@ -162,6 +168,45 @@ fn parse_slow(text: &str) -> Result<SlowActuator, String> {
             .parse()
             .map_err(|e| format!("speed scale: {e}"))?,
     })
+}
+
+/// A change of the tip wrench at a board time (`--tip-wrench-at`).
+#[derive(Debug, Clone, Copy)]
+pub struct TimedWrench {
+    /// Board time of the change, s.
+    at_s: f64,
+    /// The wrench from then on, N and N m (global frame).
+    wrench: Vector6<f64>,
+}
+
+fn parse_timed_wrench(text: &str) -> Result<TimedWrench, String> {
+    let (at, wrench) = text
+        .split_once(':')
+        .ok_or("expected S:Fx,Fy,Fz,Mx,My,Mz, e.g. 5:0,0,-2.94,0,0,0")?;
+    let at_s: f64 = at.trim().parse().map_err(|e| format!("time: {e}"))?;
+    if !(at_s.is_finite() && at_s >= 0.0) {
+        return Err(format!(
+            "time {at_s}: expected a finite number of seconds >= 0"
+        ));
+    }
+    let values = wrench
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("wrench `{v}`: {e}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let values: [f64; 6] = values
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("wrench: expected 6 numbers, got {}", v.len()))?;
+    match values.iter().all(|v| v.is_finite()) {
+        true => Ok(TimedWrench {
+            at_s,
+            wrench: Vector6::from(values),
+        }),
+        false => Err("wrench: every number must be finite".into()),
+    }
 }
 
 /// A pot mounted off its model's span (`--pot-span`).
@@ -472,8 +517,10 @@ fn load_cells_of(
     args: &EmulateArgs,
     config: &pcr_config::Config,
 ) -> Result<Option<Box<dyn LoadCells>>, CliError> {
-    let Some(wrench) = tip_wrench_of(args)? else {
-        return Ok(None);
+    let wrench = match tip_wrench_of(args)? {
+        Some(wrench) => wrench,
+        None if !args.tip_wrench_at.is_empty() => Vector6::zeros(),
+        None => return Ok(None),
     };
     let errors = SensorErrors {
         noise_n: args.load_cell_noise_n,
@@ -488,6 +535,12 @@ fn load_cells_of(
         ))
     })?;
     let cells = KinetostaticLoadCells::new(config.robot.params.clone(), wrench).map_err(usage)?;
+    let changes: Vec<(f64, Vector6<f64>)> = args
+        .tip_wrench_at
+        .iter()
+        .map(|change| (change.at_s, change.wrench))
+        .collect();
+    let cells = ScheduledWrench::new(cells, &changes, LOAD_CELL_PERIOD_S);
     let imperfect = ImperfectLoadCells::new(cells, errors, LOAD_CELL_PERIOD_S, args.fault_seed);
     Ok(Some(Box::new(imperfect)))
 }

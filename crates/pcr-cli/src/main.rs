@@ -83,7 +83,7 @@ enum Command {
     /// Run the emulated actuator board on a pseudo-terminal (prints `link: PATH` first;
     /// with `--tracker`, an emulated optical tracker too, `tracker: ADDR` second) until
     /// SIGTERM, SIGINT or SIGHUP: then stop it, remove `--link` and exit 0.
-    Emulate(emulate::EmulateArgs),
+    Emulate(Box<emulate::EmulateArgs>),
     /// Summarize or recover an MCAP recording of `pcrd`.
     Record(record::RecordArgs),
     /// Step a load through the end-effector centroid with the actuators held: where the

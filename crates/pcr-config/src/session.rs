@@ -353,12 +353,13 @@ pub struct Session {
 /// Where the keys of a pcr-teleop section's `validate()` errors may live: the
 /// section itself or one of its subsections (their `validate()` names keys relative
 /// to themselves).
-const TELEOP_SUBSECTIONS: [&str; 6] = [
+const TELEOP_SUBSECTIONS: [&str; 7] = [
     "",
     "workspace.",
     "clutch.",
     "gate.",
     "actuators.",
+    "sensing.",
     "gripper.",
 ];
 

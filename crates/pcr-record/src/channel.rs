@@ -5,8 +5,8 @@ use schemars::{JsonSchema, Schema};
 use serde::Serialize;
 
 use crate::messages::{
-    CommandMsg, ExperimentMsg, FaultMsg, GateMsg, IkMsg, InputMsg, InputStatsMsg, LinkStatsMsg,
-    SetpointsMsg, StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
+    CommandMsg, ExperimentMsg, FaultMsg, ForceMsg, GateMsg, IkMsg, InputMsg, InputStatsMsg,
+    LinkStatsMsg, SetpointsMsg, StateMsg, TargetMsg, TelemetryMsg, TrackerMsg,
 };
 use crate::wellknown::{FrameTransforms, SceneUpdate};
 
@@ -50,11 +50,14 @@ pub enum Channel {
     Tracker,
     /// `/pcr/experiment`: [`ExperimentMsg`], each moment of an experiment's playlist.
     Experiment,
+    /// `/pcr/force`: [`ForceMsg`], the tip wrench sensed from the load cells every tick
+    /// of a session with `[teleop.sensing]`.
+    Force,
 }
 
 impl Channel {
     /// Every channel, in channel-id order.
-    pub const ALL: [Channel; 15] = [
+    pub const ALL: [Channel; 16] = [
         Channel::State,
         Channel::Target,
         Channel::Ik,
@@ -70,6 +73,7 @@ impl Channel {
         Channel::InputStats,
         Channel::Tracker,
         Channel::Experiment,
+        Channel::Force,
     ];
 
     /// The topic.
@@ -90,6 +94,7 @@ impl Channel {
             Channel::InputStats => "/pcr/input_stats",
             Channel::Tracker => "/pcr/tracker",
             Channel::Experiment => "/pcr/experiment",
+            Channel::Force => "/pcr/force",
         }
     }
 
@@ -111,6 +116,7 @@ impl Channel {
             Channel::InputStats => "pcr.InputStats",
             Channel::Tracker => "pcr.Tracker",
             Channel::Experiment => "pcr.Experiment",
+            Channel::Force => "pcr.Force",
         }
     }
 
@@ -143,6 +149,7 @@ impl Channel {
             Channel::InputStats => schemars::schema_for!(InputStatsMsg),
             Channel::Tracker => schemars::schema_for!(TrackerMsg),
             Channel::Experiment => schemars::schema_for!(ExperimentMsg),
+            Channel::Force => schemars::schema_for!(ForceMsg),
         }
     }
 
@@ -198,6 +205,7 @@ stamped_message! {
     InputStatsMsg => Channel::InputStats,
     TrackerMsg => Channel::Tracker,
     ExperimentMsg => Channel::Experiment,
+    ForceMsg => Channel::Force,
 }
 
 impl Message for FrameTransforms {

@@ -117,6 +117,15 @@ pub enum Fault {
     },
     /// A setpoint to be sent was NaN or infinite: nothing was sent.
     NonFiniteSetpoint,
+    /// The sensed tip force exceeded the force limit.
+    ForceLimit {
+        /// The sensed force's magnitude, N.
+        force_n: f64,
+        /// The limit, N.
+        limit_n: f64,
+    },
+    /// The operator moved with no sensed tip force of the configured age.
+    ForceUnsensed,
     /// A fault the daemon raised outside the core (device error, I/O).
     Daemon {
         /// What happened, for the operator.
@@ -436,6 +445,10 @@ pub struct CommandMsg {
     /// The operator asked to move home at the jog speed.
     #[serde(default)]
     pub go_home: bool,
+    /// The operator asked to zero the load cells (absent in recordings made before it
+    /// existed).
+    #[serde(default)]
+    pub zero_forces: bool,
 }
 
 /// Requested end-effector motion. Tagged by `kind`.
@@ -557,6 +570,9 @@ pub enum InputEvent {
         /// Move home at the jog speed (absent in recordings made before it existed).
         #[serde(default)]
         go_home: bool,
+        /// Zero the load cells (absent in recordings made before it existed).
+        #[serde(default)]
+        zero_forces: bool,
     },
     /// The device or its connection went away (gamepad thread, spacenavd socket,
     /// pose-stream client, stdin): the source's command is stop from here.
@@ -683,6 +699,52 @@ pub struct TrackerMsg {
     pub base: TrackerStream,
     /// The tip marker's stream.
     pub tip: TrackerStream,
+}
+
+/// The force sensing of one tick, on `/pcr/force` (seed Sec. 5.1: the actuation-based
+/// estimate `F_qtau` from the legs' load cells, with its 95 % bound, eq. 5.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ForceMsg {
+    /// When (the tick).
+    #[serde(flatten)]
+    pub stamp: Stamp,
+    /// The core acted on the estimate this tick: it was no older than the configured
+    /// age. False with no estimate, or a stale one.
+    pub in_use: bool,
+    /// The newest estimate, of whatever age (absent before the zero).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimate: Option<ForceEstimateMsg>,
+    /// The zero's offsets in force, N per leg (absent before the first zero).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offsets_n: Option<[f64; LEGS]>,
+    /// Estimates and zeros whose solve did not converge, since the start.
+    pub failures: u64,
+    /// Samples a newer one replaced before the sensing thread took them.
+    pub superseded: u64,
+}
+
+/// One estimate of the tip wrench.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ForceEstimateMsg {
+    /// Monotonic time of the telemetry it was estimated from, ns since the session's
+    /// start.
+    pub measured_t_ns: u64,
+    /// The force on the end effector, N (base frame: what the environment applies).
+    pub force_n: [f64; 3],
+    /// The moment about the end-effector centroid, N m (base frame).
+    pub moment_nm: [f64; 3],
+    /// The 95 % bound of each force component, N.
+    pub force_bound_n: [f64; 3],
+    /// The 95 % bound of each moment component, N m.
+    pub moment_bound_nm: [f64; 3],
+    /// The filtered load-cell readings, N.
+    pub readings_n: [f64; LEGS],
+    /// The readings less the zero's offsets (the `tau` of `F_qtau`), N.
+    pub tau_n: [f64; LEGS],
+    /// Newton iterations of the solve.
+    pub iterations: u32,
+    /// The sensing thread's time for the solve and the bound, us.
+    pub solve_us: u64,
 }
 
 /// An experiment's playlist at one of its moments, on `/pcr/experiment`: with

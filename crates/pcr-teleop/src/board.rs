@@ -39,6 +39,9 @@ pub struct Telemetry {
     /// The board is driving its motors (state `running`); false while it brakes them
     /// (`idle`, `faulted`).
     pub driving: bool,
+    /// The load cell of each leg, N (a rod in compression reads positive), when the
+    /// board reports one for every leg.
+    pub leg_forces_n: Option<[f64; LEGS]>,
 }
 
 /// The setpoints of one tick, in the order the board expects them.

@@ -51,6 +51,7 @@ pub mod ik;
 pub mod input;
 pub mod motion;
 pub mod search;
+pub mod sensing;
 pub mod settings;
 pub mod settings_error;
 pub mod teleop;

@@ -11,6 +11,7 @@ use crate::board::Range;
 use crate::gripper::GripperSettings;
 use crate::input::pose_stream::ClutchSettings;
 use crate::motion::TwistFrame;
+use crate::sensing::SensingSettings;
 use crate::settings_error::{check_count, check_range, SettingsError};
 use crate::workspace::WorkspaceSettings;
 
@@ -169,6 +170,9 @@ pub struct TeleopSettings {
     /// Actuator strokes and speeds.
     #[serde(default)]
     pub actuators: ActuatorSettings,
+    /// Force sensing from the legs' load cells and the force limit. Default: none.
+    #[serde(default)]
+    pub sensing: SensingSettings,
     /// Gripper calibration and limits (no default: it is the robot's).
     pub gripper: GripperSettings,
 }
@@ -228,6 +232,7 @@ impl TeleopSettings {
             clutch: ClutchSettings::default(),
             gate: GateSettings::default(),
             actuators: ActuatorSettings::default(),
+            sensing: SensingSettings::default(),
             gripper,
         }
     }
@@ -249,6 +254,7 @@ impl TeleopSettings {
         self.validate_workspace()?;
         self.clutch.validate()?;
         self.gate.validate()?;
+        self.sensing.validate(self.tick_hz)?;
         self.gripper.validate()
     }
 

@@ -61,6 +61,7 @@ use crate::motion::{integrate, step_toward};
 use crate::search::{
     run_job, AcceptedStep, Answer, IkJob, Job, SeedJob, SeedReach, SeedResult, StepResult,
 };
+use crate::sensing::SensedWrench;
 use crate::settings::TeleopSettings;
 use crate::settings_error::SettingsError;
 use crate::workspace::clamp;
@@ -143,6 +144,17 @@ pub enum FaultReason {
     },
     /// A setpoint to be sent was NaN or infinite: nothing was sent.
     NonFiniteSetpoint,
+    /// The sensed tip force exceeded `[teleop.sensing] force_limit_n`.
+    ForceLimit {
+        /// The sensed force's magnitude, N.
+        force_n: f64,
+        /// The limit it exceeded, N.
+        limit_n: f64,
+    },
+    /// The operator moved with no sensed force of `[teleop.sensing]`'s age (no zero
+    /// yet, a failed estimate, load cells that stopped reporting): the force limit
+    /// cannot be kept.
+    ForceUnsensed,
 }
 
 /// Every decision of a tick, for the record.
@@ -218,6 +230,9 @@ pub struct TickInput {
     pub link_session: u64,
     /// The newest telemetry received since the last tick, if any.
     pub telemetry: Option<Telemetry>,
+    /// The tip wrench sensed from the load cells, when `[teleop.sensing]` has a source
+    /// and an estimate no older than its `estimate_max_age_ms` exists.
+    pub sensed: Option<SensedWrench>,
 }
 
 /// The first half of a tick: a job for the IK thread (if any) and the tick's state.
@@ -323,6 +338,11 @@ pub struct Teleop {
     jaw_rad: [f64; 2],
     clutch: Clutch,
     telemetry: Option<Telemetry>,
+    /// The sensed tip wrench of this tick (a `[teleop.sensing]` source).
+    sensed: Option<SensedWrench>,
+    /// A force-limit fault was cleared with the force still over the limit: until it
+    /// drops below, motion may only go with the force (`proposed_pose`).
+    relieving: bool,
     tracking_strikes: u32,
     ik_failures: u32,
     seq: u64,
@@ -374,6 +394,8 @@ impl Teleop {
             cables_m: cable_map.cables(&[0.0; LEGS], &jaw_rad),
             jaw_rad,
             telemetry: None,
+            sensed: None,
+            relieving: false,
             tracking_strikes: 0,
             ik_failures: 0,
             seq: 0,
@@ -431,6 +453,7 @@ impl Teleop {
         self.check_telemetry_fresh(&mut events);
         let acknowledge_board_faults = self.handle_clear(now, &input.command, &mut events);
         self.update_engagement(&input.command, &mut events);
+        self.observe_force(input.sensed, &mut events);
         self.advance_way_back();
         let job = if let Some(seed) = self.seed_job() {
             Some(Job::Seed(seed))
@@ -673,6 +696,7 @@ impl Teleop {
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
                 self.start_refused = None;
+                self.relieving = matches!(fault, FaultReason::ForceLimit { .. });
                 events.push(Event::FaultCleared(fault));
                 return false;
             }
@@ -707,6 +731,50 @@ impl Teleop {
             Some(t) if t.driving => Some(fault),
             Some(_) => None,
         }
+    }
+
+    /// The force limit, with a `[teleop.sensing]` source: a sensed force over the limit
+    /// latches [`FaultReason::ForceLimit`] (whatever the state: a load that grows while
+    /// the robot holds is reported too), unless the operator cleared that fault with the
+    /// force still over it, when motion may only go with the force until it drops below
+    /// (a gripper pulled by tissue is relieved by following the pull, never by pulling
+    /// harder); moving with no sensed force latches [`FaultReason::ForceUnsensed`].
+    fn observe_force(&mut self, sensed: Option<SensedWrench>, events: &mut Vec<Event>) {
+        if !self.settings.sensing.enabled() {
+            return;
+        }
+        let sensed = sensed.filter(|s| s.magnitude_n().is_finite());
+        self.sensed = sensed;
+        let Some(sensed) = sensed else {
+            if self.engaged || self.way_back {
+                self.latch(FaultReason::ForceUnsensed, events);
+            }
+            return;
+        };
+        let force_n = sensed.magnitude_n();
+        let limit_n = self.settings.sensing.force_limit_n;
+        if force_n <= limit_n {
+            self.relieving = false;
+        } else if !self.relieving && self.link == LinkStatus::Up {
+            self.latch(FaultReason::ForceLimit { force_n, limit_n }, events);
+        }
+    }
+
+    /// `pose` without the part of its translation from the accepted pose that goes
+    /// against the sensed force, while relieving a force over the limit.
+    fn relieved(&self, pose: Isometry3<f64>) -> Isometry3<f64> {
+        let Some(direction) = self
+            .sensed
+            .filter(|_| self.relieving)
+            .and_then(|s| s.force_n.try_normalize(1e-12))
+        else {
+            return pose;
+        };
+        let step = pose.translation.vector - self.accepted.translation.vector;
+        let against = step.dot(&direction).min(0.0);
+        let mut relieved = pose;
+        relieved.translation.vector -= direction * against;
+        relieved
     }
 
     /// Engages on a deadman press that follows a release seen while connected without
@@ -987,6 +1055,7 @@ impl Teleop {
 
     fn propose(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) -> Option<IkJob> {
         let proposed = self.proposed_pose(command)?;
+        let proposed = self.relieved(proposed);
         let finite = proposed
             .translation
             .vector

@@ -89,6 +89,16 @@ impl fmt::Display for FaultReason {
             FaultReason::NonFiniteSetpoint => {
                 write!(f, "a setpoint was not a number; nothing was sent")
             }
+            FaultReason::ForceLimit { force_n, limit_n } => write!(
+                f,
+                "the sensed tip force {force_n:.2} N exceeded the {limit_n:.2} N force limit \
+                 (after the clear, motion goes only with the force until it is below)"
+            ),
+            FaultReason::ForceUnsensed => write!(
+                f,
+                "no sensed tip force (not zeroed, a failed estimate or silent load cells): \
+                 the force limit cannot be kept"
+            ),
         }
     }
 }

@@ -33,6 +33,7 @@ fn command() -> impl Strategy<Value = (OperatorCommand, u8)> {
             let twist = Twist::from_components([v[0], v[1], v[2], w[0], w[1], w[2]]);
             (
                 OperatorCommand {
+                    zero_forces: false,
                     enabled,
                     motion: Motion::Velocity(twist),
                     jaws,

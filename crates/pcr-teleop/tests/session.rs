@@ -501,10 +501,12 @@ fn repeated_ik_failure_faults_and_nothing_moves_meanwhile() {
 /// `plan`/`complete` by hand instead of `Bench::tick`.
 fn drive_x_with_fresh_telemetry(now: Duration) -> TickInput {
     TickInput {
+        sensed: None,
         command: drive([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
         link: LinkStatus::Up,
         link_session: 1,
         telemetry: Some(pcr_teleop::Telemetry {
+            leg_forces_n: None,
             received_at: now,
             legs_m: [0.0; 6],
             cables_m: [0.0; 4],
@@ -621,6 +623,7 @@ fn a_pose_device_engages_without_a_jump_and_moves_scaled() {
     let mut bench = Bench::new(StewartGough::new());
     bench.connect();
     let device = |x: f64| OperatorCommand {
+        zero_forces: false,
         enabled: true,
         motion: Motion::DevicePose(Isometry3::translation(0.3 + x, 0.1, 0.2)),
         jaws: [JawCommand::Hold; 2],
@@ -704,6 +707,7 @@ fn a_device_faster_than_the_legs_is_followed_without_wind_up() {
 /// A clutched pose-stream device at `x` (m) on the x axis, orientation fixed.
 fn device_at_x(x: f64) -> OperatorCommand {
     OperatorCommand {
+        zero_forces: false,
         enabled: true,
         motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
         jaws: [JawCommand::Hold; 2],
@@ -715,6 +719,7 @@ fn device_at_x(x: f64) -> OperatorCommand {
 /// A playlist's move towards `x` (m) on the x axis at `speed` (m/s).
 fn toward_x(x: f64, speed_m_s: f64) -> OperatorCommand {
     OperatorCommand {
+        zero_forces: false,
         enabled: true,
         motion: Motion::Toward {
             pose: home() * Isometry3::translation(x, 0.0, 0.0),

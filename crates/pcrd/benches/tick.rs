@@ -53,6 +53,7 @@ impl Bench {
     fn tick(&mut self, command: OperatorCommand) -> Option<BoardCommand> {
         self.now += Duration::from_millis(40);
         let telemetry = (self.link == LinkStatus::Up).then_some(Telemetry {
+            leg_forces_n: None,
             received_at: self.now,
             legs_m: self.legs_m,
             cables_m: self.cables_m,
@@ -60,6 +61,7 @@ impl Bench {
             driving: true,
         });
         let input = TickInput {
+            sensed: None,
             command,
             link: self.link,
             link_session: 1,
@@ -79,6 +81,7 @@ impl Bench {
 fn drive(speed_m_s: f64) -> OperatorCommand {
     let turn_rad_s = 25.0 * speed_m_s;
     OperatorCommand {
+        zero_forces: false,
         enabled: true,
         motion: Motion::Velocity(Twist::from_components([
             speed_m_s, 0.0, 0.0, 0.0, 0.0, turn_rad_s,

@@ -22,6 +22,7 @@ use crate::link::{Link, LinkOptions};
 use crate::outcome::SessionOutcome;
 use crate::record::{RecordOptions, TickRecorder};
 use crate::replay::{RecordedSource, Replay, TICK_HZ_KEY};
+use crate::sensing::ForceSensing;
 use crate::slicer::SlicerPublisher;
 use crate::sources::{spacenav_socket, InputSpec, InputSpecError, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
@@ -307,6 +308,12 @@ impl Daemon {
         } = prepared;
         let origin = Instant::now();
         let period = Duration::from_secs_f64(1.0 / session.teleop.tick_hz);
+        let sensing = ForceSensing::start(
+            params.clone(),
+            &session.teleop.sensing,
+            session.teleop.tick_hz,
+        )
+        .map_err(runtime)?;
         let (solver, home) =
             ModelIk::at_home_with(params, session.teleop.ik_model).map_err(runtime)?;
         let core = Teleop::new(session.teleop.clone(), home)
@@ -392,6 +399,7 @@ impl Daemon {
                 spare_rods: Rods::default(),
                 recording: None,
                 tracker: session.tracker.as_ref().map(Tracker::spawn),
+                sensing,
             },
             emulator,
             printer,

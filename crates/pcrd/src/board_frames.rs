@@ -87,7 +87,15 @@ pub fn telemetry_sample(
         cables_m: std::array::from_fn(|k| position(LEGS + k)),
         fault_flags: u32::from(telemetry.faults.0),
         driving: telemetry.state == BoardState::Running,
+        leg_forces_n: leg_forces_n(telemetry),
     })
+}
+
+/// The legs' load cells in newtons, when the board reports one for every leg (the
+/// first [`LEGS`] forces are the legs', docs/protocol.md TELEMETRY).
+fn leg_forces_n(telemetry: &message::Telemetry) -> Option<[f64; LEGS]> {
+    let forces = telemetry.force_mn.get(..LEGS)?;
+    Some(std::array::from_fn(|i| f64::from(forces[i]) * 1e-3))
 }
 
 #[cfg(test)]

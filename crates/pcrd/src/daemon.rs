@@ -7,12 +7,16 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 use pcr_teleop::search::{Job, SeedJob, SeedReach};
+use pcr_teleop::sensing::SensedWrench;
 use pcr_teleop::teleop::Event;
-use pcr_teleop::{BoardCommand, OperatorCommand, Teleop, TeleopState, TickInput, TickOutput};
+use pcr_teleop::{
+    BoardCommand, OperatorCommand, Telemetry, Teleop, TeleopState, TickInput, TickOutput,
+};
 use tokio::sync::watch;
 
 use crate::ik::{IkThread, Rods, TimedResult};
 use crate::link::{Link, LinkSnapshot};
+use crate::sensing::{ForceSensing, SensingSnapshot};
 use crate::sources::Source;
 use crate::status::StatusLine;
 use crate::tracker::{Tracker, TrackerReading};
@@ -64,6 +68,10 @@ pub struct TickReport {
     pub tracker: Option<TrackerReading>,
     /// An experiment's playlist this tick, when the input is one.
     pub experiment: Option<pcr_teleop::input::playlist::PlaylistTick>,
+    /// The force sensing after this tick, when `[teleop.sensing]` has a source.
+    pub sensing: Option<SensingSnapshot>,
+    /// The sensed wrench the core acted on this tick (none when stale or absent).
+    pub sensed: Option<SensedWrench>,
 }
 
 /// Something that sees every tick; must not block (queue and drop instead).
@@ -110,6 +118,9 @@ pub struct TickLoop {
     pub recording: Option<pcr_record::FailureProbe>,
     /// The optical tracker, when `[tracker]` is enabled.
     pub tracker: Option<Tracker>,
+    /// The load cells and the tip wrench's estimate, when `[teleop.sensing]` has a
+    /// source.
+    pub sensing: Option<ForceSensing>,
 }
 
 impl std::fmt::Debug for TickLoop {
@@ -149,6 +160,7 @@ impl TickLoop {
             self.source.drain(now);
             let link = self.link.snapshot();
             let port_unusable = link.fatal.is_some();
+            let sensed = self.sense(now, link.telemetry.as_ref());
             let command = if self.source.is_timed() && !script_started {
                 OperatorCommand::stop()
             } else {
@@ -161,6 +173,7 @@ impl TickLoop {
                     link: link.status,
                     link_session: link.counters.handshakes,
                     telemetry: link.telemetry,
+                    sensed,
                 },
             );
             let deadline = match plan.job {
@@ -180,6 +193,9 @@ impl TickLoop {
             let ik = answer.as_ref().map(|a| a.timed);
             let output = self.core.complete(plan.pending, ik.map(|t| t.result));
             self.source.observe_core(output.state, output.target);
+            if let Some(sensing) = self.sensing.as_mut() {
+                sensing.after_tick(&command, output.state);
+            }
             if let Some(answer) = answer {
                 self.adopt_rods(answer.rods, &output);
             }
@@ -208,6 +224,8 @@ impl TickLoop {
                 compute,
                 tracker: self.tracker.as_mut().map(Tracker::read),
                 experiment: self.source.experiment_tick(),
+                sensing: self.sensing.as_ref().map(ForceSensing::snapshot),
+                sensed,
             };
             let mut status = StatusLine::of(&report);
             status.recording_failed = self.recording.as_ref().and_then(|r| r.failure());
@@ -227,6 +245,16 @@ impl TickLoop {
                 return StopReason::PortUnusable;
             }
         }
+    }
+
+    /// Feeds this tick's telemetry to the load cells and returns the sensed wrench for
+    /// the core (none without sensing, or when the newest estimate is past its age).
+    fn sense(&mut self, now: Duration, telemetry: Option<&Telemetry>) -> Option<SensedWrench> {
+        let sensing = self.sensing.as_mut()?;
+        if let Some(telemetry) = telemetry {
+            sensing.observe(telemetry, self.core.state());
+        }
+        sensing.sensed(now)
     }
 
     /// The accepted target now.

@@ -60,6 +60,9 @@ pub enum IkSetupError {
     /// The thread could not be spawned.
     #[error("cannot start the IK thread: {0}")]
     Spawn(#[from] std::io::Error),
+    /// The force sensing of `[teleop.sensing]` cannot be set up.
+    #[error("teleop.sensing: {0}")]
+    Sensing(String),
 }
 
 /// Share of a job's deadline in which a search may start solves; the rest covers the

@@ -28,6 +28,7 @@ pub mod link;
 pub mod outcome;
 pub mod record;
 pub mod replay;
+pub mod sensing;
 pub mod slicer;
 pub mod sources;
 pub mod status;

@@ -10,9 +10,9 @@ use nalgebra::Isometry3;
 use pcr_igtl::StreamState;
 use pcr_record::messages::{
     AcceptedSolution, ActuatorRef, CommandMsg, DecodeDrops, ExperimentMsg, Fault, FaultAction,
-    FaultMsg, GateDecision, GateMsg, IkMsg, IkSolution, InputEvent, InputMsg, InputStatsMsg,
-    JawCommandMsg, JawLimitKind, LinkState, LinkStatsMsg, MotionCommand, PoseMsg,
-    Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
+    FaultMsg, ForceEstimateMsg, ForceMsg, GateDecision, GateMsg, IkMsg, IkSolution, InputEvent,
+    InputMsg, InputStatsMsg, JawCommandMsg, JawLimitKind, LinkState, LinkStatsMsg, MotionCommand,
+    PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
     TelemetryMsg, TrackerMsg, TrackerStream, TrackerStreamState, VisitEventKind,
 };
 use pcr_record::scene::{RobotView, Rod, SceneStyle};
@@ -29,6 +29,7 @@ use pcr_teleop::{IkOutcome, IkStatus, LinkStatus, TeleopState};
 use crate::daemon::{TickObserver, TickReport};
 use crate::ik::Rods;
 use crate::link::LinkSnapshot;
+use crate::sensing::SensingSnapshot;
 use crate::sources::RawInput;
 use crate::tracker::{StreamReading, TrackerReading};
 
@@ -241,6 +242,9 @@ impl TickObserver for TickRecorder {
         if let Some(tracker) = &report.tracker {
             rec.record(&tracker_msg(stamp, tracker));
         }
+        if let Some(sensing) = &report.sensing {
+            rec.record(&force_msg(stamp, sensing, report.sensed.is_some()));
+        }
         if let Some(tick) = &report.experiment {
             self.record_playlist(stamp, tick);
         }
@@ -320,6 +324,27 @@ fn visit_event(event: VisitEvent) -> VisitEventKind {
         VisitEvent::Passed => VisitEventKind::Passed,
         VisitEvent::Interrupted => VisitEventKind::Interrupted,
         VisitEvent::Unreachable => VisitEventKind::Unreachable,
+    }
+}
+
+fn force_msg(stamp: Stamp, sensing: &SensingSnapshot, in_use: bool) -> ForceMsg {
+    ForceMsg {
+        stamp,
+        in_use,
+        estimate: sensing.estimate.as_ref().map(|e| ForceEstimateMsg {
+            measured_t_ns: nanos(e.wrench.measured_at),
+            force_n: e.wrench.force_n.into(),
+            moment_nm: e.wrench.moment_nm.into(),
+            force_bound_n: e.wrench.force_bound_n.into(),
+            moment_bound_nm: e.moment_bound_nm.into(),
+            readings_n: e.readings_n,
+            tau_n: e.tau_n,
+            iterations: e.iterations,
+            solve_us: u64::try_from(e.solve_time.as_micros()).unwrap_or(u64::MAX),
+        }),
+        offsets_n: sensing.offsets_n,
+        failures: sensing.failures,
+        superseded: sensing.superseded,
     }
 }
 
@@ -426,6 +451,8 @@ fn fault(reason: FaultReason) -> Fault {
         FaultReason::FirmwareFault { flags } => Fault::FirmwareFault { flags },
         FaultReason::IkFailures { consecutive } => Fault::IkFailures { consecutive },
         FaultReason::NonFiniteSetpoint => Fault::NonFiniteSetpoint,
+        FaultReason::ForceLimit { force_n, limit_n } => Fault::ForceLimit { force_n, limit_n },
+        FaultReason::ForceUnsensed => Fault::ForceUnsensed,
     }
 }
 
@@ -565,6 +592,7 @@ fn command_msg(stamp: Stamp, report: &TickReport) -> CommandMsg {
         }),
         clear_fault: c.clear_fault,
         go_home: c.go_home,
+        zero_forces: c.zero_forces,
     }
 }
 
@@ -618,6 +646,7 @@ fn input_event(raw: &RawInput) -> Option<InputEvent> {
             jaw_rad: step.jaw_rad,
             clear_fault: step.clear_fault,
             go_home: step.go_home,
+            zero_forces: step.zero_forces,
         },
         RawInput::Lost => InputEvent::SourceLost,
         RawInput::Rejected(r) => InputEvent::Rejected {

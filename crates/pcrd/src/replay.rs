@@ -243,6 +243,7 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
             jaw_rad,
             clear_fault,
             go_home,
+            zero_forces,
         } => {
             let [vx, vy, vz] = *linear_m_s;
             let [wx, wy, wz] = *angular_rad_s;
@@ -255,6 +256,7 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
                     jaw_rad: *jaw_rad,
                     clear_fault: *clear_fault,
                     go_home: *go_home,
+                    zero_forces: *zero_forces,
                 }),
             )
         }

@@ -11,7 +11,9 @@ use tokio::sync::watch;
 
 use crate::daemon::TickReport;
 use crate::link::LinkCounters;
+use crate::sensing::SensingSnapshot;
 use crate::sources::InputStats;
+use pcr_teleop::sensing::SensedWrench;
 
 /// What the status line shows.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -38,6 +40,9 @@ pub struct StatusLine {
     /// The tracker's streams that have no pose, in words (`TRACKER TipToTracker stale
     /// 0.3 s`), while any has none.
     pub tracker: Option<String>,
+    /// The sensed tip force, when `[teleop.sensing]` has a source: `F 1.23+-0.08 N`, or
+    /// why there is none.
+    pub force: Option<String>,
 }
 
 impl StatusLine {
@@ -77,6 +82,10 @@ impl StatusLine {
             ),
             recording_failed: None,
             tracker: report.tracker.as_ref().and_then(|t| t.trouble()),
+            force: report
+                .sensing
+                .as_ref()
+                .map(|s| force_text(s, report.sensed.as_ref())),
         }
     }
 
@@ -96,6 +105,9 @@ impl StatusLine {
         if let Some(tracker) = &self.tracker {
             trouble.push_str(&format!(" | {tracker}"));
         }
+        if let Some(force) = &self.force {
+            trouble.push_str(&format!(" | {force}"));
+        }
         format!(
             "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}{trouble}",
             self.time_s,
@@ -108,6 +120,16 @@ impl StatusLine {
 }
 
 /// The non-zero trouble counters of the link and the input, `name count` each.
+/// The sensed force as the operator reads it: its magnitude with the bound of its
+/// largest-bound component, or why the core has none.
+fn force_text(sensing: &SensingSnapshot, sensed: Option<&SensedWrench>) -> String {
+    match (sensed, sensing.offsets_n) {
+        (Some(w), _) => format!("F {:.2}+-{:.2} N", w.magnitude_n(), w.force_bound_n.max()),
+        (None, None) => "F not zeroed".into(),
+        (None, Some(_)) => "F STALE".into(),
+    }
+}
+
 fn trouble(link: &LinkCounters, queue_dropped: u64, input: &InputStats) -> String {
     let counts = [
         ("bad-frames", link.decode_drops.total()),

@@ -373,13 +373,20 @@ fn assert_every_script_step_is_recorded_as_it_takes_effect(file: &Path) {
             jaw_rad,
             clear_fault,
             go_home,
+            zero_forces,
         } = &message.event
         else {
             panic!("not a script step: {message:?}");
         };
         assert_eq!(
-            (*at_s, *deadman, *clear_fault, *go_home),
-            (step.at_s, step.deadman, step.clear_fault, step.go_home)
+            (*at_s, *deadman, *clear_fault, *go_home, *zero_forces),
+            (
+                step.at_s,
+                step.deadman,
+                step.clear_fault,
+                step.go_home,
+                step.zero_forces
+            )
         );
         assert_eq!(*linear_m_s, step.linear_mm_s.map(|v| v * 1e-3));
         assert_eq!(*angular_rad_s, step.angular_deg_s.map(f64::to_radians));

@@ -58,10 +58,12 @@ impl Rig {
     fn tick(&mut self, command: OperatorCommand) -> TickOutput {
         self.now += TICK;
         let input = TickInput {
+            sensed: None,
             command,
             link: LinkStatus::Up,
             link_session: self.session,
             telemetry: Some(Telemetry {
+                leg_forces_n: None,
                 received_at: self.now,
                 legs_m: self.legs_m,
                 cables_m: self.cables_m,
@@ -85,6 +87,7 @@ impl Rig {
 
 fn deadman(twist: [f64; 6]) -> OperatorCommand {
     OperatorCommand {
+        zero_forces: false,
         enabled: true,
         motion: Motion::Velocity(Twist::from_components(twist)),
         jaws: [JawCommand::Hold; 2],

@@ -54,6 +54,7 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
         link: LinkState::Up,
     });
     rec.record(&CommandMsg {
+        zero_forces: false,
         stamp,
         enabled: engaged,
         motion: MotionCommand::Velocity {

@@ -17,6 +17,8 @@ pub enum ButtonRole {
     ClearFault,
     /// Held with the deadman: moves the robot home at the jog speed.
     GoHome,
+    /// Takes the load cells' zero while the robot is idle and unloaded.
+    ZeroForces,
     /// Opens jaw 1 while held.
     OpenJaw1,
     /// Closes jaw 1 while held.
@@ -48,6 +50,8 @@ pub struct ActiveRoles {
     pub clear_fault: bool,
     /// A go-home button is held.
     pub go_home: bool,
+    /// A zero-forces button is held.
+    pub zero_forces: bool,
     /// Per jaw: +1 opening, −1 closing, 0 neither or both.
     pub jaw_direction: [i8; 2],
 }
@@ -62,6 +66,7 @@ impl ActiveRoles {
                 ButtonRole::FineToggle => roles.fine_toggle = true,
                 ButtonRole::ClearFault => roles.clear_fault = true,
                 ButtonRole::GoHome => roles.go_home = true,
+                ButtonRole::ZeroForces => roles.zero_forces = true,
                 ButtonRole::OpenJaw1 => roles.jaw_direction[0] += 1,
                 ButtonRole::CloseJaw1 => roles.jaw_direction[0] -= 1,
                 ButtonRole::OpenJaw2 => roles.jaw_direction[1] += 1,

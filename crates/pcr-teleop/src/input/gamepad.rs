@@ -151,6 +151,10 @@ pub struct GamepadMapping {
     /// Button that, held with the deadman, moves the robot home at the jog speed.
     #[serde(default)]
     pub go_home: Option<ButtonId>,
+    /// Button taking the load cells' zero while the robot is idle and unloaded (a
+    /// session with `[teleop.sensing]`). Default: none.
+    #[serde(default)]
+    pub zero_forces: Option<ButtonId>,
     /// Axis readings with magnitude below this are zero; above it the reading is
     /// rescaled so output rises continuously from 0. Default 0.15.
     #[serde(default = "default_deadzone")]
@@ -247,9 +251,11 @@ impl Gamepad {
             return OperatorCommand::stop();
         }
         let clear_fault = self.mapping.clear_fault.is_some_and(|b| self.held(b));
+        let zero_forces = self.mapping.zero_forces.is_some_and(|b| self.held(b));
         if !self.held(self.mapping.deadman) {
             return OperatorCommand {
                 clear_fault,
+                zero_forces,
                 ..OperatorCommand::stop()
             };
         }
@@ -275,6 +281,7 @@ impl Gamepad {
             jaws,
             clear_fault: false,
             go_home: self.mapping.go_home.is_some_and(|b| self.held(b)),
+            zero_forces: false,
         }
     }
 
@@ -337,6 +344,7 @@ mod tests {
             fine_toggle: Some(ButtonId::Select),
             clear_fault: Some(ButtonId::Start),
             go_home: Some(ButtonId::North),
+            zero_forces: Some(ButtonId::West),
             deadzone: 0.2,
             fine_factor: 0.25,
             stale_after_ms: 100,

@@ -34,6 +34,9 @@ pub struct OperatorCommand {
     /// Move to the home pose at the jog speed instead of following `motion` (acted
     /// on only while enabled: the operator holds the deadman and this control).
     pub go_home: bool,
+    /// Take the load cells' zero here (acted on only while the robot is idle, unloaded:
+    /// [`crate::sensing::ZeroRequests`]).
+    pub zero_forces: bool,
 }
 
 impl OperatorCommand {
@@ -45,6 +48,7 @@ impl OperatorCommand {
             jaws: [JawCommand::Hold; 2],
             clear_fault: false,
             go_home: false,
+            zero_forces: false,
         }
     }
 }

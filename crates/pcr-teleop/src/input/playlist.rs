@@ -512,6 +512,7 @@ impl PlaylistPlayer {
         };
         let mut command = OperatorCommand::stop();
         command.clear_fault = held.clear_fault && !held.enabled;
+        command.zero_forces = held.zero_forces && !held.enabled;
         if let (true, false, Some(visit)) =
             (enabled, self.is_finished(), self.visits.get(self.next))
         {

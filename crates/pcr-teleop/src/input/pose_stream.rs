@@ -208,6 +208,7 @@ impl PoseStream {
         if !sample.clutch || !self.armed {
             return OperatorCommand {
                 clear_fault: roles.clear_fault,
+                zero_forces: roles.zero_forces,
                 ..OperatorCommand::stop()
             };
         }
@@ -217,6 +218,7 @@ impl PoseStream {
             jaws: roles.jaw_commands(self.settings.jaw_deg_s.to_radians()),
             clear_fault: false,
             go_home: roles.go_home,
+            zero_forces: false,
         }
     }
 }

@@ -47,6 +47,10 @@ pub struct ScriptStep {
     /// following the twist. Default false.
     #[serde(default)]
     pub go_home: bool,
+    /// Take the load cells' zero during the step (with the deadman up, the robot idle
+    /// and unloaded). Default false.
+    #[serde(default)]
+    pub zero_forces: bool,
 }
 
 /// A step in SI units, as it takes effect: what the record's `/pcr/input` holds for
@@ -65,6 +69,8 @@ pub struct StepCommand {
     pub clear_fault: bool,
     /// Move home at the jog speed.
     pub go_home: bool,
+    /// Take the load cells' zero.
+    pub zero_forces: bool,
 }
 
 impl StepCommand {
@@ -84,6 +90,7 @@ impl StepCommand {
             },
             clear_fault: self.clear_fault,
             go_home: self.deadman && self.go_home,
+            zero_forces: !self.deadman && self.zero_forces,
         }
     }
 }
@@ -100,6 +107,7 @@ impl ScriptStep {
             jaw_rad: self.jaw_deg.map(|j| j.map(f64::to_radians)),
             clear_fault: self.clear_fault,
             go_home: self.go_home,
+            zero_forces: self.zero_forces,
         }
     }
 }
@@ -231,6 +239,7 @@ mod tests {
             end_s: 3.0,
             steps: vec![
                 ScriptStep {
+                    zero_forces: false,
                     at_s: 0.5,
                     deadman: true,
                     linear_mm_s: [1.0, 0.0, 0.0],
@@ -240,6 +249,7 @@ mod tests {
                     go_home: false,
                 },
                 ScriptStep {
+                    zero_forces: false,
                     at_s: 2.0,
                     deadman: false,
                     linear_mm_s: [5.0, 0.0, 0.0],

@@ -284,6 +284,7 @@ impl SpaceMouse {
         if !roles.deadman {
             return OperatorCommand {
                 clear_fault: roles.clear_fault,
+                zero_forces: roles.zero_forces,
                 ..OperatorCommand::stop()
             };
         }
@@ -303,6 +304,7 @@ impl SpaceMouse {
             jaws: roles.jaw_commands(self.settings.scale.jaw_rad_s(factor)),
             clear_fault: false,
             go_home: roles.go_home,
+            zero_forces: false,
         }
     }
 

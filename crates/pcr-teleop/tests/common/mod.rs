@@ -11,6 +11,7 @@ use pcr_teleop::gripper::GripperSettings;
 use pcr_teleop::ik::{ForwardOutcome, IkOutcome, IkStatus, InverseKinetostatics, LEGS};
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
 use pcr_teleop::motion::Twist;
+use pcr_teleop::sensing::SensedWrench;
 use pcr_teleop::teleop::{Teleop, TeleopState, TickInput, TickOutput};
 use pcr_teleop::TeleopSettings;
 
@@ -259,6 +260,8 @@ pub struct Bench<S> {
     pub last: Option<Setpoints>,
     /// The board commands sent, in order.
     pub sent: Vec<BoardCommand>,
+    /// The tip force the daemon senses this tick (N, base frame), if any.
+    pub sensed_force_n: Option<Vector3<f64>>,
 }
 
 impl<S: InverseKinetostatics> Bench<S> {
@@ -284,6 +287,7 @@ impl<S: InverseKinetostatics> Bench<S> {
             leg0_offset_m: 0.0,
             last: None,
             sent: Vec::new(),
+            sensed_force_n: None,
         }
     }
 
@@ -292,6 +296,12 @@ impl<S: InverseKinetostatics> Bench<S> {
         self.now += TICK;
         let telemetry = self.telemetry();
         let input = TickInput {
+            sensed: self.sensed_force_n.map(|force_n| SensedWrench {
+                measured_at: self.now,
+                force_n,
+                moment_nm: Vector3::zeros(),
+                force_bound_n: Vector3::repeat(0.05),
+            }),
             command,
             link: self.link,
             link_session: self.session,
@@ -324,6 +334,7 @@ impl<S: InverseKinetostatics> Bench<S> {
             return None;
         }
         Some(Telemetry {
+            leg_forces_n: None,
             received_at: self.now,
             legs_m: self.plant_legs_m,
             cables_m: self.plant_cables_m,
@@ -368,6 +379,7 @@ pub fn assert_only_a_fresh_press_engages<S: InverseKinetostatics>(
 /// The deadman held with this twist (m/s, rad/s) and the jaws held.
 pub fn drive(components: [f64; 6]) -> OperatorCommand {
     OperatorCommand {
+        zero_forces: false,
         enabled: true,
         motion: Motion::Velocity(Twist::from_components(components)),
         jaws: [JawCommand::Hold; 2],

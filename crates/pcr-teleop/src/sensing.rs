@@ -1,0 +1,698 @@
+//! Force sensing from the legs' load cells (seed Sec. 5.1), the parts without a model:
+//! the `[teleop.sensing]` settings, the low-pass filter on the readings, the zero, and
+//! the sensed wrench the core checks against the force limit.
+//!
+//! The estimate itself, the actuation-based `F_qtau` of seed eq. 3.x (leg positions and
+//! forces known, tip pose and wrench unknown) and its 95 % bound (eq. 5.2), needs the
+//! Cosserat model: the daemon solves it on a thread of its own from the
+//! [`SensingSample`]s this module makes, and hands the core a [`SensedWrench`] each tick.
+//!
+//! * **Filter.** Each leg's reading goes through a Butterworth low-pass of the configured
+//!   order and cut-off ([`LowPass`], biquad sections from the `biquad` crate), sampled at
+//!   the telemetry rate (one sample a tick). The first reading sets the filter's steady
+//!   state, so a zero taken at once is not a start-up transient.
+//! * **Zero** (as in the seed, Sec. 5.1.3: readings in a reference configuration taken
+//!   as zero). A load cell reads the rod's axial force plus an offset of its own; in an
+//!   unloaded reference configuration the rods carry what the model says they carry
+//!   there at zero tip load, so `offset = reading - tau_model(q, w = 0)`, and afterwards
+//!   `tau = reading - offset` ([`zero_offsets`]). The daemon zeroes at the first rest
+//!   after start-up (the robot must be unloaded then, docs/force-sensing.md) and on the
+//!   operator's zero command while idle ([`ZeroRequests`]).
+//! * **Force limit.** A sensed force above `force_limit_n` latches a fault; after its
+//!   clear, while the force is still over the limit, the operator may only move with the
+//!   force, never against it (see [`crate::teleop`]).
+
+use std::time::Duration;
+
+use biquad::{Biquad, Coefficients, DirectForm2Transposed, ToHertz, Type};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::board::Telemetry;
+use crate::ik::LEGS;
+use crate::input::OperatorCommand;
+use crate::settings_error::{check_count, check_range, SettingsError};
+use crate::teleop::TeleopState;
+
+/// Highest force limit a configuration may set, N: colon perforation starts near 7 N
+/// (traction in submucosal dissection averages about 2.5 N, 5 N at most).
+pub const FORCE_LIMIT_MAX_N: f64 = 7.0;
+
+/// Highest filter order: eight poles already delay a 2 Hz filter by about half a second.
+pub const FILTER_ORDER_MAX: u32 = 8;
+
+/// Oldest estimate a configuration may accept, ms: an estimate is what the force limit
+/// acts on, so it must be no older than a fault may take to latch.
+pub const ESTIMATE_AGE_MAX_MS: u64 = 500;
+
+/// Where the leg forces come from (`[teleop.sensing] source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoadCellSource {
+    /// No load cells: no estimate, no force limit (the gripper PCR of seed Sec. 3.8).
+    #[default]
+    None,
+    /// The board's telemetry carries one load-cell force per leg (seed Sec. 5.1).
+    Board,
+}
+
+/// The `[teleop.sensing]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensingSettings {
+    /// Where the leg forces come from. Default `none`.
+    #[serde(default)]
+    pub source: LoadCellSource,
+    /// A sensed tip force above this latches a fault, N. Default 5 (the most traction of
+    /// submucosal dissection); at most [`FORCE_LIMIT_MAX_N`].
+    #[serde(default = "default_force_limit_n")]
+    pub force_limit_n: f64,
+    /// Order of the Butterworth low-pass on each leg's reading. Default 2.
+    #[serde(default = "default_filter_order")]
+    pub filter_order: u32,
+    /// Its cut-off, Hz; below half the tick rate (the readings come once a tick).
+    /// Default 2.
+    #[serde(default = "default_filter_cutoff_hz")]
+    pub filter_cutoff_hz: f64,
+    /// The load cells' 95 % accuracy, N: an input of the bound (seed Sec. 5.1: 0.1 N).
+    #[serde(default = "default_tau_range_n")]
+    pub tau_range_n: f64,
+    /// The actuators' 95 % position accuracy, mm: the other input of the bound (seed Sec.
+    /// 5.1: 0.5 mm, the L12's repeatability).
+    #[serde(default = "default_q_range_mm")]
+    pub q_range_mm: f64,
+    /// An estimate of telemetry older than this is not used, ms: the core then has no
+    /// sensed force, and moving without one latches a fault. Default 120 (three ticks
+    /// at 25 Hz).
+    #[serde(default = "default_estimate_max_age_ms")]
+    pub estimate_max_age_ms: u64,
+    /// A zero is the mean of the raw readings (and the measured legs) over this long at
+    /// rest, s: the cells' noise averaged out of every later estimate. Default 1.
+    #[serde(default = "default_zero_average_s")]
+    pub zero_average_s: f64,
+}
+
+fn default_force_limit_n() -> f64 {
+    5.0
+}
+fn default_filter_order() -> u32 {
+    2
+}
+fn default_filter_cutoff_hz() -> f64 {
+    2.0
+}
+fn default_tau_range_n() -> f64 {
+    0.1
+}
+fn default_q_range_mm() -> f64 {
+    0.5
+}
+fn default_estimate_max_age_ms() -> u64 {
+    120
+}
+fn default_zero_average_s() -> f64 {
+    1.0
+}
+
+impl Default for SensingSettings {
+    fn default() -> Self {
+        Self {
+            source: LoadCellSource::default(),
+            force_limit_n: default_force_limit_n(),
+            filter_order: default_filter_order(),
+            filter_cutoff_hz: default_filter_cutoff_hz(),
+            tau_range_n: default_tau_range_n(),
+            q_range_mm: default_q_range_mm(),
+            estimate_max_age_ms: default_estimate_max_age_ms(),
+            zero_average_s: default_zero_average_s(),
+        }
+    }
+}
+
+impl SensingSettings {
+    /// Checks every value at the tick rate `tick_hz` (the filter's sample rate). Checked
+    /// with `source = "none"` too, so switching the source on cannot bring in a limit
+    /// that was never checked.
+    pub fn validate(&self, tick_hz: f64) -> Result<(), SettingsError> {
+        check_range(
+            "force_limit_n",
+            self.force_limit_n,
+            0.1,
+            FORCE_LIMIT_MAX_N,
+            &format!("a force in [0.1, {FORCE_LIMIT_MAX_N}] N"),
+        )?;
+        check_count(
+            "filter_order",
+            u64::from(self.filter_order),
+            1,
+            u64::from(FILTER_ORDER_MAX),
+            &format!("an order in 1..={FILTER_ORDER_MAX}"),
+        )?;
+        check_range(
+            "filter_cutoff_hz",
+            self.filter_cutoff_hz,
+            0.01,
+            0.45 * tick_hz,
+            &format!(
+                "a cut-off in [0.01, {}] Hz (below half the tick rate)",
+                0.45 * tick_hz
+            ),
+        )?;
+        check_range(
+            "tau_range_n",
+            self.tau_range_n,
+            1e-6,
+            10.0,
+            "a load-cell accuracy in (0, 10] N",
+        )?;
+        check_range(
+            "q_range_mm",
+            self.q_range_mm,
+            1e-6,
+            5.0,
+            "a position accuracy in (0, 5] mm",
+        )?;
+        let period_ms = (1000.0 / tick_hz).ceil() as u64;
+        check_count(
+            "estimate_max_age_ms",
+            self.estimate_max_age_ms,
+            period_ms,
+            ESTIMATE_AGE_MAX_MS,
+            &format!("an age in {period_ms}..={ESTIMATE_AGE_MAX_MS} ms (a tick to the fault latch bound)"),
+        )?;
+        check_range(
+            "zero_average_s",
+            self.zero_average_s,
+            0.1,
+            10.0,
+            "a time in [0.1, 10] s",
+        )
+    }
+
+    /// Whether the load cells are read at all.
+    pub fn enabled(&self) -> bool {
+        self.source != LoadCellSource::None
+    }
+}
+
+/// A Butterworth low-pass: cascaded biquad sections (and one first-order section for an
+/// odd order), each the bilinear transform of the analogue prototype's pole pair with
+/// the cut-off pre-warped, so the cascade is the digital Butterworth filter.
+#[derive(Debug, Clone)]
+pub struct LowPass {
+    /// Each section with its coefficients (the section keeps its own private copy).
+    sections: Vec<(Coefficients<f64>, DirectForm2Transposed<f64>)>,
+    started: bool,
+}
+
+impl LowPass {
+    /// A filter of `order` (>= 1) with its -3 dB point at `cutoff_hz`, sampled at
+    /// `sample_hz`; `None` for an order of 0 or a cut-off not below the Nyquist rate.
+    pub fn butterworth(order: u32, cutoff_hz: f64, sample_hz: f64) -> Option<Self> {
+        if order == 0 || !(cutoff_hz > 0.0 && cutoff_hz < sample_hz / 2.0) {
+            return None;
+        }
+        let n = f64::from(order);
+        let mut sections = Vec::new();
+        for k in 0..order / 2 {
+            // The k-th pole pair of the analogue prototype lies at angle
+            // theta = pi (n - 1 - 2k) / (2n) from the negative real axis (for an odd
+            // order the real pole is the first-order section below); its quality
+            // factor is 1 / (2 cos theta).
+            let theta = std::f64::consts::PI * (n - 1.0 - 2.0 * f64::from(k)) / (2.0 * n);
+            let q = 1.0 / (2.0 * theta.cos());
+            let coefficients =
+                Coefficients::<f64>::from_params(Type::LowPass, sample_hz.hz(), cutoff_hz.hz(), q)
+                    .ok()?;
+            sections.push((
+                coefficients,
+                DirectForm2Transposed::<f64>::new(coefficients),
+            ));
+        }
+        if order % 2 == 1 {
+            // The real pole, by the same bilinear transform: H(s) = 1 / (1 + s).
+            let k = (std::f64::consts::PI * cutoff_hz / sample_hz).tan();
+            let coefficients = Coefficients {
+                a1: (k - 1.0) / (k + 1.0),
+                a2: 0.0,
+                b0: k / (k + 1.0),
+                b1: k / (k + 1.0),
+                b2: 0.0,
+            };
+            sections.push((
+                coefficients,
+                DirectForm2Transposed::<f64>::new(coefficients),
+            ));
+        }
+        Some(Self {
+            sections,
+            started: false,
+        })
+    }
+
+    /// Filters one sample. The first sets every section's steady state at its value
+    /// (each has unit gain at DC), as if it had always read it.
+    pub fn run(&mut self, x: f64) -> f64 {
+        if !self.started {
+            self.started = true;
+            for (c, section) in &mut self.sections {
+                section.s2 = (c.b2 - c.a2) * x;
+                section.s1 = (c.b1 - c.a1) * x + section.s2;
+            }
+        }
+        self.sections.iter_mut().fold(x, |y, (_, s)| s.run(y))
+    }
+}
+
+/// The legs' load cells as the daemon reads them: each reading filtered for the
+/// estimate, and averaged raw over a window at rest for a zero.
+#[derive(Debug, Clone)]
+pub struct LoadCellReadings {
+    filters: Vec<LowPass>,
+    requests: ZeroRequests,
+    /// Raw readings per zero.
+    window: u32,
+    collecting: Option<ZeroWindow>,
+}
+
+/// The sums of a zero's window so far.
+#[derive(Debug, Clone, Copy)]
+struct ZeroWindow {
+    readings_n: [f64; LEGS],
+    legs_m: [f64; LEGS],
+    samples: u32,
+}
+
+/// What one telemetry sample gave.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CellUpdate {
+    /// The filtered readings with their legs: the estimate's next input.
+    pub estimate: Option<SensingSample>,
+    /// A zero's window just closed: its mean readings and legs.
+    pub zero: Option<SensingSample>,
+}
+
+impl LoadCellReadings {
+    /// The filter of `settings` on each leg, sampled at `tick_hz`, and its zero window;
+    /// `None` when the settings' filter does not exist at that rate (validated settings
+    /// always do).
+    pub fn new(settings: &SensingSettings, tick_hz: f64) -> Option<Self> {
+        let filter =
+            LowPass::butterworth(settings.filter_order, settings.filter_cutoff_hz, tick_hz)?;
+        Some(Self {
+            filters: vec![filter; LEGS],
+            requests: ZeroRequests::default(),
+            window: ((settings.zero_average_s * tick_hz).round() as u32).max(1),
+            collecting: None,
+        })
+    }
+
+    /// Feeds one telemetry sample with the core's state: its filtered readings, and a
+    /// zero when one's window closes with it. A sample without a finite force for
+    /// every leg is skipped (the filter and the window unchanged). A window open when
+    /// the robot leaves `Idle` is given up, and the zero is due at the next rest.
+    pub fn observe(&mut self, telemetry: &Telemetry, state: TeleopState) -> CellUpdate {
+        let Some(forces) = telemetry
+            .leg_forces_n
+            .filter(|f| f.iter().all(|v| v.is_finite()))
+        else {
+            return CellUpdate::default();
+        };
+        let mut filtered = [0.0; LEGS];
+        for ((out, filter), force) in filtered.iter_mut().zip(&mut self.filters).zip(forces) {
+            *out = filter.run(force);
+        }
+        CellUpdate {
+            estimate: Some(SensingSample {
+                measured_at: telemetry.received_at,
+                legs_m: telemetry.legs_m,
+                readings_n: filtered,
+            }),
+            zero: self.collect(telemetry, &forces, state),
+        }
+    }
+
+    /// After the tick: opens a zero's window when one is due (the first rest after
+    /// start-up, the operator's zero command while idle).
+    pub fn after_tick(&mut self, command: &OperatorCommand, state: TeleopState) {
+        if self.requests.due(command, state) && self.collecting.is_none() {
+            self.collecting = Some(ZeroWindow {
+                readings_n: [0.0; LEGS],
+                legs_m: [0.0; LEGS],
+                samples: 0,
+            });
+        }
+    }
+
+    /// Whether a zero's window is open.
+    pub fn zeroing(&self) -> bool {
+        self.collecting.is_some()
+    }
+
+    fn collect(
+        &mut self,
+        telemetry: &Telemetry,
+        forces: &[f64; LEGS],
+        state: TeleopState,
+    ) -> Option<SensingSample> {
+        let window = self.collecting.as_mut()?;
+        if state != TeleopState::Idle {
+            self.collecting = None;
+            self.requests.missed();
+            return None;
+        }
+        for (sum, force) in window.readings_n.iter_mut().zip(forces) {
+            *sum += force;
+        }
+        for (sum, q) in window.legs_m.iter_mut().zip(&telemetry.legs_m) {
+            *sum += q;
+        }
+        window.samples += 1;
+        if window.samples < self.window {
+            return None;
+        }
+        let n = f64::from(window.samples);
+        let zero = SensingSample {
+            measured_at: telemetry.received_at,
+            legs_m: window.legs_m.map(|q| q / n),
+            readings_n: window.readings_n.map(|f| f / n),
+        };
+        self.collecting = None;
+        Some(zero)
+    }
+}
+
+/// One set of leg readings with the leg positions they were read at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensingSample {
+    /// When the telemetry arrived (daemon time; a zero's: its window's last).
+    pub measured_at: Duration,
+    /// Measured leg positions, m from home.
+    pub legs_m: [f64; LEGS],
+    /// Load-cell readings, N (offsets not yet taken off): filtered for an estimate, the
+    /// window's mean for a zero.
+    pub readings_n: [f64; LEGS],
+}
+
+/// The load cells' offsets from readings in an unloaded reference configuration where
+/// the model says the rods carry `model_tau_n`: `reading - tau_model`.
+pub fn zero_offsets(readings_n: &[f64; LEGS], model_tau_n: &[f64; LEGS]) -> [f64; LEGS] {
+    std::array::from_fn(|i| readings_n[i] - model_tau_n[i])
+}
+
+/// When to take a zero: at the first rest after start-up, and on each press of the
+/// operator's zero command (`zero_forces`) while the robot rests or holds (`Idle`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ZeroRequests {
+    zeroed_once: bool,
+    was_held: bool,
+}
+
+impl ZeroRequests {
+    /// Whether to zero this tick, given the operator's command and the core's state
+    /// after the tick. A press while not idle is ignored (a zero under motion or a load
+    /// would offset every later estimate).
+    pub fn due(&mut self, command: &OperatorCommand, state: TeleopState) -> bool {
+        let pressed = command.zero_forces && !self.was_held;
+        self.was_held = command.zero_forces;
+        if state != TeleopState::Idle {
+            return false;
+        }
+        let due = pressed || !self.zeroed_once;
+        self.zeroed_once = true;
+        due
+    }
+
+    /// The zero that was due could not be taken (the robot moved during its window):
+    /// the next rest takes it.
+    pub fn missed(&mut self) {
+        self.zeroed_once = false;
+    }
+}
+
+/// The tip wrench the daemon sensed, as the core takes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensedWrench {
+    /// When the telemetry it was estimated from arrived (daemon time).
+    pub measured_at: Duration,
+    /// The force on the end effector, N (base frame; what the environment applies).
+    pub force_n: Vector3<f64>,
+    /// The moment on the end effector about its centroid, N m (base frame).
+    pub moment_nm: Vector3<f64>,
+    /// The 95 % bound of each force component (seed eq. 5.2 at this pose), N.
+    pub force_bound_n: Vector3<f64>,
+}
+
+impl SensedWrench {
+    /// The force's magnitude, N (what the force limit is checked against).
+    pub fn magnitude_n(&self) -> f64 {
+        self.force_n.norm()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The filter's gain at `f_hz`, measured on a steady sine.
+    fn gain(filter: &mut LowPass, f_hz: f64, fs_hz: f64) -> f64 {
+        let w = 2.0 * std::f64::consts::PI * f_hz / fs_hz;
+        let mut peak: f64 = 0.0;
+        for k in 0..20_000 {
+            let y = filter.run((w * f64::from(k)).sin());
+            if k > 15_000 {
+                peak = peak.max(y.abs());
+            }
+        }
+        peak
+    }
+
+    #[test]
+    fn butterworth_filters_have_their_cutoff_and_roll_off() {
+        let fs = 25.0;
+        for order in 1..=FILTER_ORDER_MAX {
+            let mut f = LowPass::butterworth(order, 2.0, fs).unwrap();
+            // The first sample is the start state; feed 0 so the sine starts clean.
+            f.run(0.0);
+            let at_cutoff = gain(&mut f, 2.0, fs);
+            assert!(
+                (at_cutoff - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.01,
+                "order {order}: {at_cutoff}"
+            );
+            let mut f = LowPass::butterworth(order, 2.0, fs).unwrap();
+            f.run(0.0);
+            let passband = gain(&mut f, 0.2, fs);
+            assert!((passband - 1.0).abs() < 0.01, "order {order}: {passband}");
+            let mut f = LowPass::butterworth(order, 2.0, fs).unwrap();
+            f.run(0.0);
+            // An octave above the cut-off an analogue Butterworth is down by
+            // 1/sqrt(1 + 4^n); the bilinear transform only steepens it.
+            let octave = gain(&mut f, 4.0, fs);
+            let analogue = 1.0 / (1.0 + 4f64.powi(order as i32)).sqrt();
+            assert!(
+                octave <= analogue + 0.01,
+                "order {order}: {octave} > {analogue}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_first_reading_is_the_steady_state_and_a_step_settles_without_bias() {
+        let mut f = LowPass::butterworth(4, 2.0, 25.0).unwrap();
+        for _ in 0..10 {
+            assert!((f.run(3.0) - 3.0).abs() < 1e-12);
+        }
+        let settled = (0..200).map(|_| f.run(5.0)).last().unwrap();
+        assert!((settled - 5.0).abs() < 1e-9, "{settled}");
+    }
+
+    #[test]
+    fn filters_that_cannot_exist_are_refused() {
+        assert!(LowPass::butterworth(0, 2.0, 25.0).is_none());
+        assert!(LowPass::butterworth(2, 12.5, 25.0).is_none());
+        assert!(LowPass::butterworth(2, f64::NAN, 25.0).is_none());
+        assert!(LowPass::butterworth(2, -1.0, 25.0).is_none());
+    }
+
+    fn telemetry(forces: Option<[f64; LEGS]>) -> Telemetry {
+        Telemetry {
+            received_at: Duration::from_millis(40),
+            legs_m: [1e-3; LEGS],
+            cables_m: [0.0; 4],
+            fault_flags: 0,
+            driving: false,
+            leg_forces_n: forces,
+        }
+    }
+
+    #[test]
+    fn readings_are_filtered_per_leg_and_skipped_without_every_force() {
+        let settings = SensingSettings {
+            source: LoadCellSource::Board,
+            ..SensingSettings::default()
+        };
+        let mut cells = LoadCellReadings::new(&settings, 25.0).unwrap();
+        let idle = TeleopState::Idle;
+        assert_eq!(cells.observe(&telemetry(None), idle), CellUpdate::default());
+        let mut bad = [1.0; LEGS];
+        bad[2] = f64::NAN;
+        assert_eq!(
+            cells.observe(&telemetry(Some(bad)), idle),
+            CellUpdate::default()
+        );
+        let forces = [0.5, -0.5, 1.0, -1.0, 2.0, 0.0];
+        let sample = cells
+            .observe(&telemetry(Some(forces)), idle)
+            .estimate
+            .unwrap();
+        for (reading, force) in sample.readings_n.iter().zip(forces) {
+            assert!((reading - force).abs() < 1e-12, "steady state from the first");
+        }
+        assert_eq!(sample.legs_m, [1e-3; LEGS]);
+        assert_eq!(sample.measured_at, Duration::from_millis(40));
+        let next = cells
+            .observe(&telemetry(Some([10.0; LEGS])), idle)
+            .estimate
+            .unwrap();
+        assert!(next
+            .readings_n
+            .iter()
+            .zip(forces)
+            .all(|(r, f)| *r > f && *r < 10.0));
+        let offsets = zero_offsets(&[1.0; LEGS], &[0.25; LEGS]);
+        assert_eq!(offsets, [0.75; LEGS]);
+    }
+
+    #[test]
+    fn a_zero_is_the_mean_of_its_window_at_rest_and_moving_gives_it_up() {
+        let settings = SensingSettings {
+            source: LoadCellSource::Board,
+            zero_average_s: 0.2,
+            ..SensingSettings::default()
+        };
+        let mut cells = LoadCellReadings::new(&settings, 25.0).unwrap();
+        let idle = TeleopState::Idle;
+        let stop = OperatorCommand::stop();
+        let reading = |k: usize| Some([1.0 + if k.is_multiple_of(2) { 0.1 } else { -0.1 }; LEGS]);
+        // Before the first rest no window opens.
+        cells.after_tick(&stop, TeleopState::Starting);
+        assert!(!cells.zeroing());
+        cells.after_tick(&stop, idle);
+        assert!(cells.zeroing(), "the first rest opens a window");
+        // Five samples (0.2 s at 25 Hz): the fifth closes it with their mean.
+        let zeros: Vec<_> = (0..5)
+            .map(|k| cells.observe(&telemetry(reading(k)), idle).zero)
+            .collect();
+        assert!(zeros[..4].iter().all(Option::is_none));
+        let zero = zeros[4].unwrap();
+        assert!(
+            zero.readings_n.iter().all(|r| (r - 1.02).abs() < 1e-12),
+            "{zero:?}"
+        );
+        assert_eq!(zero.legs_m, [1e-3; LEGS]);
+        assert!(!cells.zeroing());
+        // A press while idle opens another; engaging gives it up, and the next rest
+        // takes it (no second press needed).
+        let press = OperatorCommand {
+            zero_forces: true,
+            ..stop
+        };
+        cells.after_tick(&press, idle);
+        assert!(cells.zeroing());
+        assert_eq!(
+            cells
+                .observe(&telemetry(reading(0)), TeleopState::Engaged)
+                .zero,
+            None
+        );
+        assert!(!cells.zeroing());
+        cells.after_tick(&stop, idle);
+        assert!(cells.zeroing(), "the missed zero is due again");
+    }
+
+    #[test]
+    fn the_zero_is_taken_at_the_first_rest_and_on_each_press_while_idle() {
+        let mut zero = ZeroRequests::default();
+        let mut press = OperatorCommand::stop();
+        let release = OperatorCommand::stop();
+        assert!(
+            !zero.due(&release, TeleopState::Starting),
+            "not before the seed"
+        );
+        assert!(zero.due(&release, TeleopState::Idle), "the first rest");
+        assert!(!zero.due(&release, TeleopState::Idle), "once");
+        press.zero_forces = true;
+        assert!(!zero.due(&press, TeleopState::Engaged), "not while moving");
+        assert!(!zero.due(&release, TeleopState::Idle));
+        assert!(zero.due(&press, TeleopState::Idle), "a press while idle");
+        assert!(!zero.due(&press, TeleopState::Idle), "held: once per press");
+        zero.missed();
+        assert!(
+            zero.due(&press, TeleopState::Idle),
+            "a missed zero is due again"
+        );
+    }
+
+    #[test]
+    fn settings_that_would_switch_the_limit_off_are_refused() {
+        let ok = SensingSettings::default();
+        assert_eq!(ok.validate(25.0), Ok(()));
+        let key = |s: SensingSettings| s.validate(25.0).unwrap_err().key;
+        assert_eq!(
+            key(SensingSettings {
+                force_limit_n: f64::INFINITY,
+                ..ok
+            }),
+            "force_limit_n"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                force_limit_n: 8.0,
+                ..ok
+            }),
+            "force_limit_n"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                filter_order: 0,
+                ..ok
+            }),
+            "filter_order"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                filter_cutoff_hz: 12.0,
+                ..ok
+            }),
+            "filter_cutoff_hz"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                tau_range_n: 0.0,
+                ..ok
+            }),
+            "tau_range_n"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                q_range_mm: f64::NAN,
+                ..ok
+            }),
+            "q_range_mm"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                estimate_max_age_ms: 10_000,
+                ..ok
+            }),
+            "estimate_max_age_ms"
+        );
+        assert_eq!(
+            key(SensingSettings {
+                estimate_max_age_ms: 1,
+                ..ok
+            }),
+            "estimate_max_age_ms"
+        );
+    }
+}
