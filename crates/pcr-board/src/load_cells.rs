@@ -90,14 +90,26 @@ impl LoadCells for KinetostaticLoadCells {
     }
 }
 
+/// How long a scheduled change of the tip wrench takes, s: a weight is hung by hand, and
+/// the forward solve of each reading follows a ramp warm where a jump of newtons would
+/// send it into a long continuation (the board's loop would miss its telemetry).
+pub const WRENCH_RAMP_S: f64 = 0.2;
+
 /// Load cells whose tip wrench changes at given times: a weight hung and taken off
-/// mid-session (`pcr emulate --tip-wrench-at`). Time is counted in readings, one every
+/// mid-session (`pcr emulate --tip-wrench-at`), each change a linear ramp of
+/// [`WRENCH_RAMP_S`] from the wrench before it. Time is counted in readings, one every
 /// `period_s`, as the emulated board takes them.
 #[derive(Debug)]
 pub struct ScheduledWrench {
     cells: KinetostaticLoadCells,
-    /// `(reading index, wrench)` in time order: from that reading on, that wrench.
+    /// `(reading index, wrench)` in time order: from that reading on, ramping to that
+    /// wrench.
     changes: Vec<(u64, Vector6<f64>)>,
+    /// Readings per ramp (at least one).
+    ramp: u64,
+    /// The wrench before the change in progress, and that change's index.
+    ramp_from: (Vector6<f64>, usize),
+    applied: Vector6<f64>,
     readings: u64,
 }
 
@@ -114,18 +126,41 @@ impl ScheduledWrench {
             .map(|(at_s, wrench)| ((at_s / period_s).ceil().max(0.0) as u64, *wrench))
             .collect();
         changes.sort_by_key(|(at, _)| *at);
+        let initial = cells.state.wrench;
         Self {
             cells,
             changes,
+            ramp: ((WRENCH_RAMP_S / period_s).round() as u64).max(1),
+            ramp_from: (initial, usize::MAX),
+            applied: initial,
             readings: 0,
         }
+    }
+
+    /// The wrench of the current reading: the last change that started, ramped.
+    fn wrench_now(&mut self) -> Vector6<f64> {
+        let Some(index) = self
+            .changes
+            .iter()
+            .rposition(|(at, _)| *at <= self.readings)
+        else {
+            return self.applied;
+        };
+        if self.ramp_from.1 != index {
+            self.ramp_from = (self.applied, index);
+        }
+        let (start, target) = self.changes[index];
+        let done = ((self.readings - start + 1) as f64 / self.ramp as f64).min(1.0);
+        self.ramp_from.0 + (target - self.ramp_from.0) * done
     }
 }
 
 impl LoadCells for ScheduledWrench {
     fn forces_n(&mut self, positions_m: &[f64]) -> Vec<Option<f64>> {
-        for (_, wrench) in self.changes.iter().filter(|(at, _)| *at == self.readings) {
-            self.cells.set_tip_wrench(*wrench);
+        let wrench = self.wrench_now();
+        if wrench != self.applied {
+            self.cells.set_tip_wrench(wrench);
+            self.applied = wrench;
         }
         self.readings += 1;
         self.cells.forces_n(positions_m)
@@ -424,19 +459,27 @@ mod tests {
         let home = [0.005, 0.005, 0.005];
         let cells = KinetostaticLoadCells::new(tripod(), Vector6::zeros()).unwrap();
         let weight = Vector6::new(0.0, 0.0, -2.0, 0.0, 0.0, 0.0);
-        let mut cells = ScheduledWrench::new(cells, &[(0.5, Vector6::zeros()), (0.2, weight)], 0.1);
-        let totals: Vec<f64> = (0..7)
+        // Readings every 0.05 s: each change ramps over four of them.
+        let changes = [(1.0, Vector6::zeros()), (0.2, weight)];
+        let mut cells = ScheduledWrench::new(cells, &changes, 0.05);
+        let totals: Vec<f64> = (0..30)
             .map(|_| {
-                cells
-                    .forces_n(&home)
-                    .iter()
-                    .map(|f| f.expect("converged"))
-                    .sum()
+                let forces = cells.forces_n(&home);
+                forces.iter().map(|f| f.expect("converged")).sum()
             })
             .collect();
         for (k, total) in totals.iter().enumerate() {
-            let expected = if (2..5).contains(&k) { 2.0 } else { 0.0 };
-            assert!((total - expected).abs() < 1e-9, "reading {k}: {total}");
+            let expected = match k {
+                0..4 => 0.0,
+                4..8 => 0.5 * (k - 3) as f64,
+                8..20 => 2.0,
+                20..24 => 2.0 - 0.5 * (k - 19) as f64,
+                _ => 0.0,
+            };
+            assert!(
+                (total - expected).abs() < 1e-9,
+                "reading {k}: {total} not {expected}"
+            );
         }
     }
 

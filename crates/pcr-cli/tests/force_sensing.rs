@@ -155,3 +155,106 @@ fn a_force_over_the_limit_latches_a_fault_that_names_it() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A haptic device's bridge as a stand-in: it streams its stylus pose over the
+/// pose-stream socket, the clutch released, and reads the force lines coming back.
+#[test]
+fn a_haptic_client_receives_the_sensed_force_scaled_and_saturated() {
+    use std::io::{BufRead, BufReader, Write};
+    let dir = scratch("haptic");
+    let config = sensing_config(&dir, 5.0);
+    let text = std::fs::read_to_string(&config).unwrap().replacen(
+        "[input.pose_stream]\n",
+        "[input.pose_stream]\nforce_feedback_scale = 0.5\nforce_feedback_max_n = 1.2\n",
+        1,
+    );
+    std::fs::write(&config, text).unwrap();
+    let emulator = Emulator::start(&[
+        "--config",
+        config.to_str().unwrap(),
+        "--tip-wrench-at",
+        // 2 N along -z at 5 s, then 4 N (saturated: 2 N scaled, cut to 1.2 N) at 9 s
+        // (loads along z: the gripper PCR holds little sideways, F_qw at home stalls
+        // from 1.5 N along y).
+        "5:0,0,-2.0,0,0,0",
+        "--tip-wrench-at",
+        "9:0,0,-4.0,0,0,0",
+        "--load-cell-noise-n",
+        "0",
+        "--load-cell-repeatability-n",
+        "0",
+    ]);
+    let addr = {
+        let probe = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        probe.local_addr().unwrap()
+    };
+    let mut daemon = Command::new(pcrd_binary())
+        .args(["--config".as_ref(), config.as_os_str()])
+        .args(["--port", &emulator.link])
+        .arg("--input")
+        .arg(format!("pose:{addr}"))
+        .current_dir(repo())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    let stream = loop {
+        match std::net::TcpStream::connect(addr) {
+            Ok(stream) => break stream,
+            Err(_) if started.elapsed().as_secs() < 30 => {
+                std::thread::sleep(std::time::Duration::from_millis(20))
+            }
+            Err(e) => panic!("pcrd's pose port: {e}"),
+        }
+    };
+    let mut writer = stream.try_clone().unwrap();
+    let sender = std::thread::spawn(move || {
+        for k in 0..650u32 {
+            let line = format!(
+                "{{\"t_s\":{},\"position_m\":[0.0,0.0,0.0],\"orientation_xyzw\":[0.0,0.0,0.0,1.0],\"clutch\":false}}\n",
+                f64::from(k) * 0.02
+            );
+            if writer.write_all(line.as_bytes()).is_err() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    });
+    let mut lines = BufReader::new(stream).lines();
+    let mut feedback: Vec<serde_json::Value> = Vec::new();
+    while started.elapsed().as_secs_f64() < 12.5 {
+        match lines.next() {
+            Some(Ok(line)) => feedback.push(serde_json::from_str(&line).unwrap()),
+            _ => break,
+        }
+    }
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    let _ = sender.join();
+    let at = |from_s: f64, to_s: f64| -> Vec<&serde_json::Value> {
+        feedback
+            .iter()
+            .filter(|f| f["valid"] == true)
+            .filter(|f| (from_s..to_s).contains(&f["t_s"].as_f64().unwrap()))
+            .collect()
+    };
+    assert!(feedback.len() > 200, "a line a tick: {}", feedback.len());
+    let z = |f: &serde_json::Value| f["force_n"][2].as_f64().unwrap();
+    let unloaded = at(1.0, 4.5);
+    assert!(
+        !unloaded.is_empty() && unloaded.iter().all(|f| z(f).abs() < 0.05),
+        "{unloaded:?}"
+    );
+    // 2 N sensed, half of it rendered.
+    let loaded = at(7.5, 8.8);
+    assert!(!loaded.is_empty(), "{} lines", feedback.len());
+    for f in &loaded {
+        assert!((z(f) + 1.0).abs() < 0.05 && f["saturated"] == false, "{f}");
+    }
+    // 4 N sensed: 2 N scaled, cut to the device's 1.2 N.
+    let saturated = at(11.0, 12.5);
+    assert!(!saturated.is_empty(), "{} lines", feedback.len());
+    for f in &saturated {
+        assert!((z(f) + 1.2).abs() < 1e-6 && f["saturated"] == true, "{f}");
+    }
+}

@@ -121,6 +121,37 @@ fn a_teleop_value_out_of_range_is_located_in_its_subsection() {
 }
 
 #[test]
+fn force_sensing_settings_are_checked_and_located() {
+    // Default: no load cells, the limit at 5 N.
+    let session = load_session(config_dir().join("gripper-pcr.toml"))
+        .unwrap()
+        .1;
+    assert!(!session.teleop.sensing.enabled());
+    assert_eq!(session.teleop.sensing.force_limit_n, 5.0);
+    let with = |body: &str| {
+        format!(
+            "{}\n[teleop.sensing]\nsource = \"board\"\n{body}\n",
+            gripper()
+        )
+    };
+    // A limit beyond where perforation starts, or none, would switch the check off.
+    for off in ["8.0", "inf", "nan", "0.0"] {
+        let line = format!("force_limit_n = {off}");
+        assert_located(&with(&line), &line, "teleop.sensing.force_limit_n");
+    }
+    let line = "filter_cutoff_hz = 20.0";
+    let message = assert_located(&with(line), line, "teleop.sensing.filter_cutoff_hz");
+    assert!(message.contains("below half the tick rate"), "{message}");
+    let line = "estimate_max_age_ms = 5000";
+    assert_located(&with(line), line, "teleop.sensing.estimate_max_age_ms");
+    let line = "source = \"daq\"";
+    let text = with("").replace("source = \"board\"", line);
+    assert_located(&text, line, "teleop.sensing.source");
+    let line = "force_limit = 3.0";
+    assert_located(&with(line), line, "teleop.sensing.force_limit");
+}
+
+#[test]
 fn an_unknown_teleop_key_is_located() {
     let text = gripper().replace(
         "max_bisections = 4",

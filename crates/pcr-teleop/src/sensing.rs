@@ -546,7 +546,10 @@ mod tests {
             .estimate
             .unwrap();
         for (reading, force) in sample.readings_n.iter().zip(forces) {
-            assert!((reading - force).abs() < 1e-12, "steady state from the first");
+            assert!(
+                (reading - force).abs() < 1e-12,
+                "steady state from the first"
+            );
         }
         assert_eq!(sample.legs_m, [1e-3; LEGS]);
         assert_eq!(sample.measured_at, Duration::from_millis(40));

@@ -40,7 +40,10 @@ fn drive_x(bench: &mut Bench<StewartGough>, vx: f64, ticks: usize) -> f64 {
 fn a_force_over_the_limit_brakes_and_latches_a_fault_naming_it() {
     let mut bench = sensing_bench(1.0);
     let x0 = bench.core.target().translation.x;
-    assert!(drive_x(&mut bench, 1e-3, 5) > x0, "under the limit the robot moves");
+    assert!(
+        drive_x(&mut bench, 1e-3, 5) > x0,
+        "under the limit the robot moves"
+    );
     bench.sensed_force_n = Some(Vector3::new(2.5, 0.0, 0.0));
     let out = bench.tick(drive([1e-3, 0.0, 0.0, 0.0, 0.0, 0.0]));
     let fault = FaultReason::ForceLimit {
@@ -50,12 +53,17 @@ fn a_force_over_the_limit_brakes_and_latches_a_fault_naming_it() {
     assert_eq!(out.state, TeleopState::Fault(fault));
     assert!(out.events.contains(&Event::FaultLatched(fault)));
     assert_eq!(out.board, Some(BoardCommand::Brake));
-    assert!(fault.to_string().contains("2.50 N exceeded the 2.00 N force limit"));
+    assert!(fault
+        .to_string()
+        .contains("2.50 N exceeded the 2.00 N force limit"));
     // A load growing while the robot only holds is reported too.
     let mut resting = sensing_bench(0.5);
     resting.sensed_force_n = Some(Vector3::new(0.0, 0.0, -3.0));
     let out = resting.tick(OperatorCommand::stop());
-    assert!(matches!(out.state, TeleopState::Fault(FaultReason::ForceLimit { .. })));
+    assert!(matches!(
+        out.state,
+        TeleopState::Fault(FaultReason::ForceLimit { .. })
+    ));
 }
 
 #[test]
@@ -79,7 +87,11 @@ fn after_the_clear_motion_goes_only_with_the_force_until_it_is_below_the_limit()
         bench.tick(drive([-1e-3, 1e-3, 0.0, 0.0, 0.0, 0.0]));
     }
     let target = bench.core.target().translation;
-    assert!((target.x - x0).abs() < 1e-9, "nothing against the force: {}", target.x - x0);
+    assert!(
+        (target.x - x0).abs() < 1e-9,
+        "nothing against the force: {}",
+        target.x - x0
+    );
     assert!(target.y > 1e-4, "sideways is free: {}", target.y);
     // With the force (+x): moves.
     assert!(drive_x(&mut bench, 1e-3, 5) > x0 + 1e-4);
@@ -89,7 +101,10 @@ fn after_the_clear_motion_goes_only_with_the_force_until_it_is_below_the_limit()
     assert!(drive_x(&mut bench, -1e-3, 5) < x1 - 1e-4);
     bench.sensed_force_n = Some(Vector3::new(2.5, 0.0, 0.0));
     let out = bench.tick(drive([-1e-3, 0.0, 0.0, 0.0, 0.0, 0.0]));
-    assert!(matches!(out.state, TeleopState::Fault(FaultReason::ForceLimit { .. })));
+    assert!(matches!(
+        out.state,
+        TeleopState::Fault(FaultReason::ForceLimit { .. })
+    ));
 }
 
 #[test]

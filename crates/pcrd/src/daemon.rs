@@ -195,6 +195,7 @@ impl TickLoop {
             self.source.observe_core(output.state, output.target);
             if let Some(sensing) = self.sensing.as_mut() {
                 sensing.after_tick(&command, output.state);
+                self.source.feed_back(now, sensed.map(|s| s.force_n));
             }
             if let Some(answer) = answer {
                 self.adopt_rods(answer.rods, &output);

@@ -121,7 +121,7 @@ impl ForceSensing {
                 settings.filter_order, settings.filter_cutoff_hz
             ))
         })?;
-        let estimator = Estimator::new(params, settings)?;
+        let estimator = ForceEstimator::new(params, settings)?;
         let shared = Arc::new(Shared::default());
         let thread_shared = Arc::clone(&shared);
         let handle = std::thread::Builder::new()
@@ -188,8 +188,10 @@ impl Drop for ForceSensing {
     }
 }
 
-/// The thread's solvers and state.
-struct Estimator {
+/// The sensing thread's solvers and state: the zero (`F_qw` at the measured legs, no
+/// load) and the estimate (`F_qtau` warm from the last solution, the bound at its pose).
+/// Public for the benchmark of the sensing step (`cargo bench -p pcrd --bench sensing`).
+pub struct ForceEstimator {
     sensing: Solver,
     forward: Solver,
     matrices: MatrixWorkspace,
@@ -200,8 +202,10 @@ struct Estimator {
     inputs: InputRanges,
 }
 
-impl Estimator {
-    fn new(params: RobotParams, settings: &SensingSettings) -> Result<Self, IkSetupError> {
+impl ForceEstimator {
+    /// Solvers for the robot `params`, the bound's inputs from `settings`, warm-started
+    /// at straight legs (the first zero solves from there).
+    pub fn new(params: RobotParams, settings: &SensingSettings) -> Result<Self, IkSetupError> {
         let robot = Robot::new(params)?;
         if robot.leg_count() != LEGS {
             return Err(IkSetupError::LegCount(robot.leg_count()));
@@ -256,9 +260,10 @@ impl Estimator {
         }
     }
 
-    /// The offsets of a zero at `sample`: the forward solve of its legs with no load,
-    /// warm from the last solution, cold when that fails.
-    fn zero(&mut self, sample: &SensingSample) -> Option<[f64; LEGS]> {
+    /// Takes a zero at `sample` and returns its offsets: the forward solve of its legs
+    /// with no load, warm from the last solution, cold when that fails; `None` (the
+    /// zero in force kept) when neither converges.
+    pub fn zero(&mut self, sample: &SensingSample) -> Option<[f64; LEGS]> {
         let mut trial = self.state.clone();
         for (leg, q) in trial.legs.iter_mut().zip(&sample.legs_m) {
             leg.q_m = *q;
@@ -281,8 +286,10 @@ impl Estimator {
         Some(offsets)
     }
 
-    /// `F_qtau` at `sample` warm from the last solution, with its bound there.
-    fn estimate(&mut self, sample: &SensingSample) -> Option<ForceEstimate> {
+    /// `F_qtau` at `sample` warm from the last solution, with its bound there; `None`
+    /// before the first zero or when the solve does not converge (the warm start is
+    /// then kept).
+    pub fn estimate(&mut self, sample: &SensingSample) -> Option<ForceEstimate> {
         let offsets = self.offsets_n?;
         let started = Instant::now();
         let tau_n: [f64; LEGS] = std::array::from_fn(|i| sample.readings_n[i] - offsets[i]);

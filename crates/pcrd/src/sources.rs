@@ -14,15 +14,17 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Vector3};
 use pcr_teleop::input::gamepad::{Gamepad, GamepadEvent, GamepadMapping};
 use pcr_teleop::input::playlist::{CoreFeedback, PlaylistPlayer, PlaylistTick, Visit};
-use pcr_teleop::input::pose_stream::{LineError, LineFramer, PoseStream, PoseStreamSettings};
+use pcr_teleop::input::pose_stream::{
+    ForceFeedback, LineError, LineFramer, PoseStream, PoseStreamSettings,
+};
 use pcr_teleop::input::script::{ScriptPlayer, StepCommand, Timeline};
 use pcr_teleop::input::spacemouse::{SpaceMouse, SpaceMouseSettings, SpnavEvent, SpnavFramer};
 use pcr_teleop::{OperatorCommand, TeleopState};
-use tokio::io::{AsyncRead, AsyncReadExt};
-use tokio::sync::mpsc;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::sync::{mpsc, watch};
 
 use crate::replay::{RecordedSource, Replay, ReplayClock};
 
@@ -210,6 +212,8 @@ struct DeviceTask {
     events: mpsc::Receiver<RawInput>,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
+    /// The force feedback line for a TCP pose-stream client, newest only.
+    feedback: Option<watch::Sender<String>>,
 }
 
 impl Drop for DeviceTask {
@@ -416,9 +420,32 @@ impl Source {
             events,
             stop: Arc::new(AtomicBool::new(false)),
             thread: None,
+            feedback: None,
         };
         start_device(spec, settings, feed, &mut task).await?;
         Ok(Self::with_counters(Kind::Live { decoder, task }, counters))
+    }
+
+    /// Sends a TCP pose-stream client (the source's, or an experiment's hold) the force
+    /// to render at `now`: the sensed tip force, `None` with no fresh estimate
+    /// ([`ForceFeedback`]). Other sources have no one to send it to.
+    pub fn feed_back(&self, now: Duration, force_n: Option<Vector3<f64>>) {
+        match &self.kind {
+            Kind::Live {
+                decoder: DeviceDecoder::Pose(stream),
+                task:
+                    DeviceTask {
+                        feedback: Some(feedback),
+                        ..
+                    },
+            } => {
+                feedback.send_replace(ForceFeedback::new(now, force_n, stream.settings()).line());
+            }
+            Kind::Experiment {
+                hold: Some(hold), ..
+            } => hold.feed_back(now, force_n),
+            _ => {}
+        }
     }
 
     /// Starts a scripted or replayed session's timeline at `now` (once; nothing for
@@ -616,7 +643,9 @@ async fn start_device(
                     addr: *addr,
                     source,
                 })?;
-            tokio::spawn(tcp_task(listener, feed));
+            let (feedback, lines) = watch::channel(String::new());
+            task.feedback = Some(feedback);
+            tokio::spawn(tcp_task(listener, feed, lines));
         }
         InputSpec::Pose(PoseAddr::Udp(addr)) => {
             let socket =
@@ -713,7 +742,11 @@ async fn lines_task(mut reader: impl AsyncRead + Unpin, feed: &Feed) -> std::io:
     }
 }
 
-async fn tcp_task(listener: tokio::net::TcpListener, feed: Feed) {
+async fn tcp_task(
+    listener: tokio::net::TcpListener,
+    feed: Feed,
+    feedback: watch::Receiver<String>,
+) {
     loop {
         let (stream, peer) = match listener.accept().await {
             Ok(accepted) => accepted,
@@ -725,11 +758,27 @@ async fn tcp_task(listener: tokio::net::TcpListener, feed: Feed) {
             }
         };
         tracing::info!(%peer, "pose stream connected");
-        match lines_task(stream, &feed).await {
+        let (reader, writer) = stream.into_split();
+        let writing = tokio::spawn(feedback_task(writer, feedback.clone()));
+        match lines_task(reader, &feed).await {
             Ok(()) => tracing::warn!(%peer, "pose stream lost: the client closed the connection"),
             Err(e) => tracing::warn!(%peer, %e, "pose stream lost: read failed"),
         }
+        writing.abort();
         feed.send(RawInput::Lost);
+    }
+}
+
+/// Writes each new force feedback line to the client, newest only: a client that reads
+/// slowly (or not at all) misses lines and never holds the tick or a backlog.
+async fn feedback_task(mut writer: impl AsyncWrite + Unpin, mut lines: watch::Receiver<String>) {
+    lines.mark_unchanged();
+    while lines.changed().await.is_ok() {
+        let mut line = lines.borrow_and_update().clone();
+        line.push('\n');
+        if writer.write_all(line.as_bytes()).await.is_err() {
+            return;
+        }
     }
 }
 

@@ -17,7 +17,7 @@
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::buttons::{ActiveRoles, ButtonAssignment};
@@ -109,6 +109,14 @@ pub struct PoseStreamSettings {
     /// Roles of the numbered buttons. Default none.
     #[serde(default)]
     pub buttons: Vec<ButtonAssignment>,
+    /// Force feedback: the device is sent this many newtons per newton the robot senses
+    /// (a session with `[teleop.sensing]`; TCP clients only). Default 1.
+    #[serde(default = "default_force_feedback_scale")]
+    pub force_feedback_scale: f64,
+    /// The largest force the device is sent, N: a larger one keeps its direction at
+    /// this magnitude. Default 0.8 (below a Geomagic Touch's 0.88 N continuous force).
+    #[serde(default = "default_force_feedback_max_n")]
+    pub force_feedback_max_n: f64,
 }
 
 fn default_stale_after_ms() -> u64 {
@@ -117,6 +125,12 @@ fn default_stale_after_ms() -> u64 {
 fn default_jaw_deg_s() -> f64 {
     45.0
 }
+fn default_force_feedback_scale() -> f64 {
+    1.0
+}
+fn default_force_feedback_max_n() -> f64 {
+    0.8
+}
 
 impl Default for PoseStreamSettings {
     fn default() -> Self {
@@ -124,6 +138,8 @@ impl Default for PoseStreamSettings {
             stale_after_ms: default_stale_after_ms(),
             jaw_deg_s: default_jaw_deg_s(),
             buttons: Vec::new(),
+            force_feedback_scale: default_force_feedback_scale(),
+            force_feedback_max_n: default_force_feedback_max_n(),
         }
     }
 }
@@ -138,7 +154,71 @@ impl PoseStreamSettings {
             0.0,
             crate::settings::JAW_MAX_RATE_DEG_S,
             "a speed in [0, 180] deg/s",
+        )?;
+        check_range(
+            "force_feedback_scale",
+            self.force_feedback_scale,
+            0.0,
+            10.0,
+            "a scale in [0, 10]",
+        )?;
+        check_range(
+            "force_feedback_max_n",
+            self.force_feedback_max_n,
+            0.0,
+            10.0,
+            "a force in [0, 10] N",
         )
+    }
+}
+
+/// One line of force feedback to a pose-stream client (docs/pose-stream.md): the sensed
+/// tip force in the device's frame (the clutch maps device translations onto the robot's
+/// base axes unrotated, so the base frame), scaled and saturated by `settings`.
+/// `valid` is false, and the force zero, when the daemon has no fresh estimate: a haptic
+/// device then renders nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ForceFeedback {
+    /// Daemon time of the tick, s.
+    pub t_s: f64,
+    /// The force to render, N (device frame).
+    pub force_n: [f64; 3],
+    /// A fresh estimate stands behind `force_n`.
+    pub valid: bool,
+    /// The scaled force was larger than `force_feedback_max_n` and was cut to it.
+    pub saturated: bool,
+}
+
+impl ForceFeedback {
+    /// The feedback at `now` for the sensed force `force_n` (N, base frame; `None`: no
+    /// fresh estimate).
+    pub fn new(
+        now: Duration,
+        force_n: Option<Vector3<f64>>,
+        settings: &PoseStreamSettings,
+    ) -> Self {
+        let scaled = force_n
+            .filter(|f| f.iter().all(|v| v.is_finite()))
+            .map(|f| f * settings.force_feedback_scale);
+        let max = settings.force_feedback_max_n;
+        let saturated = scaled.is_some_and(|f| f.norm() > max);
+        let rendered = match scaled {
+            Some(f) if saturated => f * (max / f.norm()),
+            Some(f) => f,
+            None => Vector3::zeros(),
+        };
+        Self {
+            t_s: now.as_secs_f64(),
+            force_n: rendered.into(),
+            valid: scaled.is_some(),
+            saturated,
+        }
+    }
+
+    /// The JSON line, without its newline.
+    pub fn line(&self) -> String {
+        // A struct of numbers and booleans always serialises.
+        serde_json::to_string(self).unwrap_or_default()
     }
 }
 
@@ -184,6 +264,11 @@ impl PoseStream {
         self.last = Some(sample);
         self.freshness.touch(now);
         Ok(())
+    }
+
+    /// The settings it was made with (the force feedback's scale and saturation).
+    pub fn settings(&self) -> &PoseStreamSettings {
+        &self.settings
     }
 
     /// The stream closed: stop, and need a fresh clutch press after it reconnects.
@@ -652,5 +737,38 @@ mod tests {
         clutch.release();
         clutch.slip_to(&reached);
         assert_relative_eq!(clutch.map(&device(0.009), &start), start, epsilon = 1e-15);
+    }
+
+    #[test]
+    fn force_feedback_is_scaled_saturated_and_invalid_without_an_estimate() {
+        let settings = PoseStreamSettings {
+            force_feedback_scale: 0.5,
+            force_feedback_max_n: 1.0,
+            ..PoseStreamSettings::default()
+        };
+        let now = Duration::from_millis(1500);
+        let small = ForceFeedback::new(now, Some(Vector3::new(1.0, 0.0, -1.0)), &settings);
+        assert_eq!(small.force_n, [0.5, 0.0, -0.5]);
+        assert!(small.valid && !small.saturated);
+        let big = ForceFeedback::new(now, Some(Vector3::new(0.0, 4.0, 0.0)), &settings);
+        assert_eq!(
+            big.force_n,
+            [0.0, 1.0, 0.0],
+            "cut to the maximum, direction kept"
+        );
+        assert!(big.valid && big.saturated);
+        for none in [None, Some(Vector3::new(f64::NAN, 0.0, 0.0))] {
+            let feedback = ForceFeedback::new(now, none, &settings);
+            assert_eq!(feedback.force_n, [0.0; 3]);
+            assert!(!feedback.valid);
+        }
+        let line: serde_json::Value = serde_json::from_str(&small.line()).unwrap();
+        assert_eq!(line["t_s"], 1.5);
+        assert_eq!(line["force_n"][2], -0.5);
+        let bad = PoseStreamSettings {
+            force_feedback_max_n: f64::INFINITY,
+            ..PoseStreamSettings::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().key, "force_feedback_max_n");
     }
 }
