@@ -906,6 +906,7 @@ axis = "LeftStickX"
             events,
             stop: Arc::new(AtomicBool::new(false)),
             thread: None,
+            feedback: None,
         };
         let source = Source::of(Kind::Live { decoder, task });
         let feed = Feed {
