@@ -106,6 +106,13 @@ pub trait InverseKinetostatics {
     /// [`forward`]: InverseKinetostatics::forward
     fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome;
 
+    /// Solves from now on with this external wrench on the end effector, `[F; M]` in N
+    /// and N m (base frame, at the end-effector centroid): the tip load the daemon
+    /// senses, so that the strain, forces and stability the gate judges are those under
+    /// the load the tubes carry. Every job sets it before it solves (zero without
+    /// sensing). Default: a solver that models no load ignores it.
+    fn set_tip_wrench(&mut self, _wrench: &[f64; 6]) {}
+
     /// The gate passed the most recent [`follow`]: that configuration is the one
     /// commanded, the start of the next search's [`follow`]. A solver that holds more
     /// than the [`IkOutcome`] (the daemon samples the rod centrelines of the accepted

@@ -60,6 +60,8 @@ pub struct SeedJob {
     pub measured: Positions,
     /// Where the solve may look.
     pub reach: SeedReach,
+    /// The tip wrench to solve under ([`InverseKinetostatics::set_tip_wrench`]).
+    pub tip_wrench: [f64; 6],
 }
 
 /// Where a seed's forward solve looks for the measured legs' equilibrium.
@@ -118,6 +120,7 @@ pub fn run_job<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &Job) -> A
 
 /// The forward solve of a seed job, as far as its reach allows.
 fn seed<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &SeedJob) -> ForwardOutcome {
+    solver.set_tip_wrench(&job.tip_wrench);
     let legs = &job.measured.legs_m;
     match job.reach {
         SeedReach::Anywhere => solver.forward(legs),
@@ -152,6 +155,8 @@ pub struct IkJob {
     pub cable_map: CableMap,
     /// Solves allowed after a failed full step.
     pub max_bisections: u32,
+    /// The tip wrench to solve under ([`InverseKinetostatics::set_tip_wrench`]).
+    pub tip_wrench: [f64; 6],
 }
 
 /// The search's answer.
@@ -197,6 +202,7 @@ pub struct AcceptedStep {
 /// Solves and gates `job` with `solver`, bisecting when the full step fails, then
 /// judges the chosen step again where the robot goes ([`follow_step`]).
 pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob) -> StepResult {
+    solver.set_tip_wrench(&job.tip_wrench);
     let full = try_fraction(solver, job, 1.0);
     let mut result = StepResult {
         job_id: job.id,
@@ -458,6 +464,7 @@ mod tests {
 
     fn job(from_x: f64, to_x: f64) -> IkJob {
         IkJob {
+            tip_wrench: [0.0; 6],
             id: 7,
             from: Isometry3::translation(from_x, 0.0, 0.0),
             to: Isometry3::translation(to_x, 0.0, 0.0),
@@ -586,6 +593,7 @@ mod tests {
 
     fn seed_job(leg_m: f64, reach: SeedReach) -> Job {
         Job::Seed(SeedJob {
+            tip_wrench: [0.0; 6],
             id: 3,
             measured: Positions {
                 legs_m: [leg_m; LEGS],

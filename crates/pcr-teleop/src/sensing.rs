@@ -441,12 +441,33 @@ pub struct SensedWrench {
     pub moment_nm: Vector3<f64>,
     /// The 95 % bound of each force component (seed eq. 5.2 at this pose), N.
     pub force_bound_n: Vector3<f64>,
+    /// The 95 % bound of each moment component, N m.
+    pub moment_bound_nm: Vector3<f64>,
 }
 
 impl SensedWrench {
     /// The force's magnitude, N (what the force limit is checked against).
     pub fn magnitude_n(&self) -> f64 {
         self.force_n.norm()
+    }
+
+    /// The wrench `[F; M]` the solver assumes: the force and the moment each grown
+    /// along its own direction by the length of its bound (a load within the bound that
+    /// loads the rods more than the estimate), so the strain the gate checks is the
+    /// larger of what the tubes may carry. A zero force or moment stays zero (it has no
+    /// direction to grow in); a non-finite estimate gives no load at all.
+    pub fn worst_case(&self) -> [f64; 6] {
+        let grown = |v: Vector3<f64>, bound: Vector3<f64>| match v.try_normalize(1e-12) {
+            Some(direction) => v + direction * bound.norm(),
+            None => Vector3::zeros(),
+        };
+        let force = grown(self.force_n, self.force_bound_n);
+        let moment = grown(self.moment_nm, self.moment_bound_nm);
+        let wrench = [force.x, force.y, force.z, moment.x, moment.y, moment.z];
+        match wrench.iter().all(|v| v.is_finite()) {
+            true => wrench,
+            false => [0.0; 6],
+        }
     }
 }
 
@@ -634,6 +655,28 @@ mod tests {
             zero.due(&press, TeleopState::Idle),
             "a missed zero is due again"
         );
+    }
+
+    #[test]
+    fn the_worst_case_grows_the_force_and_the_moment_along_themselves_by_their_bounds() {
+        let sensed = SensedWrench {
+            measured_at: Duration::ZERO,
+            force_n: Vector3::new(0.0, 0.0, -2.0),
+            moment_nm: Vector3::zeros(),
+            force_bound_n: Vector3::new(0.3, 0.0, 0.4),
+            moment_bound_nm: Vector3::repeat(0.01),
+        };
+        let w = sensed.worst_case();
+        assert!(
+            (w[2] + 2.5).abs() < 1e-12 && w[0] == 0.0 && w[1] == 0.0,
+            "{w:?}"
+        );
+        assert_eq!(&w[3..], &[0.0; 3], "no moment: no direction to grow in");
+        let bad = SensedWrench {
+            force_n: Vector3::new(f64::NAN, 0.0, 0.0),
+            ..sensed
+        };
+        assert_eq!(bad.worst_case(), [0.0; 6]);
     }
 
     #[test]

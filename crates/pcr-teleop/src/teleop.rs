@@ -877,6 +877,7 @@ impl Teleop {
             id: self.next_job,
             measured,
             reach,
+            tip_wrench: self.tip_wrench(),
         })
     }
 
@@ -1082,7 +1083,17 @@ impl Teleop {
             limits: self.limits,
             cable_map: self.cable_map,
             max_bisections: self.settings.max_bisections,
+            tip_wrench: self.tip_wrench(),
         })
+    }
+
+    /// The tip wrench the solver is to assume: the sensed one grown by its bound (the
+    /// worse case, [`SensedWrench::worst_case`]) with a `[teleop.sensing]` source and an
+    /// estimate, else none.
+    fn tip_wrench(&self) -> [f64; 6] {
+        self.sensed
+            .filter(|_| self.settings.sensing.enabled())
+            .map_or([0.0; 6], |s| s.worst_case())
     }
 
     fn apply_result(&mut self, result: Option<StepResult>, events: &mut Vec<Event>) {

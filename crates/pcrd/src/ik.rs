@@ -31,7 +31,7 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Vector3, Vector6};
 use pcr_model::approximate::{ApproximateError, ApproximateKind, ApproximateModel};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::{benchmark_options, cold_inverse};
@@ -104,6 +104,9 @@ pub struct ModelIk {
     matrices: MatrixWorkspace,
     /// The approximate model that chooses the legs (`None`: the Cosserat inverse).
     approximate: Option<ApproximateModel>,
+    /// The external wrench on the end effector every solve assumes, `[F; M]` (the
+    /// sensed tip load, [`InverseKinetostatics::set_tip_wrench`]).
+    tip_wrench: Vector6<f64>,
 }
 
 /// The six rods of a solution as drawn: each centreline sampled at the integration
@@ -156,6 +159,7 @@ impl ModelIk {
                 last: state,
                 matrices,
                 approximate,
+                tip_wrench: Vector6::zeros(),
             },
             home,
         ))
@@ -215,20 +219,21 @@ fn outcome(
     }
 }
 
-/// Solves `F_qw` (`forward`) for `legs_m` with no tip load into `trial`, warm from
-/// `commanded` and, when that misses, continued from it along the straight path of the
-/// legs: what the robot does when sent them from there.
+/// Solves `F_qw` (`forward`) for `legs_m` under the tip load `wrench` into `trial`,
+/// warm from `commanded` and, when that misses, continued from it along the straight
+/// path of the legs (and of the load): what the robot does when sent them from there.
 fn forward_from(
     forward: &mut Solver,
     commanded: &RobotState,
     legs_m: &[f64; LEGS],
+    wrench: &Vector6<f64>,
     trial: &mut RobotState,
 ) -> Result<pcr_model::SolveStats, SolveError> {
     trial.clone_from(commanded);
     for (leg, q) in trial.legs.iter_mut().zip(legs_m) {
         leg.q_m = *q;
     }
-    trial.wrench = nalgebra::Vector6::zeros();
+    trial.wrench = *wrench;
     forward.set_anchor(commanded);
     forward.solve(trial)
 }
@@ -253,7 +258,13 @@ impl InverseKinetostatics for ModelIk {
     }
 
     fn follow(&mut self, legs_m: &[f64; LEGS]) -> ForwardOutcome {
-        let solved = forward_from(&mut self.follower, &self.accepted, legs_m, &mut self.trial);
+        let solved = forward_from(
+            &mut self.follower,
+            &self.accepted,
+            legs_m,
+            &self.tip_wrench,
+            &mut self.trial,
+        );
         let outcome = self.finish(solved);
         let pose = match outcome.status {
             IkStatus::Converged => self.last.pose,
@@ -270,8 +281,13 @@ impl InverseKinetostatics for ModelIk {
         // Along the legs' path from the configuration last commanded (after a clear the
         // legs are near it, and the robot went from there), the model's cold homotopy
         // when that fails (at start-up, from home).
-        let solved = match forward_from(&mut self.forward, &self.accepted, legs_m, &mut self.trial)
-        {
+        let solved = match forward_from(
+            &mut self.forward,
+            &self.accepted,
+            legs_m,
+            &self.tip_wrench,
+            &mut self.trial,
+        ) {
             Ok(stats) if stats.residual_norm <= 1.0 => Ok((self.trial.clone(), stats)),
             _ => self.forward.solve_cold(&self.trial),
         };
@@ -327,8 +343,13 @@ impl InverseKinetostatics for ModelIk {
         }
     }
 
+    fn set_tip_wrench(&mut self, wrench: &[f64; 6]) {
+        self.tip_wrench = Vector6::from_column_slice(wrench);
+    }
+
     fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
         self.trial.clone_from(&self.last);
+        self.trial.wrench = self.tip_wrench;
         let Some(model) = self.approximate.as_mut() else {
             self.trial.pose = *target;
             let solved = self.solver.solve(&mut self.trial);
@@ -521,6 +542,7 @@ mod tests {
 
     fn seed(id: u64, leg_mm: f64) -> Job {
         Job::Seed(SeedJob {
+            tip_wrench: [0.0; 6],
             id,
             measured: Positions {
                 legs_m: [leg_mm * 1e-3, 0.0, -leg_mm * 1e-3, 0.0, leg_mm * 1e-3, 0.0],
@@ -574,6 +596,7 @@ mod tests {
         };
         let status = |solver: &mut ModelIk, legs_m, reach| {
             let job = Job::Seed(SeedJob {
+                tip_wrench: [0.0; 6],
                 id: 1,
                 measured: Positions {
                     legs_m,

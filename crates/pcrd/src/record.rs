@@ -336,7 +336,7 @@ fn force_msg(stamp: Stamp, sensing: &SensingSnapshot, in_use: bool) -> ForceMsg 
             force_n: e.wrench.force_n.into(),
             moment_nm: e.wrench.moment_nm.into(),
             force_bound_n: e.wrench.force_bound_n.into(),
-            moment_bound_nm: e.moment_bound_nm.into(),
+            moment_bound_nm: e.wrench.moment_bound_nm.into(),
             readings_n: e.readings_n,
             tau_n: e.tau_n,
             iterations: e.iterations,

@@ -44,8 +44,6 @@ pub struct ForceEstimate {
     pub readings_n: [f64; LEGS],
     /// Those readings with the zero's offsets taken off: the `tau` of `F_qtau`, N.
     pub tau_n: [f64; LEGS],
-    /// The 95 % bound of each moment component, N m.
-    pub moment_bound_nm: Vector3<f64>,
     /// The solve's Newton iterations.
     pub iterations: u32,
     /// The thread's time for the solve and the bound.
@@ -310,10 +308,10 @@ impl ForceEstimator {
                 force_n: Vector3::new(w[0], w[1], w[2]),
                 moment_nm: Vector3::new(w[3], w[4], w[5]),
                 force_bound_n: Vector3::new(bound.range[0], bound.range[1], bound.range[2]),
+                moment_bound_nm: Vector3::new(bound.range[3], bound.range[4], bound.range[5]),
             },
             readings_n: sample.readings_n,
             tau_n,
-            moment_bound_nm: Vector3::new(bound.range[3], bound.range[4], bound.range[5]),
             iterations: u32::try_from(stats.iterations).unwrap_or(u32::MAX),
             solve_time: started.elapsed(),
         })

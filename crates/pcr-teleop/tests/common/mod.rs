@@ -301,6 +301,7 @@ impl<S: InverseKinetostatics> Bench<S> {
                 force_n,
                 moment_nm: Vector3::zeros(),
                 force_bound_n: Vector3::repeat(0.05),
+                moment_bound_nm: Vector3::repeat(1e-3),
             }),
             command,
             link: self.link,
