@@ -4,8 +4,9 @@
 
 use crate::messages::{PoseMsg, Stamp, JAWS};
 use crate::wellknown::{
-    Color, CubePrimitive, Duration, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose,
-    Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, TextPrimitive, Time, Vector3,
+    ArrowPrimitive, Color, CubePrimitive, Duration, FrameTransform, FrameTransforms, LinePrimitive,
+    Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, SpherePrimitive,
+    TextPrimitive, Time, Vector3,
 };
 
 /// The base (world-fixed) frame.
@@ -36,6 +37,8 @@ pub struct SceneStyle {
     pub body_size_m: f64,
     /// Height of the strain labels, m.
     pub label_size_m: f64,
+    /// Length of the sensed force's arrow per newton, m/N.
+    pub force_m_per_n: f64,
 }
 
 impl Default for SceneStyle {
@@ -47,6 +50,7 @@ impl Default for SceneStyle {
             jaw_thickness_m: 0.0008,
             body_size_m: 0.003,
             label_size_m: 0.002,
+            force_m_per_n: 0.005,
         }
     }
 }
@@ -67,6 +71,19 @@ pub struct RobotView {
     pub strain_limit: f64,
     /// Sizes.
     pub style: SceneStyle,
+    /// The sensed tip force, in a session with force sensing (`None`: none; a view with
+    /// `Some` but no estimate draws nothing in the `force` entity, clearing the last).
+    pub force: Option<ForceView>,
+}
+
+/// The sensed tip force as drawn: an arrow from the end effector along the force, and a
+/// translucent sphere at its head whose radius is the length of its 95 % bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceView {
+    /// The force on the end effector, N (base frame); `None` with no fresh estimate.
+    pub force_n: Option<[f64; 3]>,
+    /// The 95 % bound of each component, N.
+    pub bound_n: [f64; 3],
 }
 
 impl RobotView {
@@ -88,7 +105,10 @@ impl RobotView {
     pub fn scene(&self) -> SceneUpdate {
         SceneUpdate {
             deletions: Vec::<SceneEntityDeletion>::new(),
-            entities: vec![self.rods_entity(), self.gripper_entity()],
+            entities: [self.rods_entity(), self.gripper_entity()]
+                .into_iter()
+                .chain(self.force.map(|force| self.force_entity(&force)))
+                .collect(),
         }
     }
 
@@ -104,10 +124,65 @@ impl RobotView {
             lifetime: Duration { sec: 0, nsec: 0 },
             frame_locked: true,
             metadata: Vec::new(),
+            arrows: Vec::new(),
             cubes: Vec::new(),
+            spheres: Vec::new(),
             lines: Vec::new(),
             texts: Vec::new(),
         }
+    }
+
+    /// The `force` entity: the arrow and the bound's sphere, in the base frame at the
+    /// end effector (empty without an estimate).
+    fn force_entity(&self, force: &ForceView) -> SceneEntity {
+        const FORCE_COLOR: Color = Color {
+            r: 1.0,
+            g: 0.55,
+            b: 0.0,
+            a: 1.0,
+        };
+        let mut entity = self.entity("force", BASE_FRAME);
+        let Some(f) = force.force_n.filter(|f| f.iter().all(|v| v.is_finite())) else {
+            return entity;
+        };
+        let scale = self.style.force_m_per_n;
+        let magnitude = norm(f);
+        let [x, y, z] = self.ee_pose.position_m;
+        let length = magnitude * scale;
+        let head = (0.25 * length).min(0.002);
+        entity.arrows.push(ArrowPrimitive {
+            pose: Pose {
+                position: Vector3 { x, y, z },
+                orientation: x_axis_towards(f),
+            },
+            shaft_length: (length - head).max(0.0),
+            shaft_diameter: 0.0004,
+            head_length: head,
+            head_diameter: 0.001,
+            color: FORCE_COLOR,
+        });
+        let diameter = 2.0 * norm(force.bound_n) * scale;
+        let tip = f.map(|c| c * scale);
+        entity.spheres.push(SpherePrimitive {
+            pose: Pose {
+                position: Vector3 {
+                    x: x + tip[0],
+                    y: y + tip[1],
+                    z: z + tip[2],
+                },
+                orientation: Quaternion::IDENTITY,
+            },
+            size: Vector3 {
+                x: diameter,
+                y: diameter,
+                z: diameter,
+            },
+            color: Color {
+                a: 0.3,
+                ..FORCE_COLOR
+            },
+        });
+        entity
     }
 
     fn rods_entity(&self) -> SceneEntity {
@@ -217,12 +292,45 @@ fn line(points: Vec<Point3>, thickness_m: f64, color: Color) -> LinePrimitive {
     }
 }
 
+/// The length of `v`.
+fn norm(v: [f64; 3]) -> f64 {
+    v.iter().map(|c| c * c).sum::<f64>().sqrt()
+}
+
+/// The rotation taking +x onto the direction of `v` (identity for a zero `v`; a half turn
+/// about z for `v` along -x): an arrow primitive's orientation.
+fn x_axis_towards(v: [f64; 3]) -> Quaternion {
+    let length = norm(v);
+    if length == 0.0 {
+        return Quaternion::IDENTITY;
+    }
+    let [a, b, c] = v.map(|x| x / length);
+    // Half-way between +x and the direction: axis +x cross d = (0, -c, b), w = 1 + a.
+    let w = 1.0 + a;
+    if w < 1e-9 {
+        return Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 1.0,
+            w: 0.0,
+        };
+    }
+    let n = (b * b + c * c + w * w).sqrt();
+    Quaternion {
+        x: 0.0,
+        y: -c / n,
+        z: b / n,
+        w: w / n,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn view(strains: [f64; 6]) -> RobotView {
         RobotView {
+            force: None,
             stamp: Stamp {
                 tick: 3,
                 t_ns: 1_500_000_000,
@@ -242,6 +350,76 @@ mod tests {
             strain_limit: 0.025,
             style: SceneStyle::default(),
         }
+    }
+
+    /// `v` rotated by `q`.
+    fn rotate(q: Quaternion, v: [f64; 3]) -> [f64; 3] {
+        let (qv, w) = ([q.x, q.y, q.z], q.w);
+        let cross = |a: [f64; 3], b: [f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let t = cross(qv, v).map(|c| 2.0 * c);
+        let u = cross(qv, t);
+        std::array::from_fn(|i| v[i] + w * t[i] + u[i])
+    }
+
+    #[test]
+    fn the_sensed_force_is_an_arrow_from_the_end_effector_with_its_bound_at_the_head() {
+        assert_eq!(
+            view([0.0; 6]).scene().entities.len(),
+            2,
+            "no sensing, no entity"
+        );
+        for force in [
+            [0.0, 0.0, -2.0],
+            [1.0, 1.0, 0.0],
+            [-1.5, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+        ] {
+            let mut v = view([0.0; 6]);
+            v.force = Some(ForceView {
+                force_n: Some(force),
+                bound_n: [0.3, 0.0, 0.4],
+            });
+            let scene = v.scene();
+            let entity = &scene.entities[2];
+            assert_eq!(
+                (entity.id.as_str(), entity.frame_id.as_str()),
+                ("force", BASE_FRAME)
+            );
+            let arrow = entity.arrows[0];
+            let along = rotate(arrow.pose.orientation, [1.0, 0.0, 0.0]);
+            let length = norm(force);
+            for axis in 0..3 {
+                assert!(
+                    (along[axis] - force[axis] / length).abs() < 1e-12,
+                    "{force:?} {along:?}"
+                );
+            }
+            let drawn = arrow.shaft_length + arrow.head_length;
+            assert!((drawn - length * 0.005).abs() < 1e-12, "5 mm per newton");
+            assert_eq!(arrow.pose.position.z, 0.042, "from the end effector");
+            let sphere = entity.spheres[0];
+            assert!(
+                (sphere.size.x - 2.0 * 0.5 * 0.005).abs() < 1e-12,
+                "radius: the bound"
+            );
+            assert!((sphere.pose.position.x - (0.001 + force[0] * 0.005)).abs() < 1e-12);
+        }
+        let mut stale = view([0.0; 6]);
+        stale.force = Some(ForceView {
+            force_n: None,
+            bound_n: [0.0; 3],
+        });
+        let entity = &stale.scene().entities[2];
+        assert!(
+            entity.arrows.is_empty() && entity.spheres.is_empty(),
+            "cleared"
+        );
     }
 
     #[test]

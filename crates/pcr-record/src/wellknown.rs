@@ -181,6 +181,34 @@ pub struct CubePrimitive {
     pub color: Color,
 }
 
+/// An arrow along the +x axis of its pose (Foxglove `ArrowPrimitive`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ArrowPrimitive {
+    /// Tail position and orientation (the arrow points along the pose's +x).
+    pub pose: Pose,
+    /// Shaft length, m.
+    pub shaft_length: f64,
+    /// Shaft diameter, m.
+    pub shaft_diameter: f64,
+    /// Head length, m.
+    pub head_length: f64,
+    /// Head diameter, m.
+    pub head_diameter: f64,
+    /// Colour.
+    pub color: Color,
+}
+
+/// An ellipsoid (Foxglove `SpherePrimitive`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SpherePrimitive {
+    /// Centre and orientation.
+    pub pose: Pose,
+    /// Diameter along each axis, m.
+    pub size: Vector3,
+    /// Colour.
+    pub color: Color,
+}
+
 /// A text label (Foxglove `TextPrimitive`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TextPrimitive {
@@ -208,8 +236,8 @@ pub struct KeyValuePair {
 }
 
 /// A visual element of the scene (Foxglove `SceneEntity`); primitive arrays this view
-/// never uses (arrows, spheres, cylinders, triangles, models) are left out, which the
-/// app reads as empty.
+/// never uses (cylinders, triangles, models) are left out, which the app reads as
+/// empty.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct SceneEntity {
     /// Timestamp of the entity.
@@ -224,8 +252,14 @@ pub struct SceneEntity {
     pub frame_locked: bool,
     /// Metadata.
     pub metadata: Vec<KeyValuePair>,
+    /// Arrows (absent in recordings made before they were drawn).
+    #[serde(default)]
+    pub arrows: Vec<ArrowPrimitive>,
     /// Boxes.
     pub cubes: Vec<CubePrimitive>,
+    /// Spheres (absent in recordings made before they were drawn).
+    #[serde(default)]
+    pub spheres: Vec<SpherePrimitive>,
     /// Lines.
     pub lines: Vec<LinePrimitive>,
     /// Labels.

@@ -522,6 +522,16 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
         eprintln!("pcrd: {why}");
     }
     log_counters(&link, daemon.tick.source.stats());
+    if let Some(sensing) = &daemon.tick.sensing {
+        let s = sensing.snapshot();
+        tracing::info!(
+            zeroed = s.offsets_n.is_some(),
+            failures = s.failures,
+            superseded = s.superseded,
+            last_force_n = ?s.estimate.map(|e| <[f64; 3]>::from(e.wrench.force_n)),
+            "force sensing"
+        );
+    }
     log_igtl_counters(daemon.tick.tracker.as_ref(), slicer.as_ref());
     let aborted = daemon.tick.source.experiment_aborted();
     daemon.finish().await?;

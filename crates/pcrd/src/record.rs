@@ -15,7 +15,7 @@ use pcr_record::messages::{
     PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
     TelemetryMsg, TrackerMsg, TrackerStream, TrackerStreamState, VisitEventKind,
 };
-use pcr_record::scene::{RobotView, Rod, SceneStyle};
+use pcr_record::scene::{ForceView, RobotView, Rod, SceneStyle};
 use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::gripper::JawLimit;
@@ -230,6 +230,10 @@ impl TickObserver for TickRecorder {
         }
         let jaw_rad = report.jaw_rad;
         let view = RobotView {
+            force: report.sensing.map(|_| ForceView {
+                force_n: report.sensed.map(|s| s.force_n.into()),
+                bound_n: report.sensed.map_or([0.0; 3], |s| s.force_bound_n.into()),
+            }),
             stamp,
             ee_pose: pose_msg(&out.target),
             rods: rods(&report.rods),

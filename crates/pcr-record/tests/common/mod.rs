@@ -163,6 +163,7 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
     }
     rec.record(&tracker_msg(stamp));
     let view = RobotView {
+        force: None,
         stamp,
         ee_pose: pose,
         rods: (0..LEGS)
