@@ -258,3 +258,106 @@ fn a_haptic_client_receives_the_sensed_force_scaled_and_saturated() {
         assert!((z(f) + 1.2).abs() < 1e-6 && f["saturated"] == true, "{f}");
     }
 }
+
+/// The model's leg forces at home (q = 0) under the tip wrench `wrench`: what exact load
+/// cells under the resting robot read (`pcr solve`, `F_qw`).
+fn home_forces(config: &Path, wrench: &str) -> Vec<f64> {
+    let out = common::pcr(&[
+        "solve",
+        "--config",
+        config.to_str().unwrap(),
+        "--q-mm",
+        "0,0,0,0,0,0",
+        "--wrench",
+        wrench,
+        "--json",
+    ]);
+    common::assert_success(&out);
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    report["tau_n"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_f64().unwrap())
+        .collect()
+}
+
+/// A DAQ bridge as a stand-in (the seed's separate USB DAQ): the leg forces of the
+/// resting robot over the loopback socket, unloaded, then 2 N along -z from 5 s, with a
+/// few hostile lines among them.
+#[test]
+fn leg_forces_from_a_daq_bridge_are_sensed_like_the_boards() {
+    use std::io::Write;
+    let dir = scratch("daq");
+    let daq = {
+        let probe = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        probe.local_addr().unwrap()
+    };
+    let base = std::fs::read_to_string(repo().join("config/gripper-pcr.toml")).unwrap();
+    let config = dir.join("gripper-daq.toml");
+    let section = format!("\n[teleop.sensing]\nsource = \"daq\"\ndaq_listen = \"{daq}\"\n");
+    std::fs::write(&config, base + &section).unwrap();
+    let unloaded = home_forces(&config, "0,0,0,0,0,0");
+    let loaded = home_forces(&config, "0,0,-2,0,0,0");
+    let emulator = Emulator::start(&["--config", config.to_str().unwrap()]);
+    let recording = dir.join("daq.mcap");
+    let script = resting_script(&dir, 9.0);
+    let bridge = std::thread::spawn(move || {
+        let started = std::time::Instant::now();
+        let mut stream = loop {
+            match std::net::TcpStream::connect(daq) {
+                Ok(stream) => break stream,
+                Err(_) if started.elapsed().as_secs() < 30 => {
+                    std::thread::sleep(std::time::Duration::from_millis(10))
+                }
+                Err(e) => panic!("pcrd's DAQ port: {e}"),
+            }
+        };
+        let line = |t: f64, f: &[f64]| format!("{{\"t_s\":{t},\"forces_n\":{f:?}}}\n");
+        for k in 0..1000u32 {
+            let t = f64::from(k) * 0.01;
+            let forces = if t < 5.0 { &unloaded } else { &loaded };
+            let mut text = line(t, forces);
+            if k % 200 == 7 {
+                // Garbage, a NaN, an old time: refused, counted, the stream goes on.
+                text.push_str("garbage\n{\"t_s\":1e3,\"forces_n\":[NaN,0,0,0,0,0]}\n");
+                text.push_str(&line(0.0, forces));
+            }
+            if stream.write_all(text.as_bytes()).is_err() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    });
+    let out = run_pcrd(&config, &emulator.link, &script, &recording);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("DAQ stream connected"), "{log}");
+    assert!(log.contains("DAQ stream: line refused"), "{log}");
+    let _ = bridge.join();
+    let sensed = sensed(&recording);
+    let before: Vec<_> = sensed
+        .iter()
+        .filter(|(t, ..)| *t > 2.0 && *t < 4.5)
+        .collect();
+    let after: Vec<_> = sensed.iter().filter(|(t, ..)| *t > 7.0).collect();
+    assert!(
+        before.len() > 25 && after.len() > 25,
+        "{} {}",
+        before.len(),
+        after.len()
+    );
+    for (t, force, _) in before {
+        assert!(
+            force.iter().all(|f| f.abs() < 0.05),
+            "unloaded at {t:.2} s: {force:?}"
+        );
+    }
+    for (t, force, _) in after {
+        let error = [force[0], force[1], force[2] + 2.0];
+        assert!(
+            error.iter().all(|e| e.abs() < 0.05),
+            "loaded at {t:.2} s: {force:?}"
+        );
+    }
+}

@@ -54,6 +54,9 @@ pub enum LoadCellSource {
     None,
     /// The board's telemetry carries one load-cell force per leg (seed Sec. 5.1).
     Board,
+    /// A DAQ bridge streams the leg forces over a loopback TCP socket (`daq_listen`), as
+    /// the seed's separate USB DAQ did: JSON lines, [`DaqSample`].
+    Daq,
 }
 
 /// The `[teleop.sensing]` section.
@@ -63,6 +66,10 @@ pub struct SensingSettings {
     /// Where the leg forces come from. Default `none`.
     #[serde(default)]
     pub source: LoadCellSource,
+    /// The loopback address the daemon listens on for a DAQ bridge (`source = "daq"`
+    /// only; one client at a time).
+    #[serde(default)]
+    pub daq_listen: Option<std::net::SocketAddr>,
     /// A sensed tip force above this latches a fault, N. Default 5 (the most traction of
     /// submucosal dissection); at most [`FORCE_LIMIT_MAX_N`].
     #[serde(default = "default_force_limit_n")]
@@ -118,6 +125,7 @@ impl Default for SensingSettings {
     fn default() -> Self {
         Self {
             source: LoadCellSource::default(),
+            daq_listen: None,
             force_limit_n: default_force_limit_n(),
             filter_order: default_filter_order(),
             filter_cutoff_hz: default_filter_cutoff_hz(),
@@ -134,6 +142,29 @@ impl SensingSettings {
     /// with `source = "none"` too, so switching the source on cannot bring in a limit
     /// that was never checked.
     pub fn validate(&self, tick_hz: f64) -> Result<(), SettingsError> {
+        match (self.source, self.daq_listen) {
+            (LoadCellSource::Daq, None) => {
+                return Err(SettingsError {
+                    key: "daq_listen",
+                    problem: "missing: `source = \"daq\"` needs the loopback address to \
+                              listen on, e.g. \"127.0.0.1:7010\""
+                        .into(),
+                })
+            }
+            (LoadCellSource::Daq, Some(addr)) if !addr.ip().is_loopback() => {
+                return Err(SettingsError {
+                    key: "daq_listen",
+                    problem: format!("{addr} is not a loopback address"),
+                })
+            }
+            (LoadCellSource::None | LoadCellSource::Board, Some(addr)) => {
+                return Err(SettingsError {
+                    key: "daq_listen",
+                    problem: format!("{addr} is given but `source` is not \"daq\""),
+                })
+            }
+            _ => {}
+        }
         check_range(
             "force_limit_n",
             self.force_limit_n,
@@ -430,6 +461,67 @@ impl ZeroRequests {
     }
 }
 
+/// Largest leg force a DAQ line may carry, N: an L12 pushes about 80 N at most; more is
+/// a broken bridge, not a load.
+pub const DAQ_MAX_FORCE_N: f64 = 1000.0;
+
+/// One line of a DAQ bridge (`source = "daq"`, docs/force-sensing.md):
+/// `{"t_s": 12.5, "forces_n": [f0, f1, f2, f3, f4, f5]}`, the bridge's own time (each
+/// line later than the last) and each leg's force in newtons, a rod in compression
+/// positive.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaqSample {
+    /// The bridge's time of the reading, s.
+    pub t_s: f64,
+    /// The leg forces, N.
+    pub forces_n: [f64; LEGS],
+}
+
+/// Why a DAQ line was refused (counted and dropped; the stream goes on).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DaqError {
+    /// Not JSON of the expected shape.
+    #[error("not a DAQ sample: {0}")]
+    Json(String),
+    /// A time or force that is not a finite number, or a force beyond
+    /// [`DAQ_MAX_FORCE_N`].
+    #[error("a value is not a finite number within {DAQ_MAX_FORCE_N} N")]
+    OutOfRange,
+    /// Not later than the previous line.
+    #[error("t_s {t_s} is not after the previous line's {last_s}")]
+    OutOfOrder {
+        /// This line's time, s.
+        t_s: f64,
+        /// The previous line's, s.
+        last_s: f64,
+    },
+}
+
+impl DaqSample {
+    /// Parses one line, checking every value; `last_s` is the previous accepted line's
+    /// time.
+    pub fn parse(line: &str, last_s: Option<f64>) -> Result<Self, DaqError> {
+        let sample: DaqSample =
+            serde_json::from_str(line).map_err(|e| DaqError::Json(e.to_string()))?;
+        let finite = sample.t_s.is_finite()
+            && sample
+                .forces_n
+                .iter()
+                .all(|f| f.is_finite() && f.abs() <= DAQ_MAX_FORCE_N);
+        if !finite {
+            return Err(DaqError::OutOfRange);
+        }
+        match last_s {
+            Some(last_s) if sample.t_s <= last_s => Err(DaqError::OutOfOrder {
+                t_s: sample.t_s,
+                last_s,
+            }),
+            _ => Ok(sample),
+        }
+    }
+}
+
 /// The tip wrench the daemon sensed, as the core takes it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensedWrench {
@@ -677,6 +769,59 @@ mod tests {
             ..sensed
         };
         assert_eq!(bad.worst_case(), [0.0; 6]);
+    }
+
+    #[test]
+    fn daq_lines_are_checked_and_hostile_ones_refused() {
+        let good = r#"{"t_s": 1.5, "forces_n": [0.1, 0.2, 0.3, -0.1, -0.2, 0.0]}"#;
+        let sample = DaqSample::parse(good, Some(1.0)).unwrap();
+        assert_eq!(sample.forces_n[2], 0.3);
+        assert!(matches!(
+            DaqSample::parse(good, Some(1.5)),
+            Err(DaqError::OutOfOrder { .. })
+        ));
+        for bad in [
+            "",
+            "garbage",
+            r#"{"t_s": 1.5, "forces_n": [0.1, 0.2]}"#,
+            r#"{"t_s": 1.5, "forces_n": [0, 0, 0, 0, 0, 0], "extra": 1}"#,
+            "[1, 2, 3]",
+        ] {
+            assert!(
+                matches!(DaqSample::parse(bad, None), Err(DaqError::Json(_))),
+                "{bad}"
+            );
+        }
+        for bad in [
+            r#"{"t_s": 1e999, "forces_n": [0, 0, 0, 0, 0, 0]}"#,
+            r#"{"t_s": 1.0, "forces_n": [0, 0, 1e6, 0, 0, 0]}"#,
+        ] {
+            assert!(DaqSample::parse(bad, None).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_daq_source_needs_a_loopback_address_and_only_it_takes_one() {
+        let daq = SensingSettings {
+            source: LoadCellSource::Daq,
+            ..SensingSettings::default()
+        };
+        assert_eq!(daq.validate(25.0).unwrap_err().key, "daq_listen");
+        let remote = SensingSettings {
+            daq_listen: Some("10.0.0.2:7010".parse().unwrap()),
+            ..daq
+        };
+        assert_eq!(remote.validate(25.0).unwrap_err().key, "daq_listen");
+        let local = SensingSettings {
+            daq_listen: Some("127.0.0.1:7010".parse().unwrap()),
+            ..daq
+        };
+        assert_eq!(local.validate(25.0), Ok(()));
+        let stray = SensingSettings {
+            source: LoadCellSource::Board,
+            ..local
+        };
+        assert_eq!(stray.validate(25.0).unwrap_err().key, "daq_listen");
     }
 
     #[test]

@@ -312,6 +312,7 @@ impl Daemon {
             params.clone(),
             &session.teleop.sensing,
             session.teleop.tick_hz,
+            origin,
         )
         .map_err(runtime)?;
         let (solver, home) =
@@ -528,6 +529,7 @@ pub async fn run(args: &Args, prepared: Prepared) -> Result<u8, AppError> {
             zeroed = s.offsets_n.is_some(),
             failures = s.failures,
             superseded = s.superseded,
+            daq_rejected = sensing.daq_rejected(),
             last_force_n = ?s.estimate.map(|e| <[f64; 3]>::from(e.wrench.force_n)),
             "force sensing"
         );

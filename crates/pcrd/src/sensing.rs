@@ -13,7 +13,11 @@
 //! sensed force, and moving without one latches `ForceUnsensed` (a late estimate stops
 //! motion, it is never used in place of a fresh one).
 //!
-//! The zero (pcr-teleop's [`ZeroRequests`]: the first rest after start-up, and the
+//! With `source = "daq"` the forces come from a DAQ bridge on a loopback socket instead
+//! of the telemetry (`DaqStream`): the newest forces no older than the estimate's age
+//! go with each telemetry sample's leg positions.
+//!
+//! The zero (pcr-teleop's [`ZeroRequests`](pcr_teleop::sensing::ZeroRequests): the first rest after start-up, and the
 //! operator's command while idle) is solved on the same thread: the forward problem
 //! `F_qw` at the measured legs with no tip load gives what the rods carry there, and
 //! each cell's offset is its filtered reading minus that.
@@ -28,8 +32,10 @@ use pcr_model::params::RobotParams;
 use pcr_model::scenario::benchmark_options;
 use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver};
 use pcr_teleop::ik::LEGS;
+use pcr_teleop::input::pose_stream::LineFramer;
 use pcr_teleop::sensing::{
-    zero_offsets, LoadCellReadings, SensedWrench, SensingSample, SensingSettings,
+    zero_offsets, DaqSample, LoadCellReadings, LoadCellSource, SensedWrench, SensingSample,
+    SensingSettings,
 };
 use pcr_teleop::{OperatorCommand, Telemetry, TeleopState};
 
@@ -67,6 +73,9 @@ pub struct SensingSnapshot {
 /// The load cells, the zero's schedule and the sensing thread, as the tick drives them.
 pub struct ForceSensing {
     readings: LoadCellReadings,
+    /// The DAQ bridge's stream, with `source = "daq"` (else the forces are the
+    /// telemetry's).
+    daq: Option<DaqStream>,
     max_age: Duration,
     shared: Arc<Shared>,
     handle: Option<JoinHandle<()>>,
@@ -104,15 +113,22 @@ fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
 
 impl ForceSensing {
     /// Sensing for the robot `params` with `settings` at `tick_hz` (the telemetry rate),
-    /// its thread started; `None` when `settings` has no source.
+    /// its thread started (and, with `source = "daq"`, the DAQ bridge's socket
+    /// listening, its lines stamped on the daemon's clock from `origin`; call within the
+    /// tokio runtime); `None` when `settings` has no source.
     pub fn start(
         params: RobotParams,
         settings: &SensingSettings,
         tick_hz: f64,
+        origin: Instant,
     ) -> Result<Option<Self>, IkSetupError> {
         if !settings.enabled() {
             return Ok(None);
         }
+        let daq = match (settings.source, settings.daq_listen) {
+            (LoadCellSource::Daq, Some(addr)) => Some(DaqStream::listen(addr, origin)?),
+            _ => None,
+        };
         let readings = LoadCellReadings::new(settings, tick_hz).ok_or_else(|| {
             IkSetupError::Sensing(format!(
                 "no Butterworth filter of order {} at {} Hz for {tick_hz} Hz",
@@ -127,6 +143,7 @@ impl ForceSensing {
             .spawn(move || estimator.run(&thread_shared))?;
         Ok(Some(Self {
             readings,
+            daq,
             max_age: Duration::from_millis(settings.estimate_max_age_ms),
             shared,
             handle: Some(handle),
@@ -137,7 +154,11 @@ impl ForceSensing {
     /// its filtered readings become the thread's next estimate, and a zero whose window
     /// closes with it the thread's next zero.
     pub fn observe(&mut self, telemetry: &Telemetry, state: TeleopState) {
-        let update = self.readings.observe(telemetry, state);
+        let mut telemetry = *telemetry;
+        if let Some(daq) = &self.daq {
+            telemetry.leg_forces_n = daq.forces(telemetry.received_at, self.max_age);
+        }
+        let update = self.readings.observe(&telemetry, state);
         let mut inbox = lock(&self.shared.inbox);
         if let Some(zero) = update.zero {
             inbox.zero = Some(zero);
@@ -171,6 +192,107 @@ impl ForceSensing {
     /// What the thread last did.
     pub fn snapshot(&self) -> SensingSnapshot {
         *lock(&self.shared.outbox)
+    }
+
+    /// DAQ lines refused so far (0 without a DAQ source).
+    pub fn daq_rejected(&self) -> u64 {
+        self.daq.as_ref().map_or(0, DaqStream::rejected)
+    }
+}
+
+/// The newest leg forces of the DAQ bridge, stamped with the daemon's clock.
+#[derive(Debug, Default)]
+struct DaqLatest {
+    forces: Option<(Duration, [f64; LEGS])>,
+    /// The bridge's time of the last accepted line (per connection).
+    last_t_s: Option<f64>,
+    rejected: u64,
+}
+
+/// A DAQ bridge's leg forces (`[teleop.sensing] source = "daq"`): a loopback TCP
+/// socket, one client at a time, JSON lines ([`DaqSample`]) bounded by the pose
+/// stream's framer; a refused line is counted and dropped, the stream goes on.
+struct DaqStream {
+    latest: Arc<Mutex<DaqLatest>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl DaqStream {
+    /// Listens on `addr` (bound now: a port it cannot have is a start-up error).
+    fn listen(addr: std::net::SocketAddr, origin: Instant) -> Result<Self, IkSetupError> {
+        let cannot = |e: std::io::Error| IkSetupError::Sensing(format!("daq_listen {addr}: {e}"));
+        let listener = std::net::TcpListener::bind(addr).map_err(cannot)?;
+        listener.set_nonblocking(true).map_err(cannot)?;
+        let listener = tokio::net::TcpListener::from_std(listener).map_err(cannot)?;
+        let latest = Arc::new(Mutex::new(DaqLatest::default()));
+        let task = tokio::spawn(daq_task(listener, Arc::clone(&latest), origin));
+        Ok(Self { latest, task })
+    }
+
+    /// The newest forces if they arrived no more than `max_age` before `at`.
+    fn forces(&self, at: Duration, max_age: Duration) -> Option<[f64; LEGS]> {
+        let (received, forces) = lock(&self.latest).forces?;
+        (at.saturating_sub(received) <= max_age).then_some(forces)
+    }
+
+    fn rejected(&self) -> u64 {
+        lock(&self.latest).rejected
+    }
+}
+
+impl Drop for DaqStream {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+async fn daq_task(
+    listener: tokio::net::TcpListener,
+    latest: Arc<Mutex<DaqLatest>>,
+    origin: Instant,
+) {
+    use tokio::io::AsyncReadExt;
+    loop {
+        let (mut stream, peer) = match listener.accept().await {
+            Ok(accepted) => accepted,
+            Err(e) => {
+                tracing::warn!(%e, "DAQ stream: accept failed");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        tracing::info!(%peer, "DAQ stream connected");
+        let mut framer = LineFramer::default();
+        let mut buffer = [0u8; 4096];
+        let mut warned = false;
+        loop {
+            let n = match stream.read(&mut buffer).await {
+                Ok(0) | Err(_) => break,
+                Ok(n) => n,
+            };
+            framer.push(&buffer[..n], |line| {
+                let mut latest = lock(&latest);
+                let parsed = line
+                    .map_err(|e| e.to_string())
+                    .and_then(|text| DaqSample::parse(text, latest.last_t_s).map_err(|e| e.to_string()));
+                match parsed {
+                    Ok(sample) => {
+                        latest.last_t_s = Some(sample.t_s);
+                        latest.forces = Some((origin.elapsed(), sample.forces_n));
+                    }
+                    Err(why) => {
+                        latest.rejected += 1;
+                        if !std::mem::replace(&mut warned, true) {
+                            tracing::warn!(%peer, %why, "DAQ stream: line refused (counted; the stream goes on)");
+                        }
+                    }
+                }
+            });
+        }
+        tracing::warn!(%peer, "DAQ stream lost: the forces are stale from now");
+        let mut latest = lock(&latest);
+        latest.forces = None;
+        latest.last_t_s = None;
     }
 }
 
