@@ -41,8 +41,13 @@ pub fn plant_for(gripper: &GripperSettings) -> Result<PlantConfig, EmulateError>
     Ok(plant)
 }
 
-/// Starts the emulated board paced to wall time; the link opens `link_path()`.
-pub fn start(gripper: &GripperSettings, baud: u32) -> Result<Emulator, EmulateError> {
+/// Starts the emulated board paced to wall time, with `load_cells` on its legs if
+/// given; the link opens `link_path()`.
+pub fn start(
+    gripper: &GripperSettings,
+    baud: u32,
+    load_cells: Option<Box<dyn crate::LoadCells>>,
+) -> Result<Emulator, EmulateError> {
     let options = EmulatorOptions {
         board: BoardOptions {
             plant: plant_for(gripper)?,
@@ -53,7 +58,7 @@ pub fn start(gripper: &GripperSettings, baud: u32) -> Result<Emulator, EmulateEr
         link: None,
         pacing: Pacing::WallClock,
     };
-    Ok(Emulator::start(&options, None)?)
+    Ok(Emulator::start(&options, load_cells)?)
 }
 
 #[cfg(test)]

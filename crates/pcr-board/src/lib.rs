@@ -51,7 +51,9 @@ pub use board::{
 };
 pub use faults::{FaultOptions, FaultyLine, LineFaults, LineStats, SlowActuator};
 pub use firmware::{reset_cause, BoardState, FirmwareError};
-pub use load_cells::{ImperfectLoadCells, KinetostaticLoadCells, ScheduledWrench, SensorErrors};
+pub use load_cells::{
+    ImperfectLoadCells, KinetostaticLoadCells, ScheduledWrench, SensorErrors, WrenchHandle,
+};
 pub use plant::{
     ActuatorModel, ActuatorWiring, JawConfig, Plant, PlantConfig, PlantError, PlantParams,
     MAX_ACTUATORS, MAX_JAWS, SHIPPED_PLANT_TOML,

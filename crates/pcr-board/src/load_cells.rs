@@ -13,6 +13,8 @@
 //! to the nominal configuration after eight other ones read 0.15 N from the mean on
 //! average).
 
+use std::sync::{Arc, Mutex};
+
 use nalgebra::{Isometry3, Vector6};
 use pcr_model::{Formulation, ParamError, Robot, RobotParams, RobotState, Solver, SolverOptions};
 use rand::{RngExt, SeedableRng};
@@ -90,6 +92,24 @@ impl LoadCells for KinetostaticLoadCells {
     }
 }
 
+/// A hand on the emulated robot: hangs a tip wrench (`[F; M]`, N and N m, global frame)
+/// on a [`ScheduledWrench`] from its next reading on, ramped like a scheduled change,
+/// from whatever thread holds it (`pcrd --emulate`'s scripted loads).
+#[derive(Debug, Clone, Default)]
+pub struct WrenchHandle(Arc<Mutex<Option<Vector6<f64>>>>);
+
+impl WrenchHandle {
+    /// Hangs `wrench` from the next reading on (the newest of several hung between two
+    /// readings wins).
+    pub fn hang(&self, wrench: Vector6<f64>) {
+        *self.0.lock().unwrap_or_else(|p| p.into_inner()) = Some(wrench);
+    }
+
+    fn take(&self) -> Option<Vector6<f64>> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).take()
+    }
+}
+
 /// How long a scheduled change of the tip wrench takes, s: a weight is hung by hand, and
 /// the forward solve of each reading follows a ramp warm where a jump of newtons would
 /// send it into a long continuation (the board's loop would miss its telemetry).
@@ -111,6 +131,7 @@ pub struct ScheduledWrench {
     ramp_from: (Vector6<f64>, usize),
     applied: Vector6<f64>,
     readings: u64,
+    handle: WrenchHandle,
 }
 
 impl ScheduledWrench {
@@ -123,7 +144,8 @@ impl ScheduledWrench {
     ) -> Self {
         let mut changes: Vec<(u64, Vector6<f64>)> = changes
             .iter()
-            .map(|(at_s, wrench)| ((at_s / period_s).ceil().max(0.0) as u64, *wrench))
+            // A hair under: 0.07 s / 0.01 s is 7.000000000000001, still reading 7.
+            .map(|(at_s, wrench)| ((at_s / period_s - 1e-9).ceil().max(0.0) as u64, *wrench))
             .collect();
         changes.sort_by_key(|(at, _)| *at);
         let initial = cells.state.wrench;
@@ -134,7 +156,13 @@ impl ScheduledWrench {
             ramp_from: (initial, usize::MAX),
             applied: initial,
             readings: 0,
+            handle: WrenchHandle::default(),
         }
+    }
+
+    /// A handle that hangs wrenches on these cells at run time.
+    pub fn handle(&self) -> WrenchHandle {
+        self.handle.clone()
     }
 
     /// The wrench of the current reading: the last change that started, ramped.
@@ -150,13 +178,20 @@ impl ScheduledWrench {
             self.ramp_from = (self.applied, index);
         }
         let (start, target) = self.changes[index];
-        let done = ((self.readings - start + 1) as f64 / self.ramp as f64).min(1.0);
+        // The change's first reading still has the wrench before it; the ramp's last
+        // (`ramp` readings later) has the new one.
+        let done = ((self.readings - start) as f64 / self.ramp as f64).min(1.0);
         self.ramp_from.0 + (target - self.ramp_from.0) * done
     }
 }
 
 impl LoadCells for ScheduledWrench {
     fn forces_n(&mut self, positions_m: &[f64]) -> Vec<Option<f64>> {
+        if let Some(hung) = self.handle.take() {
+            // After every scheduled change that started: it is the newest.
+            let at = self.changes.partition_point(|(at, _)| *at <= self.readings);
+            self.changes.insert(at, (self.readings, hung));
+        }
         let wrench = self.wrench_now();
         if wrench != self.applied {
             self.cells.set_tip_wrench(wrench);
@@ -470,15 +505,34 @@ mod tests {
             .collect();
         for (k, total) in totals.iter().enumerate() {
             let expected = match k {
-                0..4 => 0.0,
-                4..8 => 0.5 * (k - 3) as f64,
-                8..20 => 2.0,
-                20..24 => 2.0 - 0.5 * (k - 19) as f64,
+                0..=4 => 0.0,
+                5..=8 => 0.5 * (k - 4) as f64,
+                9..=20 => 2.0,
+                21..=24 => 2.0 - 0.5 * (k - 20) as f64,
                 _ => 0.0,
             };
             assert!(
                 (total - expected).abs() < 1e-9,
                 "reading {k}: {total} not {expected}"
+            );
+        }
+        // A weight hung by hand ramps in the same way from the next reading on.
+        let handle = cells.handle();
+        handle.hang(Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0));
+        let hung: Vec<f64> = (0..6)
+            .map(|_| {
+                cells
+                    .forces_n(&home)
+                    .iter()
+                    .map(|f| f.expect("converged"))
+                    .sum()
+            })
+            .collect();
+        for (k, total) in hung.iter().enumerate() {
+            let expected = (0.25 * k as f64).min(1.0);
+            assert!(
+                (total - expected).abs() < 1e-9,
+                "hung {k}: {total} not {expected}"
             );
         }
     }

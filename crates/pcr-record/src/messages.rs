@@ -573,6 +573,9 @@ pub enum InputEvent {
         /// Zero the load cells (absent in recordings made before it existed).
         #[serde(default)]
         zero_forces: bool,
+        /// The tip wrench hung on the emulated robot, N and N m (absent: unchanged).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tip_wrench_n: Option<[f64; 6]>,
     },
     /// The device or its connection went away (gamepad thread, spacenavd socket,
     /// pose-stream client, stdin): the source's command is stop from here.

@@ -211,6 +211,22 @@ impl SensingSettings {
             ESTIMATE_AGE_MAX_MS,
             &format!("an age in {period_ms}..={ESTIMATE_AGE_MAX_MS} ms (a tick to the fault latch bound)"),
         )?;
+        let delay_s = LowPass::dc_delay_s(self.filter_order, self.filter_cutoff_hz);
+        let latest_s = delay_s + self.estimate_max_age_ms as f64 * 1e-3;
+        if latest_s > crate::settings::FAULT_LATCH_MAX_S {
+            return Err(SettingsError {
+                key: "filter_cutoff_hz",
+                problem: format!(
+                    "{} Hz: a filter of order {} delays the force by {:.0} ms, which with \
+                     estimate_max_age_ms ({}) is more than the 500 ms a fault may take to \
+                     latch: raise the cut-off or lower the order",
+                    self.filter_cutoff_hz,
+                    self.filter_order,
+                    delay_s * 1e3,
+                    self.estimate_max_age_ms
+                ),
+            });
+        }
         check_range(
             "zero_average_s",
             self.zero_average_s,
@@ -281,6 +297,18 @@ impl LowPass {
         })
     }
 
+    /// The group delay at DC of a Butterworth low-pass of `order` and `cutoff_hz`, s:
+    /// how late a slowly rising force shows, `sum_k sin((2k - 1) pi / 2n) / (2 pi f_c)`
+    /// over the analogue prototype's poles (the bilinear transform keeps it at low
+    /// frequencies). 0.11 s for the default order 2 at 2 Hz.
+    pub fn dc_delay_s(order: u32, cutoff_hz: f64) -> f64 {
+        let n = f64::from(order);
+        let sum: f64 = (1..=order)
+            .map(|k| (std::f64::consts::PI * (2.0 * f64::from(k) - 1.0) / (2.0 * n)).sin())
+            .sum();
+        sum / (2.0 * std::f64::consts::PI * cutoff_hz)
+    }
+
     /// Filters one sample. The first sets every section's steady state at its value
     /// (each has unit gain at DC), as if it had always read it.
     pub fn run(&mut self, x: f64) -> f64 {
@@ -312,6 +340,9 @@ struct ZeroWindow {
     readings_n: [f64; LEGS],
     legs_m: [f64; LEGS],
     samples: u32,
+    /// The first rest's zero (given up, it is due again at the next rest), not an
+    /// operator's (given up, it takes a new press).
+    automatic: bool,
 }
 
 /// What one telemetry sample gave.
@@ -364,14 +395,30 @@ impl LoadCellReadings {
     }
 
     /// After the tick: opens a zero's window when one is due (the first rest after
-    /// start-up, the operator's zero command while idle).
-    pub fn after_tick(&mut self, command: &OperatorCommand, state: TeleopState) {
-        if self.requests.due(command, state) && self.collecting.is_none() {
-            self.collecting = Some(ZeroWindow {
-                readings_n: [0.0; LEGS],
-                legs_m: [0.0; LEGS],
-                samples: 0,
-            });
+    /// start-up, the operator's zero command while idle), unless the robot is `loaded`
+    /// (the daemon's judgement: a sensed force beyond its bound, or a force-limit fault
+    /// being relieved), which refuses an operator's zero: taking a load as the zero
+    /// would hide it from the force limit. What it did, for the log.
+    pub fn after_tick(
+        &mut self,
+        command: &OperatorCommand,
+        state: TeleopState,
+        loaded: bool,
+    ) -> ZeroDue {
+        let due = self.requests.due(command, state);
+        match due {
+            ZeroDue::Automatic | ZeroDue::Pressed if self.collecting.is_some() => ZeroDue::No,
+            ZeroDue::Pressed if loaded => ZeroDue::RefusedLoaded,
+            ZeroDue::Automatic | ZeroDue::Pressed => {
+                self.collecting = Some(ZeroWindow {
+                    readings_n: [0.0; LEGS],
+                    legs_m: [0.0; LEGS],
+                    samples: 0,
+                    automatic: due == ZeroDue::Automatic,
+                });
+                due
+            }
+            other => other,
         }
     }
 
@@ -388,8 +435,10 @@ impl LoadCellReadings {
     ) -> Option<SensingSample> {
         let window = self.collecting.as_mut()?;
         if state != TeleopState::Idle {
+            if window.automatic {
+                self.requests.missed();
+            }
             self.collecting = None;
-            self.requests.missed();
             return None;
         }
         for (sum, force) in window.readings_n.iter_mut().zip(forces) {
@@ -439,22 +488,39 @@ pub struct ZeroRequests {
     was_held: bool,
 }
 
+/// Whether a zero is due this tick, and why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ZeroDue {
+    /// No zero this tick.
+    No,
+    /// The first rest after start-up (the robot must stand unloaded then).
+    Automatic,
+    /// The operator pressed the zero command while the robot was idle.
+    Pressed,
+    /// The operator pressed it with the robot loaded: refused.
+    RefusedLoaded,
+}
+
 impl ZeroRequests {
     /// Whether to zero this tick, given the operator's command and the core's state
-    /// after the tick. A press while not idle is ignored (a zero under motion or a load
-    /// would offset every later estimate).
-    pub fn due(&mut self, command: &OperatorCommand, state: TeleopState) -> bool {
+    /// after the tick. A press while not idle is ignored (a zero under motion would
+    /// offset every later estimate).
+    pub fn due(&mut self, command: &OperatorCommand, state: TeleopState) -> ZeroDue {
         let pressed = command.zero_forces && !self.was_held;
         self.was_held = command.zero_forces;
         if state != TeleopState::Idle {
-            return false;
+            return ZeroDue::No;
         }
-        let due = pressed || !self.zeroed_once;
+        let due = match (self.zeroed_once, pressed) {
+            (false, _) => ZeroDue::Automatic,
+            (true, true) => ZeroDue::Pressed,
+            (true, false) => ZeroDue::No,
+        };
         self.zeroed_once = true;
         due
     }
 
-    /// The zero that was due could not be taken (the robot moved during its window):
+    /// The first rest's zero could not be taken (the robot moved during its window):
     /// the next rest takes it.
     pub fn missed(&mut self) {
         self.zeroed_once = false;
@@ -538,6 +604,18 @@ pub struct SensedWrench {
 }
 
 impl SensedWrench {
+    /// Every value a finite number (an estimate that is not is none).
+    pub fn is_finite(&self) -> bool {
+        [
+            self.force_n,
+            self.moment_nm,
+            self.force_bound_n,
+            self.moment_bound_nm,
+        ]
+        .iter()
+        .all(|v| v.iter().all(|c| c.is_finite()))
+    }
+
     /// The force's magnitude, N (what the force limit is checked against).
     pub fn magnitude_n(&self) -> f64 {
         self.force_n.norm()
@@ -611,12 +689,14 @@ mod tests {
 
     #[test]
     fn the_first_reading_is_the_steady_state_and_a_step_settles_without_bias() {
-        let mut f = LowPass::butterworth(4, 2.0, 25.0).unwrap();
-        for _ in 0..10 {
-            assert!((f.run(3.0) - 3.0).abs() < 1e-12);
+        for order in 1..=FILTER_ORDER_MAX {
+            let mut f = LowPass::butterworth(order, 2.0, 25.0).unwrap();
+            for _ in 0..10 {
+                assert!((f.run(3.0) - 3.0).abs() < 1e-12, "order {order}");
+            }
+            let settled = (0..400).map(|_| f.run(5.0)).last().unwrap();
+            assert!((settled - 5.0).abs() < 1e-9, "order {order}: {settled}");
         }
-        let settled = (0..200).map(|_| f.run(5.0)).last().unwrap();
-        assert!((settled - 5.0).abs() < 1e-9, "{settled}");
     }
 
     #[test]
@@ -691,9 +771,12 @@ mod tests {
         let stop = OperatorCommand::stop();
         let reading = |k: usize| Some([1.0 + if k.is_multiple_of(2) { 0.1 } else { -0.1 }; LEGS]);
         // Before the first rest no window opens.
-        cells.after_tick(&stop, TeleopState::Starting);
+        assert_eq!(
+            cells.after_tick(&stop, TeleopState::Starting, false),
+            ZeroDue::No
+        );
         assert!(!cells.zeroing());
-        cells.after_tick(&stop, idle);
+        assert_eq!(cells.after_tick(&stop, idle, false), ZeroDue::Automatic);
         assert!(cells.zeroing(), "the first rest opens a window");
         // Five samples (0.2 s at 25 Hz): the fifth closes it with their mean.
         let zeros: Vec<_> = (0..5)
@@ -707,23 +790,27 @@ mod tests {
         );
         assert_eq!(zero.legs_m, [1e-3; LEGS]);
         assert!(!cells.zeroing());
-        // A press while idle opens another; engaging gives it up, and the next rest
-        // takes it (no second press needed).
+        // A press while idle opens another; engaging gives it up, and it takes a new
+        // press (an operator's zero is never taken later on its own).
         let press = OperatorCommand {
             zero_forces: true,
             ..stop
         };
-        cells.after_tick(&press, idle);
+        assert_eq!(cells.after_tick(&press, idle, false), ZeroDue::Pressed);
         assert!(cells.zeroing());
-        assert_eq!(
-            cells
-                .observe(&telemetry(reading(0)), TeleopState::Engaged)
-                .zero,
-            None
-        );
+        let moving = cells.observe(&telemetry(reading(0)), TeleopState::Engaged);
+        assert_eq!(moving.zero, None);
         assert!(!cells.zeroing());
-        cells.after_tick(&stop, idle);
-        assert!(cells.zeroing(), "the missed zero is due again");
+        assert_eq!(cells.after_tick(&stop, idle, false), ZeroDue::No);
+        assert!(!cells.zeroing(), "no second zero without a press");
+        // A press with the robot loaded is refused.
+        assert_eq!(cells.after_tick(&press, idle, true), ZeroDue::RefusedLoaded);
+        assert!(!cells.zeroing());
+        // The first rest's zero given up by moving is due again at the next rest.
+        let mut first = LoadCellReadings::new(&settings, 25.0).unwrap();
+        first.after_tick(&stop, idle, false);
+        first.observe(&telemetry(reading(0)), TeleopState::Engaged);
+        assert_eq!(first.after_tick(&stop, idle, false), ZeroDue::Automatic);
     }
 
     #[test]
@@ -731,21 +818,34 @@ mod tests {
         let mut zero = ZeroRequests::default();
         let mut press = OperatorCommand::stop();
         let release = OperatorCommand::stop();
-        assert!(
-            !zero.due(&release, TeleopState::Starting),
+        let idle = TeleopState::Idle;
+        let starting = TeleopState::Starting;
+        assert_eq!(
+            zero.due(&release, starting),
+            ZeroDue::No,
             "not before the seed"
         );
-        assert!(zero.due(&release, TeleopState::Idle), "the first rest");
-        assert!(!zero.due(&release, TeleopState::Idle), "once");
+        assert_eq!(
+            zero.due(&release, idle),
+            ZeroDue::Automatic,
+            "the first rest"
+        );
+        assert_eq!(zero.due(&release, idle), ZeroDue::No, "once");
         press.zero_forces = true;
-        assert!(!zero.due(&press, TeleopState::Engaged), "not while moving");
-        assert!(!zero.due(&release, TeleopState::Idle));
-        assert!(zero.due(&press, TeleopState::Idle), "a press while idle");
-        assert!(!zero.due(&press, TeleopState::Idle), "held: once per press");
+        let engaged = TeleopState::Engaged;
+        assert_eq!(zero.due(&press, engaged), ZeroDue::No, "not while moving");
+        assert_eq!(zero.due(&release, idle), ZeroDue::No);
+        assert_eq!(
+            zero.due(&press, idle),
+            ZeroDue::Pressed,
+            "a press while idle"
+        );
+        assert_eq!(zero.due(&press, idle), ZeroDue::No, "held: once per press");
         zero.missed();
-        assert!(
-            zero.due(&press, TeleopState::Idle),
-            "a missed zero is due again"
+        assert_eq!(
+            zero.due(&release, idle),
+            ZeroDue::Automatic,
+            "a missed first zero"
         );
     }
 
@@ -885,5 +985,18 @@ mod tests {
             }),
             "estimate_max_age_ms"
         );
+        // A filter so slow that the force shows later than the latch bound allows.
+        let slow = SensingSettings {
+            filter_cutoff_hz: 0.2,
+            ..ok
+        };
+        assert_eq!(key(slow), "filter_cutoff_hz");
+        let steep = SensingSettings {
+            filter_order: 8,
+            ..ok
+        };
+        assert_eq!(key(steep), "filter_cutoff_hz");
+        let delay = LowPass::dc_delay_s(2, 2.0);
+        assert!((delay - std::f64::consts::SQRT_2 / (4.0 * std::f64::consts::PI)).abs() < 1e-12);
     }
 }

@@ -74,6 +74,11 @@ use crate::workspace::clamp;
 /// way back tries every tick (along the legs' path only: a tick's worth of solving).
 pub const SEED_RETRY_MOVE_M: f64 = 100e-6;
 
+/// How much a force over the limit may grow above the least sensed since the operator
+/// cleared its fault, N, before the fault latches again: beyond the filtered estimate's
+/// noise (about 0.05 N), well short of a real pull.
+pub const RELIEF_GROWTH_N: f64 = 0.25;
+
 /// A requested speed within `[0, cap]`; a speed that is not a finite number is none (a
 /// NaN must never read as "no limit").
 fn capped_speed(requested: f64, cap: f64) -> f64 {
@@ -341,8 +346,10 @@ pub struct Teleop {
     /// The sensed tip wrench of this tick (a `[teleop.sensing]` source).
     sensed: Option<SensedWrench>,
     /// A force-limit fault was cleared with the force still over the limit: until it
-    /// drops below, motion may only go with the force (`proposed_pose`).
-    relieving: bool,
+    /// drops below, motion may only go with the force (`relieved`, `command_jaws`), and
+    /// this is the smallest force sensed since, N (growing by more than
+    /// [`RELIEF_GROWTH_N`] above it latches the fault again).
+    relieving: Option<f64>,
     tracking_strikes: u32,
     ik_failures: u32,
     seq: u64,
@@ -395,7 +402,7 @@ impl Teleop {
             jaw_rad,
             telemetry: None,
             sensed: None,
-            relieving: false,
+            relieving: None,
             tracking_strikes: 0,
             ik_failures: 0,
             seq: 0,
@@ -426,6 +433,12 @@ impl Teleop {
         self.jaw_rad
     }
 
+    /// Whether motion goes only with the sensed force (a force-limit fault was cleared
+    /// with the force still over the limit): a zero of the load cells is refused then.
+    pub fn relieving(&self) -> bool {
+        self.relieving.is_some()
+    }
+
     /// The gate's limits in force.
     pub fn limits(&self) -> &Limits {
         &self.limits
@@ -453,7 +466,7 @@ impl Teleop {
         self.check_telemetry_fresh(&mut events);
         let acknowledge_board_faults = self.handle_clear(now, &input.command, &mut events);
         self.update_engagement(&input.command, &mut events);
-        self.observe_force(input.sensed, &mut events);
+        self.observe_force(now, input.sensed, &mut events);
         self.advance_way_back();
         let job = if let Some(seed) = self.seed_job() {
             Some(Job::Seed(seed))
@@ -696,7 +709,10 @@ impl Teleop {
                 self.tracking_strikes = 0;
                 self.ik_failures = 0;
                 self.start_refused = None;
-                self.relieving = matches!(fault, FaultReason::ForceLimit { .. });
+                self.relieving = match fault {
+                    FaultReason::ForceLimit { force_n, .. } => Some(force_n),
+                    _ => None,
+                };
                 events.push(Event::FaultCleared(fault));
                 return false;
             }
@@ -736,14 +752,24 @@ impl Teleop {
     /// The force limit, with a `[teleop.sensing]` source: a sensed force over the limit
     /// latches [`FaultReason::ForceLimit`] (whatever the state: a load that grows while
     /// the robot holds is reported too), unless the operator cleared that fault with the
-    /// force still over it, when motion may only go with the force until it drops below
+    /// force still over it: then motion may only go with the force until it drops below
     /// (a gripper pulled by tissue is relieved by following the pull, never by pulling
-    /// harder); moving with no sensed force latches [`FaultReason::ForceUnsensed`].
-    fn observe_force(&mut self, sensed: Option<SensedWrench>, events: &mut Vec<Event>) {
+    /// harder), and a force growing by more than [`RELIEF_GROWTH_N`] above the least
+    /// since the clear latches again. Moving with no sensed force, or one that is not
+    /// finite or older than `estimate_max_age_ms`, latches [`FaultReason::ForceUnsensed`].
+    fn observe_force(
+        &mut self,
+        now: Duration,
+        sensed: Option<SensedWrench>,
+        events: &mut Vec<Event>,
+    ) {
         if !self.settings.sensing.enabled() {
             return;
         }
-        let sensed = sensed.filter(|s| s.magnitude_n().is_finite());
+        let max_age = Duration::from_millis(self.settings.sensing.estimate_max_age_ms);
+        let sensed = sensed
+            .filter(SensedWrench::is_finite)
+            .filter(|s| now.saturating_sub(s.measured_at) <= max_age);
         self.sensed = sensed;
         let Some(sensed) = sensed else {
             if self.engaged || self.way_back {
@@ -753,28 +779,41 @@ impl Teleop {
         };
         let force_n = sensed.magnitude_n();
         let limit_n = self.settings.sensing.force_limit_n;
-        if force_n <= limit_n {
-            self.relieving = false;
-        } else if !self.relieving && self.link == LinkStatus::Up {
+        let over = match self.relieving {
+            _ if force_n <= limit_n => {
+                self.relieving = None;
+                false
+            }
+            Some(least) => {
+                self.relieving = Some(least.min(force_n));
+                force_n > least + RELIEF_GROWTH_N
+            }
+            None => true,
+        };
+        if over && self.link == LinkStatus::Up {
+            self.relieving = None;
             self.latch(FaultReason::ForceLimit { force_n, limit_n }, events);
         }
     }
 
-    /// `pose` without the part of its translation from the accepted pose that goes
-    /// against the sensed force, while relieving a force over the limit.
+    /// `pose` while relieving a force over the limit: the accepted orientation, and the
+    /// translation from the accepted pose without its part against the sensed force
+    /// (rotating about the centroid would swing the jaws, and the tissue they hold,
+    /// against it). Otherwise `pose` itself.
     fn relieved(&self, pose: Isometry3<f64>) -> Isometry3<f64> {
         let Some(direction) = self
             .sensed
-            .filter(|_| self.relieving)
+            .filter(|_| self.relieving.is_some())
             .and_then(|s| s.force_n.try_normalize(1e-12))
         else {
             return pose;
         };
         let step = pose.translation.vector - self.accepted.translation.vector;
         let against = step.dot(&direction).min(0.0);
-        let mut relieved = pose;
-        relieved.translation.vector -= direction * against;
-        relieved
+        Isometry3::from_parts(
+            (self.accepted.translation.vector + step - direction * against).into(),
+            self.accepted.rotation,
+        )
     }
 
     /// Engages on a deadman press that follows a release seen while connected without
@@ -812,7 +851,10 @@ impl Teleop {
     /// The measured legs and the last configuration the gate passed, when the start
     /// was refused with fresh telemetry and every leg is within `way_back_max_mm` of it.
     fn way_back_offered(&self) -> Option<([f64; LEGS], [f64; LEGS])> {
-        let target = self.gated_legs_m.filter(|_| self.start_refused.is_some())?;
+        // A way back moves the legs whatever the force's direction: not while relieving.
+        let target = self
+            .gated_legs_m
+            .filter(|_| self.start_refused.is_some() && self.relieving.is_none())?;
         let measured = self
             .telemetry
             .filter(|_| !self.seeded && self.telemetry_is_fresh())?
@@ -994,8 +1036,14 @@ impl Teleop {
     }
 
     fn command_jaws(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) {
-        let (next, cuts) =
+        let (mut next, cuts) =
             next_jaw_angles(&self.jaw_limits, self.jaw_rad, command.jaws, self.dt_s());
+        if self.relieving.is_some() {
+            // Relieving a pull: a jaw may open (let go), never close (grip harder).
+            for (next, now) in next.iter_mut().zip(self.jaw_rad) {
+                *next = next.max(now);
+            }
+        }
         for (jaw, cut) in cuts.iter().enumerate() {
             if let Some(limit) = *cut {
                 events.push(Event::JawLimited { jaw, limit });
@@ -1056,7 +1104,6 @@ impl Teleop {
 
     fn propose(&mut self, command: &OperatorCommand, events: &mut Vec<Event>) -> Option<IkJob> {
         let proposed = self.proposed_pose(command)?;
-        let proposed = self.relieved(proposed);
         let finite = proposed
             .translation
             .vector
@@ -1070,14 +1117,17 @@ impl Teleop {
         if clamped.was_clamped {
             events.push(Event::TargetClamped);
         }
-        if clamped.pose == self.accepted {
+        // After the clamp, which works per axis and could bring back a part against
+        // the force.
+        let target = self.relieved(clamped.pose);
+        if target == self.accepted {
             return None;
         }
         self.next_job += 1;
         Some(IkJob {
             id: self.next_job,
             from: self.accepted,
-            to: clamped.pose,
+            to: target,
             reference: self.reference(),
             jaw_rad: self.jaw_rad,
             limits: self.limits,

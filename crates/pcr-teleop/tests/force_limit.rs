@@ -6,9 +6,9 @@ mod common;
 
 use common::{clear, drive, gripper, Bench, StewartGough};
 use nalgebra::Vector3;
-use pcr_teleop::input::OperatorCommand;
+use pcr_teleop::input::{JawCommand, OperatorCommand};
 use pcr_teleop::sensing::{LoadCellSource, SensingSettings};
-use pcr_teleop::teleop::{Event, FaultReason, TeleopState};
+use pcr_teleop::teleop::{Event, FaultReason, TeleopState, RELIEF_GROWTH_N};
 use pcr_teleop::{BoardCommand, TeleopSettings};
 
 const LIMIT_N: f64 = 2.0;
@@ -131,4 +131,66 @@ fn without_a_load_cell_source_sensed_forces_are_ignored() {
     let x0 = bench.core.target().translation.x;
     assert!(drive_x(&mut bench, 1e-3, 5) > x0);
     assert_eq!(bench.core.state(), TeleopState::Engaged);
+}
+
+/// A bench whose force-limit fault (2.5 N along +x) was just cleared: relieving.
+fn relieving_bench() -> Bench<StewartGough> {
+    let mut bench = sensing_bench(2.5);
+    bench.tick(OperatorCommand::stop());
+    for _ in 0..3 {
+        bench.tick(clear());
+    }
+    bench.tick(OperatorCommand::stop());
+    assert!(bench.core.relieving());
+    bench
+}
+
+#[test]
+fn while_relieving_a_growing_force_latches_again_and_nothing_turns_or_grips() {
+    // Rotating would swing the jaws against the pull: the orientation is held.
+    let mut bench = relieving_bench();
+    let before = bench.core.target();
+    for _ in 0..5 {
+        bench.tick(drive([1e-3, 0.0, 0.0, 0.0, 0.0, 0.2]));
+    }
+    let after = bench.core.target();
+    assert!(
+        after.translation.x > before.translation.x,
+        "with the force: moves"
+    );
+    assert!(after.rotation.angle_to(&before.rotation) < 1e-12, "no turn");
+    // A jaw may open (let go), never close.
+    let jaws = bench.core.jaw_angles();
+    for _ in 0..5 {
+        bench.tick(common::jaws([
+            JawCommand::Rate(-0.5),
+            JawCommand::Rate(0.5),
+        ]));
+    }
+    let now = bench.core.jaw_angles();
+    assert_eq!(now[0], jaws[0], "closing refused");
+    assert!(now[1] > jaws[1], "opening allowed");
+    // The pull growing while relieved (sideways drag in contact): latched again.
+    bench.sensed_force_n = Some(Vector3::new(2.5 + RELIEF_GROWTH_N * 0.5, 0.0, 0.0));
+    assert_eq!(
+        bench.tick(drive([0.0; 6])).state,
+        TeleopState::Engaged,
+        "within the margin"
+    );
+    bench.sensed_force_n = Some(Vector3::new(2.5 + RELIEF_GROWTH_N * 1.5, 0.0, 0.0));
+    let out = bench.tick(drive([0.0; 6]));
+    assert!(matches!(
+        out.state,
+        TeleopState::Fault(FaultReason::ForceLimit { .. })
+    ));
+    assert!(!bench.core.relieving(), "a new fault, a new clear");
+}
+
+#[test]
+fn an_old_estimate_is_no_estimate() {
+    let mut bench = sensing_bench(0.5);
+    // The daemon hands the core an estimate of telemetry 200 ms old (the age allows 120).
+    bench.sensed_age = std::time::Duration::from_millis(200);
+    let out = bench.tick(drive([1e-3, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(out.state, TeleopState::Fault(FaultReason::ForceUnsensed));
 }

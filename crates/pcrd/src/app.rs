@@ -27,6 +27,9 @@ use crate::slicer::SlicerPublisher;
 use crate::sources::{spacenav_socket, InputSpec, InputSpecError, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
 use crate::tracker::Tracker;
+use pcr_board::{
+    ImperfectLoadCells, KinetostaticLoadCells, ScheduledWrench, SensorErrors, WrenchHandle,
+};
 
 /// A failure with the exit code it maps to.
 #[derive(Debug, thiserror::Error)]
@@ -315,6 +318,10 @@ impl Daemon {
             origin,
         )
         .map_err(runtime)?;
+        let (load_cells, tip_load) = match board {
+            BoardPort::Emulate => emulated_load_cells(&params, &session.teleop.sensing)?,
+            BoardPort::Port(_) => (None, None),
+        };
         let (solver, home) =
             ModelIk::at_home_with(params, session.teleop.ik_model).map_err(runtime)?;
         let core = Teleop::new(session.teleop.clone(), home)
@@ -324,8 +331,9 @@ impl Daemon {
         let ik = IkThread::spawn(solver).map_err(runtime)?;
         let mut link_section = session.link.clone();
         let emulator = if board == BoardPort::Emulate {
-            let emulator = pcr_board::emulate::start(&session.teleop.gripper, link_section.baud)
-                .map_err(runtime)?;
+            let emulator =
+                pcr_board::emulate::start(&session.teleop.gripper, link_section.baud, load_cells)
+                    .map_err(runtime)?;
             // The emulator resets the board when the port is first written (DTR): no
             // bootloader to wait for.
             link_section.reset_grace_ms = 0;
@@ -401,6 +409,7 @@ impl Daemon {
                 recording: None,
                 tracker: session.tracker.as_ref().map(Tracker::spawn),
                 sensing,
+                tip_load,
             },
             emulator,
             printer,
@@ -578,6 +587,33 @@ fn close_experiment((tally, failure): (Tally, Option<String>), aborted: bool) ->
     }
     EXIT_OK
 }
+
+/// The in-process emulator's load cells, when the session reads them from the board
+/// (`[teleop.sensing] source = "board"`): the model's leg forces with the seed's errors
+/// (0.1 N noise, 0.15 N repeatability), unloaded until a script step hangs a tip wrench
+/// through the returned handle.
+fn emulated_load_cells(
+    params: &pcr_model::params::RobotParams,
+    sensing: &pcr_teleop::sensing::SensingSettings,
+) -> Result<(Option<Box<dyn pcr_board::LoadCells>>, Option<WrenchHandle>), AppError> {
+    if sensing.source != pcr_teleop::sensing::LoadCellSource::Board {
+        return Ok((None, None));
+    }
+    let cells =
+        KinetostaticLoadCells::new(params.clone(), nalgebra::Vector6::zeros()).map_err(runtime)?;
+    let scheduled = ScheduledWrench::new(cells, &[], EMULATED_LOAD_CELL_PERIOD_S);
+    let handle = scheduled.handle();
+    let imperfect = ImperfectLoadCells::new(
+        scheduled,
+        SensorErrors::SEED,
+        EMULATED_LOAD_CELL_PERIOD_S,
+        0,
+    );
+    Ok((Some(Box::new(imperfect)), Some(handle)))
+}
+
+/// How often the in-process emulator reads its load cells, s (`pcr emulate`'s period).
+const EMULATED_LOAD_CELL_PERIOD_S: f64 = 0.01;
 
 /// The closing log line of the link's and the input's counters.
 fn log_counters(link: &crate::link::LinkSnapshot, input: crate::sources::InputStats) {

@@ -17,9 +17,11 @@ use tokio::sync::watch;
 use crate::ik::{IkThread, Rods, TimedResult};
 use crate::link::{Link, LinkSnapshot};
 use crate::sensing::{ForceSensing, SensingSnapshot};
+use crate::sources::RawInput;
 use crate::sources::Source;
 use crate::status::StatusLine;
 use crate::tracker::{Tracker, TrackerReading};
+use pcr_board::WrenchHandle;
 
 /// Fraction of the tick period the IK thread has to answer a step.
 pub const IK_DEADLINE_FRACTION: f64 = 0.6;
@@ -121,6 +123,9 @@ pub struct TickLoop {
     /// The load cells and the tip wrench's estimate, when `[teleop.sensing]` has a
     /// source.
     pub sensing: Option<ForceSensing>,
+    /// The in-process emulator's hand on the robot, when it has load cells: a script
+    /// step's `tip_wrench_n` is hung through it.
+    pub tip_load: Option<WrenchHandle>,
 }
 
 impl std::fmt::Debug for TickLoop {
@@ -158,6 +163,7 @@ impl TickLoop {
                 self.source.start(now);
             }
             self.source.drain(now);
+            self.hang_scripted_loads();
             let link = self.link.snapshot();
             let port_unusable = link.fatal.is_some();
             let sensed = self.sense(now, link.telemetry.as_ref());
@@ -194,7 +200,12 @@ impl TickLoop {
             let output = self.core.complete(plan.pending, ik.map(|t| t.result));
             self.source.observe_core(output.state, output.target);
             if let Some(sensing) = self.sensing.as_mut() {
-                sensing.after_tick(&command, output.state);
+                sensing.after_tick(
+                    &command,
+                    output.state,
+                    self.core.relieving(),
+                    sensed.as_ref(),
+                );
                 self.source.feed_back(now, sensed.map(|s| s.force_n));
             }
             if let Some(answer) = answer {
@@ -244,6 +255,32 @@ impl TickLoop {
             }
             if port_unusable {
                 return StopReason::PortUnusable;
+            }
+        }
+    }
+
+    /// Hangs the tip wrench of a script step that took effect this tick on the emulated
+    /// robot; without an emulator with load cells the step's load is logged and ignored.
+    fn hang_scripted_loads(&self) {
+        let loads = self
+            .source
+            .last_events
+            .iter()
+            .filter_map(|event| match event {
+                RawInput::Script(step) => step.tip_wrench_n,
+                _ => None,
+            });
+        for wrench in loads {
+            match &self.tip_load {
+                Some(hand) => {
+                    tracing::info!(?wrench, "hanging a tip wrench on the emulated robot");
+                    hand.hang(nalgebra::Vector6::from(wrench));
+                }
+                None => tracing::warn!(
+                    ?wrench,
+                    "a script step's tip_wrench_n needs --emulate with [teleop.sensing] \
+                     source = \"board\": ignored"
+                ),
             }
         }
     }

@@ -651,6 +651,7 @@ fn input_event(raw: &RawInput) -> Option<InputEvent> {
             clear_fault: step.clear_fault,
             go_home: step.go_home,
             zero_forces: step.zero_forces,
+            tip_wrench_n: step.tip_wrench_n,
         },
         RawInput::Lost => InputEvent::SourceLost,
         RawInput::Rejected(r) => InputEvent::Rejected {

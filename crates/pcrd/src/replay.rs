@@ -244,6 +244,7 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
             clear_fault,
             go_home,
             zero_forces,
+            tip_wrench_n,
         } => {
             let [vx, vy, vz] = *linear_m_s;
             let [wx, wy, wz] = *angular_rad_s;
@@ -257,6 +258,7 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
                     clear_fault: *clear_fault,
                     go_home: *go_home,
                     zero_forces: *zero_forces,
+                    tip_wrench_n: *tip_wrench_n,
                 }),
             )
         }

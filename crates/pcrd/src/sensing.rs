@@ -20,7 +20,7 @@
 //! The zero (pcr-teleop's [`ZeroRequests`](pcr_teleop::sensing::ZeroRequests): the first rest after start-up, and the
 //! operator's command while idle) is solved on the same thread: the forward problem
 //! `F_qw` at the measured legs with no tip load gives what the rods carry there, and
-//! each cell's offset is its filtered reading minus that.
+//! each cell's offset is its mean raw reading over the zero's window minus that.
 
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -35,7 +35,7 @@ use pcr_teleop::ik::LEGS;
 use pcr_teleop::input::pose_stream::LineFramer;
 use pcr_teleop::sensing::{
     zero_offsets, DaqSample, LoadCellReadings, LoadCellSource, SensedWrench, SensingSample,
-    SensingSettings,
+    SensingSettings, ZeroDue,
 };
 use pcr_teleop::{OperatorCommand, Telemetry, TeleopState};
 
@@ -180,12 +180,27 @@ impl ForceSensing {
     }
 
     /// After the tick: opens a zero's window when one is due (the first rest after
-    /// start-up, the operator's command while idle).
-    pub fn after_tick(&mut self, command: &OperatorCommand, state: TeleopState) {
-        let was_zeroing = self.readings.zeroing();
-        self.readings.after_tick(command, state);
-        if self.readings.zeroing() && !was_zeroing {
-            tracing::info!("zeroing the load cells here: the robot must rest unloaded");
+    /// start-up, the operator's command while idle). The operator's is refused while
+    /// the robot is loaded: `relieving` a force-limit fault, or a sensed force (`sensed`,
+    /// this tick's) beyond the length of its bound.
+    pub fn after_tick(
+        &mut self,
+        command: &OperatorCommand,
+        state: TeleopState,
+        relieving: bool,
+        sensed: Option<&SensedWrench>,
+    ) {
+        let loaded = relieving || sensed.is_some_and(|s| s.magnitude_n() > s.force_bound_n.norm());
+        match self.readings.after_tick(command, state, loaded) {
+            ZeroDue::Automatic | ZeroDue::Pressed => {
+                tracing::info!("zeroing the load cells here: the robot must rest unloaded");
+            }
+            ZeroDue::RefusedLoaded => tracing::warn!(
+                force_n = sensed.map(SensedWrench::magnitude_n),
+                "zero refused: the robot is loaded (a zero would hide the load from the \
+                 force limit); unload it and press again"
+            ),
+            ZeroDue::No => {}
         }
     }
 
@@ -391,8 +406,13 @@ impl ForceEstimator {
         trial.wrench = Vector6::zeros();
         self.forward.set_anchor(&self.state);
         let solved = match self.forward.solve(&mut trial) {
-            Ok(_) => Some(trial),
-            Err(_) => self.forward.solve_cold(&trial).ok().map(|(state, _)| state),
+            Ok(stats) if stats.residual_norm <= 1.0 => Some(trial),
+            _ => self
+                .forward
+                .solve_cold(&trial)
+                .ok()
+                .filter(|(_, stats)| stats.residual_norm <= 1.0)
+                .map(|(state, _)| state),
         };
         let Some(solved) = solved else {
             tracing::warn!("zeroing the load cells failed: no equilibrium at the measured legs");
@@ -419,9 +439,20 @@ impl ForceEstimator {
             leg.tau_n = *tau;
         }
         self.sensing.set_anchor(&self.state);
-        let stats = self.sensing.solve(&mut trial).ok()?;
+        let stats = self
+            .sensing
+            .solve(&mut trial)
+            .ok()
+            .filter(|stats| stats.residual_norm <= 1.0)?;
         let matrices = self.matrices.compute(&trial)?;
         let bound = wrench_bound(Sensing::ActuationQTau, &matrices, &self.inputs);
+        // An unbounded estimate (a singular W) is no estimate: the IK would take its
+        // worse case as no load at all.
+        if !(bound.range.iter().all(|r| r.is_finite())
+            && trial.wrench.iter().all(|w| w.is_finite()))
+        {
+            return None;
+        }
         let w = trial.wrench;
         self.state = trial;
         Some(ForceEstimate {

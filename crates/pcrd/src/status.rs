@@ -119,7 +119,6 @@ impl StatusLine {
     }
 }
 
-/// The non-zero trouble counters of the link and the input, `name count` each.
 /// The sensed force as the operator reads it: its magnitude with the bound of its
 /// largest-bound component, or why the core has none.
 fn force_text(sensing: &SensingSnapshot, sensed: Option<&SensedWrench>) -> String {
@@ -130,6 +129,7 @@ fn force_text(sensing: &SensingSnapshot, sensed: Option<&SensedWrench>) -> Strin
     }
 }
 
+/// The non-zero trouble counters of the link and the input, `name count` each.
 fn trouble(link: &LinkCounters, queue_dropped: u64, input: &InputStats) -> String {
     let counts = [
         ("bad-frames", link.decode_drops.total()),

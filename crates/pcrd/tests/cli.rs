@@ -374,6 +374,7 @@ fn assert_every_script_step_is_recorded_as_it_takes_effect(file: &Path) {
             clear_fault,
             go_home,
             zero_forces,
+            tip_wrench_n,
         } = &message.event
         else {
             panic!("not a script step: {message:?}");
@@ -388,6 +389,7 @@ fn assert_every_script_step_is_recorded_as_it_takes_effect(file: &Path) {
                 step.zero_forces
             )
         );
+        assert_eq!(*tip_wrench_n, step.tip_wrench_n);
         assert_eq!(*linear_m_s, step.linear_mm_s.map(|v| v * 1e-3));
         assert_eq!(*angular_rad_s, step.angular_deg_s.map(f64::to_radians));
         assert_eq!(*jaw_rad, step.jaw_deg.map(|j| j.map(f64::to_radians)));

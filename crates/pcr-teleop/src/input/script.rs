@@ -24,6 +24,10 @@ use super::{JawCommand, Motion, OperatorCommand};
 use crate::motion::Twist;
 use crate::settings_error::{check_range, SettingsError};
 
+/// Largest component of a scripted tip wrench, N (N m): far beyond what a 12 mm gripper
+/// holds, well short of what would only be a typo.
+pub const MAX_SCRIPTED_WRENCH: f64 = 50.0;
+
 /// One step of a timeline.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -51,6 +55,11 @@ pub struct ScriptStep {
     /// and unloaded). Default false.
     #[serde(default)]
     pub zero_forces: bool,
+    /// Hang this tip wrench `[Fx, Fy, Fz, Mx, My, Mz]` (N, N m, base frame) on the
+    /// emulated robot from this step on (`pcrd --emulate` with `[teleop.sensing] source =
+    /// "board"`; no operator command: a load for demos and tests). Default: unchanged.
+    #[serde(default)]
+    pub tip_wrench_n: Option<[f64; 6]>,
 }
 
 /// A step in SI units, as it takes effect: what the record's `/pcr/input` holds for
@@ -71,6 +80,8 @@ pub struct StepCommand {
     pub go_home: bool,
     /// Take the load cells' zero.
     pub zero_forces: bool,
+    /// Hang this tip wrench on the emulated robot, N and N m.
+    pub tip_wrench_n: Option<[f64; 6]>,
 }
 
 impl StepCommand {
@@ -108,6 +119,7 @@ impl ScriptStep {
             clear_fault: self.clear_fault,
             go_home: self.go_home,
             zero_forces: self.zero_forces,
+            tip_wrench_n: self.tip_wrench_n,
         }
     }
 }
@@ -147,6 +159,15 @@ impl Timeline {
                 .chain(&jaw)
             {
                 check_range("step", *v, f64::MIN, f64::MAX, "a finite number")?;
+            }
+            for v in step.tip_wrench_n.unwrap_or_default() {
+                check_range(
+                    "step.tip_wrench_n",
+                    v,
+                    -MAX_SCRIPTED_WRENCH,
+                    MAX_SCRIPTED_WRENCH,
+                    &format!("within +-{MAX_SCRIPTED_WRENCH} N (N m)"),
+                )?;
             }
         }
         check_range(
@@ -239,6 +260,7 @@ mod tests {
             end_s: 3.0,
             steps: vec![
                 ScriptStep {
+                    tip_wrench_n: None,
                     zero_forces: false,
                     at_s: 0.5,
                     deadman: true,
@@ -249,6 +271,7 @@ mod tests {
                     go_home: false,
                 },
                 ScriptStep {
+                    tip_wrench_n: None,
                     zero_forces: false,
                     at_s: 2.0,
                     deadman: false,

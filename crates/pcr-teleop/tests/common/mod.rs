@@ -262,6 +262,8 @@ pub struct Bench<S> {
     pub sent: Vec<BoardCommand>,
     /// The tip force the daemon senses this tick (N, base frame), if any.
     pub sensed_force_n: Option<Vector3<f64>>,
+    /// How old the telemetry of that estimate is.
+    pub sensed_age: Duration,
 }
 
 impl<S: InverseKinetostatics> Bench<S> {
@@ -288,6 +290,7 @@ impl<S: InverseKinetostatics> Bench<S> {
             last: None,
             sent: Vec::new(),
             sensed_force_n: None,
+            sensed_age: Duration::ZERO,
         }
     }
 
@@ -297,7 +300,7 @@ impl<S: InverseKinetostatics> Bench<S> {
         let telemetry = self.telemetry();
         let input = TickInput {
             sensed: self.sensed_force_n.map(|force_n| SensedWrench {
-                measured_at: self.now,
+                measured_at: self.now.saturating_sub(self.sensed_age),
                 force_n,
                 moment_nm: Vector3::zeros(),
                 force_bound_n: Vector3::repeat(0.05),

@@ -48,7 +48,8 @@ fn options(session: &pcr_config::Session, port: String) -> LinkOptions {
 #[test]
 fn sessions_refused_setpoints_brake_and_reset_against_the_emulated_board() {
     let session = shipped();
-    let emulator = pcr_board::emulate::start(&session.teleop.gripper, session.link.baud).unwrap();
+    let emulator =
+        pcr_board::emulate::start(&session.teleop.gripper, session.link.baud, None).unwrap();
     let link = Link::start(options(
         &session,
         emulator.link_path().display().to_string(),
@@ -110,7 +111,8 @@ fn an_absent_port_is_retried_until_it_appears() {
     let failing = wait_for(&link, "open failures", |s| s.open_failures >= 2);
     assert_eq!(failing.fatal, None);
     assert_eq!(failing.status, LinkStatus::Down);
-    let emulator = pcr_board::emulate::start(&session.teleop.gripper, session.link.baud).unwrap();
+    let emulator =
+        pcr_board::emulate::start(&session.teleop.gripper, session.link.baud, None).unwrap();
     std::os::unix::fs::symlink(emulator.link_path(), &path).unwrap();
     wait_for(&link, "up once the port exists", |s| {
         s.status == LinkStatus::Up
