@@ -595,7 +595,7 @@ fn close_experiment((tally, failure): (Tally, Option<String>), aborted: bool) ->
 fn emulated_load_cells(
     params: &pcr_model::params::RobotParams,
     sensing: &pcr_teleop::sensing::SensingSettings,
-) -> Result<(Option<Box<dyn pcr_board::LoadCells>>, Option<WrenchHandle>), AppError> {
+) -> Result<EmulatedLoadCells, AppError> {
     if sensing.source != pcr_teleop::sensing::LoadCellSource::Board {
         return Ok((None, None));
     }
@@ -611,6 +611,9 @@ fn emulated_load_cells(
     );
     Ok((Some(Box::new(imperfect)), Some(handle)))
 }
+
+/// The in-process emulator's load cells and the hand that hangs loads on them.
+type EmulatedLoadCells = (Option<Box<dyn pcr_board::LoadCells>>, Option<WrenchHandle>);
 
 /// How often the in-process emulator reads its load cells, s (`pcr emulate`'s period).
 const EMULATED_LOAD_CELL_PERIOD_S: f64 = 0.01;
