@@ -8,13 +8,16 @@
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Translation3, Vector3};
-use pcr_teleop::board::{BoardCommand, LinkStatus, Telemetry, CABLES};
+use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
 use pcr_teleop::sensing::{LoadCellSource, SensedWrench};
 use pcr_teleop::teleop::{Event, TeleopState, TickInput};
 use pcr_teleop::{InverseKinetostatics, Teleop, TeleopSettings, TickOutput};
 use pcrd::ik::ModelIk;
+
+mod common;
+use common::Plant;
 
 const LEGS: usize = 6;
 const TICK: Duration = Duration::from_millis(40);
@@ -54,9 +57,7 @@ struct Rig {
     core: Teleop,
     solver: ModelIk,
     now: Duration,
-    legs_m: [f64; LEGS],
-    cables_m: [f64; CABLES],
-    driving: bool,
+    plant: Plant,
     force_n: Vector3<f64>,
 }
 
@@ -68,12 +69,14 @@ impl Rig {
         let (solver, home) = ModelIk::at_home(params).unwrap();
         let map = settings.gripper.cable_map();
         Self {
-            cables_m: map.cables(&[0.0; LEGS], &map.jaw_home_rad),
+            plant: Plant {
+                cables_m: map.cables(&[0.0; LEGS], &map.jaw_home_rad),
+                legs_m: [0.0; LEGS],
+                driving: false,
+            },
             core: Teleop::new(settings, home).unwrap(),
             solver,
             now: Duration::from_secs(1),
-            legs_m: [0.0; LEGS],
-            driving: false,
             force_n,
         }
     }
@@ -84,14 +87,7 @@ impl Rig {
             command,
             link: LinkStatus::Up,
             link_session: 1,
-            telemetry: Some(Telemetry {
-                received_at: self.now,
-                legs_m: self.legs_m,
-                cables_m: self.cables_m,
-                fault_flags: 0,
-                driving: self.driving,
-                leg_forces_n: None,
-            }),
+            telemetry: Some(self.plant.telemetry(self.now)),
             sensed: Some(SensedWrench {
                 measured_at: self.now,
                 force_n: self.force_n,
@@ -101,15 +97,7 @@ impl Rig {
             }),
         };
         let out = self.core.step(self.now, &input, &mut self.solver);
-        match out.board {
-            Some(BoardCommand::Drive(setpoints)) => {
-                self.driving = true;
-                self.legs_m = setpoints.legs_m;
-                self.cables_m = setpoints.cables_m;
-            }
-            Some(BoardCommand::Brake) => self.driving = false,
-            None => {}
-        }
+        self.plant.obey(out.board);
         out
     }
 

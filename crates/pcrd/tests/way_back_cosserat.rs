@@ -9,13 +9,16 @@
 
 use std::time::Duration;
 
-use pcr_teleop::board::{BoardCommand, LinkStatus, Telemetry, CABLES};
+use pcr_teleop::board::LinkStatus;
 use pcr_teleop::gate::Rejection;
 use pcr_teleop::input::{JawCommand, Motion, OperatorCommand};
 use pcr_teleop::motion::Twist;
 use pcr_teleop::teleop::{Event, TeleopState, TickInput};
 use pcr_teleop::{Teleop, TickOutput};
 use pcrd::ik::ModelIk;
+
+mod common;
+use common::Plant;
 
 const LEGS: usize = 6;
 const TICK: Duration = Duration::from_millis(40);
@@ -31,9 +34,7 @@ struct Rig {
     solver: ModelIk,
     now: Duration,
     session: u64,
-    legs_m: [f64; LEGS],
-    cables_m: [f64; CABLES],
-    driving: bool,
+    plant: Plant,
 }
 
 impl Rig {
@@ -45,13 +46,15 @@ impl Rig {
         let (solver, home) = ModelIk::at_home(config.robot.params).unwrap();
         let map = session.teleop.gripper.cable_map();
         Self {
-            cables_m: map.cables(&legs_m, &map.jaw_home_rad),
+            plant: Plant {
+                cables_m: map.cables(&legs_m, &map.jaw_home_rad),
+                legs_m,
+                driving: false,
+            },
             core: Teleop::new(session.teleop, home).unwrap(),
             solver,
             now: Duration::from_secs(1),
             session: 1,
-            legs_m,
-            driving: false,
         }
     }
 
@@ -62,25 +65,10 @@ impl Rig {
             command,
             link: LinkStatus::Up,
             link_session: self.session,
-            telemetry: Some(Telemetry {
-                leg_forces_n: None,
-                received_at: self.now,
-                legs_m: self.legs_m,
-                cables_m: self.cables_m,
-                fault_flags: 0,
-                driving: self.driving,
-            }),
+            telemetry: Some(self.plant.telemetry(self.now)),
         };
         let out = self.core.step(self.now, &input, &mut self.solver);
-        match out.board {
-            Some(BoardCommand::Drive(setpoints)) => {
-                self.driving = true;
-                self.legs_m = setpoints.legs_m;
-                self.cables_m = setpoints.cables_m;
-            }
-            Some(BoardCommand::Brake) => self.driving = false,
-            None => {}
-        }
+        self.plant.obey(out.board);
         out
     }
 }
@@ -120,7 +108,7 @@ fn the_soaks_jammed_robot_is_brought_back_by_the_way_back_and_driven_again() {
 
     // The board resets (a fault) and the legs are found where the jam left them.
     rig.session = 2;
-    rig.legs_m = measured;
+    rig.plant.legs_m = measured;
     rig.tick(OperatorCommand::stop());
     let mut refused = false;
     for _ in 0..3 {
@@ -145,7 +133,7 @@ fn the_soaks_jammed_robot_is_brought_back_by_the_way_back_and_driven_again() {
     let seeded = &outs[outs.len() - 1];
     assert!(has(seeded, |e| *e == Event::Seeded), "found again");
     let share = |legs: &[f64; LEGS]| (legs[0] - measured[0]) / (commanded[0] - measured[0]);
-    let at = share(&rig.legs_m);
+    let at = share(&rig.plant.legs_m);
     assert!(at > 0.75 && at < 0.95, "seeded on the way, at {at}");
 
     // A fresh press drives the robot again: home, through the gate.
