@@ -144,9 +144,14 @@ fn force_sensing_settings_are_checked_and_located() {
     assert!(message.contains("below half the tick rate"), "{message}");
     let line = "estimate_max_age_ms = 5000";
     assert_located(&with(line), line, "teleop.sensing.estimate_max_age_ms");
-    let line = "source = \"daq\"";
-    let text = with("").replace("source = \"board\"", line);
-    assert_located(&text, line, "teleop.sensing.source");
+    for line in ["source = \"hx711\"", "source = \"daq\""] {
+        // An unknown source; a DAQ source without its address.
+        let text = with("").replace("source = \"board\"", line);
+        assert_located(&text, line, "teleop.sensing.source");
+    }
+    let line = "daq_listen = \"10.0.0.2:7010\"";
+    let text = with(line).replace("source = \"board\"", "source = \"daq\"");
+    assert_located(&text, line, "teleop.sensing.daq_listen");
     let line = "force_limit = 3.0";
     assert_located(&with(line), line, "teleop.sensing.force_limit");
 }

@@ -144,12 +144,13 @@ impl SensingSettings {
     pub fn validate(&self, tick_hz: f64) -> Result<(), SettingsError> {
         match (self.source, self.daq_listen) {
             (LoadCellSource::Daq, None) => {
+                // Named at the key that is written (a missing one has no line).
                 return Err(SettingsError {
-                    key: "daq_listen",
-                    problem: "missing: `source = \"daq\"` needs the loopback address to \
-                              listen on, e.g. \"127.0.0.1:7010\""
+                    key: "source",
+                    problem: "\"daq\" needs `daq_listen`, the loopback address to listen \
+                              on, e.g. \"127.0.0.1:7010\""
                         .into(),
-                })
+                });
             }
             (LoadCellSource::Daq, Some(addr)) if !addr.ip().is_loopback() => {
                 return Err(SettingsError {
@@ -906,7 +907,11 @@ mod tests {
             source: LoadCellSource::Daq,
             ..SensingSettings::default()
         };
-        assert_eq!(daq.validate(25.0).unwrap_err().key, "daq_listen");
+        assert_eq!(
+            daq.validate(25.0).unwrap_err().key,
+            "source",
+            "the written key"
+        );
         let remote = SensingSettings {
             daq_listen: Some("10.0.0.2:7010".parse().unwrap()),
             ..daq
