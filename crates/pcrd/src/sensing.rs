@@ -32,7 +32,6 @@ use pcr_model::params::RobotParams;
 use pcr_model::scenario::benchmark_options;
 use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver};
 use pcr_teleop::ik::LEGS;
-use pcr_teleop::input::pose_stream::LineFramer;
 use pcr_teleop::sensing::{
     zero_offsets, DaqSample, LoadCellReadings, LoadCellSource, SensedWrench, SensingSample,
     SensingSettings, ZeroDue,
@@ -40,6 +39,7 @@ use pcr_teleop::sensing::{
 use pcr_teleop::{OperatorCommand, Telemetry, TeleopState};
 
 use crate::ik::IkSetupError;
+use crate::sources::read_lines;
 
 /// One estimate of the tip wrench, with what it came from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -266,9 +266,8 @@ async fn daq_task(
     latest: Arc<Mutex<DaqLatest>>,
     origin: Instant,
 ) {
-    use tokio::io::AsyncReadExt;
     loop {
-        let (mut stream, peer) = match listener.accept().await {
+        let (stream, peer) = match listener.accept().await {
             Ok(accepted) => accepted,
             Err(e) => {
                 tracing::warn!(%e, "DAQ stream: accept failed");
@@ -277,32 +276,32 @@ async fn daq_task(
             }
         };
         tracing::info!(%peer, "DAQ stream connected");
-        let mut framer = LineFramer::default();
-        let mut buffer = [0u8; 4096];
         let mut warned = false;
-        loop {
-            let n = match stream.read(&mut buffer).await {
-                Ok(0) | Err(_) => break,
-                Ok(n) => n,
-            };
-            framer.push(&buffer[..n], |line| {
-                let mut latest = lock(&latest);
-                let parsed = line
-                    .map_err(|e| e.to_string())
-                    .and_then(|text| DaqSample::parse(text, latest.last_t_s).map_err(|e| e.to_string()));
-                match parsed {
-                    Ok(sample) => {
-                        latest.last_t_s = Some(sample.t_s);
-                        latest.forces = Some((origin.elapsed(), sample.forces_n));
-                    }
-                    Err(why) => {
-                        latest.rejected += 1;
-                        if !std::mem::replace(&mut warned, true) {
-                            tracing::warn!(%peer, %why, "DAQ stream: line refused (counted; the stream goes on)");
-                        }
+        let read = read_lines(stream, |line| {
+            let mut latest = lock(&latest);
+            let parsed = line.map_err(|e| e.to_string()).and_then(|text| {
+                DaqSample::parse(text, latest.last_t_s).map_err(|e| e.to_string())
+            });
+            match parsed {
+                Ok(sample) => {
+                    latest.last_t_s = Some(sample.t_s);
+                    latest.forces = Some((origin.elapsed(), sample.forces_n));
+                }
+                Err(why) => {
+                    latest.rejected += 1;
+                    if !std::mem::replace(&mut warned, true) {
+                        tracing::warn!(
+                            %peer,
+                            %why,
+                            "DAQ stream: line refused (counted; the stream goes on)"
+                        );
                     }
                 }
-            });
+            }
+        })
+        .await;
+        if let Err(e) = read {
+            tracing::warn!(%peer, %e, "DAQ stream: read failed");
         }
         tracing::warn!(%peer, "DAQ stream lost: the forces are stale from now");
         let mut latest = lock(&latest);
@@ -333,6 +332,8 @@ pub struct ForceEstimator {
     /// The last solution (of the zero's `F_qw` or an estimate's `F_qtau`): the warm
     /// start of the next estimate.
     state: RobotState,
+    /// The state being solved (kept so that an estimate allocates no state).
+    trial: RobotState,
     offsets_n: Option<[f64; LEGS]>,
     inputs: InputRanges,
 }
@@ -351,6 +352,7 @@ impl ForceEstimator {
             sensing: Solver::new(robot.clone(), Formulation::SensingQTau, benchmark_options()),
             forward: Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options()),
             matrices: MatrixWorkspace::new(robot),
+            trial: state.clone(),
             state,
             offsets_n: None,
             inputs: InputRanges {
@@ -433,7 +435,8 @@ impl ForceEstimator {
         let offsets = self.offsets_n?;
         let started = Instant::now();
         let tau_n: [f64; LEGS] = std::array::from_fn(|i| sample.readings_n[i] - offsets[i]);
-        let mut trial = self.state.clone();
+        let trial = &mut self.trial;
+        trial.clone_from(&self.state);
         for ((leg, q), tau) in trial.legs.iter_mut().zip(&sample.legs_m).zip(&tau_n) {
             leg.q_m = *q;
             leg.tau_n = *tau;
@@ -441,10 +444,10 @@ impl ForceEstimator {
         self.sensing.set_anchor(&self.state);
         let stats = self
             .sensing
-            .solve(&mut trial)
+            .solve(trial)
             .ok()
             .filter(|stats| stats.residual_norm <= 1.0)?;
-        let matrices = self.matrices.compute(&trial)?;
+        let matrices = self.matrices.compute(trial)?;
         let bound = wrench_bound(Sensing::ActuationQTau, &matrices, &self.inputs);
         // An unbounded estimate (a singular W) is no estimate: the IK would take its
         // worse case as no load at all.
@@ -454,7 +457,7 @@ impl ForceEstimator {
             return None;
         }
         let w = trial.wrench;
-        self.state = trial;
+        std::mem::swap(&mut self.state, trial);
         Some(ForceEstimate {
             wrench: SensedWrench {
                 measured_at: sample.measured_at,

@@ -728,18 +728,27 @@ impl Feed {
 }
 
 /// Reads newline-delimited lines until the end of the stream (or a read error, which
-/// is returned), each bounded in length and checked for UTF-8 ([`LineFramer`]).
-async fn lines_task(mut reader: impl AsyncRead + Unpin, feed: &Feed) -> std::io::Result<()> {
+/// is returned), each bounded in length and checked for UTF-8 ([`LineFramer`]), and
+/// hands each to `each`: the pose stream's and the DAQ bridge's reader.
+pub(crate) async fn read_lines(
+    mut reader: impl AsyncRead + Unpin,
+    mut each: impl FnMut(Result<&str, LineError>),
+) -> std::io::Result<()> {
     let mut framer = LineFramer::default();
     let mut buffer = [0u8; 4096];
     loop {
         let n = reader.read(&mut buffer).await?;
         if n == 0 {
-            framer.finish(|line| feed.line(line));
+            framer.finish(&mut each);
             return Ok(());
         }
-        framer.push(&buffer[..n], |line| feed.line(line));
+        framer.push(&buffer[..n], &mut each);
     }
+}
+
+/// [`read_lines`] into a source's queue.
+async fn lines_task(reader: impl AsyncRead + Unpin, feed: &Feed) -> std::io::Result<()> {
+    read_lines(reader, |line| feed.line(line)).await
 }
 
 async fn tcp_task(
