@@ -29,6 +29,7 @@
 
 pub mod design;
 pub mod indices;
+pub mod leg_offsets;
 pub mod motion_limits;
 pub mod pose;
 pub mod poses_file;

@@ -59,9 +59,15 @@ pub const MAX_RATE_HZ: f64 = 1000.0;
 
 /// The model's parameters turned into the true robot's: Young's modulus (and, with a
 /// given shear modulus, that too, the Poisson's ratio kept) scaled by the truth's factor.
-/// The rod length deltas are not parameters: see [`TrueRobot::actuation_m`].
+/// The rod length deltas are not parameters: see [`TrueRobot::actuation_m`]. They are
+/// the true rods' lengths against the nominal one, so the model's own calibrated
+/// [`pcr_model::LegGeometry::length_offset_m`] (its estimate of them) are not the truth's and
+/// are set to zero.
 pub fn true_params(model: &RobotParams, truth: &TrackerTruth) -> RobotParams {
     let mut params = model.clone();
+    for leg in &mut params.legs {
+        leg.length_offset_m = 0.0;
+    }
     let material = &mut params.rod.material;
     material.youngs_modulus_pa *= truth.youngs_modulus_scale;
     if let ShearSpec::ShearModulusPa(g) = &mut material.shear {

@@ -14,7 +14,7 @@ use common::{pcr, repo, scratch};
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Vector6};
+use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector3, Vector4, Vector6};
 use pcr_analysis::poses_file::PoseRow;
 use pcr_analysis::tip_marker::{MarkerSample, PoseError};
 use pcr_board::{EmulatedTracker, TrueRobot};
@@ -41,9 +41,9 @@ fn measured_visits(playlist: &str) -> Vec<(String, Isometry3<f64>)> {
         .collect()
 }
 
-/// The model's leg actuations for `targets`, each solved warm from home.
-fn model_legs(name: &str, targets: &[Isometry3<f64>]) -> Vec<Vec<f64>> {
-    let out = common::solve_from_home(name, CONFIG, &home(), targets);
+/// The leg actuations of `config`'s model for `targets`, each solved warm from home.
+fn model_legs(name: &str, config: &str, targets: &[Isometry3<f64>]) -> Vec<Vec<f64>> {
+    let out = common::solve_from_home(name, config, &home(), targets);
     assert!(out.status.success());
     String::from_utf8(out.stdout)
         .unwrap()
@@ -68,16 +68,29 @@ fn truth(edit: impl Fn(String) -> String) -> TrackerTruth {
     pcr_config::parse_tracker_truth(Path::new("truth"), &text, 6).unwrap()
 }
 
-/// The poses file of `visits` measured on `truth`'s robot, and each visit's true
-/// end-effector pose.
+/// The poses file of `visits` measured on `truth`'s robot, one tracker sample a pose, and
+/// each visit's true end-effector pose.
 fn measure(
     name: &str,
     truth: &TrackerTruth,
     visits: &[(String, Isometry3<f64>)],
 ) -> (PathBuf, Vec<Isometry3<f64>>) {
+    measure_with(name, truth, visits, CONFIG, 1)
+}
+
+/// As [`measure`], the legs placed by `config`'s model, each pose's markers the mean of
+/// `samples` tracker samples (a dwell's `measure_s` of 0.5 s at the emulated tracker's
+/// 20 Hz is ten, averaged as `pcrd` averages them).
+fn measure_with(
+    name: &str,
+    truth: &TrackerTruth,
+    visits: &[(String, Isometry3<f64>)],
+    config: &str,
+    samples: usize,
+) -> (PathBuf, Vec<Isometry3<f64>>) {
     let model = pcr_config::load(repo().join(CONFIG)).unwrap().robot.params;
     let targets: Vec<_> = visits.iter().map(|v| v.1).collect();
-    let legs = model_legs(name, &targets);
+    let legs = model_legs(name, config, &targets);
     let robot = || TrueRobot::new(&model, truth, &[LEG_HOME_M; 6], Vector6::zeros()).unwrap();
     let mut tracker = EmulatedTracker::new(robot(), truth);
     let mut exact = robot();
@@ -86,18 +99,35 @@ fn measure(
     let mut true_poses = Vec::new();
     for ((label, target), q) in visits.iter().zip(&legs) {
         let positions: Vec<f64> = q.iter().map(|q| q + LEG_HOME_M).collect();
-        let markers = tracker.measure(&positions).unwrap();
+        let dwell: Vec<_> = (0..samples)
+            .map(|_| tracker.measure(&positions).unwrap())
+            .collect();
         true_poses.push(exact.end_effector(&positions).unwrap());
         let sample = MarkerSample {
             predicted: *target,
-            base_marker: markers.base,
-            tip_marker: markers.tip,
+            base_marker: mean(dwell.iter().map(|m| m.base)),
+            tip_marker: mean(dwell.iter().map(|m| m.tip)),
         };
         out.serialize(PoseRow::new(Some(label.clone()), &sample))
             .unwrap();
     }
     out.flush().unwrap();
     (path, true_poses)
+}
+
+/// The mean of poses a fraction of a degree apart: positions averaged, rotations as the
+/// normalised sum of their quaternions.
+fn mean(poses: impl Iterator<Item = Isometry3<f64>>) -> Isometry3<f64> {
+    let (mut position, mut rotation, mut n) = (Vector3::zeros(), Vector4::zeros(), 0.0);
+    for pose in poses {
+        position += pose.translation.vector;
+        rotation += pose.rotation.coords;
+        n += 1.0;
+    }
+    Isometry3::from_parts(
+        (position / n).into(),
+        UnitQuaternion::from_quaternion(Quaternion::from(rotation)),
+    )
 }
 
 /// A copy of CONFIG whose `[robot.markers] ee_in_tip` is `truth`'s, for test `name`.
@@ -240,4 +270,137 @@ fn the_repeatability_report_compares_each_return_to_a_reference_with_the_one_bef
         assert!((0.05..0.6).contains(&rms_mm), "{}: {rms_mm} mm", g["label"]);
         assert!(rms_deg < 1.5, "{}: {rms_deg} deg", g["label"]);
     }
+}
+
+/// `[key]` of a JSON object as numbers.
+fn numbers(value: &Value) -> Vec<f64> {
+    value
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// A `3T4` as the report gives it.
+fn euler_pose(value: &Value) -> Isometry3<f64> {
+    let v = |key: &str| -> [f64; 3] { numbers(&value[key]).try_into().unwrap() };
+    pcr_model::pose_from_xyz_euler(v("position_m").into(), v("euler_xyz_rad"))
+}
+
+#[test]
+fn fitting_the_rod_lengths_too_recovers_the_true_tip_marker_and_makes_the_model_accurate() {
+    // The shipped truth: rods 10-60 um off (2.9 deg of twist at home), modulus 3 % off,
+    // the tracker's noise on, each pose the mean of a dwell's ten samples.
+    let truth = truth(|t| t);
+    let visits = measured_visits("experiments/tip-marker-calibration.toml");
+    let (poses, _) = measure_with("calibration-legs", &truth, &visits, CONFIG, 10);
+    let config = scratch("calibration-legs").join("robot.toml");
+    std::fs::copy(repo().join(CONFIG), &config).unwrap();
+    let out = pcr(&[
+        "calibrate",
+        "tip-marker",
+        "--poses",
+        poses.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--fit-leg-offsets",
+        "--write",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let error = PoseError::between(
+        &euler_pose(&report["calibration"]["calibrated"]),
+        &truth.ee_in_tip,
+    );
+    assert!(error.position_m < 0.3e-3, "{} mm", error.position_m * 1e3);
+    assert!(
+        error.rotation_rad < 0.5f64.to_radians(),
+        "{} deg",
+        error.rotation_rad.to_degrees()
+    );
+    // The seed's fit of 3T4 alone takes the twist in.
+    let legs = &report["leg_offsets"];
+    let plain = PoseError::between(&euler_pose(&legs["without_offsets"]), &truth.ee_in_tip);
+    assert!(plain.rotation_rad > 1f64.to_radians(), "{plain:?}");
+    // The offsets' differences (which tilt and twist the platform) each within three of
+    // their standard deviations of the truth's, and their mean (traded against 3T4's
+    // translation) within three of its own.
+    let fit = &legs["fit"];
+    let relative = |v: &[f64]| -> Vec<f64> {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|x| x - mean).collect()
+    };
+    let (got, want) = (numbers(&fit["leg_offsets_m"]), &truth.rod_length_delta_m);
+    for ((got, want), sigma) in relative(&got)
+        .iter()
+        .zip(relative(want))
+        .zip(numbers(&fit["relative_offset_std_m"]))
+    {
+        assert!(
+            (got - want).abs() < 3.0 * sigma,
+            "{got} +- {sigma} against {want}"
+        );
+    }
+    let common = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let sigma = fit["common_offset_std_m"].as_f64().unwrap();
+    assert!((common(&got) - common(want)).abs() < 3.0 * sigma);
+    eprintln!(
+        "3T4 {:.3} mm, {:.3} deg from the truth; offsets {:?} um",
+        error.position_m * 1e3,
+        error.rotation_rad.to_degrees(),
+        got.iter()
+            .map(|v| (v * 1e7).round() / 10.0)
+            .collect::<Vec<_>>()
+    );
+    // With both written, the model places the legs where the true robot reaches the
+    // accuracy set's targets: what is left is the calibration's own error. The seed's
+    // calibration (3T4 alone, from the same poses) leaves the twist's varying part.
+    let text = std::fs::read_to_string(&config).unwrap();
+    assert!(text.contains("rod_length_offset_mm = ["), "{text}");
+    let plain = scratch("calibration-plain").join("robot.toml");
+    std::fs::copy(repo().join(CONFIG), &plain).unwrap();
+    let out = pcr(&[
+        "calibrate",
+        "tip-marker",
+        "--poses",
+        poses.to_str().unwrap(),
+        "--config",
+        plain.to_str().unwrap(),
+        "--write",
+    ]);
+    assert!(out.status.success());
+    let quiet = truth_without_noise(&truth);
+    let joint = accuracy("accuracy-joint", &quiet, &config);
+    let seed = accuracy("accuracy-plain", &quiet, &plain);
+    eprintln!("accuracy (mean mm, mean deg): joint {joint:.3?}, 3T4 alone {seed:.3?}");
+    assert!(joint[0] < 0.1 && joint[1] < 0.3, "{joint:?}");
+    assert!(joint[1] < seed[1] / 2.0, "{joint:?} against {seed:?}");
+}
+
+/// The mean position (mm) and rotation (deg) error of the 42-pose accuracy set on
+/// `truth`'s robot, the legs placed and the markers read with `config`.
+fn accuracy(name: &str, truth: &TrackerTruth, config: &Path) -> [f64; 2] {
+    let visits = measured_visits("experiments/accuracy.toml");
+    let (poses, _) = measure_with(name, truth, &visits, config.to_str().unwrap(), 1);
+    let out = common::experiment_report("accuracy", &poses, config, &["--json"]);
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let stats = &report[0]["stats"];
+    [
+        stats["position_m"]["mean"].as_f64().unwrap() * 1e3,
+        stats["rotation_rad"]["mean"].as_f64().unwrap().to_degrees(),
+    ]
+}
+
+/// `truth` with the tracker's noise off.
+fn truth_without_noise(truth: &TrackerTruth) -> TrackerTruth {
+    let mut quiet = truth.clone();
+    quiet.noise.position_rms_m = 0.0;
+    quiet.noise.orientation_rms_rad = 0.0;
+    quiet
 }

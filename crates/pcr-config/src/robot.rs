@@ -79,6 +79,9 @@ pub struct GeometrySection {
     pub platform_offset_rotation_deg: Option<Vec<[f64; 3]>>,
     /// Rotation `phi_i` of each rod about `z` at its proximal end, deg; zero when absent.
     pub base_twist_deg: Option<Vec<f64>>,
+    /// How much longer each rod is than `nominal_length_mm`, mm (written by `pcr calibrate
+    /// tip-marker --fit-leg-offsets --write`); zero when absent.
+    pub rod_length_offset_mm: Option<Vec<f64>>,
 }
 
 /// `[robot.base]`: proximal configuration and joint types (Tables 3.1, 3.2).
@@ -177,6 +180,10 @@ impl RobotSection {
                 "robot.geometry.base_twist_deg",
                 g.base_twist_deg.as_ref().map(Vec::len),
             ),
+            (
+                "robot.geometry.rod_length_offset_mm",
+                g.rod_length_offset_mm.as_ref().map(Vec::len),
+            ),
         ];
         for (key, len) in lengths {
             if let Some(len) = len.filter(|&len| len != n) {
@@ -211,6 +218,9 @@ impl RobotSection {
                 );
                 if let Some(twists) = &g.base_twist_deg {
                     leg.base_twist_rad = twists[i].to_radians();
+                }
+                if let Some(offsets) = &g.rod_length_offset_mm {
+                    leg.length_offset_m = offsets[i] * MM;
                 }
                 if let Some(offsets) = &g.platform_offset_rotation_deg {
                     let v = Vector3::from(offsets[i]).map(f64::to_radians);
@@ -264,6 +274,7 @@ impl RobotSection {
             Field::Attachment => format!("robot.geometry.platform_angles_deg[{leg}]"),
             Field::OffsetRotation => format!("robot.geometry.platform_offset_rotation_deg[{leg}]"),
             Field::Stroke => "robot.actuation.home_in_stroke_mm".to_owned(),
+            Field::LengthOffset => format!("robot.geometry.rod_length_offset_mm[{leg}]"),
         };
         KeyError::new(&key, error.reason)
     }

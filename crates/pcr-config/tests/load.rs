@@ -196,6 +196,39 @@ fn per_leg_arrays_must_agree_in_length() {
 }
 
 #[test]
+fn rod_length_offsets_are_one_per_leg_and_leave_each_rod_a_length() {
+    let with = |offsets: &str| {
+        shipped("gripper-pcr.toml").replace(
+            "nominal_length_mm = 42.0",
+            &format!("rod_length_offset_mm = {offsets}\nnominal_length_mm = 42.0"),
+        )
+    };
+    let text = with("[0.05, -0.04, 0.03, -0.06, 0.01, 0.04]");
+    let config = parse(Path::new("good.toml"), &text).unwrap();
+    let offsets: Vec<f64> = config
+        .robot
+        .params
+        .legs
+        .iter()
+        .map(|l| l.length_offset_m)
+        .collect();
+    assert_eq!(
+        offsets,
+        [0.05e-3, -0.04e-3, 0.03e-3, -0.06e-3, 0.01e-3, 0.04e-3]
+    );
+    let text = with("[0.05, -0.04]");
+    let (line, key, message) = error_of(&text);
+    assert_eq!(key, "robot.geometry.rod_length_offset_mm");
+    assert_eq!(line, line_of(&text, "rod_length_offset_mm"));
+    assert!(message.contains("one per leg"), "{message}");
+    let text = with("[0.0, 0.0, -42.0, 0.0, 0.0, 0.0]");
+    let (line, key, message) = error_of(&text);
+    assert_eq!(key, "robot.geometry.rod_length_offset_mm[2]");
+    assert_eq!(line, line_of(&text, "rod_length_offset_mm"));
+    assert!(message.contains("no free length"), "{message}");
+}
+
+#[test]
 fn a_base_plate_needs_the_length_behind_it() {
     let text = shipped("gripper-pcr.toml").replace("straight_length_behind_plate_mm = 20.0", "");
     let (_, key, _) = error_of(&text);

@@ -210,6 +210,12 @@ pub struct LegGeometry {
     pub offset_rotation: Rotation3<f64>,
     /// Stroke limits of this leg's actuator.
     pub stroke: StrokeLimits,
+    /// How much longer this leg's rod is than [`RobotParams::nominal_length_m`], m: its free
+    /// length is longer by this at every actuation (with a base plate, the leg at `q` is
+    /// the nominal leg at `q + length_offset_m`). Tubes are cut and set in their epoxy to
+    /// some tens of micrometres, which turns the platform by degrees; `pcr calibrate
+    /// tip-marker --fit-leg-offsets` measures them. Zero for the nominal robot.
+    pub length_offset_m: f64,
 }
 
 impl LegGeometry {
@@ -230,6 +236,7 @@ impl LegGeometry {
             attachment_m: on_circle(attachment_radius_m, attachment_angle_rad),
             offset_rotation: Rotation3::identity(),
             stroke,
+            length_offset_m: 0.0,
         }
     }
 }
@@ -291,6 +298,8 @@ pub enum Field {
     OffsetRotation,
     /// [`StrokeLimits`] of a leg.
     Stroke,
+    /// [`LegGeometry::length_offset_m`].
+    LengthOffset,
 }
 
 /// A non-physical parameter value.
@@ -455,7 +464,26 @@ impl RobotParams {
             "limits must be finite and bracket home (min <= 0 <= max)",
         )?;
         check(
-            self.nominal_length_m + s.min_m > 0.0,
+            leg.length_offset_m.is_finite(),
+            Field::LengthOffset,
+            leg_index,
+            "must be finite",
+        )?;
+        check(
+            leg.length_offset_m == 0.0 || matches!(self.base, BaseConfig::BasePlate { .. }),
+            Field::LengthOffset,
+            leg_index,
+            "needs a base plate (the offsets are measured as actuation, which moves a rod's \
+             free length only through a plate)",
+        )?;
+        check(
+            self.nominal_length_m + leg.length_offset_m > 0.0,
+            Field::LengthOffset,
+            leg_index,
+            "leaves the rod no free length at home",
+        )?;
+        check(
+            self.nominal_length_m + leg.length_offset_m + s.min_m > 0.0,
             Field::Stroke,
             leg_index,
             "the most retracted position leaves no free rod length",

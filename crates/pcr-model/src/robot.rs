@@ -291,11 +291,13 @@ impl Robot {
         }
     }
 
-    /// Free (integrated) length of leg `i` at actuation `q_m`, m.
-    pub fn free_length_m(&self, q_m: f64) -> f64 {
+    /// Free (integrated) length of leg `i` at actuation `q_m`, m: the nominal length plus
+    /// the leg's [`crate::LegGeometry::length_offset_m`], plus `q_m` with a base plate.
+    pub fn free_length_m(&self, i: usize, q_m: f64) -> f64 {
+        let rod = self.params.nominal_length_m + self.params.legs[i].length_offset_m;
         match self.params.base {
-            BaseConfig::BasePlate { .. } => self.params.nominal_length_m + q_m,
-            BaseConfig::NoBasePlate => self.params.nominal_length_m,
+            BaseConfig::BasePlate { .. } => rod + q_m,
+            BaseConfig::NoBasePlate => rod,
         }
     }
 
@@ -335,7 +337,7 @@ impl Robot {
             force_n,
             moment_nm,
         };
-        (start, self.free_length_m(leg.q_m))
+        (start, self.free_length_m(i, leg.q_m))
     }
 
     /// Integrate leg `i` from base to tip. A non-positive free length gives a NaN tip, which
@@ -475,12 +477,10 @@ impl Robot {
         let g = &self.params.legs[leg];
         let tip = pose * nalgebra::Point3::from(g.attachment_m);
         let d = tip.coords - g.base_position_m;
+        let l = self.params.nominal_length_m + g.length_offset_m;
         match self.params.base {
-            BaseConfig::BasePlate { .. } => d.norm() - self.params.nominal_length_m,
-            BaseConfig::NoBasePlate => {
-                let l = self.params.nominal_length_m;
-                d.z - (l * l - d.xy().norm_squared()).max(0.0).sqrt()
-            }
+            BaseConfig::BasePlate { .. } => d.norm() - l,
+            BaseConfig::NoBasePlate => d.z - (l * l - d.xy().norm_squared()).max(0.0).sqrt(),
         }
     }
 }

@@ -491,8 +491,9 @@ impl Solver {
     /// Solve from scratch (no warm start) for the known inputs held by `knowns` (its unknown
     /// fields are ignored). Forgets all warm-start information first and allocates the
     /// returned state. Homotopy, for `F_qw` and `F_gw`: solve the reference problem (no
-    /// load; `q = 0` for `F_qw`, the platform at [`Robot::reference_pose`] for `F_gw`) from
-    /// straight legs, then continue to the requested knowns. The other formulations start
+    /// load; `q = 0` for `F_qw`, less each rod's [`crate::LegGeometry::length_offset_m`] so
+    /// that every free length is nominal; the platform at [`Robot::reference_pose`] for
+    /// `F_gw`) from straight legs, then continue to the requested knowns. The other formulations start
     /// directly from straight legs.
     pub fn solve_cold(
         &mut self,
@@ -530,7 +531,9 @@ impl Solver {
         let q: Vec<f64> = (0..n)
             .map(|i| match (q_unknown, homotopy) {
                 (true, _) => robot.straight_leg_actuation(&start_pose, i),
-                (false, true) => 0.0,
+                // The reference robot's rods all have the nominal free length (a rod
+                // offset longer starts pulled back by as much), so straight legs fit it.
+                (false, true) => -robot.params().legs[i].length_offset_m,
                 (false, false) => knowns.legs[i].q_m,
             })
             .collect();

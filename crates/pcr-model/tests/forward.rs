@@ -371,3 +371,59 @@ fn the_stability_margin_grows_without_bound_toward_a_snap_through() {
         "past the limit point: {margins:?}"
     );
 }
+
+#[test]
+fn a_longer_rod_is_the_nominal_leg_pushed_out_by_as_much() {
+    // With a base plate a rod `d` longer has a free length longer by `d` at every
+    // actuation: the robot with offsets at `q` is the nominal one at `q + d` (what the
+    // emulated tracker's true robot and the joint tip-marker calibration take it to be),
+    // and it does move: the twist is that sensitive. The cold solve reaches it (its
+    // reference problem pulls each rod back by its offset).
+    let offsets = [50e-6, -40e-6, 30e-6, -60e-6, 10e-6, 40e-6];
+    let nominal = gripper_pcr();
+    let mut longer = nominal.clone();
+    for (leg, d) in longer.legs.iter_mut().zip(offsets) {
+        leg.length_offset_m = d;
+    }
+    let q = [0.2e-3, 0.21e-3, 0.19e-3, 0.2e-3, 0.22e-3, 0.18e-3];
+    let solve = |params: pcr_model::RobotParams, q: &[f64]| {
+        let robot = Robot::new(params).unwrap();
+        let mut solver = Solver::new(robot, Formulation::ForwardQW, SolverOptions::default());
+        let mut knowns = solver
+            .robot()
+            .straight_guess(nalgebra::Isometry3::identity(), &[]);
+        for (leg, q) in knowns.legs.iter_mut().zip(q) {
+            leg.q_m = *q;
+        }
+        solver.solve_cold(&knowns).unwrap().0.pose
+    };
+    let pushed: Vec<f64> = q.iter().zip(offsets).map(|(q, d)| q + d).collect();
+    let with_offsets = solve(longer, &q);
+    let as_pushed = solve(nominal.clone(), &pushed);
+    let as_nominal = solve(nominal, &q);
+    let apart = (
+        (with_offsets.translation.vector - as_pushed.translation.vector).norm(),
+        with_offsets.rotation.angle_to(&as_pushed.rotation),
+    );
+    // Not exactly: the straight length behind the plate is set by the actuator's tab, not
+    // by the rod, so the pushed-out nominal rod has `d` less of it to twist (eq. 3.15),
+    // some 1e-6 rad here.
+    assert!(apart.0 < 1e-9 && apart.1 < 2e-6, "{apart:?}");
+    assert!(with_offsets.rotation.angle_to(&as_nominal.rotation) > 1f64.to_radians());
+}
+
+#[test]
+fn a_rod_offset_that_is_not_finite_leaves_no_rod_or_has_no_plate_is_refused() {
+    let mut params = gripper_pcr();
+    params.legs[3].length_offset_m = -params.nominal_length_m;
+    let error = params.validate().unwrap_err();
+    assert_eq!(
+        (error.field, error.leg),
+        (pcr_model::Field::LengthOffset, Some(3))
+    );
+    params.legs[3].length_offset_m = f64::NAN;
+    assert_eq!(
+        params.validate().unwrap_err().field,
+        pcr_model::Field::LengthOffset
+    );
+}

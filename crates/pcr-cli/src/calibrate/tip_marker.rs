@@ -9,10 +9,15 @@
 //! `_ry_deg`, `_rz_deg`, as `pcr solve --pose` takes them), and an optional `label`.
 //! Transforms on the command line are `x,y,z,theta_x,theta_y,theta_z` in mm and degrees,
 //! XYZ Euler angles as in Table 3.5.
+//!
+//! With `--fit-leg-offsets` each rod's length offset is fitted beside `3T4`
+//! (`pcr_analysis::leg_offsets`), the model being the config's robot at each pose's legs.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use nalgebra::Isometry3;
+use pcr_analysis::leg_offsets::{calibrate_with_leg_offsets, CosseratOffsets, JointCalibration};
 use pcr_analysis::poses_file::PoseRow;
 use pcr_analysis::tip_marker::{
     EulerPose, MarkerSample, PoseErrorStats, TipMarkerCalibration, TipMarkerSet,
@@ -46,8 +51,14 @@ pub struct TipMarkerArgs {
     /// instead of the config's (the seed's 8.25 without one).
     #[arg(long)]
     characteristic_length_mm: Option<f64>,
+    /// Fit each rod's length offset beside `3T4`: the model (the config's robot, which must
+    /// be the one the experiment ran with) at each pose's legs plus the offsets.
+    #[arg(long, requires = "config")]
+    fit_leg_offsets: bool,
     /// Write the calibrated `3T4` into the config's `[robot.markers] ee_in_tip` (comments
-    /// and layout kept; the new file is validated before it replaces the old one).
+    /// and layout kept; the new file is validated before it replaces the old one); with
+    /// `--fit-leg-offsets` also the offsets, added to `[robot.geometry]
+    /// rod_length_offset_mm`.
     #[arg(long, requires = "config")]
     write: bool,
     /// Print one JSON object instead of words.
@@ -113,8 +124,23 @@ struct TipMarkerReport {
     after: PoseErrorStats,
     /// Each pose's error with the calibrated `3T4`, in the file's order.
     poses: Vec<PoseReport>,
+    /// With `--fit-leg-offsets`: the offsets, the uncertainties and the `3T4` of the seed's
+    /// fit alone, for comparison.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    leg_offsets: Option<LegOffsetsReport>,
     /// The config was rewritten.
     written: bool,
+}
+
+/// The joint fit's extras.
+#[derive(Debug, Serialize)]
+struct LegOffsetsReport {
+    /// `3T4`, the offsets and their standard deviations (SI: m, rad).
+    fit: JointCalibration,
+    /// `3T4` fitted alone (the seed's method), from the same start.
+    without_offsets: EulerPose,
+    /// The offsets the config had (the model's), m: the written ones are these plus the fit's.
+    config_offsets_m: Vec<f64>,
 }
 
 /// One pose's error after calibration.
@@ -131,21 +157,31 @@ struct PoseReport {
 /// Runs `pcr calibrate tip-marker`.
 pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
     let start = args.start()?;
-    let set = TipMarkerSet {
+    let (labels, samples) = read_poses(&args.poses)?;
+    let mut set = TipMarkerSet {
         base_marker_in_robot: start.base_in_robot.isometry(),
         characteristic_length_m: start.characteristic_length_m,
-        samples: Vec::new(),
+        samples,
     };
-    let (labels, samples) = read_poses(&args.poses)?;
-    let set = TipMarkerSet { samples, ..set };
-    let calibration = set
-        .calibrate(&start.initial)
-        .map_err(|e| CliError::Usage(format!("{}: {e}", args.poses.display())))?;
+    let in_file =
+        |e: &dyn std::fmt::Display| CliError::Usage(format!("{}: {e}", args.poses.display()));
+    let calibration = set.calibrate(&start.initial).map_err(|e| in_file(&e))?;
+    let leg_offsets = match (args.fit_leg_offsets, &args.config) {
+        (true, Some(config)) => Some(fit_leg_offsets(config, &mut set, &calibration, &in_file)?),
+        _ => None,
+    };
+    let calibrated = leg_offsets
+        .as_ref()
+        .map_or(calibration, |l| TipMarkerCalibration {
+            calibrated: l.fit.calibrated,
+            cost_m2: l.fit.cost_m2,
+            ..calibration
+        });
     let stats =
         |pose: &EulerPose| PoseErrorStats::of(&set.errors(&pose.isometry()), SEED_NOMINAL_LENGTH_M);
     let poses = labels
         .into_iter()
-        .zip(set.errors(&calibration.calibrated.isometry()))
+        .zip(set.errors(&calibrated.calibrated.isometry()))
         .map(|(label, e)| PoseReport {
             label,
             position_m: e.position_m,
@@ -153,18 +189,44 @@ pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
         })
         .collect();
     let mut report = TipMarkerReport {
-        before: stats(&calibration.initial),
-        after: stats(&calibration.calibrated),
-        calibration,
+        before: stats(&calibrated.initial),
+        after: stats(&calibrated.calibrated),
+        calibration: calibrated,
         poses,
+        leg_offsets,
         written: false,
     };
     if let (true, Some(path)) = (args.write, &args.config) {
-        write_back(path, &calibration.calibrated)?;
+        write_back(path, &report)?;
         report.written = true;
     }
     print_report(args.json, &report, print_words)?;
     Ok(Outcome::Success)
+}
+
+/// The joint fit on the config's robot. On return `set`'s predictions are the model's at
+/// the fitted offsets, so the report's errors after calibration are the joint fit's.
+fn fit_leg_offsets(
+    config: &Path,
+    set: &mut TipMarkerSet,
+    plain: &TipMarkerCalibration,
+    in_file: &dyn Fn(&dyn std::fmt::Display) -> CliError,
+) -> Result<LegOffsetsReport, CliError> {
+    let params = pcr_config::load(config)?.robot.params;
+    let config_offsets_m = params.legs.iter().map(|l| l.length_offset_m).collect();
+    let robot = pcr_model::Robot::new(params)
+        .map_err(|e| CliError::Usage(format!("{}: {e}", config.display())))?;
+    let predicted: Vec<Isometry3<f64>> = set.samples.iter().map(|s| s.predicted).collect();
+    let mut model = CosseratOffsets::new(robot, &predicted).map_err(|e| in_file(&e))?;
+    let fit = calibrate_with_leg_offsets(set, plain, &mut model).map_err(|e| in_file(&e))?;
+    for (sample, pose) in set.samples.iter_mut().zip(&fit.predicted) {
+        sample.predicted = *pose;
+    }
+    Ok(LegOffsetsReport {
+        fit,
+        without_offsets: plain.calibrated,
+        config_offsets_m,
+    })
 }
 
 fn print_words(out: &mut impl Write, r: &TipMarkerReport) -> std::io::Result<()> {
@@ -219,16 +281,72 @@ fn print_words(out: &mut impl Write, r: &TipMarkerReport) -> std::io::Result<()>
             p.rotation_rad.to_degrees()
         )?;
     }
+    if let Some(l) = &r.leg_offsets {
+        print_leg_offsets(out, l)?;
+    }
     if r.written {
-        writeln!(out, "wrote [robot.markers] ee_in_tip")?;
+        let offsets = match r.leg_offsets {
+            Some(_) => " and [robot.geometry] rod_length_offset_mm",
+            None => "",
+        };
+        writeln!(out, "wrote [robot.markers] ee_in_tip{offsets}")?;
     }
     Ok(())
 }
 
-/// Sets `[robot.markers] ee_in_tip` to `calibrated` (mm and degrees to 3 decimals),
-/// keeping every other byte of the file.
-fn write_back(path: &Path, calibrated: &EulerPose) -> Result<(), CliError> {
+/// The joint fit's offsets with their standard deviations, and `3T4` fitted alone.
+fn print_leg_offsets(out: &mut impl Write, l: &LegOffsetsReport) -> std::io::Result<()> {
+    let f = &l.fit;
+    let um = |v: &[f64]| {
+        v.iter()
+            .map(|v| format!("{:>6.1}", v * 1e6))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    writeln!(out, "rod length offsets [um]   {}", um(&f.leg_offsets_m))?;
+    writeln!(
+        out,
+        "  1 sigma: of each less their mean {}; of their mean {:.1}",
+        um(&f.relative_offset_std_m),
+        f.common_offset_std_m * 1e6
+    )?;
+    let [a, b, c] = f.rotation_std_rad.map(f64::to_degrees);
+    let [x, y, z] = f.position_std_m.map(|v| v * 1e3);
+    writeln!(
+        out,
+        "3T4 1 sigma: {a:.2}, {b:.2}, {c:.2} deg about its axes; {x:.2}, {y:.2}, {z:.2} mm"
+    )?;
+    let [a, b, c] = l.without_offsets.euler_xyz_rad.map(f64::to_degrees);
+    let [x, y, z] = l.without_offsets.position_m.map(|v| v * 1e3);
+    writeln!(
+        out,
+        "3T4 without offsets {a:>8.2}  {b:>8.2}  {c:>8.2}   {x:>8.2}  {y:>8.2}  {z:>8.2}"
+    )
+}
+
+/// Sets `[robot.markers] ee_in_tip` to the calibrated `3T4` (mm and degrees to 3
+/// decimals) and, after a joint fit, `[robot.geometry] rod_length_offset_mm` to the config's
+/// offsets plus the fit's (mm to 4 decimals), keeping every other byte of the file.
+fn write_back(path: &Path, report: &TipMarkerReport) -> Result<(), CliError> {
+    let calibrated = &report.calibration.calibrated;
     crate::config_edit::rewrite(path, |document, name| {
+        if let Some(l) = &report.leg_offsets {
+            let geometry = document
+                .get_mut("robot")
+                .and_then(|r| r.get_mut("geometry"))
+                .and_then(toml_edit::Item::as_table_mut)
+                .ok_or_else(|| CliError::Usage(format!("{name}: no [robot.geometry] section")))?;
+            let offsets_mm = l
+                .config_offsets_m
+                .iter()
+                .zip(&l.fit.leg_offsets_m)
+                .map(|(old, fit)| round_to((old + fit) * 1e3, 4));
+            crate::config_edit::set_value(
+                geometry,
+                "rod_length_offset_mm",
+                toml_edit::Value::Array(offsets_mm.collect()),
+            );
+        }
         let markers = document
             .get_mut("robot")
             .and_then(|r| r.get_mut("markers"))
