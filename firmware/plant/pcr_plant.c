@@ -54,6 +54,7 @@ static int actuator_valid(const pcr_actuator_params *a) {
            a->initial_position_m <= a->stroke_m && finite_at_least(a->speed_scale, 0.0) &&
            a->speed_scale <= 1.0 && a->shield >= 0 && a->shield < PCR_SHIELD_MAX &&
            a->motor >= 1 && a->motor <= PCR_SHIELD_MOTORS && (a->pot_open == 0 || a->pot_open == 1) &&
+           (a->motor_reversed == 0 || a->motor_reversed == 1) &&
            isfinite(a->initial_load_n) && cell_valid(a);
 }
 
@@ -193,7 +194,8 @@ void pcr_plant_set_speed_scale(pcr_plant *plant, int index, double scale) {
 void pcr_plant_drive_from_shields(pcr_plant *plant, const pcr_shield_bus *bus) {
     for (int i = 0; i < plant->params.actuator_count; ++i) {
         const pcr_actuator_params *p = &plant->params.actuator[i];
-        pcr_plant_set_duty(plant, i, pcr_shield_motor_duty(bus, p->shield, p->motor));
+        double duty = pcr_shield_motor_duty(bus, p->shield, p->motor);
+        pcr_plant_set_duty(plant, i, p->motor_reversed ? -duty : duty);
     }
 }
 
@@ -350,6 +352,7 @@ static const field actuator_fields[] = {
     F(pcr_actuator_params, stuck, FIELD_I32),
     F(pcr_actuator_params, shield, FIELD_I32),
     F(pcr_actuator_params, motor, FIELD_I32),
+    F(pcr_actuator_params, motor_reversed, FIELD_I32),
     F(pcr_actuator_params, cell_fitted, FIELD_I32),
     F(pcr_actuator_params, cell_dout_pin, FIELD_I32),
     F(pcr_actuator_params, cell_sck_pin, FIELD_I32),

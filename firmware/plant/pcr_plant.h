@@ -56,6 +56,7 @@ typedef struct pcr_actuator_params {
     int32_t stuck;             /**< nonzero: the rod is jammed and never moves */
     int32_t shield;            /**< wiring: index of the Motor Shield driving it (0 = 0x60) */
     int32_t motor;             /**< wiring: motor terminal on that shield, 1..4 (M1..M4) */
+    int32_t motor_reversed;    /**< wiring: nonzero: the motor's leads are crossed, the rod runs against the duty */
     int32_t pot_open;          /**< nonzero: the wiper wire is open, the pot reads 0 V (a rail) */
     int32_t cell_fitted;       /**< nonzero: a load cell (HX711) under the rod, wired as follows */
     int32_t cell_dout_pin;     /**< ... the Arduino pin of its DOUT */

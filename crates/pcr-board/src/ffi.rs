@@ -27,6 +27,7 @@ pub struct pcr_actuator_params {
     pub stuck: i32,
     pub shield: i32,
     pub motor: i32,
+    pub motor_reversed: i32,
     pub pot_open: i32,
     pub cell_fitted: i32,
     pub cell_dout_pin: i32,

@@ -262,6 +262,35 @@ mod tests {
     }
 
     #[test]
+    fn a_motor_with_crossed_leads_runs_its_rod_against_the_duty() {
+        let mut bus = bus();
+        // Shield 1's M3 at 25 % forward (as above).
+        let mut burst = vec![0x0E];
+        burst.extend(channel(0, 1024));
+        burst.extend(channel(0, 0x1000));
+        burst.extend(channel(0x1000, 0));
+        assert!(bus.write(SHIELD_1, &burst));
+        let travel = |reversed: bool| {
+            let mut config = crate::PlantConfig::shipped().unwrap();
+            let wiring = &mut config.actuators[0];
+            (wiring.shield, wiring.motor, wiring.motor_reversed) = (1, 3, reversed);
+            let mut plant = Plant::new(&config.to_params().unwrap()).unwrap();
+            let start = plant.position_m(0);
+            for _ in 0..(0.5 / plant.step_s()) as usize {
+                bus.drive(&mut plant);
+                plant.step();
+            }
+            plant.position_m(0) - start
+        };
+        let (straight, crossed) = (travel(false), travel(true));
+        assert!(straight > 1e-4, "{straight}");
+        assert!(
+            (crossed + straight).abs() < 1e-6,
+            "{crossed} against {straight}"
+        );
+    }
+
+    #[test]
     fn without_auto_increment_every_byte_lands_in_one_register() {
         let mut bus = ShieldBus::new(FIRST_SHIELD, 3).unwrap();
         assert!(bus.write(FIRST_SHIELD, &[0x00, 0x00])); // awake, AI off

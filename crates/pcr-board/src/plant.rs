@@ -81,6 +81,10 @@ pub struct ActuatorWiring {
     pub shield: u8,
     /// Motor terminal M1..M4 on that shield.
     pub motor: u8,
+    /// The motor's leads are crossed: the rod runs against the duty (a wiring mistake the
+    /// wiring check finds; the fix is `reverse_motor` in the host's config).
+    #[serde(default)]
+    pub motor_reversed: bool,
     /// Rod position at power-up.
     pub initial_position_mm: f64,
     /// This pot's wiper voltage at the retracted end stop, when it is mounted or made
@@ -278,6 +282,7 @@ fn actuator_params(model: &ActuatorModel, wiring: &ActuatorWiring) -> ffi::pcr_a
         stuck: 0,
         shield: i32::from(wiring.shield),
         motor: i32::from(wiring.motor),
+        motor_reversed: i32::from(wiring.motor_reversed),
         pot_open: 0,
         cell_fitted: i32::from(wiring.load_cell.is_some()),
         cell_dout_pin: wiring.load_cell.map_or(0, |c| i32::from(c.dout_pin)),

@@ -99,6 +99,14 @@ pub struct EmulateArgs {
     /// measures). Works with `--simavr` too.
     #[arg(long = "pot-span", value_name = "I:LOW_MV:HIGH_MV", value_parser = parse_pot_span)]
     pub pot_span: Vec<PotSpan>,
+    /// Wire actuators I and J's motors to each other's shield terminals, `I,J`
+    /// (repeatable): a miswired plant for `pcr board check-wiring`. Works with `--simavr`.
+    #[arg(long = "swap-motors", value_name = "I,J", value_parser = parse_pair)]
+    pub swap_motors: Vec<(usize, usize)>,
+    /// Cross actuator I's motor leads, so its rod runs against the duty (repeatable).
+    /// Works with `--simavr`.
+    #[arg(long = "reverse-motor", value_name = "I")]
+    pub reverse_motor: Vec<usize>,
     /// Board time (s) at which the board resets itself.
     #[arg(long, conflicts_with = "simavr")]
     pub reset_at_s: Option<f64>,
@@ -239,23 +247,64 @@ fn parse_pot_span(text: &str) -> Result<PotSpan, String> {
     })
 }
 
-/// `plant` with the pots of `spans` mounted off their models' spans; an actuator the
-/// plant does not have is bad usage (the plant's own check judges the voltages).
-fn with_pot_spans(mut plant: PlantConfig, spans: &[PotSpan]) -> Result<PlantConfig, CliError> {
-    for span in spans {
-        let count = plant.actuators.len();
-        let wiring = plant.actuators.get_mut(span.index).ok_or_else(|| {
-            usage(format!(
-                "--pot-span {}: the plant has actuators 0-{}",
-                span.index,
-                count.saturating_sub(1)
-            ))
-        })?;
+/// `plant` wired as the flags fake it: the pots of `--pot-span` mounted off their models'
+/// spans, the motors of `--swap-motors` on each other's terminals, the motors of
+/// `--reverse-motor` with their leads crossed. An actuator the plant does not have, or a
+/// pair that is one actuator, is bad usage (the plant's own check judges the voltages).
+fn miswired_plant(mut plant: PlantConfig, args: &EmulateArgs) -> Result<PlantConfig, CliError> {
+    for span in &args.pot_span {
+        let wiring = actuator_mut(&mut plant, "--pot-span", span.index)?;
         wiring.pot_low_mv = Some(span.low_mv);
         wiring.pot_high_mv = Some(span.high_mv);
     }
+    for &(a, b) in &args.swap_motors {
+        if a == b {
+            return Err(usage(format!(
+                "--swap-motors {a},{b}: two different actuators"
+            )));
+        }
+        let mut terminals =
+            |i| actuator_mut(&mut plant, "--swap-motors", i).map(|w| (w.shield, w.motor));
+        let (of_a, of_b) = (terminals(a)?, terminals(b)?);
+        for (i, (shield, motor)) in [(a, of_b), (b, of_a)] {
+            let wiring = actuator_mut(&mut plant, "--swap-motors", i)?;
+            (wiring.shield, wiring.motor) = (shield, motor);
+        }
+    }
+    for &index in &args.reverse_motor {
+        let wiring = actuator_mut(&mut plant, "--reverse-motor", index)?;
+        wiring.motor_reversed = !wiring.motor_reversed;
+    }
     plant.to_params().map_err(usage)?;
     Ok(plant)
+}
+
+/// The wiring of `plant`'s actuator `index`, or bad usage of `flag` naming the range.
+fn actuator_mut<'a>(
+    plant: &'a mut PlantConfig,
+    flag: &str,
+    index: usize,
+) -> Result<&'a mut pcr_board::ActuatorWiring, CliError> {
+    let count = plant.actuators.len();
+    plant.actuators.get_mut(index).ok_or_else(|| {
+        usage(format!(
+            "{flag} {index}: the plant has actuators 0-{}",
+            count.saturating_sub(1)
+        ))
+    })
+}
+
+/// `I,J`: two actuator indices.
+fn parse_pair(text: &str) -> Result<(usize, usize), String> {
+    let index = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|e| format!("actuator index {v:?}: {e}"))
+    };
+    match text.split(',').collect::<Vec<_>>().as_slice() {
+        [a, b] => Ok((index(a)?, index(b)?)),
+        _ => Err("expected I,J, e.g. 1,2".into()),
+    }
 }
 
 /// Time between load-cell readings, s.
@@ -274,7 +323,7 @@ pub fn run_emulator(args: &EmulateArgs) -> Result<Outcome, CliError> {
     let mut signals = Signals::new(STOP_SIGNALS)
         .map_err(|e| CliError::Usage(format!("cannot watch for stop signals: {e}")))?;
     let config = pcr_config::load(&args.config)?;
-    let plant = with_pot_spans(plant_of(&config)?, &args.pot_span)?;
+    let plant = miswired_plant(plant_of(&config)?, args)?;
     match args.simavr {
         true => serve_simavr(args, plant, &mut signals),
         false => serve_native(args, &config, plant, &mut signals),

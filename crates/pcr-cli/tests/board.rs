@@ -302,6 +302,86 @@ fn a_reversed_motor_is_found_and_left_where_the_board_stopped_it() {
 }
 
 #[test]
+fn a_plant_wired_wrong_is_found_against_the_right_config() {
+    // The mistakes in the hardware this time, the config as shipped: the emulated plant
+    // has legs 2 and 3's motors on each other's terminals and leg 5's leads crossed.
+    let emulator = [
+        "--config",
+        "config/gripper-pcr.toml",
+        "--swap-motors",
+        "1,2",
+        "--reverse-motor",
+        "4",
+    ];
+    let (code, text) = check_wiring_on(&emulator, "config/gripper-pcr.toml", "leg1,leg2,leg5", 3);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("leg 1: stepped -0.30 mm, moved"), "{text}");
+    assert!(
+        text.contains("leg 2: stepped -0.30 mm: its own pot stayed still, leg 3's moved"),
+        "{text}"
+    );
+    assert!(
+        text.contains("between [[board.actuators]] entries 2 and 3"),
+        "{text}"
+    );
+    let leg5 = text
+        .lines()
+        .find(|l| l.starts_with("leg 5"))
+        .unwrap_or_default();
+    assert!(leg5.contains("the wrong way"), "{text}");
+    assert!(
+        leg5.contains("`reverse_motor = true` in [[board.actuators]] entry 5"),
+        "{text}"
+    );
+}
+
+#[test]
+fn simavr_a_plant_with_swapped_and_reversed_motors_is_found_by_the_real_firmware() {
+    if !simavr_built() {
+        return;
+    }
+    let simavr = [
+        "--config",
+        "config/gripper-pcr.toml",
+        "--simavr",
+        "--swap-motors",
+        "1,2",
+        "--reverse-motor",
+        "4",
+    ];
+    let (code, text) = check_wiring_on(&simavr, "config/gripper-pcr.toml", "leg2,leg5", 2);
+    assert_eq!(code, Some(1), "{text}");
+    assert!(
+        text.contains("leg 2: stepped -0.30 mm: its own pot stayed still, leg 3's moved"),
+        "{text}"
+    );
+    assert!(
+        text.contains("`reverse_motor = true` in [[board.actuators]] entry 5"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_plant_miswiring_that_names_no_actuator_or_one_twice_is_refused() {
+    for flags in [
+        ["--swap-motors", "1,1"],
+        ["--swap-motors", "1,99"],
+        ["--swap-motors", "1"],
+        ["--reverse-motor", "10"],
+    ] {
+        let out = pcr(&[
+            "emulate",
+            "--config",
+            "config/gripper-pcr.toml",
+            flags[0],
+            flags[1],
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {out:?}");
+        assert!(!out.stderr.is_empty(), "{flags:?}");
+    }
+}
+
+#[test]
 fn a_pot_on_an_empty_channel_stops_the_check_before_anything_moves() {
     let config = miswired(
         "wiring-dead-pot",
