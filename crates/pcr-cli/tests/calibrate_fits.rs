@@ -27,6 +27,63 @@ fn write(test: &str, file: &str, text: &str) -> String {
 }
 
 #[test]
+fn a_tube_of_the_emulated_true_robot_gives_its_modulus_within_2_percent() {
+    // The emulator's shipped truth makes the gripper's NiTi 3 % stiffer than the model's
+    // 58 GPa. One of its tubes clamped as a 40 mm cantilever under 0.5-5 g, read with a
+    // dial gauge: 0.01 mm resolution, each reading off by up to half of that (fixed
+    // errors here, so the test replays). The emulator has no cantilever rig: the
+    // readings are the true tube's Cosserat deflections.
+    let model = pcr_config::load(common::repo().join("config/gripper-pcr.toml"))
+        .unwrap()
+        .robot
+        .params;
+    let truth = pcr_config::parse_tracker_truth(
+        std::path::Path::new("truth"),
+        pcr_config::tracker::SHIPPED_TRACKER_TRUTH,
+        6,
+    )
+    .unwrap();
+    let tube = pcr_board::true_params(&model, &truth).rod;
+    let true_e = tube.material.youngs_modulus_pa;
+    let mut csv = String::from("mass_g,deflection_mm\n");
+    let gauge_errors_mm = [0.004, -0.005, 0.003, -0.002, 0.005, -0.004];
+    for (grams, error_mm) in [0.5, 1.0, 2.0, 3.0, 4.0, 5.0].iter().zip(gauge_errors_mm) {
+        let d_mm = deflection_m(&tube, 0.04, grams * 1e-3 * 9.806_65).unwrap() * 1e3 + error_mm;
+        csv += &format!("{grams},{:.2}\n", d_mm);
+    }
+    let readings = write("stiffness-truth", "cantilever.csv", &csv);
+    let out = common::pcr(&[
+        "calibrate",
+        "stiffness",
+        "--config",
+        "config/gripper-pcr.toml",
+        "--readings",
+        &readings,
+        "--free-length-mm",
+        "40",
+        "--json",
+    ]);
+    common::assert_success(&out);
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let fit = &report["fit"];
+    let e = fit["youngs_modulus_pa"].as_f64().unwrap();
+    let ci = fit["ci95_pa"].as_f64().unwrap();
+    assert!(
+        (e / true_e - 1.0).abs() < 0.02,
+        "{e} against {true_e}: {csv}"
+    );
+    assert!(
+        (e - true_e).abs() < ci,
+        "the 95 % interval holds the truth: {report}"
+    );
+    let nominal = fit["nominal_pa"].as_f64().unwrap();
+    assert!(
+        (e - nominal).abs() > ci,
+        "and not the model's {nominal}: {report}"
+    );
+}
+
+#[test]
 fn the_cantilever_readings_give_the_seeds_161_gpa_written_into_the_rod() {
     let config = config_copy(
         "stiffness",
