@@ -24,11 +24,11 @@
 //! standard deviation from the fit's covariance, and a lab reads it before trusting the
 //! numbers.
 
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Translation3, UnitQuaternion};
 use pcr_model::{BaseConfig, Formulation, Robot, RobotState, Solver, SolverOptions};
 use serde::Serialize;
 
-use crate::tip_marker::{CalibrationError, EulerPose, TipMarkerCalibration, TipMarkerSet};
+use crate::tip_marker::{CalibrationError, Chart, EulerPose, TipMarkerCalibration, TipMarkerSet};
 
 /// The offsets are settled when a relinearisation moves none by more than this, m.
 pub const OFFSET_TOLERANCE_M: f64 = 1e-9;
@@ -162,12 +162,10 @@ struct Centre {
 
 impl Centre {
     fn tip_to_ee(&self, x: &DVector<f64>) -> Isometry3<f64> {
-        let dp = Vector3::new(x[0], x[1], x[2]) * 1e-3;
-        let dr = Vector3::new(x[3], x[4], x[5]).map(f64::to_radians);
-        Isometry3::from_parts(
-            Translation3::from(self.tip_to_ee.translation.vector + dp),
-            self.tip_to_ee.rotation * UnitQuaternion::from_scaled_axis(dr),
-        )
+        Chart {
+            centre: self.tip_to_ee,
+        }
+        .pose(x.as_slice())
     }
 
     fn offset_step_m(x: &DVector<f64>) -> DVector<f64> {
@@ -499,6 +497,7 @@ mod tests {
 
     use super::*;
     use crate::tip_marker::MarkerSample;
+    use nalgebra::Vector3;
 
     /// A robot whose pose is exactly linear in the offsets: position `p_k + P_k delta`,
     /// rotation `exp(a_k (w_k . delta)) R_k` about a fixed axis per pose, so the

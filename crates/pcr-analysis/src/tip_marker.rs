@@ -79,12 +79,13 @@ impl EulerPose {
 /// a step of one means about as much in each, and the search never meets the Euler angles'
 /// singularity (`theta_y` = 90 deg, where the seed's `3T4` nearly is).
 #[derive(Debug, Clone, Copy)]
-struct Chart {
-    centre: Isometry3<f64>,
+pub(crate) struct Chart {
+    pub(crate) centre: Isometry3<f64>,
 }
 
 impl Chart {
-    fn pose(&self, p: &[f64]) -> Isometry3<f64> {
+    /// The pose at parameters `p` (its first six: mm, then deg).
+    pub(crate) fn pose(&self, p: &[f64]) -> Isometry3<f64> {
         let at = |i: usize| p.get(i).copied().unwrap_or(f64::NAN);
         let dp = Vector3::new(at(0), at(1), at(2)) * 1e-3;
         let dr = Vector3::new(at(3), at(4), at(5)).map(f64::to_radians);

@@ -295,25 +295,7 @@ fn fitting_the_rod_lengths_too_recovers_the_true_tip_marker_and_makes_the_model_
     let truth = truth(|t| t);
     let visits = measured_visits("experiments/tip-marker-calibration.toml");
     let (poses, _) = measure_with("calibration-legs", &truth, &visits, CONFIG, 10);
-    let config = scratch("calibration-legs").join("robot.toml");
-    std::fs::copy(repo().join(CONFIG), &config).unwrap();
-    let out = pcr(&[
-        "calibrate",
-        "tip-marker",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--config",
-        config.to_str().unwrap(),
-        "--fit-leg-offsets",
-        "--write",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (config, report) = calibrate_into_copy("calibration-legs", &poses, &["--fit-leg-offsets"]);
     let error = PoseError::between(
         &euler_pose(&report["calibration"]["calibrated"]),
         &truth.ee_in_tip,
@@ -363,24 +345,37 @@ fn fitting_the_rod_lengths_too_recovers_the_true_tip_marker_and_makes_the_model_
     // calibration (3T4 alone, from the same poses) leaves the twist's varying part.
     let text = std::fs::read_to_string(&config).unwrap();
     assert!(text.contains("rod_length_offset_mm = ["), "{text}");
-    let plain = scratch("calibration-plain").join("robot.toml");
-    std::fs::copy(repo().join(CONFIG), &plain).unwrap();
-    let out = pcr(&[
-        "calibrate",
-        "tip-marker",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--config",
-        plain.to_str().unwrap(),
-        "--write",
-    ]);
-    assert!(out.status.success());
+    let (plain, _) = calibrate_into_copy("calibration-plain", &poses, &[]);
     let quiet = truth_without_noise(&truth);
     let joint = accuracy("accuracy-joint", &quiet, &config);
     let seed = accuracy("accuracy-plain", &quiet, &plain);
     eprintln!("accuracy (mean mm, mean deg): joint {joint:.3?}, 3T4 alone {seed:.3?}");
     assert!(joint[0] < 0.1 && joint[1] < 0.3, "{joint:?}");
     assert!(joint[1] < seed[1] / 2.0, "{joint:?} against {seed:?}");
+}
+
+/// `pcr calibrate tip-marker --poses POSES --write --json` and `flags` on a scratch copy
+/// of CONFIG for test `name`: the copy and the report.
+fn calibrate_into_copy(name: &str, poses: &Path, flags: &[&str]) -> (PathBuf, Value) {
+    let config = scratch(name).join("robot.toml");
+    std::fs::copy(repo().join(CONFIG), &config).unwrap();
+    let (poses, copy) = (poses.to_str().unwrap(), config.to_str().unwrap());
+    let mut args = vec![
+        "calibrate",
+        "tip-marker",
+        "--poses",
+        poses,
+        "--config",
+        copy,
+    ];
+    args.extend(["--write", "--json"].iter().chain(flags));
+    let out = pcr(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (config, serde_json::from_slice(&out.stdout).unwrap())
 }
 
 /// The mean position (mm) and rotation (deg) error of the 42-pose accuracy set on
