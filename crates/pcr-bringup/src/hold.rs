@@ -133,13 +133,48 @@ impl KeyHold {
     }
 }
 
+/// Teleoperation's fresh-press rule over any enabling input read as held or not (the key
+/// of [`Deadman`], a gamepad's or a SpaceMouse's deadman button in
+/// [`crate::jog_device`]): an input engages only if it has been seen up since the start
+/// or the last [`Arming::stop`], so one held at the start or through a stop moves nothing
+/// until it is released and pressed again.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Arming {
+    /// A release has been seen since the start or the last stop.
+    armed: bool,
+}
+
+impl Arming {
+    /// Not armed: the input must be seen up before it first engages.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether the input, `held` or not now, engages; seeing it up arms.
+    pub fn engaged(&mut self, held: bool) -> bool {
+        if !held {
+            self.armed = true;
+        }
+        held && self.armed
+    }
+
+    /// Disengages until the input is seen up and pressed again.
+    pub fn stop(&mut self) {
+        self.armed = false;
+    }
+
+    /// True if a press now would engage (the input was seen up since the last stop).
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+}
+
 /// The deadman rule over a [`KeyHold`]: engaged only while held, and only by a press that
-/// began after the tool was ready or after its last [`Deadman::stop`].
+/// began after the tool was ready or after its last [`Deadman::stop`] ([`Arming`]).
 #[derive(Debug, Clone)]
 pub struct Deadman {
     key: KeyHold,
-    /// A release has been seen since the start or the last stop.
-    armed: bool,
+    arming: Arming,
 }
 
 impl Deadman {
@@ -148,7 +183,7 @@ impl Deadman {
     pub fn new(timing: HoldTiming) -> Self {
         Self {
             key: KeyHold::new(timing),
-            armed: false,
+            arming: Arming::new(),
         }
     }
 
@@ -160,12 +195,14 @@ impl Deadman {
     /// True if motion may go on at `now`.
     pub fn engaged(&mut self, now: Duration) -> bool {
         match self.key.state(now) {
-            Hold::Released => {
-                self.armed = !self.key.ended();
+            // An input that ended never arms again.
+            Hold::Released if self.key.ended() => {
+                self.arming.stop();
                 false
             }
+            Hold::Released => self.arming.engaged(false),
             Hold::Pressed => false,
-            Hold::Held => self.armed,
+            Hold::Held => self.arming.engaged(true),
         }
     }
 
@@ -176,7 +213,7 @@ impl Deadman {
 
     /// Disengages until the key is released and pressed again.
     pub fn stop(&mut self) {
-        self.armed = false;
+        self.arming.stop();
     }
 
     /// True once the input ended: nothing can engage again.
@@ -271,6 +308,19 @@ mod tests {
         assert!(!deadman.engaged(ms(1200)), "released");
         hold(&mut deadman, 1300, 1400, 40);
         assert!(deadman.engaged(ms(1380)));
+    }
+
+    #[test]
+    fn arming_needs_the_input_seen_up_after_the_start_and_after_each_stop() {
+        let mut arming = Arming::new();
+        assert!(!arming.engaged(true), "held at the start");
+        assert!(!arming.engaged(false));
+        assert!(arming.armed());
+        assert!(arming.engaged(true));
+        arming.stop();
+        assert!(!arming.engaged(true), "held through the stop");
+        assert!(!arming.engaged(false));
+        assert!(arming.engaged(true), "a fresh press");
     }
 
     #[test]

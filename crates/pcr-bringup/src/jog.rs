@@ -8,6 +8,10 @@
 //! through it: they get the leg's every step too, so the jaws keep their angles while the
 //! leg moves (the board's followers hold cables relative to their legs, so a leg target
 //! moved alone would turn the jaw).
+//!
+//! A gamepad or a SpaceMouse can drive the jog instead of the held key
+//! ([`crate::jog_device`]): the same choices and fault clears arrive as [`JogCommand`]s,
+//! from the device or from the terminal's keys ([`command_of_key`]).
 
 use serde::Serialize;
 
@@ -66,6 +70,45 @@ pub fn direction_of_key(byte: u8) -> Option<Direction> {
     }
 }
 
+/// What the operator asks of the jog besides driving: a choice of joint, or a fault clear.
+/// The jog takes a choice only with the enabling input up, and a clear only then too.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JogCommand {
+    /// Choose this joint.
+    Choose(Joint),
+    /// Choose the joint after the present one in [`Joint::ALL`] (the first when none is
+    /// chosen), round to the first after the last.
+    Next,
+    /// Choose the joint before the present one (the last when none is chosen).
+    Previous,
+    /// Clear the board's latched fault.
+    ClearFault,
+}
+
+impl JogCommand {
+    /// The joint this command chooses when `current` is chosen; `None` for a clear.
+    pub fn choice(self, current: Option<Joint>) -> Option<Joint> {
+        let all = Joint::ALL;
+        let at = current.and_then(|j| all.iter().position(|&a| a == j));
+        match self {
+            JogCommand::Choose(joint) => Some(joint),
+            JogCommand::Next => Some(all[at.map_or(0, |i| (i + 1) % all.len())]),
+            JogCommand::Previous => {
+                Some(all[at.map_or(all.len() - 1, |i| (i + all.len() - 1) % all.len())])
+            }
+            JogCommand::ClearFault => None,
+        }
+    }
+}
+
+/// The command a terminal key gives, if any: `1`-`8` choose, `c` clears a fault.
+pub fn command_of_key(byte: u8) -> Option<JogCommand> {
+    match byte {
+        CLEAR_KEY => Some(JogCommand::ClearFault),
+        _ => joint_of_key(byte).map(JogCommand::Choose),
+    }
+}
+
 /// The joint a byte chooses, if it is a choice key: `1`-`6` legs, `7`-`8` jaws.
 pub fn joint_of_key(byte: u8) -> Option<Joint> {
     match byte {
@@ -76,6 +119,19 @@ pub fn joint_of_key(byte: u8) -> Option<Joint> {
 }
 
 impl Joint {
+    /// Every joint on the gripper PCR's board, in the order the choice keys and a device's
+    /// next/previous buttons go through them: legs 1-6, then jaws 1 and 2.
+    pub const ALL: [Joint; 8] = [
+        Joint::Leg(0),
+        Joint::Leg(1),
+        Joint::Leg(2),
+        Joint::Leg(3),
+        Joint::Leg(4),
+        Joint::Leg(5),
+        Joint::Jaw(0),
+        Joint::Jaw(1),
+    ];
+
     /// "leg 2", "jaw 1 (cables 1 and 2)".
     pub fn name(self) -> String {
         match self {
@@ -151,6 +207,28 @@ mod tests {
         assert!(DIRECTION_KEYS
             .iter()
             .all(|&k| direction_of_key(k).is_some()));
+    }
+
+    #[test]
+    fn commands_choose_joints_in_order_round_the_ends() {
+        use JogCommand::{ClearFault, Next, Previous};
+        assert_eq!(Next.choice(None), Some(Joint::Leg(0)));
+        assert_eq!(Previous.choice(None), Some(Joint::Jaw(1)));
+        assert_eq!(Next.choice(Some(Joint::Leg(5))), Some(Joint::Jaw(0)));
+        assert_eq!(Next.choice(Some(Joint::Jaw(1))), Some(Joint::Leg(0)));
+        assert_eq!(Previous.choice(Some(Joint::Leg(0))), Some(Joint::Jaw(1)));
+        assert_eq!(Previous.choice(Some(Joint::Leg(3))), Some(Joint::Leg(2)));
+        assert_eq!(ClearFault.choice(Some(Joint::Leg(3))), None);
+        assert_eq!(command_of_key(b'c'), Some(ClearFault));
+        assert_eq!(
+            command_of_key(b'7'),
+            Some(JogCommand::Choose(Joint::Jaw(0)))
+        );
+        assert_eq!(command_of_key(b'+'), None);
+        assert!(Joint::ALL.iter().all(|j| j.on_board()));
+        for (byte, joint) in (b'1'..=b'8').zip(Joint::ALL) {
+            assert_eq!(joint_of_key(byte), Some(joint));
+        }
     }
 
     #[test]

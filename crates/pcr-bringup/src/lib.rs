@@ -5,13 +5,16 @@
 //! turns what the pots showed into verdicts in words, each naming the configuration key
 //! to change; [`pots`] turns the pots' readings at the end stops into calibration
 //! points; [`jog`] maps the joint jog's keys to actuator moves; [`hold`] reads the
-//! operator's enabling input, a key held on the terminal.
+//! operator's enabling input, a key held on the terminal, and holds the fresh-press rule
+//! every enabling input shares; [`jog_device`] reads a gamepad or a SpaceMouse as the
+//! jog's enabling and driving input.
 //!
 //! Actuators are counted as on the gripper PCR's board: legs 0-5, then the jaw cables
 //! 6-9, jaw `j` pulled by cables `6 + 2j` and `7 + 2j`.
 
 pub mod hold;
 pub mod jog;
+pub mod jog_device;
 pub mod pots;
 pub mod wiring;
 

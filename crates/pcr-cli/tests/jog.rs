@@ -2,15 +2,19 @@
 //! real sketch in simavr: a joint moves only while its direction key is held, at the
 //! jog's speed, carrying the cables that run through it; the strain gate, the jaws'
 //! virtual limits and the board's monitors stop it; a fault needs a clear and a fresh
-//! press.
+//! press. With `--input spacemouse` a fake spacenavd (a Unix socket this test serves)
+//! holds the deadman button and pushes the puck, and closes the socket mid-packet.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of tests
 
 mod common;
 
-use std::time::Duration;
+use std::io::Write;
+use std::os::unix::net::UnixListener;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
-use common::{pcr_with_keys, simavr_built, Emulator, Key};
+use common::{pcr_with_keys, pcr_with_keys_and_env, simavr_built, Emulator, Key};
 
 fn ms(t: u64) -> Duration {
     Duration::from_millis(t)
@@ -42,6 +46,229 @@ fn jog(
     let report = serde_json::from_str(stdout.lines().last().unwrap_or("null"))
         .unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
     (out.status.code(), report, stderr)
+}
+
+/// `pcr board jog --json --input INPUT` of the shipped session on `link` with `envs` and
+/// `keys`: exit code, the report (null when none), stderr.
+fn jog_with(
+    link: &str,
+    input: &str,
+    envs: &[(&str, &str)],
+    keys: &[Key],
+) -> (Option<i32>, serde_json::Value, String) {
+    let args = [
+        "board",
+        "jog",
+        "--config",
+        SHIPPED,
+        "--port",
+        link,
+        "--reset-grace-ms",
+        "300",
+        "--json",
+        "--input",
+        input,
+    ];
+    let out = pcr_with_keys_and_env(&args, envs, keys);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let report = serde_json::from_str(stdout.lines().last().unwrap_or("null"))
+        .unwrap_or(serde_json::Value::Null);
+    (out.status.code(), report, stderr)
+}
+
+/// What the fake spacenavd does on one connection, in order.
+#[derive(Debug, Clone)]
+enum Puck {
+    /// Nothing for this long.
+    Wait(Duration),
+    /// Button 0 (the shipped session's deadman) pressed or released.
+    Deadman(bool),
+    /// The puck held at these x, y, z, rx, ry, rz counts for this long: a motion packet
+    /// every 16 ms, as spacenavd reports a deflected puck.
+    Push([i32; 6], Duration),
+    /// These bytes as they are (a packet of an unknown type, half a packet).
+    Bytes(Vec<u8>),
+}
+
+/// One spacenavd packet of eight native-endian words.
+fn spnav_packet(words: [i32; 8]) -> Vec<u8> {
+    pcr_teleop::input::spacemouse::encode_packet(words).to_vec()
+}
+
+/// A fake spacenavd on a socket in a scratch directory: each connection it accepts plays
+/// the next script and is then closed (abruptly, whatever was sent last).
+fn fake_spacenavd(name: &str, scripts: Vec<Vec<Puck>>) -> (PathBuf, std::thread::JoinHandle<()>) {
+    let path = common::scratch(name).join("spnav.sock");
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).unwrap();
+    let server = std::thread::spawn(move || {
+        for script in scripts {
+            let (mut client, _) = listener.accept().unwrap();
+            for step in script {
+                let sent = match step {
+                    Puck::Wait(length) => {
+                        std::thread::sleep(length);
+                        Ok(())
+                    }
+                    Puck::Deadman(pressed) => client.write_all(&spnav_packet([
+                        if pressed { 1 } else { 2 },
+                        0,
+                        0,
+                        0,
+                        0,
+                        0,
+                        0,
+                        0,
+                    ])),
+                    Puck::Push(counts, length) => {
+                        let end = Instant::now() + length;
+                        let mut sent = Ok(());
+                        while Instant::now() < end && sent.is_ok() {
+                            let [x, y, z, rx, ry, rz] = counts;
+                            sent = client.write_all(&spnav_packet([0, x, y, z, rx, ry, rz, 16]));
+                            std::thread::sleep(ms(16));
+                        }
+                        sent
+                    }
+                    Puck::Bytes(bytes) => client.write_all(&bytes),
+                };
+                if sent.is_err() {
+                    return; // pcr went away
+                }
+            }
+        }
+    });
+    (path, server)
+}
+
+/// The jogs of a report, each as (direction, driven s).
+fn jogs(report: &serde_json::Value) -> Vec<(String, f64)> {
+    report["jogs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| {
+            (
+                j["direction"].as_str().unwrap().to_owned(),
+                j["driven_s"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_spacemouse_jogs_a_leg_while_its_deadman_is_held_and_a_release_or_a_closed_socket_brakes() {
+    let emulator = Emulator::start(&["--config", SHIPPED]);
+    let up = [0, 0, 300, 0, 0, 0];
+    let down = [0, 0, -300, 0, 0, 0];
+    let (socket, server) = fake_spacenavd(
+        "jog-spacemouse",
+        vec![
+            vec![
+                // The jog is running by then (the key jog's tests hold after 500 ms).
+                Puck::Wait(ms(1500)),
+                Puck::Bytes(spnav_packet([7, 0, 0, 0, 0, 0, 0, 0])),
+                Puck::Deadman(true),
+                Puck::Push(up, ms(1000)),
+                // Released while still pushed: braked at once.
+                Puck::Deadman(false),
+                Puck::Push(up, ms(500)),
+                Puck::Deadman(true),
+                Puck::Push(up, ms(600)),
+                // Closed mid-packet with the deadman held and the puck pushed.
+                Puck::Bytes(spnav_packet([0, 0, 0, 300, 0, 0, 0, 16])[..16].to_vec()),
+            ],
+            vec![
+                // Reconnected: the deadman held before the close is forgotten, so the
+                // puck alone moves nothing; a fresh press does.
+                Puck::Push(up, ms(600)),
+                Puck::Deadman(true),
+                Puck::Push(down, ms(800)),
+                Puck::Deadman(false),
+                Puck::Wait(ms(300)),
+            ],
+        ],
+    );
+    let (code, report, err) = jog_with(
+        &emulator.link,
+        "spacemouse",
+        &[("SPNAV_SOCKET", socket.to_str().unwrap())],
+        // Leg 2 chosen on the terminal; `q` once both connections have played.
+        &[
+            Key::Up(ms(300)),
+            Key::Type("2"),
+            Key::Up(ms(7500)),
+            Key::Type("q"),
+        ],
+    );
+    server.join().unwrap();
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(report["input"], "spacemouse", "{report}");
+    let jogs = jogs(&report);
+    let directions: Vec<&str> = jogs.iter().map(|(d, _)| d.as_str()).collect();
+    assert_eq!(
+        directions,
+        ["out", "out", "in"],
+        "{report}
+{err}"
+    );
+    // Each stretch lasts while its deadman was held and the puck pushed: not the push
+    // after the release, not past the close, not the push before the fresh press.
+    for ((_, driven), held) in jogs.iter().zip([1.0, 0.6, 0.8]) {
+        assert!((driven - held).abs() < 0.25, "{jogs:?}: {err}");
+    }
+    let moved = moved_mm(&report);
+    let net = 0.5 * (jogs[0].1 + jogs[1].1 - jogs[2].1);
+    assert!((moved[1] - net).abs() < 0.1, "leg 2 {moved:?}, {jogs:?}");
+    for (i, m) in moved
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| ![1, 7].contains(i))
+    {
+        assert!(m.abs() < 0.05, "actuator {i} moved {m} mm: {moved:?}");
+    }
+    // The unknown packet and the half packet were refused.
+    assert_eq!(
+        report["rejected_inputs"], 2,
+        "{report}
+{err}"
+    );
+    assert!(err.contains("unknown spacenavd event type 7"), "{err}");
+    assert!(err.contains("deadman released: braked"), "{err}");
+    assert!(
+        err.contains("spacenavd closed the connection: reconnecting: braked"),
+        "{err}"
+    );
+    assert!(err.contains("spacenavd connected again"), "{err}");
+}
+
+#[test]
+fn an_absent_spacenavd_or_gamepad_exits_1_before_the_board_is_opened() {
+    let missing = common::scratch("jog-no-spnav").join("none.sock");
+    let (code, report, err) = jog_with(
+        "/dev/null",
+        "spacemouse",
+        &[("SPNAV_SOCKET", missing.to_str().unwrap())],
+        &[],
+    );
+    assert_eq!(code, Some(1), "{err}");
+    assert!(report.is_null());
+    assert!(
+        err.contains("pcr board jog: no spacenavd on") && err.contains("none.sock"),
+        "{err}"
+    );
+    let (code, _, err) = jog_with("/dev/null", "gamepad", &[], &[]);
+    if err.contains("/dev/null") {
+        eprintln!("SKIPPED the gamepad half: a gamepad is connected here");
+        return;
+    }
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("pcr board jog: no gamepad connected")
+            || err.contains("pcr board jog: no gamepad support"),
+        "{err}"
+    );
 }
 
 /// How far each actuator moved over the jog, mm.

@@ -24,7 +24,7 @@ use crate::record::{RecordOptions, TickRecorder};
 use crate::replay::{RecordedSource, Replay, TICK_HZ_KEY};
 use crate::sensing::ForceSensing;
 use crate::slicer::SlicerPublisher;
-use crate::sources::{spacenav_socket, InputSpec, InputSpecError, Source, SourceSettings};
+use crate::sources::{InputSpec, InputSpecError, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
 use crate::tracker::Tracker;
 use crate::zero_signal::{ZeroSignal, ZERO_SIGNAL};
@@ -723,7 +723,7 @@ fn source_settings(session: &Session) -> SourceSettings {
     SourceSettings {
         gamepad: session.gamepad.clone(),
         spacemouse: session.input.spacemouse.clone(),
-        spacenav_socket: spacenav_socket(session.input.spacenav_socket.clone()),
+        spacenav_socket: pcr_devices::spacenav::socket_path(session.input.spacenav_socket.clone()),
         pose_stream: session.input.pose_stream.clone(),
     }
 }

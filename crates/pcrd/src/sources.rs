@@ -2,7 +2,7 @@
 //! decoders and yields an [`OperatorCommand`] per tick.
 //!
 //! Device I/O runs off the tick: the gamepad on its own OS thread (gilrs is not
-//! async; the loop is in the `gamepad` submodule), spacenavd, the pose stream and
+//! async; the loop is `pcr_devices::gamepad`'s), spacenavd, the pose stream and
 //! stdin as tokio tasks. They hand raw events to the tick through bounded channels
 //! that drop and count when full; the tick drains them, stamps them with its clock
 //! and asks the decoder for the command.
@@ -27,8 +27,7 @@ use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::sync::{mpsc, watch};
 
 use crate::replay::{RecordedSource, Replay, ReplayClock};
-
-mod gamepad;
+use pcr_devices::gamepad;
 
 /// Which input drives the robot (`--input`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -813,7 +812,7 @@ async fn udp_task(socket: tokio::net::UdpSocket, feed: Feed) {
 }
 
 /// How long to wait before reconnecting to spacenavd.
-const SPACENAV_RETRY: Duration = Duration::from_secs(1);
+const SPACENAV_RETRY: Duration = pcr_devices::spacenav::RETRY;
 
 async fn spacenav_task(socket: PathBuf, feed: Feed) {
     loop {
@@ -845,19 +844,11 @@ async fn spacenav_task(socket: PathBuf, feed: Feed) {
     }
 }
 
-/// The spacenavd socket: `$SPNAV_SOCKET`, else the configured one, else the default.
-pub fn spacenav_socket(configured: Option<PathBuf>) -> PathBuf {
-    std::env::var_os("SPNAV_SOCKET")
-        .map(PathBuf::from)
-        .or(configured)
-        .unwrap_or_else(|| PathBuf::from("/var/run/spnav.sock"))
-}
-
 #[cfg(test)]
 mod tests {
-    use super::gamepad::fake::{press, wait, FakePads, Turn};
-    use super::gamepad::{follow_pads, PadEvent};
     use super::*;
+    use pcr_devices::gamepad::fake::{press, wait, FakePads, Turn};
+    use pcr_devices::gamepad::{follow_pads, PadEvent};
 
     #[test]
     fn a_gamepad_drives_the_command_until_its_disconnect_stops_it() {

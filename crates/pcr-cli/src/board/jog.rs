@@ -1,6 +1,9 @@
-//! `pcr board jog --config SESSION --port PATH`: one leg, or one jaw's cable pair, at a
-//! time at a capped speed, only while the operator holds a direction key
-//! (`pcr_bringup::jog` for the keys and the moves, [`super::key`] for the hold).
+//! `pcr board jog --config SESSION --port PATH [--input key|gamepad|spacemouse]`: one leg,
+//! or one jaw's cable pair, at a time at a capped speed, only while the operator holds the
+//! enabling input: a direction key (`pcr_bringup::jog` for the keys and the moves,
+//! [`super::key`] for the hold), or a gamepad's or a SpaceMouse's deadman button with the
+//! direction from its D-pad, stick or puck (`pcr_bringup::jog_device` for the mapping,
+//! [`super::operator`] for the devices).
 //!
 //! The board runs the session's own configuration: every actuator on with its monitors
 //! (tracking, stall, step limit, open pot wire), each cable following its leg. Every other
@@ -13,23 +16,26 @@
 //! the jog). The deadman rules are teleoperation's: a release brakes at once (BRAKE every
 //! tick until a fresh press, which starts from where the rods stand); a refused step or a
 //! fault stops the jog until the key is released and pressed again; a fault is cleared with
-//! `c` with the key up; `q`, Ctrl-C or the end of input quit, braked.
+//! `c` with the key up; `q`, Ctrl-C or the end of input quit, braked. A device's deadman
+//! follows the same rules, and its disconnect brakes and counts as a release.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use pcr_bringup::jog::{self, Direction, Joint, CLEAR_KEY, DIRECTION_KEYS};
+use pcr_bringup::jog::{self, Direction, JogCommand, Joint};
+use pcr_bringup::jog_device::{MouseJog, PadJog};
 use pcr_bringup::{actuator_name, LEGS};
 use pcr_config::frames::{actuator_configs, board_config, positioning_configs};
 use pcr_config::Session;
+use pcr_devices::gamepad::GilrsPads;
 use pcr_link::message::{ActuatorConfig, BoardState, FaultAck, Faults, Setpoints, Telemetry};
 use pcr_link::{BoardLink, LinkError, Message};
 use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver};
 use pcr_teleop::gripper::{CableMap, JawLimits};
 use serde::Serialize;
 
-use super::key::{HeldKey, Holding};
+use super::operator::{self, DeviceOperator, KeyOperator, Operator};
 use super::{next_telemetry, no_board, open, positions};
 use crate::{print_report, CliError, Outcome};
 
@@ -44,9 +50,26 @@ pub(super) struct JogArgs {
     /// Jog speed, mm/s (above 0, at most 2 and at most the session's actuator speeds).
     #[arg(long, default_value_t = 0.5)]
     speed_mm_s: f64,
+    /// What enables and drives the jog: a held key on the terminal, the gamepad of the
+    /// session's `[input] gamepad_mapping`, or a SpaceMouse through spacenavd
+    /// (`$SPNAV_SOCKET`, else `[input] spacenav_socket`, else /var/run/spnav.sock).
+    #[arg(long, value_enum, default_value_t = JogInput::Key)]
+    input: JogInput,
     /// Print one JSON object at the end instead of words.
     #[arg(long)]
     json: bool,
+}
+
+/// The enabling input of a jog (`--input`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum JogInput {
+    /// `+`/`-` held on the terminal.
+    Key,
+    /// A gamepad through gilrs: its deadman held, the D-pad or left stick up/down.
+    Gamepad,
+    /// A SpaceMouse through spacenavd: its deadman button held, the puck pushed.
+    Spacemouse,
 }
 
 /// The fastest jog, mm/s.
@@ -65,6 +88,10 @@ const COMMAND_TIMEOUT: Duration = Duration::from_millis(200);
 struct JogReport {
     /// The port.
     port: String,
+    /// The enabling input.
+    input: JogInput,
+    /// Packets or readings the input device sent that were refused (dropped).
+    rejected_inputs: u64,
     /// Every actuator's measured position when the jog started, um.
     start_um: Vec<i32>,
     /// ... and when it ended, um.
@@ -92,7 +119,7 @@ struct JogRecord {
 
 /// Runs `pcr board jog`.
 pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
-    let (config, session) = pcr_config::load_session(&args.config)?;
+    let (config, mut session) = pcr_config::load_session(&args.config)?;
     let actuators = &session.teleop.actuators;
     let fastest = MAX_SPEED_MM_S
         .min(actuators.leg_speed_mm_s)
@@ -104,20 +131,44 @@ pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
         )));
     }
     let robot = Robot::new(config.robot.params).map_err(|e| CliError::Usage(e.to_string()))?;
+    // The device first: a missing one is said before the board is touched.
+    let device = match open_device(args.input, &mut session)? {
+        Ok(device) => device,
+        Err(why) => {
+            eprintln!("pcr board jog: {why}");
+            return Ok(Outcome::Unsuccessful);
+        }
+    };
     let (mut link, _) = match open(&args.board)? {
         Ok(opened) => opened,
         Err(error) => return no_board("board jog", &args.board.port, &error),
     };
-    let mut key = HeldKey::start(Holding::Only(&DIRECTION_KEYS));
+    let mut operator: Box<dyn Operator> = match device {
+        Device::Key => Box::new(KeyOperator::start()),
+        Device::Gamepad(pad, reader) => {
+            Box::new(DeviceOperator::new(pad, reader, operator::terminal()))
+        }
+        Device::SpaceMouse(mouse, reader) => {
+            Box::new(DeviceOperator::new(mouse, reader, operator::terminal()))
+        }
+    };
     let mut jogger = Jogger::new(&session, robot, args.speed_mm_s);
-    let report = match jogger.run(&mut link, &session, &args.board.port, &mut key) {
+    let prompt = prompt(args.input, &session);
+    let report = match jogger.run(
+        &mut link,
+        &session,
+        &args.board.port,
+        args.input,
+        operator.as_mut(),
+        prompt,
+    ) {
         Ok(report) => report,
         Err(error) => {
             let _ = link.send(&Message::Brake);
             return no_board("board jog", &args.board.port, &error);
         }
     };
-    drop(key);
+    drop(operator);
     print_report(args.json, &report, |out, r| {
         writeln!(out, "actuator   start        end")?;
         for (i, (a, b)) in r.start_um.iter().zip(&r.end_um).enumerate() {
@@ -138,6 +189,69 @@ pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
         true => Outcome::Unsuccessful,
         false => Outcome::Success,
     })
+}
+
+/// An enabling device, opened (its reader running) but not yet read.
+enum Device {
+    /// The held key (the terminal is opened with the board).
+    Key,
+    /// A gamepad and its reader.
+    Gamepad(
+        PadJog,
+        operator::Reader<pcr_teleop::input::gamepad::GamepadEvent>,
+    ),
+    /// A SpaceMouse and its reader.
+    SpaceMouse(
+        MouseJog,
+        operator::Reader<pcr_teleop::input::spacemouse::SpnavEvent>,
+    ),
+}
+
+/// Opens the device of `input`: a session without what it needs is bad usage; a device
+/// that is not there is the inner error, in words.
+fn open_device(input: JogInput, session: &mut Session) -> Result<Result<Device, String>, CliError> {
+    Ok(match input {
+        JogInput::Key => Ok(Device::Key),
+        JogInput::Gamepad => {
+            session.load_gamepad()?;
+            let Some(mapping) = &session.gamepad else {
+                return Err(CliError::Usage(
+                    "--input gamepad needs the session's [input] gamepad_mapping".into(),
+                ));
+            };
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            operator::open_gamepad(GilrsPads::open, stop)
+                .map(|reader| Device::Gamepad(PadJog::new(mapping), reader))
+        }
+        JogInput::Spacemouse => {
+            let socket = pcr_devices::spacenav::socket_path(session.input.spacenav_socket.clone());
+            operator::open_spacemouse(&socket)
+                .map(|reader| Device::SpaceMouse(MouseJog::new(&session.input.spacemouse), reader))
+        }
+    })
+}
+
+/// What the operator is told at the start: the controls of `input`.
+fn prompt(input: JogInput, session: &Session) -> String {
+    let joints = "choose 1-6 (legs) or 7-8 (jaws) on the terminal";
+    match input {
+        JogInput::Key => format!(
+            "{joints}, then hold + to move out or - to move in; release to brake; c clears a fault (key up); q quits"
+        ),
+        JogInput::Gamepad => {
+            let (deadman, clear) = match &session.gamepad {
+                Some(m) => (format!("{:?}", m.deadman), m.clear_fault.map(|b| format!("{b:?}"))),
+                None => ("the deadman".into(), None),
+            };
+            format!(
+                "{joints} or with the bumpers (RightTrigger next, LeftTrigger previous) or D-pad right/left; hold {deadman} and press D-pad up (or the left stick up) to move out, down to move in; release to brake; {} clears a fault (deadman up); q quits",
+                clear.unwrap_or_else(|| "c".into())
+            )
+        }
+        JogInput::Spacemouse => format!(
+            "{joints} or with a SpaceMouse button that is not the deadman; hold the deadman button and push the puck: its strongest axis positive moves out, negative in; release to brake; c clears a fault (deadman up); q quits"
+        ),
+    }
 }
 
 /// The jog's fixed parts and its state.
@@ -172,7 +286,9 @@ impl Jogger {
         link: &mut BoardLink,
         session: &Session,
         port: &str,
-        key: &mut HeldKey,
+        input: JogInput,
+        operator: &mut dyn Operator,
+        prompt: String,
     ) -> Result<JogReport, LinkError> {
         let positioning = positioning_configs(&session.board, &session.teleop.gripper.cable_legs);
         link.configure(
@@ -185,6 +301,8 @@ impl Jogger {
         let start_um = positions(&first);
         let mut report = JogReport {
             port: port.to_string(),
+            input,
+            rejected_inputs: 0,
             start_um: start_um.clone(),
             end_um: start_um.clone(),
             jogs: Vec::new(),
@@ -196,12 +314,10 @@ impl Jogger {
             eprintln!("legs will not jog: {why}");
         }
         self.jaws.seed(&start_um);
-        eprintln!(
-            "choose 1-6 (legs) or 7-8 (jaws), then hold + to move out or - to move in; release to brake; c clears a fault (key up); q quits"
-        );
+        eprintln!("{prompt}");
         let mut tick = Tick::new(first);
-        while !key.ended() {
-            self.one_tick(link, key, &mut tick, &mut report)?;
+        while !operator.ended() {
+            self.one_tick(link, operator, &mut tick, &mut report)?;
         }
         link.send(&Message::Brake)?;
         if let Some(record) = tick.jog.take() {
@@ -209,21 +325,22 @@ impl Jogger {
         }
         report.end_um = positions(&next_telemetry(link, PERIOD)?.0);
         report.fault_latched = tick.faulted;
+        report.rejected_inputs = operator.rejected();
         Ok(report)
     }
 
     fn one_tick(
         &mut self,
         link: &mut BoardLink,
-        key: &mut HeldKey,
+        operator: &mut dyn Operator,
         tick: &mut Tick,
         report: &mut JogReport,
     ) -> Result<(), LinkError> {
-        let engaged = key.engaged();
-        for byte in key.commands() {
-            self.command(link, byte, engaged, tick)?;
+        let engaged = operator.engaged();
+        for command in operator.commands() {
+            self.command(link, command, engaged, operator.enabling(), tick)?;
         }
-        let direction = key.held_byte().and_then(jog::direction_of_key);
+        let direction = operator.direction();
         let joint = match (engaged, direction, tick.joint, tick.faulted) {
             (true, Some(direction), Some(joint), false) => Some((joint, direction)),
             _ => None,
@@ -237,7 +354,7 @@ impl Jogger {
             Err(why) => {
                 eprintln!("{}: {why}: stopped (release and press again)", joint.name());
                 report.refusals.push(format!("{}: {why}", joint.name()));
-                key.stop();
+                operator.stop();
                 tick.release(report);
                 return tick.brake(link, report);
             }
@@ -248,33 +365,34 @@ impl Jogger {
         }))?;
         tick.hear(link, report)?;
         if tick.faulted {
-            key.stop();
+            operator.stop();
         }
         Ok(())
     }
 
-    /// A command key: a choice of joint (only with the key up), or a fault clear.
+    /// A command: a choice of joint (only with the `enabling` input up), or a fault clear.
     fn command(
         &mut self,
         link: &mut BoardLink,
-        byte: u8,
+        command: JogCommand,
         engaged: bool,
+        enabling: &str,
         tick: &mut Tick,
     ) -> Result<(), LinkError> {
-        if let Some(joint) = jog::joint_of_key(byte).filter(|j| j.on_board()) {
+        if let Some(joint) = command.choice(tick.joint).filter(|j| j.on_board()) {
             match engaged {
-                true => eprintln!("release the key before choosing another joint"),
+                true => eprintln!("release the {enabling} before choosing another joint"),
                 false => {
                     tick.joint = Some(joint);
                     eprintln!("{} chosen", joint.name());
                 }
             }
-        } else if byte == CLEAR_KEY && tick.faulted && !engaged {
+        } else if command == JogCommand::ClearFault && tick.faulted && !engaged {
             let ack = Message::FaultAck(FaultAck {
                 clear_mask: Faults::ALL,
             });
             link.command(&ack, COMMAND_TIMEOUT)?;
-            eprintln!("fault cleared: press and hold again to go on");
+            eprintln!("fault cleared: press and hold the {enabling} again to go on");
             tick.faulted = false;
         }
         Ok(())

@@ -20,7 +20,7 @@ use pcr_bringup::hold::{Deadman, Hold, HoldTiming};
 const STOP_BYTES: [u8; 3] = [0x03, 0x04, b'q'];
 
 /// What the reader thread saw.
-enum KeyEvent {
+pub(super) enum KeyEvent {
     /// A byte arrived at this instant.
     Byte(Instant, u8),
     /// The input ended.
@@ -46,10 +46,7 @@ pub(super) struct HeldKey {
     start: Instant,
     /// The terminal's settings before we changed them, to restore on drop.
     restore: Option<Termios>,
-    /// Engaged at the last look (to say each change once).
-    was_engaged: bool,
-    /// Held but not armed at the last look (said once per such hold).
-    told_unarmed: bool,
+    telltale: Telltale,
 }
 
 impl HeldKey {
@@ -58,6 +55,7 @@ impl HeldKey {
     pub(super) fn start(holding: Holding) -> Self {
         let restore = raw_terminal();
         let (sender, events) = mpsc::channel();
+        let key = Self::reading(holding, events, restore);
         std::thread::spawn(move || {
             let mut stdin = std::io::stdin().lock();
             let mut byte = [0u8; 1];
@@ -79,6 +77,11 @@ impl HeldKey {
                 }
             }
         });
+        key
+    }
+
+    /// A key read from `events`, restoring `restore` on drop.
+    fn reading(holding: Holding, events: Receiver<KeyEvent>, restore: Option<Termios>) -> Self {
         Self {
             events,
             holding,
@@ -86,9 +89,15 @@ impl HeldKey {
             deadman: Deadman::new(HoldTiming::default()),
             start: Instant::now(),
             restore,
-            was_engaged: false,
-            told_unarmed: false,
+            telltale: Telltale::new(&KEY_WORDS),
         }
+    }
+
+    /// A key fed by a test through the returned sender instead of standard input.
+    #[cfg(test)]
+    pub(super) fn fed(holding: Holding) -> (Self, mpsc::Sender<KeyEvent>) {
+        let (sender, events) = mpsc::channel();
+        (Self::reading(holding, events, None), sender)
     }
 
     /// True if motion may go on now: the key is held by a press made after the tool was
@@ -98,20 +107,7 @@ impl HeldKey {
         let now = self.start.elapsed();
         let engaged = self.deadman.engaged(now);
         let held = self.deadman.key_mut().state(now) == Hold::Held;
-        let unarmed = !engaged && held;
-        match (self.was_engaged, engaged) {
-            (false, true) => eprintln!("key held: driving"),
-            (true, false) if held => {
-                eprintln!("stopped, braked: release the key and press it again to go on")
-            }
-            (true, false) => eprintln!("key released: braked (hold a key again to go on)"),
-            (false, false) if unarmed && !self.told_unarmed => eprintln!(
-                "key held since before the prompt or through a stop: release it and press again to drive"
-            ),
-            _ => {}
-        }
-        self.told_unarmed = unarmed;
-        self.was_engaged = engaged;
+        self.telltale.say(engaged, held);
         engaged
     }
 
@@ -171,6 +167,63 @@ impl HeldKey {
             },
             KeyEvent::End => self.deadman.key_mut().end(),
         }
+    }
+}
+
+/// What an enabling input's changes are said with ([`Telltale`]).
+pub(super) struct Words {
+    /// It engaged.
+    pub(super) engaged: &'static str,
+    /// It disengaged while held: a stop.
+    pub(super) stopped: &'static str,
+    /// It was released.
+    pub(super) released: &'static str,
+    /// It is held but not armed (held since the start or through a stop).
+    pub(super) unarmed: &'static str,
+}
+
+/// The held key's words.
+const KEY_WORDS: Words = Words {
+    engaged: "key held: driving",
+    stopped: "stopped, braked: release the key and press it again to go on",
+    released: "key released: braked (hold a key again to go on)",
+    unarmed:
+        "key held since before the prompt or through a stop: release it and press again to drive",
+};
+
+/// Says each change of an enabling input on stderr, once.
+pub(super) struct Telltale {
+    words: &'static Words,
+    /// Engaged at the last look.
+    was_engaged: bool,
+    /// Held but not armed at the last look (said once per such hold).
+    told_unarmed: bool,
+}
+
+impl Telltale {
+    /// Nothing said yet, `words` to say it with.
+    pub(super) fn new(words: &'static Words) -> Self {
+        Self {
+            words,
+            was_engaged: false,
+            told_unarmed: false,
+        }
+    }
+
+    /// The input is `engaged` or not, and `held` or not, now: says what changed.
+    pub(super) fn say(&mut self, engaged: bool, held: bool) {
+        let unarmed = !engaged && held;
+        match (self.was_engaged, engaged) {
+            (false, true) => eprintln!("{}", self.words.engaged),
+            (true, false) if held => eprintln!("{}", self.words.stopped),
+            (true, false) => eprintln!("{}", self.words.released),
+            (false, false) if unarmed && !self.told_unarmed => {
+                eprintln!("{}", self.words.unarmed)
+            }
+            _ => {}
+        }
+        self.told_unarmed = unarmed;
+        self.was_engaged = engaged;
     }
 }
 

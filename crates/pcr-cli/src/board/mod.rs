@@ -6,12 +6,14 @@
 //!   and each only after the operator presses Enter, and says whether the intended pot
 //!   moved, the intended way, and no other ([`wiring`]; the verdicts are
 //!   `pcr_bringup::wiring`'s).
-//! - `jog` moves one leg or one jaw's cable pair while a direction key is held ([`jog`]).
+//! - `jog` moves one leg or one jaw's cable pair while a direction key is held, or a
+//!   gamepad's or a SpaceMouse's deadman ([`jog`], the devices in [`operator`]).
 //! - `pcr calibrate pots` drives each actuator, while the operator holds a key, to both
 //!   end stops and measures its pot there ([`pots`], the enabling key in [`key`]).
 
 mod jog;
 mod key;
+mod operator;
 mod pots;
 mod probe;
 mod wiring;
@@ -38,7 +40,8 @@ enum BoardAction {
     /// stepped a little after the operator presses Enter, with every other actuator off.
     CheckWiring(wiring::CheckWiringArgs),
     /// Move one leg, or one jaw's cable pair, at a capped speed while a direction key is
-    /// held (+ out, - in), through the session's strain, stability, stroke and jaw limits.
+    /// held (+ out, - in), or a gamepad's or SpaceMouse's deadman (`--input`), through the
+    /// session's strain, stability, stroke and jaw limits.
     Jog(jog::JogArgs),
 }
 

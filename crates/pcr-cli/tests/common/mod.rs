@@ -134,8 +134,14 @@ pub fn simavr_built() -> bool {
 
 /// `pcr ARGS` started from the repository root with every stream piped.
 fn spawn_piped(args: &[&str]) -> Child {
+    spawn_piped_with(args, &[])
+}
+
+/// `pcr ARGS` started from the repository root with every stream piped and `envs` set.
+fn spawn_piped_with(args: &[&str], envs: &[(&str, &str)]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_pcr"))
         .args(args)
+        .envs(envs.iter().copied())
         .current_dir(repo())
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -174,9 +180,14 @@ pub enum Key {
 /// Runs `pcr` with `args` from the repository root while a thread plays `keys` on its
 /// stdin, then closes it.
 pub fn pcr_with_keys(args: &[&str], keys: &[Key]) -> Output {
+    pcr_with_keys_and_env(args, &[], keys)
+}
+
+/// [`pcr_with_keys`] with the environment variables `envs` set for `pcr`.
+pub fn pcr_with_keys_and_env(args: &[&str], envs: &[(&str, &str)], keys: &[Key]) -> Output {
     use std::io::Write;
     use std::time::{Duration, Instant};
-    let mut child = spawn_piped(args);
+    let mut child = spawn_piped_with(args, envs);
     let mut stdin = child.stdin.take().unwrap();
     let keys = keys.to_vec();
     let player = std::thread::spawn(move || {

@@ -85,6 +85,47 @@ impl ActiveRoles {
     }
 }
 
+/// The buttons of a device held now, whatever names them (a gamepad's button, a
+/// SpaceMouse's number), fed its press and release events; a press of a button already
+/// held (a repeated report) is no fresh press.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HeldButtons<B> {
+    held: Vec<B>,
+}
+
+impl<B> Default for HeldButtons<B> {
+    fn default() -> Self {
+        Self { held: Vec::new() }
+    }
+}
+
+impl<B: Copy + PartialEq> HeldButtons<B> {
+    /// `button` went down (`pressed`) or up; true if that was a fresh press (it was up).
+    pub fn set(&mut self, button: B, pressed: bool) -> bool {
+        let was_held = self.is_held(button);
+        self.held.retain(|&b| b != button);
+        if pressed {
+            self.held.push(button);
+        }
+        pressed && !was_held
+    }
+
+    /// True while `button` is held.
+    pub fn is_held(&self, button: B) -> bool {
+        self.held.contains(&button)
+    }
+
+    /// The buttons held, in the order they were pressed.
+    pub fn iter(&self) -> impl Iterator<Item = B> + '_ {
+        self.held.iter().copied()
+    }
+
+    /// Every button up (the device went away).
+    pub fn clear(&mut self) {
+        self.held.clear();
+    }
+}
+
 /// A latch that flips on every press (rising edge) of a button.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Toggle {
@@ -137,6 +178,20 @@ mod tests {
         let both = ActiveRoles::from_held(&map, |b| b == 1 || b == 2);
         assert!(!both.deadman);
         assert_eq!(both.jaw_commands(0.5), [JawCommand::Hold; 2]);
+    }
+
+    #[test]
+    fn held_buttons_tell_a_fresh_press_from_a_repeated_report() {
+        let mut held = HeldButtons::default();
+        assert!(held.set(3u32, true));
+        assert!(!held.set(3, true), "reported again while held");
+        assert!(held.set(5, true));
+        assert_eq!(held.iter().collect::<Vec<_>>(), [3, 5]);
+        assert!(!held.set(3, false));
+        assert!(!held.is_held(3) && held.is_held(5));
+        assert!(held.set(3, true));
+        held.clear();
+        assert_eq!(held.iter().count(), 0);
     }
 
     #[test]

@@ -12,7 +12,7 @@ use std::time::Duration;
 use serde::Deserialize;
 use thiserror::Error;
 
-use super::buttons::{ActiveRoles, ButtonAssignment, ButtonRole, Toggle};
+use super::buttons::{ActiveRoles, ButtonAssignment, ButtonRole, HeldButtons, Toggle};
 use super::check_fine_factor;
 use super::{Freshness, Motion, OperatorCommand, VelocityScales};
 use crate::settings_error::{check_range, SettingsError};
@@ -50,6 +50,16 @@ pub enum SpnavError {
     /// A button event with a negative button number.
     #[error("negative spacenavd button number {0}")]
     NegativeButton(i32),
+}
+
+/// Encodes eight words as one packet, as spacenavd sends it: the inverse of
+/// [`decode_packet`], for stand-ins of spacenavd (tests and fakes).
+pub fn encode_packet(words: [i32; 8]) -> [u8; PACKET_LEN] {
+    let mut packet = [0u8; PACKET_LEN];
+    for (chunk, word) in packet.chunks_exact_mut(4).zip(words) {
+        chunk.copy_from_slice(&word.to_ne_bytes());
+    }
+    packet
 }
 
 /// Decodes one 32-byte packet.
@@ -97,6 +107,11 @@ impl SpnavFramer {
             .collect();
         self.pending.drain(..complete);
         events
+    }
+
+    /// Bytes of a packet begun but not complete: what a stream that ends now cuts off.
+    pub fn pending_len(&self) -> usize {
+        self.pending.len()
     }
 }
 
@@ -223,7 +238,7 @@ impl SpaceMouseSettings {
 pub struct SpaceMouse {
     settings: SpaceMouseSettings,
     axes: [i32; 6],
-    held: Vec<u32>,
+    held: HeldButtons<u32>,
     fine: Toggle,
     motion_freshness: Freshness,
 }
@@ -235,7 +250,7 @@ impl SpaceMouse {
         Self {
             settings,
             axes: [0; 6],
-            held: Vec::new(),
+            held: HeldButtons::default(),
             fine: Toggle::default(),
             motion_freshness: Freshness::new(timeout),
         }
@@ -260,10 +275,7 @@ impl SpaceMouse {
                 self.motion_freshness.touch(now);
             }
             SpnavEvent::Button { button, pressed } => {
-                self.held.retain(|b| *b != button);
-                if pressed {
-                    self.held.push(button);
-                }
+                self.held.set(button, pressed);
                 let fine_held = self.roles().fine_toggle;
                 self.fine.update(fine_held);
             }
@@ -276,6 +288,29 @@ impl SpaceMouse {
         self.held.clear();
         self.fine.update(false);
         self.motion_freshness.reset();
+    }
+
+    /// The settings the device is read with.
+    pub fn settings(&self) -> &SpaceMouseSettings {
+        &self.settings
+    }
+
+    /// True while `button` is held.
+    pub fn is_held(&self, button: u32) -> bool {
+        self.held.is_held(button)
+    }
+
+    /// True while a button with the deadman role is held (whatever the motion).
+    pub fn deadman_held(&self) -> bool {
+        self.roles().deadman
+    }
+
+    /// The six readings at `now` as the device sent them (x, y, z, rx, ry, rz, counts;
+    /// before the dead band, the inversions and the axis map), for a reader that judges
+    /// them otherwise than [`SpaceMouse::command`] (the bring-up jog); `None` when motion
+    /// has not been refreshed within `static_timeout_ms` (at rest) or since a disconnect.
+    pub fn readings(&self, now: Duration) -> Option<[i32; 6]> {
+        self.motion_freshness.is_fresh(now).then_some(self.axes)
     }
 
     /// The command at `now`.
@@ -309,7 +344,7 @@ impl SpaceMouse {
     }
 
     fn roles(&self) -> ActiveRoles {
-        ActiveRoles::from_held(&self.settings.buttons, |b| self.held.contains(&b))
+        ActiveRoles::from_held(&self.settings.buttons, |b| self.held.is_held(b))
     }
 
     /// Per robot DOF, the deadbanded reading normalised to [-1, 1].
@@ -337,11 +372,7 @@ mod tests {
     use approx::assert_relative_eq;
 
     fn packet(words: [i32; 8]) -> [u8; PACKET_LEN] {
-        let mut p = [0u8; PACKET_LEN];
-        for (chunk, w) in p.chunks_exact_mut(4).zip(words) {
-            chunk.copy_from_slice(&w.to_ne_bytes());
-        }
-        p
+        encode_packet(words)
     }
 
     fn motion(t: [i32; 3], r: [i32; 3]) -> SpnavEvent {
@@ -400,11 +431,13 @@ mod tests {
                 pressed: true
             })]
         );
+        assert_eq!(framer.pending_len(), 8);
         let second = framer.push(&bytes[40..]);
         assert_eq!(
             second,
             vec![Ok(motion([1, 2, 3], [4, 5, 6]).with_period(7))]
         );
+        assert_eq!(framer.pending_len(), 0);
     }
 
     impl SpnavEvent {
@@ -542,6 +575,31 @@ mod tests {
         );
         let jaws = m.command(Duration::ZERO).jaws;
         assert_eq!(jaws[0], super::super::JawCommand::Rate(-45f64.to_radians()));
+    }
+
+    #[test]
+    fn the_raw_readings_are_there_while_fresh_and_gone_after_a_disconnect() {
+        let mut m = SpaceMouse::new(SpaceMouseSettings::default());
+        assert_eq!(m.readings(Duration::ZERO), None, "no motion yet");
+        m.handle(Duration::ZERO, motion([1, -2, 3], [-4, 5, -6]));
+        assert_eq!(
+            m.readings(Duration::from_millis(100)),
+            Some([1, -2, 3, -4, 5, -6])
+        );
+        assert_eq!(m.readings(Duration::from_millis(101)), None, "at rest");
+        assert!(!m.deadman_held());
+        m.handle(
+            Duration::ZERO,
+            SpnavEvent::Button {
+                button: 0,
+                pressed: true,
+            },
+        );
+        assert!(m.deadman_held() && m.is_held(0) && !m.is_held(1));
+        m.handle(Duration::ZERO, motion([1, 0, 0], [0; 3]));
+        m.disconnect();
+        assert_eq!(m.readings(Duration::ZERO), None);
+        assert!(!m.deadman_held());
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The gamepad thread: follows one pad (the first connected), forwards its buttons,
+//! The gamepad loop: follows one pad (the first connected), forwards its buttons,
 //! connect and disconnect, and samples every axis each [`AXIS_SAMPLE`], since axis
 //! events fire only on change and the core needs a full, fresh sample each tick.
 //!
@@ -198,9 +198,10 @@ fn button_id(button: gilrs::Button) -> Option<ButtonId> {
     })
 }
 
-/// A scripted stand-in for a gamepad library, for the loop's tests.
-#[cfg(test)]
-pub(super) mod fake {
+/// A scripted stand-in for a gamepad library, for the tests of the loop and of what it
+/// feeds (the `fake` feature makes it public to other crates' tests).
+#[cfg(any(test, feature = "fake"))]
+pub mod fake {
     use std::collections::VecDeque;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::mpsc::{Receiver, Sender};
