@@ -30,6 +30,7 @@ pub mod robot;
 pub mod rod;
 pub mod scenario;
 pub mod solver;
+pub mod through_inverse;
 
 pub use matrices::{stability_margin, KinetostaticMatrices, MatrixWorkspace};
 pub use params::*;
@@ -41,3 +42,4 @@ pub use rod::{RodModel, RodState, RodTangent};
 pub use solver::{
     FailureKind, Formulation, ResidualSummary, SolveError, SolveStats, Solver, SolverOptions,
 };
+pub use through_inverse::{ThroughInverse, ThroughInverseStats};

@@ -67,3 +67,26 @@ pub fn solve_home(robot: &Robot) -> RobotState {
 
 #[allow(unused_imports)]
 pub use pcr_model::body_twist;
+
+/// `robot`'s home solution and the inverse (`F_gw`) solution `mm` away along x, as
+/// the IK thread would hold it.
+pub fn home_and_inverse_at(robot: &Robot, mm: f64) -> (RobotState, RobotState) {
+    let home = solve_home(robot);
+    let mut inverse = Solver::new(
+        robot.clone(),
+        Formulation::InverseGW,
+        SolverOptions::default(),
+    );
+    let mut moved = home.clone();
+    // In steps of at most 0.25 mm: the inverse solve too has a basin.
+    let steps = (mm.abs() / 0.25).ceil();
+    for k in 1..=steps as usize {
+        let x = mm * 1e-3 * k as f64 / steps;
+        moved.pose = pcr_model::retract_pose(
+            &home.pose,
+            &nalgebra::Vector6::new(x, 0.0, 0.0, 0.0, 0.0, 0.0),
+        );
+        inverse.solve(&mut moved).unwrap();
+    }
+    (home, moved)
+}
