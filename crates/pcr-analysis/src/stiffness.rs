@@ -212,14 +212,25 @@ const ALPHA_STEPS: usize = 200;
 /// it, else the `alpha` in (0, 1) with the smallest loop radius; `None` when no damping
 /// makes the loop converge. Returns `(alpha, radius)`.
 pub fn damping_for(m: &KinetostaticMatrices, k_p: &DMatrix<f64>) -> Option<(f64, f64)> {
-    let plain = loop_radius(m, k_p, 1.0)?;
+    damping_for_filtered(m, k_p, &SampledFilter::passthrough())
+}
+
+/// [`damping_for`] with the forces read through `filter` ([`loop_radius_filtered`]):
+/// the damping a loop that reads filtered forces (the daemon's stiffness mode) needs,
+/// since a filter's lag can make a loop diverge that converges unfiltered.
+pub fn damping_for_filtered(
+    m: &KinetostaticMatrices,
+    k_p: &DMatrix<f64>,
+    filter: &SampledFilter,
+) -> Option<(f64, f64)> {
+    let plain = loop_radius_filtered(m, k_p, 1.0, filter)?;
     if plain < 1.0 {
         return Some((1.0, plain));
     }
     (1..ALPHA_STEPS)
         .filter_map(|k| {
             let alpha = k as f64 / ALPHA_STEPS as f64;
-            loop_radius(m, k_p, alpha).map(|radius| (alpha, radius))
+            loop_radius_filtered(m, k_p, alpha, filter).map(|radius| (alpha, radius))
         })
         .filter(|(_, radius)| *radius < 1.0)
         .min_by(|a, b| a.1.total_cmp(&b.1))

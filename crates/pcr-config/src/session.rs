@@ -353,13 +353,14 @@ pub struct Session {
 /// Where the keys of a pcr-teleop section's `validate()` errors may live: the
 /// section itself or one of its subsections (their `validate()` names keys relative
 /// to themselves).
-const TELEOP_SUBSECTIONS: [&str; 7] = [
+const TELEOP_SUBSECTIONS: [&str; 8] = [
     "",
     "workspace.",
     "clutch.",
     "gate.",
     "actuators.",
     "sensing.",
+    "stiffness.",
     "gripper.",
 ];
 

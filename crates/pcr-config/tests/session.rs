@@ -163,6 +163,49 @@ fn force_sensing_settings_are_checked_and_located() {
 }
 
 #[test]
+fn stiffness_settings_are_checked_and_located() {
+    let sensing = "\n[teleop.sensing]\nsource = \"board\"\n";
+    let with = |body: &str| {
+        format!(
+            "{}{sensing}\n[teleop.stiffness]\ncompliance_scale = 3.0\n{body}\n",
+            gripper()
+        )
+    };
+    let session = parse(&config_dir().join("ok.toml"), &with("")).unwrap();
+    let stiffness = session.session.unwrap().teleop.stiffness.unwrap();
+    assert_eq!(stiffness.compliance_scale, Some(3.0));
+    assert_eq!((stiffness.max_offset_mm, stiffness.start_on), (1.0, false));
+    // No force sensing: no force to be compliant to.
+    let text = with("").replace(sensing, "\n");
+    let message = assert_located(&text, "[teleop.stiffness]", "teleop.stiffness");
+    assert!(message.contains("[teleop.sensing]"), "{message}");
+    // Stiffer than the robot (or as stiff) is not passive.
+    for scale in ["1.0", "0.5", "nan", "100.0"] {
+        let line = format!("compliance_scale = {scale}");
+        let text = with("").replace("compliance_scale = 3.0", &line);
+        assert_located(&text, &line, "teleop.stiffness.compliance_scale");
+    }
+    let both = "compliance_matrix_si = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]";
+    assert_located(&with(both), both, "teleop.stiffness.compliance_matrix_si");
+    for line in [
+        "damping = 0.0",
+        "damping = 1.5",
+        "damping = \"fast\"",
+        "max_offset_mm = 10.0",
+        "max_offset_mm = inf",
+        "max_offset_rate_mm_s = 50.0",
+        "max_ofset_mm = 1.0",
+    ] {
+        let key = format!("teleop.stiffness.{}", line.split(' ').next().unwrap_or(""));
+        assert_located(&with(line), line, &key);
+    }
+    // Left out, the compliance is named at the section (there is no line of its own).
+    let text = with("").replace("compliance_scale = 3.0", "");
+    let message = assert_located(&text, "[teleop.stiffness]", "teleop.stiffness");
+    assert!(message.contains("compliance_scale"), "{message}");
+}
+
+#[test]
 fn an_unknown_teleop_key_is_located() {
     let text = gripper().replace(
         "max_bisections = 4",

@@ -383,6 +383,62 @@ pub enum GateDecision {
         /// Why.
         reason: Rejection,
     },
+    /// The passive stiffness mode went on: its gain was designed at the commanded pose.
+    StiffnessOn {
+        /// The damping `alpha` of eq. 5.12.
+        alpha: f64,
+        /// The loop's spectral radius with it (filter included).
+        loop_radius: f64,
+    },
+    /// Switching the stiffness mode on was refused.
+    StiffnessRefused {
+        /// Why (its own key: `reason` is a gate rejection in the other decisions, and a
+        /// merged schema gives each key one type).
+        refusal: StiffnessRefusalKind,
+    },
+    /// The stiffness mode went off.
+    StiffnessOff {
+        /// Why.
+        cause: StiffnessOffKind,
+    },
+    /// The stiffness loop's leg setpoints passed and were commanded.
+    StiffnessStep {
+        /// The largest leg offset from `q_d`, m.
+        largest_offset_m: f64,
+        /// A leg was cut to its offset limit or rate.
+        clamped: bool,
+    },
+}
+
+/// Why switching the stiffness mode on was refused. Tagged by `kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum StiffnessRefusalKind {
+    /// The solver had no model to design the gain with.
+    NoModel,
+    /// The session has no `[teleop.stiffness]`.
+    NotConfigured,
+    /// The zero-load inverse at the pose did not converge.
+    InverseFailed,
+    /// Eq. 5.11 has no gain at the pose.
+    Singular,
+    /// The loop would not settle.
+    Unstable {
+        /// Its spectral radius.
+        radius: f64,
+        /// The damping it was computed with.
+        alpha: f64,
+    },
+}
+
+/// Why the stiffness mode went off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StiffnessOffKind {
+    /// The operator switched it off.
+    Operator,
+    /// A fault latched.
+    Fault,
 }
 
 /// A gate decision on `/pcr/gate` (one message per decision; a tick may have several).
@@ -449,6 +505,10 @@ pub struct CommandMsg {
     /// existed).
     #[serde(default)]
     pub zero_forces: bool,
+    /// The operator's stiffness-mode switch was held (absent in recordings made before
+    /// it existed).
+    #[serde(default)]
+    pub toggle_stiffness: bool,
 }
 
 /// Requested end-effector motion. Tagged by `kind`.
@@ -573,6 +633,10 @@ pub enum InputEvent {
         /// Zero the load cells (absent in recordings made before it existed).
         #[serde(default)]
         zero_forces: bool,
+        /// Press the stiffness mode's switch (absent in recordings made before it
+        /// existed).
+        #[serde(default)]
+        toggle_stiffness: bool,
         /// The tip wrench hung on the emulated robot, N and N m (absent: unchanged).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         tip_wrench_n: Option<[f64; 6]>,
@@ -724,6 +788,29 @@ pub struct ForceMsg {
     pub failures: u64,
     /// Samples a newer one replaced before the sensing thread took them.
     pub superseded: u64,
+    /// The passive stiffness mode, with `[teleop.stiffness]` (absent otherwise, and in
+    /// recordings made before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<StiffnessMsg>,
+}
+
+/// The passive stiffness mode of one tick (seed Sec. 5.2), on `/pcr/force`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct StiffnessMsg {
+    /// `off`, `requested` (switched on, its gain not yet designed) or `on`.
+    pub mode: String,
+    /// Each leg setpoint's offset from `q_d`, m (while on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offsets_m: Option<[f64; LEGS]>,
+    /// The legs of the zero-load inverse at the commanded pose, m (while on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_d_m: Option<[f64; LEGS]>,
+    /// The damping `alpha` in use (while on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// The loop's spectral radius (while on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loop_radius: Option<f64>,
 }
 
 /// One estimate of the tip wrench.

@@ -260,7 +260,7 @@ pub(crate) mod tests {
     fn tagged_variants_merge_into_one_object_with_the_tag_required() {
         let gate = serde_json::to_value(Channel::Gate.schema()).unwrap();
         let properties = &gate["properties"];
-        assert_eq!(properties["decision"]["enum"].as_array().unwrap().len(), 8);
+        assert_eq!(properties["decision"]["enum"].as_array().unwrap().len(), 12);
         assert_eq!(properties["fraction"]["type"], "number");
         assert_eq!(properties["to_legs_m"]["type"], "array");
         assert_eq!(

@@ -7,6 +7,8 @@
 use nalgebra::Isometry3;
 use serde::Serialize;
 
+use crate::stiffness::{StiffnessGain, StiffnessRefusal};
+
 /// Number of legs (NiTi tubes) of the platform.
 pub const LEGS: usize = 6;
 
@@ -128,5 +130,18 @@ pub trait InverseKinetostatics {
     /// Default: always.
     fn may_continue(&self) -> bool {
         true
+    }
+
+    /// Designs the passive stiffness mode's gain at the commanded pose `pose`
+    /// (`[teleop.stiffness]`): the zero-load inverse solution there (`q_d`, `tau_d`),
+    /// `K_p` of eq. 5.11 for the desired compliance, and the damping, refused when the
+    /// loop (the forward model at the tick rate with the force filter's lag) would not
+    /// settle. It must not move the warm start of the steps. Default: a solver with no
+    /// model refuses.
+    fn stiffness_gain(
+        &mut self,
+        _pose: &Isometry3<f64>,
+    ) -> Result<StiffnessGain, StiffnessRefusal> {
+        Err(StiffnessRefusal::NoModel)
     }
 }

@@ -54,6 +54,7 @@ pub mod search;
 pub mod sensing;
 pub mod settings;
 pub mod settings_error;
+pub mod stiffness;
 pub mod teleop;
 pub mod text;
 pub mod workspace;

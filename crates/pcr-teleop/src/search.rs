@@ -27,8 +27,9 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use crate::board::CABLES;
 use crate::gate::{check_solution, Limits, Positions, Rejection, StepReference};
 use crate::gripper::CableMap;
-use crate::ik::{ForwardOutcome, IkOutcome, IkStatus, InverseKinetostatics};
+use crate::ik::{ForwardOutcome, IkOutcome, IkStatus, InverseKinetostatics, LEGS};
 use crate::motion::interpolate;
+use crate::stiffness::{StiffnessGain, StiffnessRefusal};
 
 /// Work for the IK thread: a step to search, or the forward solve that seeds the
 /// commanded state from the measured legs.
@@ -39,6 +40,10 @@ pub enum Job {
     Step(IkJob),
     /// Find the pose of the measured legs.
     Seed(SeedJob),
+    /// Design the stiffness mode's gain at a commanded pose (switching the mode on).
+    Stiffness(StiffnessJob),
+    /// Gate the stiffness loop's leg setpoints where the robot goes.
+    Legs(LegsJob),
 }
 
 /// The IK thread's answer to a [`Job`].
@@ -49,6 +54,72 @@ pub enum Answer {
     Step(StepResult),
     /// The answer to [`Job::Seed`].
     Seed(SeedResult),
+    /// The answer to [`Job::Stiffness`].
+    Stiffness(StiffnessAnswer),
+    /// The answer to [`Job::Legs`].
+    Legs(LegsResult),
+}
+
+/// The design of the stiffness mode's gain at the commanded pose `g_d`, handed from the
+/// tick to the IK thread when the mode is switched on
+/// ([`InverseKinetostatics::stiffness_gain`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StiffnessJob {
+    /// Identifies the job; the result must carry it back.
+    pub id: u64,
+    /// The commanded pose `g_d`.
+    pub pose: Isometry3<f64>,
+}
+
+/// The gain of a [`StiffnessJob`], or why there is none.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StiffnessAnswer {
+    /// The job this answers.
+    pub job_id: u64,
+    /// The gain, or why it was refused.
+    pub gain: Result<StiffnessGain, StiffnessRefusal>,
+}
+
+/// Leg setpoints of the stiffness loop to gate, handed from the tick to the IK thread:
+/// solved forward from the commanded configuration under the sensed load
+/// ([`InverseKinetostatics::follow`]), then gated as a step is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegsJob {
+    /// Identifies the job; the result must carry it back.
+    pub id: u64,
+    /// The leg setpoints, m.
+    pub legs_m: [f64; LEGS],
+    /// The last accepted pose (where the legs last commanded put the robot).
+    pub from: Isometry3<f64>,
+    /// The setpoints last sent and the positions last measured.
+    pub reference: StepReference,
+    /// The jaw angles this tick commands, rad.
+    pub jaw_rad: [f64; 2],
+    /// The gate's limits.
+    pub limits: Limits,
+    /// Leg and jaw to cable map.
+    pub cable_map: CableMap,
+    /// The tip wrench to solve under ([`InverseKinetostatics::set_tip_wrench`]).
+    pub tip_wrench: [f64; 6],
+}
+
+/// The gate's verdict on a [`LegsJob`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegsResult {
+    /// The job this answers.
+    pub job_id: u64,
+    /// Where the legs take the robot (its outcome's legs the job's).
+    pub followed: ForwardOutcome,
+    /// The cable setpoints with those legs, m.
+    pub cables_m: [f64; CABLES],
+    /// The gate's verdict; passed, the configuration is kept as the commanded one.
+    pub verdict: Result<(), Rejection>,
+    /// When the follow did not converge: whether the last accepted pose still solves
+    /// under the load (`Some(true)`: the new legs lie where the model finds no
+    /// equilibrium from the commanded configuration, a hold like any limit, as for a
+    /// step's [`StepResult::held_pose_solves`]; `Some(false)`: the solver has stopped
+    /// working).
+    pub held_pose_solves: Option<bool>,
 }
 
 /// A forward solve of the measured legs, handed from the tick to the IK thread.
@@ -93,6 +164,8 @@ impl Job {
         match self {
             Job::Step(job) => job.id,
             Job::Seed(job) => job.id,
+            Job::Stiffness(job) => job.id,
+            Job::Legs(job) => job.id,
         }
     }
 }
@@ -103,6 +176,8 @@ impl Answer {
         match self {
             Answer::Step(result) => result.job_id,
             Answer::Seed(result) => result.job_id,
+            Answer::Stiffness(result) => result.job_id,
+            Answer::Legs(result) => result.job_id,
         }
     }
 }
@@ -115,6 +190,39 @@ pub fn run_job<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &Job) -> A
             job_id: job.id,
             forward: seed(solver, job),
         }),
+        Job::Stiffness(job) => Answer::Stiffness(StiffnessAnswer {
+            job_id: job.id,
+            gain: solver.stiffness_gain(&job.pose),
+        }),
+        Job::Legs(job) => Answer::Legs(gate_legs(solver, job)),
+    }
+}
+
+/// Solves the legs of `job` forward from the commanded configuration under its load
+/// and gates them; passed, they become the commanded configuration.
+pub fn gate_legs<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &LegsJob) -> LegsResult {
+    solver.set_tip_wrench(&job.tip_wrench);
+    let followed = solver.follow(&job.legs_m);
+    let outcome = IkOutcome {
+        q_m: job.legs_m,
+        ..followed.outcome
+    };
+    let cables_m = job.cable_map.cables(&job.legs_m, &job.jaw_rad);
+    let verdict = check_solution(&job.limits, &outcome, &cables_m, &job.reference);
+    if verdict.is_ok() {
+        solver.keep_accepted();
+    }
+    let held_pose_solves = (followed.status != IkStatus::Converged)
+        .then(|| solver.solve(&job.from).status == IkStatus::Converged);
+    LegsResult {
+        job_id: job.id,
+        followed: ForwardOutcome {
+            outcome,
+            ..followed
+        },
+        cables_m,
+        verdict,
+        held_pose_solves,
     }
 }
 

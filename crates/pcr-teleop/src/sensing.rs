@@ -613,6 +613,9 @@ pub struct SensedWrench {
     pub force_bound_n: Vector3<f64>,
     /// The 95 % bound of each moment component, N m.
     pub moment_bound_nm: Vector3<f64>,
+    /// The filtered leg forces it was estimated from, the zero's offsets taken off, N
+    /// (the `tau` of `F_qtau`): what the stiffness mode's loop reads.
+    pub tau_n: [f64; LEGS],
 }
 
 impl SensedWrench {
@@ -626,6 +629,7 @@ impl SensedWrench {
         ]
         .iter()
         .all(|v| v.iter().all(|c| c.is_finite()))
+            && self.tau_n.iter().all(|t| t.is_finite())
     }
 
     /// The force's magnitude, N (what the force limit is checked against).
@@ -897,6 +901,7 @@ mod tests {
             moment_nm: Vector3::zeros(),
             force_bound_n: Vector3::new(0.3, 0.0, 0.4),
             moment_bound_nm: Vector3::repeat(0.01),
+            tau_n: [0.0; LEGS],
         };
         let w = sensed.worst_case();
         assert!(

@@ -13,6 +13,7 @@ use crate::input::pose_stream::ClutchSettings;
 use crate::motion::TwistFrame;
 use crate::sensing::SensingSettings;
 use crate::settings_error::{check_count, check_range, SettingsError};
+use crate::stiffness::StiffnessSettings;
 use crate::workspace::WorkspaceSettings;
 
 /// Longest a fault may take to latch, s: a stale board, a tracking error or a failing
@@ -173,6 +174,10 @@ pub struct TeleopSettings {
     /// Force sensing from the legs' load cells and the force limit. Default: none.
     #[serde(default)]
     pub sensing: SensingSettings,
+    /// The passive stiffness mode (seed Sec. 5.2), when the section is present; it needs
+    /// `sensing` with a source. Default: none.
+    #[serde(default)]
+    pub stiffness: Option<StiffnessSettings>,
     /// Gripper calibration and limits (no default: it is the robot's).
     pub gripper: GripperSettings,
 }
@@ -233,6 +238,7 @@ impl TeleopSettings {
             gate: GateSettings::default(),
             actuators: ActuatorSettings::default(),
             sensing: SensingSettings::default(),
+            stiffness: None,
             gripper,
         }
     }
@@ -255,7 +261,25 @@ impl TeleopSettings {
         self.clutch.validate()?;
         self.gate.validate()?;
         self.sensing.validate(self.tick_hz)?;
+        self.validate_stiffness()?;
         self.gripper.validate()
+    }
+
+    /// The stiffness mode's own values, and the force sensing it reads: without a
+    /// source there is no force to be compliant to.
+    fn validate_stiffness(&self) -> Result<(), SettingsError> {
+        let Some(stiffness) = &self.stiffness else {
+            return Ok(());
+        };
+        if !self.sensing.enabled() {
+            return Err(SettingsError {
+                key: "stiffness",
+                problem: "the stiffness mode reads the sensed leg forces: it needs \
+                          [teleop.sensing] with a `source` (\"board\" or \"daq\")"
+                    .into(),
+            });
+        }
+        stiffness.validate(self.actuators.leg_speed_mm_s)
     }
 
     /// Whole ticks within [`FAULT_LATCH_MAX_S`] at the tick rate (at least one).

@@ -41,6 +41,10 @@
 //!   read zero, and the commanded state is seeded again from the measured one. A
 //!   cause that outlasts the telemetry timeout refuses the request. Moving again takes
 //!   a fresh deadman press.
+//! * **The stiffness mode** (`[teleop.stiffness]`, seed Sec. 5.2; `teleop/stiffness_mode.rs`).
+//!   Switched on, the engaged operator's ticks move the legs by the passive stiffness
+//!   loop on the sensed leg forces instead of following the input, each tick's legs gated
+//!   as a step is; any fault switches it off.
 
 use std::time::Duration;
 
@@ -64,6 +68,9 @@ use crate::search::{
 use crate::sensing::SensedWrench;
 use crate::settings::TeleopSettings;
 use crate::settings_error::SettingsError;
+use crate::stiffness::{StiffnessGain, StiffnessLoop, StiffnessRefusal};
+
+mod stiffness_mode;
 use crate::workspace::clamp;
 
 /// How far the measured actuators must move from where a start was refused before the
@@ -220,6 +227,47 @@ pub enum Event {
     },
     /// The jaw move was refused (its cables would leave stroke or move too fast).
     JawRejected(Rejection),
+    /// The stiffness mode is on: its gain was designed at the commanded pose.
+    StiffnessOn {
+        /// The damping `alpha` of eq. 5.12 in use.
+        alpha: f64,
+        /// The loop's spectral radius with it.
+        loop_radius: f64,
+    },
+    /// Switching the stiffness mode on was refused: it stays off.
+    StiffnessRefused(StiffnessRefusal),
+    /// The stiffness mode went off.
+    StiffnessOff(StiffnessOff),
+    /// The stiffness loop's leg setpoints passed the gate and were commanded.
+    StiffnessStep {
+        /// The largest leg offset from `q_d`, m.
+        largest_offset_m: f64,
+        /// A leg was cut to its offset limit or its rate.
+        clamped: bool,
+    },
+}
+
+/// Why the stiffness mode went off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StiffnessOff {
+    /// The operator switched it off.
+    Operator,
+    /// A fault latched (a stale or missing force estimate among them): switching it on
+    /// again takes the operator.
+    Fault,
+}
+
+/// The passive stiffness mode (`[teleop.stiffness]`), as the core runs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one in the core, read a tick; a Box would allocate
+pub enum StiffnessMode {
+    /// Off: the operator's steps move the robot.
+    Off,
+    /// Switched on, waiting for its gain (designed once the commanded state is seeded).
+    Requested,
+    /// On with this gain: while engaged, the legs follow the sensed forces.
+    On(StiffnessGain),
 }
 
 /// What a tick needs from the outside world.
@@ -354,6 +402,12 @@ pub struct Teleop {
     ik_failures: u32,
     seq: u64,
     next_job: u64,
+    /// The stiffness mode's loop, with `[teleop.stiffness]`.
+    stiffness_loop: Option<StiffnessLoop>,
+    stiffness: StiffnessMode,
+    stiffness_was_held: bool,
+    /// The loop's last setpoints were cut to a limit.
+    stiffness_clamped: bool,
 }
 
 impl Teleop {
@@ -367,6 +421,13 @@ impl Teleop {
         let tracking = TrackingLimits {
             leg_m: settings.leg_tracking_limit_mm * 1e-3,
             cable_m: settings.cable_tracking_limit_mm * 1e-3,
+        };
+        let stiffness_loop = settings
+            .stiffness
+            .map(|s| StiffnessLoop::new(&s, settings.tick_hz));
+        let stiffness = match settings.stiffness {
+            Some(s) if s.start_on => StiffnessMode::Requested,
+            _ => StiffnessMode::Off,
         };
         Ok(Self {
             limits: Limits::new(
@@ -407,7 +468,26 @@ impl Teleop {
             ik_failures: 0,
             seq: 0,
             next_job: 0,
+            stiffness_loop,
+            stiffness,
+            stiffness_was_held: false,
+            stiffness_clamped: false,
         })
+    }
+
+    /// The stiffness mode now; none without `[teleop.stiffness]`.
+    pub fn stiffness_mode(&self) -> Option<StiffnessMode> {
+        self.stiffness_loop.map(|_| self.stiffness)
+    }
+
+    /// Each leg setpoint's offset from the gain's `q_d`, m, while the mode is on.
+    pub fn stiffness_offsets_m(&self) -> Option<[f64; LEGS]> {
+        match self.stiffness {
+            StiffnessMode::On(gain) => {
+                Some(std::array::from_fn(|i| self.legs_m[i] - gain.q_d_m[i]))
+            }
+            _ => None,
+        }
     }
 
     /// The current state.
@@ -467,12 +547,18 @@ impl Teleop {
         let acknowledge_board_faults = self.handle_clear(now, &input.command, &mut events);
         self.update_engagement(&input.command, &mut events);
         self.observe_force(now, input.sensed, &mut events);
+        self.switch_stiffness(&input.command, &mut events);
         self.advance_way_back();
         let job = if let Some(seed) = self.seed_job() {
             Some(Job::Seed(seed))
+        } else if let Some(design) = self.stiffness_job() {
+            Some(Job::Stiffness(design))
         } else if self.engaged {
             self.command_jaws(&input.command, &mut events);
-            self.propose(&input.command, &mut events).map(Job::Step)
+            match self.stiffness {
+                StiffnessMode::On(gain) => self.stiffness_step(&gain).map(Job::Legs),
+                _ => self.propose(&input.command, &mut events).map(Job::Step),
+            }
         } else {
             self.clutch.release();
             None
@@ -505,6 +591,17 @@ impl Teleop {
                 self.apply_result(Some(result), &mut events);
             }
             (Some(Job::Step(_)), _) => self.apply_result(None, &mut events),
+            (Some(Job::Stiffness(_)), Some(Answer::Stiffness(answer))) => {
+                self.apply_stiffness_gain(&answer, &mut events)
+            }
+            (Some(Job::Legs(job)), Some(Answer::Legs(result))) => {
+                self.apply_legs(&job, &result, &mut events)
+            }
+            (Some(Job::Legs(_)), _) => {
+                events.push(Event::StepRejected(Rejection::DeadlineMissed));
+                self.count_ik_failure(&mut events);
+            }
+            // A gain that missed its deadline is designed again on the next tick.
             // A seed that missed its deadline is tried again on the next tick.
             _ => {}
         }
@@ -556,6 +653,7 @@ impl Teleop {
         self.engaged = false;
         self.way_back = false;
         self.seeded = false;
+        self.stiffness_off(StiffnessOff::Fault, events);
         if self.fault.is_none() {
             self.fault = Some(reason);
             events.push(Event::FaultLatched(reason));

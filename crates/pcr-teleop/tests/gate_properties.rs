@@ -34,6 +34,7 @@ fn command() -> impl Strategy<Value = (OperatorCommand, u8)> {
             (
                 OperatorCommand {
                     zero_forces: false,
+                    toggle_stiffness: false,
                     enabled,
                     motion: Motion::Velocity(twist),
                     jaws,

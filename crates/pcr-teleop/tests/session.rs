@@ -624,6 +624,7 @@ fn a_pose_device_engages_without_a_jump_and_moves_scaled() {
     bench.connect();
     let device = |x: f64| OperatorCommand {
         zero_forces: false,
+        toggle_stiffness: false,
         enabled: true,
         motion: Motion::DevicePose(Isometry3::translation(0.3 + x, 0.1, 0.2)),
         jaws: [JawCommand::Hold; 2],
@@ -708,6 +709,7 @@ fn a_device_faster_than_the_legs_is_followed_without_wind_up() {
 fn device_at_x(x: f64) -> OperatorCommand {
     OperatorCommand {
         zero_forces: false,
+        toggle_stiffness: false,
         enabled: true,
         motion: Motion::DevicePose(Isometry3::translation(x, 0.0, 0.0)),
         jaws: [JawCommand::Hold; 2],
@@ -720,6 +722,7 @@ fn device_at_x(x: f64) -> OperatorCommand {
 fn toward_x(x: f64, speed_m_s: f64) -> OperatorCommand {
     OperatorCommand {
         zero_forces: false,
+        toggle_stiffness: false,
         enabled: true,
         motion: Motion::Toward {
             pose: home() * Isometry3::translation(x, 0.0, 0.0),

@@ -82,6 +82,7 @@ fn drive(speed_m_s: f64) -> OperatorCommand {
     let turn_rad_s = 25.0 * speed_m_s;
     OperatorCommand {
         zero_forces: false,
+        toggle_stiffness: false,
         enabled: true,
         motion: Motion::Velocity(Twist::from_components([
             speed_m_s, 0.0, 0.0, 0.0, 0.0, turn_rad_s,

@@ -26,6 +26,7 @@ use crate::sensing::ForceSensing;
 use crate::slicer::SlicerPublisher;
 use crate::sources::{spacenav_socket, InputSpec, InputSpecError, Source, SourceSettings};
 use crate::status::{print_status, StatusLine};
+use crate::stiffness::StiffnessDesigner;
 use crate::tracker::Tracker;
 use crate::zero_signal::{ZeroSignal, ZERO_SIGNAL};
 use pcr_board::{
@@ -102,6 +103,8 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
     if args.log_json {
         session.log.format = pcr_config::session::LogFormat::Json;
     }
+    crate::stiffness::check_at_home(&args.config, &config.robot.params, &session.teleop)
+        .map_err(AppError::Config)?;
     let input = match &args.input {
         Some(spec) => spec.clone(),
         None => configured_input(&args.config, &session)?,
@@ -325,6 +328,9 @@ impl Daemon {
         };
         let (solver, home) =
             ModelIk::at_home_with(params, session.teleop.ik_model).map_err(runtime)?;
+        let designer =
+            StiffnessDesigner::for_session(solver.robot(), &session.teleop).map_err(runtime)?;
+        let solver = solver.with_stiffness(designer);
         let core = Teleop::new(session.teleop.clone(), home)
             .map_err(|e| AppError::Config(format!("[teleop]: {e}")))?;
         let mut rods = Rods::default();

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use nalgebra::Isometry3;
 use pcr_teleop::search::{Job, SeedJob, SeedReach};
 use pcr_teleop::sensing::SensedWrench;
-use pcr_teleop::teleop::Event;
+use pcr_teleop::teleop::{Event, StiffnessMode};
 use pcr_teleop::{
     BoardCommand, OperatorCommand, Telemetry, Teleop, TeleopState, TickInput, TickOutput,
 };
@@ -30,7 +30,9 @@ pub const IK_DEADLINE_FRACTION: f64 = 0.6;
 /// How long the tick waits for the forward solve that seeds the commanded state (a cold
 /// solve can outlast a step's deadline on a loaded machine). The board is braked
 /// meanwhile and sends its idle telemetry, so a longer tick costs nothing; a seed that
-/// takes longer still is tried again.
+/// takes longer still is tried again. The design of the stiffness mode's gain (an
+/// inverse solve, the matrices and the loop's eigenvalues, once when the mode is switched
+/// on) waits as long: the board holds its setpoints meanwhile.
 pub const SEED_DEADLINE: Duration = Duration::from_millis(500);
 
 /// How long a scripted or replayed session waits for the board to come up (link up,
@@ -76,6 +78,11 @@ pub struct TickReport {
     pub sensing: Option<SensingSnapshot>,
     /// The sensed wrench the core acted on this tick (none when stale or absent).
     pub sensed: Option<SensedWrench>,
+    /// The stiffness mode after this tick, with `[teleop.stiffness]`.
+    pub stiffness: Option<StiffnessMode>,
+    /// Each leg setpoint's offset from the stiffness gain's `q_d` after this tick, m,
+    /// while the mode is on.
+    pub stiffness_offsets_m: Option<[f64; pcr_teleop::ik::LEGS]>,
 }
 
 /// Something that sees every tick; must not block (queue and drop instead).
@@ -193,7 +200,8 @@ impl TickLoop {
                 Some(Job::Seed(SeedJob {
                     reach: SeedReach::Anywhere,
                     ..
-                })) => SEED_DEADLINE,
+                }))
+                | Some(Job::Stiffness(_)) => SEED_DEADLINE,
                 _ => self.period.mul_f64(IK_DEADLINE_FRACTION),
             };
             let answer = match plan.job {
@@ -245,6 +253,8 @@ impl TickLoop {
                 experiment: self.source.experiment_tick(),
                 sensing,
                 sensed,
+                stiffness: self.core.stiffness_mode(),
+                stiffness_offsets_m: self.core.stiffness_offsets_m(),
             };
             let mut status = StatusLine::of(&report);
             status.recording_failed = self.recording.as_ref().and_then(|r| r.failure());
@@ -346,10 +356,12 @@ impl TickLoop {
     /// to (the core gates again, so a solution the thread accepted may still be
     /// refused); the buffer left over becomes the spare.
     fn adopt_rods(&mut self, rods: Rods, output: &TickOutput) {
-        let commanded = output
-            .events
-            .iter()
-            .any(|e| matches!(e, Event::StepAccepted { .. } | Event::Seeded));
+        let commanded = output.events.iter().any(|e| {
+            matches!(
+                e,
+                Event::StepAccepted { .. } | Event::Seeded | Event::StiffnessStep { .. }
+            )
+        });
         self.spare_rods = if commanded {
             std::mem::replace(&mut self.rods, rods)
         } else {
@@ -388,6 +400,15 @@ fn log_events(events: &[Event]) {
                 )
             }
             Event::StepRejected(rejection) => tracing::debug!(%rejection, "step rejected"),
+            Event::StiffnessOn { alpha, loop_radius } => tracing::info!(
+                alpha,
+                loop_radius,
+                "stiffness mode on: the legs follow the sensed forces while engaged"
+            ),
+            Event::StiffnessRefused(why) => {
+                tracing::warn!(%why, "stiffness mode refused: it stays off")
+            }
+            Event::StiffnessOff(why) => tracing::info!(?why, "stiffness mode off"),
             _ => {}
         }
     }

@@ -39,8 +39,11 @@ use pcr_model::{Formulation, MatrixWorkspace, ParamError, Robot, RobotState, Sol
 use pcr_teleop::ik::{ForwardOutcome, ModelError, LEGS};
 use pcr_teleop::search::{run_job, Answer, Job};
 use pcr_teleop::settings::IkModel;
+use pcr_teleop::stiffness::{StiffnessGain, StiffnessRefusal};
 use pcr_teleop::{IkOutcome, IkStatus, InverseKinetostatics};
 use tokio::sync::oneshot;
+
+use crate::stiffness::StiffnessDesigner;
 
 /// Why the solver could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -107,6 +110,8 @@ pub struct ModelIk {
     /// The external wrench on the end effector every solve assumes, `[F; M]` (the
     /// sensed tip load, [`InverseKinetostatics::set_tip_wrench`]).
     tip_wrench: Vector6<f64>,
+    /// The stiffness mode's gain designer, with `[teleop.stiffness]`.
+    stiffness: Option<StiffnessDesigner>,
 }
 
 /// The six rods of a solution as drawn: each centreline sampled at the integration
@@ -160,9 +165,22 @@ impl ModelIk {
                 matrices,
                 approximate,
                 tip_wrench: Vector6::zeros(),
+                stiffness: None,
             },
             home,
         ))
+    }
+
+    /// This solver designing the stiffness mode's gains with `designer`
+    /// ([`InverseKinetostatics::stiffness_gain`]).
+    pub fn with_stiffness(mut self, designer: Option<StiffnessDesigner>) -> Self {
+        self.stiffness = designer;
+        self
+    }
+
+    /// The robot it solves.
+    pub fn robot(&self) -> &Robot {
+        self.solver.robot()
     }
 
     /// Samples the rods of the last accepted solution (the home pose until a step is
@@ -236,6 +254,24 @@ fn forward_from(
     trial.wrench = *wrench;
     forward.set_anchor(commanded);
     forward.solve(trial)
+}
+
+/// `trial` solved by `solver` warm from `anchor`, and with the model's cold homotopy when
+/// that does not converge; `None` when neither does.
+pub fn solve_warm_or_cold(
+    solver: &mut Solver,
+    anchor: &RobotState,
+    mut trial: RobotState,
+) -> Option<RobotState> {
+    solver.set_anchor(anchor);
+    match solver.solve(&mut trial) {
+        Ok(stats) if stats.residual_norm <= 1.0 => Some(trial),
+        _ => solver
+            .solve_cold(&trial)
+            .ok()
+            .filter(|(_, stats)| stats.residual_norm <= 1.0)
+            .map(|(state, _)| state),
+    }
 }
 
 /// The end-effector pose with every leg at home (q = 0) and no external load.
@@ -345,6 +381,14 @@ impl InverseKinetostatics for ModelIk {
 
     fn set_tip_wrench(&mut self, wrench: &[f64; 6]) {
         self.tip_wrench = Vector6::from_column_slice(wrench);
+    }
+
+    fn stiffness_gain(&mut self, pose: &Isometry3<f64>) -> Result<StiffnessGain, StiffnessRefusal> {
+        // From the configuration last commanded: the robot stands there.
+        match self.stiffness.as_mut() {
+            Some(designer) => designer.design(&self.accepted, pose),
+            None => Err(StiffnessRefusal::NotConfigured),
+        }
     }
 
     fn solve(&mut self, target: &Isometry3<f64>) -> IkOutcome {
@@ -470,6 +514,8 @@ impl IkThread {
                     let accepted = match &result {
                         Answer::Step(step) => step.accepted.is_some(),
                         Answer::Seed(seed) => seed.forward.status == IkStatus::Converged,
+                        Answer::Legs(legs) => legs.verdict.is_ok(),
+                        Answer::Stiffness(_) => false,
                     };
                     if accepted {
                         solver.sample_rods(&mut rods);
@@ -606,7 +652,7 @@ mod tests {
             });
             match run_job(solver, &job) {
                 Answer::Seed(seed) => seed.forward.status,
-                Answer::Step(_) => panic!("a seed job gets a seed answer"),
+                _ => panic!("a seed job gets a seed answer"),
             }
         };
         // The soak's robot stood at the commanded legs (reached along its setpoints).

@@ -34,5 +34,6 @@ pub mod sensing;
 pub mod slicer;
 pub mod sources;
 pub mod status;
+pub mod stiffness;
 pub mod tracker;
 pub mod zero_signal;

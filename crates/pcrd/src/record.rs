@@ -12,8 +12,9 @@ use pcr_record::messages::{
     AcceptedSolution, ActuatorRef, CommandMsg, DecodeDrops, ExperimentMsg, Fault, FaultAction,
     FaultMsg, ForceEstimateMsg, ForceMsg, GateDecision, GateMsg, IkMsg, IkSolution, InputEvent,
     InputMsg, InputStatsMsg, JawCommandMsg, JawLimitKind, LinkState, LinkStatsMsg, MotionCommand,
-    PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg, TargetMsg,
-    TelemetryMsg, TrackerMsg, TrackerStream, TrackerStreamState, VisitEventKind,
+    PoseMsg, Rejection as RecRejection, SetpointsMsg, SolveStatus, StateKind, StateMsg,
+    StiffnessMsg, StiffnessOffKind, StiffnessRefusalKind, TargetMsg, TelemetryMsg, TrackerMsg,
+    TrackerStream, TrackerStreamState, VisitEventKind,
 };
 use pcr_record::scene::{ForceView, RobotView, Rod, SceneStyle};
 use pcr_record::{LiveViewConfig, RecordError, RecordStats, Recorder, RecorderConfig, Stamp};
@@ -23,7 +24,8 @@ use pcr_teleop::input::gamepad::GamepadEvent;
 use pcr_teleop::input::playlist::{PlaylistTick, Visit, VisitEvent};
 use pcr_teleop::input::spacemouse::SpnavEvent;
 use pcr_teleop::input::{JawCommand, Motion};
-use pcr_teleop::teleop::{Actuator, Event, FaultReason};
+use pcr_teleop::stiffness::StiffnessRefusal;
+use pcr_teleop::teleop::{Actuator, Event, FaultReason, StiffnessMode, StiffnessOff};
 use pcr_teleop::{IkOutcome, IkStatus, LinkStatus, TeleopState};
 
 use crate::daemon::{TickObserver, TickReport};
@@ -247,7 +249,9 @@ impl TickObserver for TickRecorder {
             rec.record(&tracker_msg(stamp, tracker));
         }
         if let Some(sensing) = &report.sensing {
-            rec.record(&force_msg(stamp, sensing, report.sensed.is_some()));
+            let mut msg = force_msg(stamp, sensing, report.sensed.is_some());
+            msg.stiffness = stiffness_msg(report);
+            rec.record(&msg);
         }
         if let Some(tick) = &report.experiment {
             self.record_playlist(stamp, tick);
@@ -349,7 +353,25 @@ fn force_msg(stamp: Stamp, sensing: &SensingSnapshot, in_use: bool) -> ForceMsg 
         offsets_n: sensing.offsets_n,
         failures: sensing.failures,
         superseded: sensing.superseded,
+        stiffness: None,
     }
+}
+
+/// The stiffness mode of the tick, when the session has `[teleop.stiffness]` (the
+/// mode is only ever on with it: off without the section is no news).
+fn stiffness_msg(report: &TickReport) -> Option<StiffnessMsg> {
+    let (mode, gain) = match report.stiffness? {
+        StiffnessMode::Off => ("off", None),
+        StiffnessMode::Requested => ("requested", None),
+        StiffnessMode::On(gain) => ("on", Some(gain)),
+    };
+    Some(StiffnessMsg {
+        mode: mode.into(),
+        offsets_m: report.stiffness_offsets_m,
+        q_d_m: gain.map(|g| g.q_d_m),
+        alpha: gain.map(|g| g.alpha),
+        loop_radius: gain.map(|g| g.loop_radius),
+    })
 }
 
 fn tracker_msg(stamp: Stamp, tracker: &TrackerReading) -> TrackerMsg {
@@ -504,6 +526,18 @@ fn rejection(r: Rejection) -> RecRejection {
     }
 }
 
+fn stiffness_refusal(why: StiffnessRefusal) -> StiffnessRefusalKind {
+    match why {
+        StiffnessRefusal::NoModel => StiffnessRefusalKind::NoModel,
+        StiffnessRefusal::NotConfigured => StiffnessRefusalKind::NotConfigured,
+        StiffnessRefusal::InverseFailed => StiffnessRefusalKind::InverseFailed,
+        StiffnessRefusal::Singular => StiffnessRefusalKind::Singular,
+        StiffnessRefusal::Unstable { radius, alpha } => {
+            StiffnessRefusalKind::Unstable { radius, alpha }
+        }
+    }
+}
+
 fn jaw_limit(limit: JawLimit) -> JawLimitKind {
     match limit {
         JawLimit::Range => JawLimitKind::Range,
@@ -562,6 +596,26 @@ fn record_event(rec: &Recorder, stamp: Stamp, event: &Event) {
         Event::JawRejected(r) => gate(GateDecision::JawRejected {
             reason: rejection(*r),
         }),
+        Event::StiffnessOn { alpha, loop_radius } => gate(GateDecision::StiffnessOn {
+            alpha: *alpha,
+            loop_radius: *loop_radius,
+        }),
+        Event::StiffnessRefused(why) => gate(GateDecision::StiffnessRefused {
+            refusal: stiffness_refusal(*why),
+        }),
+        Event::StiffnessOff(why) => gate(GateDecision::StiffnessOff {
+            cause: match why {
+                StiffnessOff::Operator => StiffnessOffKind::Operator,
+                StiffnessOff::Fault => StiffnessOffKind::Fault,
+            },
+        }),
+        Event::StiffnessStep {
+            largest_offset_m,
+            clamped,
+        } => gate(GateDecision::StiffnessStep {
+            largest_offset_m: *largest_offset_m,
+            clamped: *clamped,
+        }),
     }
 }
 
@@ -597,6 +651,7 @@ fn command_msg(stamp: Stamp, report: &TickReport) -> CommandMsg {
         clear_fault: c.clear_fault,
         go_home: c.go_home,
         zero_forces: c.zero_forces,
+        toggle_stiffness: c.toggle_stiffness,
     }
 }
 
@@ -651,6 +706,7 @@ fn input_event(raw: &RawInput) -> Option<InputEvent> {
             clear_fault: step.clear_fault,
             go_home: step.go_home,
             zero_forces: step.zero_forces,
+            toggle_stiffness: step.toggle_stiffness,
             tip_wrench_n: step.tip_wrench_n,
         },
         RawInput::Lost => InputEvent::SourceLost,

@@ -244,6 +244,7 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
             clear_fault,
             go_home,
             zero_forces,
+            toggle_stiffness,
             tip_wrench_n,
         } => {
             let [vx, vy, vz] = *linear_m_s;
@@ -258,6 +259,7 @@ fn raw_input(event: &InputEvent) -> Result<(Option<RecordedSource>, RawInput), S
                     clear_fault: *clear_fault,
                     go_home: *go_home,
                     zero_forces: *zero_forces,
+                    toggle_stiffness: *toggle_stiffness,
                     tip_wrench_n: *tip_wrench_n,
                 }),
             )

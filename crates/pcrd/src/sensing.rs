@@ -38,7 +38,7 @@ use pcr_teleop::sensing::{
 };
 use pcr_teleop::{OperatorCommand, Telemetry, TeleopState};
 
-use crate::ik::IkSetupError;
+use crate::ik::{solve_warm_or_cold, IkSetupError};
 use crate::sources::read_lines;
 
 /// One estimate of the tip wrench, with what it came from.
@@ -416,16 +416,7 @@ impl ForceEstimator {
             leg.q_m = *q;
         }
         trial.wrench = Vector6::zeros();
-        self.forward.set_anchor(&self.state);
-        let solved = match self.forward.solve(&mut trial) {
-            Ok(stats) if stats.residual_norm <= 1.0 => Some(trial),
-            _ => self
-                .forward
-                .solve_cold(&trial)
-                .ok()
-                .filter(|(_, stats)| stats.residual_norm <= 1.0)
-                .map(|(state, _)| state),
-        };
+        let solved = solve_warm_or_cold(&mut self.forward, &self.state, trial);
         let Some(solved) = solved else {
             tracing::warn!("zeroing the load cells failed: no equilibrium at the measured legs");
             return None;
@@ -475,6 +466,7 @@ impl ForceEstimator {
                 moment_nm: Vector3::new(w[3], w[4], w[5]),
                 force_bound_n: Vector3::new(bound.range[0], bound.range[1], bound.range[2]),
                 moment_bound_nm: Vector3::new(bound.range[3], bound.range[4], bound.range[5]),
+                tau_n,
             },
             readings_n: sample.readings_n,
             tau_n,

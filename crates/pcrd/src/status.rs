@@ -5,7 +5,8 @@
 use std::io::{IsTerminal, Write};
 use std::time::Duration;
 
-use pcr_teleop::teleop::Event;
+use pcr_teleop::ik::LEGS;
+use pcr_teleop::teleop::{Event, StiffnessMode};
 use pcr_teleop::TeleopState;
 use tokio::sync::watch;
 
@@ -43,6 +44,9 @@ pub struct StatusLine {
     /// The sensed tip force, when `[teleop.sensing]` has a source: `F 1.23+-0.08 N`, or
     /// why there is none.
     pub force: Option<String>,
+    /// The stiffness mode, with `[teleop.stiffness]`: `STIFF on 0.123 mm` (the largest
+    /// leg offset from `q_d`), `STIFF switching on` or `stiff off`.
+    pub stiffness: Option<String>,
 }
 
 impl StatusLine {
@@ -86,6 +90,9 @@ impl StatusLine {
                 .sensing
                 .as_ref()
                 .map(|s| force_text(s, report.sensed.as_ref())),
+            stiffness: report
+                .stiffness
+                .map(|mode| stiffness_text(mode, report.stiffness_offsets_m)),
         }
     }
 
@@ -108,6 +115,9 @@ impl StatusLine {
         if let Some(force) = &self.force {
             trouble.push_str(&format!(" | {force}"));
         }
+        if let Some(stiffness) = &self.stiffness {
+            trouble.push_str(&format!(" | {stiffness}"));
+        }
         format!(
             "{:8.1}s {:<12} p=({x:+6.2},{y:+6.2},{z:6.2})mm margin {margin} jaws {:5.1}/{:5.1}deg link {telemetry_hz:4.1}Hz fault {}{trouble}",
             self.time_s,
@@ -126,6 +136,19 @@ fn force_text(sensing: &SensingSnapshot, sensed: Option<&SensedWrench>) -> Strin
         (Some(w), _) => format!("F {:.2}+-{:.2} N", w.magnitude_n(), w.force_bound_n.max()),
         (None, None) => "F not zeroed".into(),
         (None, Some(_)) => "F STALE".into(),
+    }
+}
+
+/// The stiffness mode as the operator reads it: on with its largest leg offset.
+fn stiffness_text(mode: StiffnessMode, offsets_m: Option<[f64; LEGS]>) -> String {
+    match (mode, offsets_m) {
+        (StiffnessMode::On(_), Some(offsets)) => {
+            let largest = offsets.iter().fold(0.0, |a: f64, v| a.max(v.abs()));
+            format!("STIFF on {:.3} mm", largest * 1e3)
+        }
+        (StiffnessMode::On(_), None) => "STIFF on".into(),
+        (StiffnessMode::Requested, _) => "STIFF switching on".into(),
+        (StiffnessMode::Off, _) => "stiff off".into(),
     }
 }
 
@@ -232,5 +255,27 @@ mod tests {
         assert!(tracker
             .render(25.0, 0.025)
             .ends_with("fault - | TRACKER TipToTracker stale 0.3 s"));
+    }
+
+    #[test]
+    fn the_stiffness_mode_shows_its_largest_leg_offset() {
+        assert_eq!(stiffness_text(StiffnessMode::Off, None), "stiff off");
+        assert_eq!(
+            stiffness_text(StiffnessMode::Requested, None),
+            "STIFF switching on"
+        );
+        let gain = pcr_teleop::stiffness::StiffnessGain {
+            pose: nalgebra::Isometry3::identity(),
+            q_d_m: [0.0; LEGS],
+            tau_d_n: [0.0; LEGS],
+            k_p_inv_m_per_n: [[0.0; LEGS]; LEGS],
+            alpha: 1.0,
+            loop_radius: 0.7,
+        };
+        let offsets = [1e-5, -1.23e-4, 0.0, 0.0, 5e-5, 0.0];
+        assert_eq!(
+            stiffness_text(StiffnessMode::On(gain), Some(offsets)),
+            "STIFF on 0.123 mm"
+        );
     }
 }

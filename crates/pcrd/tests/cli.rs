@@ -375,6 +375,7 @@ fn assert_every_script_step_is_recorded_as_it_takes_effect(file: &Path) {
             go_home,
             zero_forces,
             tip_wrench_n,
+            ..
         } = &message.event
         else {
             panic!("not a script step: {message:?}");

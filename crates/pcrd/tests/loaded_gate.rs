@@ -94,6 +94,7 @@ impl Rig {
                 moment_nm: Vector3::zeros(),
                 force_bound_n: Vector3::repeat(0.1),
                 moment_bound_nm: Vector3::zeros(),
+                tau_n: [0.0; 6],
             }),
         };
         let out = self.core.step(self.now, &input, &mut self.solver);
@@ -132,6 +133,7 @@ fn toward(pose: Isometry3<f64>) -> OperatorCommand {
         clear_fault: false,
         go_home: false,
         zero_forces: false,
+        toggle_stiffness: false,
     }
 }
 

@@ -4,6 +4,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -11,12 +13,11 @@ use pcr_record::messages::ForceMsg;
 
 #[test]
 fn a_scripted_weight_on_the_emulated_robot_is_sensed_within_its_bound() {
-    let dir = std::env::temp_dir().join(format!("pcrd-scripted-load-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let base = std::fs::read_to_string(repo.join("config/gripper-pcr.toml")).unwrap();
-    let config = dir.join("gripper-sensing.toml");
-    std::fs::write(&config, base + "\n[teleop.sensing]\nsource = \"board\"\n").unwrap();
+    let (dir, config, _) = common::gripper_session(
+        "scripted-load",
+        "gripper-sensing.toml",
+        "\n[teleop.sensing]\nsource = \"board\"\n",
+    );
     let script = dir.join("weight.toml");
     std::fs::write(
         &script,
@@ -25,15 +26,7 @@ fn a_scripted_weight_on_the_emulated_robot_is_sensed_within_its_bound() {
     )
     .unwrap();
     let recording = dir.join("weight.mcap");
-    let out = Command::new(env!("CARGO_BIN_EXE_pcrd"))
-        .args(["--config".as_ref(), config.as_os_str()])
-        .arg("--emulate")
-        .arg("--input")
-        .arg(format!("script:{}", script.display()))
-        .arg("--record")
-        .arg(&recording)
-        .output()
-        .unwrap();
+    let out = common::run_emulated(&config, &script, &recording);
     let log = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{log}");
     assert!(

@@ -76,6 +76,7 @@ impl Rig {
 fn deadman(twist: [f64; 6]) -> OperatorCommand {
     OperatorCommand {
         zero_forces: false,
+        toggle_stiffness: false,
         enabled: true,
         motion: Motion::Velocity(Twist::from_components(twist)),
         jaws: [JawCommand::Hold; 2],

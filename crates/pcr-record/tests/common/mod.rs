@@ -55,6 +55,7 @@ pub fn record_tick(rec: &Recorder, tick: u64) {
     });
     rec.record(&CommandMsg {
         zero_forces: false,
+        toggle_stiffness: false,
         stamp,
         enabled: engaged,
         motion: MotionCommand::Velocity {

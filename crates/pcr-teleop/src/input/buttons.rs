@@ -19,6 +19,8 @@ pub enum ButtonRole {
     GoHome,
     /// Takes the load cells' zero while the robot is idle and unloaded.
     ZeroForces,
+    /// Switches the passive stiffness mode on or off on each press.
+    ToggleStiffness,
     /// Opens jaw 1 while held.
     OpenJaw1,
     /// Closes jaw 1 while held.
@@ -52,6 +54,8 @@ pub struct ActiveRoles {
     pub go_home: bool,
     /// A zero-forces button is held.
     pub zero_forces: bool,
+    /// A stiffness-toggle button is held (the core acts on its press).
+    pub toggle_stiffness: bool,
     /// Per jaw: +1 opening, −1 closing, 0 neither or both.
     pub jaw_direction: [i8; 2],
 }
@@ -67,6 +71,7 @@ impl ActiveRoles {
                 ButtonRole::ClearFault => roles.clear_fault = true,
                 ButtonRole::GoHome => roles.go_home = true,
                 ButtonRole::ZeroForces => roles.zero_forces = true,
+                ButtonRole::ToggleStiffness => roles.toggle_stiffness = true,
                 ButtonRole::OpenJaw1 => roles.jaw_direction[0] += 1,
                 ButtonRole::CloseJaw1 => roles.jaw_direction[0] -= 1,
                 ButtonRole::OpenJaw2 => roles.jaw_direction[1] += 1,

@@ -155,6 +155,10 @@ pub struct GamepadMapping {
     /// session with `[teleop.sensing]`). Default: none.
     #[serde(default)]
     pub zero_forces: Option<ButtonId>,
+    /// Button switching the passive stiffness mode on or off on each press (a session
+    /// with `[teleop.stiffness]`). Default: none.
+    #[serde(default)]
+    pub toggle_stiffness: Option<ButtonId>,
     /// Axis readings with magnitude below this are zero; above it the reading is
     /// rescaled so output rises continuously from 0. Default 0.15.
     #[serde(default = "default_deadzone")]
@@ -252,10 +256,12 @@ impl Gamepad {
         }
         let clear_fault = self.mapping.clear_fault.is_some_and(|b| self.held(b));
         let zero_forces = self.mapping.zero_forces.is_some_and(|b| self.held(b));
+        let toggle_stiffness = self.mapping.toggle_stiffness.is_some_and(|b| self.held(b));
         if !self.held(self.mapping.deadman) {
             return OperatorCommand {
                 clear_fault,
                 zero_forces,
+                toggle_stiffness,
                 ..OperatorCommand::stop()
             };
         }
@@ -282,6 +288,7 @@ impl Gamepad {
             clear_fault: false,
             go_home: self.mapping.go_home.is_some_and(|b| self.held(b)),
             zero_forces: false,
+            toggle_stiffness,
         }
     }
 
@@ -345,6 +352,7 @@ mod tests {
             clear_fault: Some(ButtonId::Start),
             go_home: Some(ButtonId::North),
             zero_forces: Some(ButtonId::West),
+            toggle_stiffness: Some(ButtonId::East),
             deadzone: 0.2,
             fine_factor: 0.25,
             stale_after_ms: 100,

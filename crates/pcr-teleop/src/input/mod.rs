@@ -37,6 +37,10 @@ pub struct OperatorCommand {
     /// Take the load cells' zero here (acted on only while the robot is idle, unloaded:
     /// [`crate::sensing::ZeroRequests`]).
     pub zero_forces: bool,
+    /// Switch the passive stiffness mode (`[teleop.stiffness]`) on or off: each press
+    /// (the rising edge of this control) toggles it; acted on with the commanded state
+    /// seeded and no fault, whether the deadman is held or not.
+    pub toggle_stiffness: bool,
 }
 
 impl OperatorCommand {
@@ -49,6 +53,7 @@ impl OperatorCommand {
             clear_fault: false,
             go_home: false,
             zero_forces: false,
+            toggle_stiffness: false,
         }
     }
 }

@@ -294,6 +294,7 @@ impl PoseStream {
             return OperatorCommand {
                 clear_fault: roles.clear_fault,
                 zero_forces: roles.zero_forces,
+                toggle_stiffness: roles.toggle_stiffness,
                 ..OperatorCommand::stop()
             };
         }
@@ -304,6 +305,7 @@ impl PoseStream {
             clear_fault: false,
             go_home: roles.go_home,
             zero_forces: false,
+            toggle_stiffness: roles.toggle_stiffness,
         }
     }
 }

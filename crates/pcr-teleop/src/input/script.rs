@@ -55,6 +55,10 @@ pub struct ScriptStep {
     /// and unloaded). Default false.
     #[serde(default)]
     pub zero_forces: bool,
+    /// Press the stiffness mode's switch during the step (a step with it, then one
+    /// without, is one press: it toggles the mode once). Default false.
+    #[serde(default)]
+    pub toggle_stiffness: bool,
     /// Hang this tip wrench `[Fx, Fy, Fz, Mx, My, Mz]` (N, N m, base frame) on the
     /// emulated robot from this step on (`pcrd --emulate` with `[teleop.sensing] source =
     /// "board"`; no operator command: a load for demos and tests). Default: unchanged.
@@ -80,6 +84,8 @@ pub struct StepCommand {
     pub go_home: bool,
     /// Take the load cells' zero.
     pub zero_forces: bool,
+    /// Press the stiffness mode's switch.
+    pub toggle_stiffness: bool,
     /// Hang this tip wrench on the emulated robot, N and N m.
     pub tip_wrench_n: Option<[f64; 6]>,
 }
@@ -102,6 +108,7 @@ impl StepCommand {
             clear_fault: self.clear_fault,
             go_home: self.deadman && self.go_home,
             zero_forces: !self.deadman && self.zero_forces,
+            toggle_stiffness: self.toggle_stiffness,
         }
     }
 }
@@ -119,6 +126,7 @@ impl ScriptStep {
             clear_fault: self.clear_fault,
             go_home: self.go_home,
             zero_forces: self.zero_forces,
+            toggle_stiffness: self.toggle_stiffness,
             tip_wrench_n: self.tip_wrench_n,
         }
     }
@@ -262,6 +270,7 @@ mod tests {
                 ScriptStep {
                     tip_wrench_n: None,
                     zero_forces: false,
+                    toggle_stiffness: false,
                     at_s: 0.5,
                     deadman: true,
                     linear_mm_s: [1.0, 0.0, 0.0],
@@ -273,6 +282,7 @@ mod tests {
                 ScriptStep {
                     tip_wrench_n: None,
                     zero_forces: false,
+                    toggle_stiffness: false,
                     at_s: 2.0,
                     deadman: false,
                     linear_mm_s: [5.0, 0.0, 0.0],

@@ -285,6 +285,7 @@ impl SpaceMouse {
             return OperatorCommand {
                 clear_fault: roles.clear_fault,
                 zero_forces: roles.zero_forces,
+                toggle_stiffness: roles.toggle_stiffness,
                 ..OperatorCommand::stop()
             };
         }
@@ -305,6 +306,7 @@ impl SpaceMouse {
             clear_fault: false,
             go_home: roles.go_home,
             zero_forces: false,
+            toggle_stiffness: roles.toggle_stiffness,
         }
     }
 

@@ -264,6 +264,8 @@ pub struct Bench<S> {
     pub sensed_force_n: Option<Vector3<f64>>,
     /// How old the telemetry of that estimate is.
     pub sensed_age: Duration,
+    /// The zeroed leg forces of that estimate, N.
+    pub sensed_tau_n: [f64; LEGS],
 }
 
 impl<S: InverseKinetostatics> Bench<S> {
@@ -291,6 +293,7 @@ impl<S: InverseKinetostatics> Bench<S> {
             sent: Vec::new(),
             sensed_force_n: None,
             sensed_age: Duration::ZERO,
+            sensed_tau_n: [0.0; LEGS],
         }
     }
 
@@ -305,6 +308,7 @@ impl<S: InverseKinetostatics> Bench<S> {
                 moment_nm: Vector3::zeros(),
                 force_bound_n: Vector3::repeat(0.05),
                 moment_bound_nm: Vector3::repeat(1e-3),
+                tau_n: self.sensed_tau_n,
             }),
             command,
             link: self.link,
@@ -384,6 +388,7 @@ pub fn assert_only_a_fresh_press_engages<S: InverseKinetostatics>(
 pub fn drive(components: [f64; 6]) -> OperatorCommand {
     OperatorCommand {
         zero_forces: false,
+        toggle_stiffness: false,
         enabled: true,
         motion: Motion::Velocity(Twist::from_components(components)),
         jaws: [JawCommand::Hold; 2],
