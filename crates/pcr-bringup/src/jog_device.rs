@@ -404,6 +404,7 @@ mod tests {
             clear_fault: Some(ButtonId::Start),
             go_home: None,
             zero_forces: None,
+            toggle_stiffness: None,
             deadzone: 0.15,
             fine_factor: 0.2,
             stale_after_ms: 200,
