@@ -15,7 +15,8 @@
 //! - the residual is the given legs (and forces) less those;
 //! - the kinetostatic matrices there (eq. 4.1, [`crate::MatrixWorkspace`]) turn it into
 //!   the step: `dx = J dq` for `F_qw`; for `F_qtau`, `dw = W^-1 (dtau - K dq)` and
-//!   `dx = J dq + C dw`;
+//!   `dx = J dq + C dw`, after the legs alone have been matched with the wrench held
+//!   (from legs far off, the joint step is dominated by a large, wrong wrench);
 //! - a step is at most [`MAX_STEP_M`] and [`MAX_STEP_RAD`] (a trust region in the pose),
 //!   and halved while the inverse solve fails there or the residual grows.
 //!
@@ -27,7 +28,7 @@
 use nalgebra::{DVector, Isometry3, Vector6};
 
 use crate::matrices::{KinetostaticMatrices, MatrixWorkspace};
-use crate::robot::{retract_pose, Robot, RobotState};
+use crate::robot::{retract_pose, Quantity, Robot, RobotState};
 use crate::solver::{FailureKind, Formulation, SolveError, SolveStats, Solver, SolverOptions};
 
 /// Largest translation of one outer step, m.
@@ -135,7 +136,26 @@ impl ThroughInverse {
         self.inverse.reset();
         let (pose, wrench) = (current.pose, current.wrench);
         stats.inverse_iterations += self.inverse_at(&mut current, pose, wrench)?;
-        let mut error = residual(&current, knowns);
+        // The legs first, the wrench held: the step to given forces from legs far off is
+        // as nonlinear as the legs' own (the soft twist) and much larger in the wrench.
+        if let Knowns::LegsAndForces(q, _) = knowns {
+            self.iterate(&mut current, Knowns::Legs(q), &mut stats)?;
+        }
+        self.iterate(&mut current, knowns, &mut stats)?;
+        stats.polish_iterations = self.polish(&mut current, knowns)?;
+        *state = current;
+        Ok(stats)
+    }
+
+    /// Outer Newton steps from `current` (an inverse solution, which it holds after)
+    /// until its error against `knowns` is within the polish's reach.
+    fn iterate(
+        &mut self,
+        current: &mut RobotState,
+        knowns: Knowns,
+        stats: &mut ThroughInverseStats,
+    ) -> Result<(), SolveError> {
+        let mut error = residual(current, knowns);
         while !within_polish(&error, knowns) {
             if stats.outer_steps == MAX_OUTER {
                 return Err(failure(
@@ -146,18 +166,15 @@ impl ThroughInverse {
             stats.outer_steps += 1;
             let m = self
                 .matrices
-                .compute(&current)
+                .compute(current)
                 .ok_or_else(|| failure(FailureKind::Singular, stats.inverse_iterations))?;
             let (dx, dw) = newton_step(&m, &error, knowns)
                 .ok_or_else(|| failure(FailureKind::Singular, stats.inverse_iterations))?;
-            let (next, next_error, iterations) =
-                self.take_step(&current, &error, dx, dw, knowns)?;
+            let (next, next_error, iterations) = self.take_step(current, &error, dx, dw, knowns)?;
             stats.inverse_iterations += iterations;
-            (current, error) = (next, next_error);
+            (*current, error) = (next, next_error);
         }
-        stats.polish_iterations = self.polish(&mut current, knowns)?;
-        *state = current;
-        Ok(stats)
+        Ok(())
     }
 
     /// The inverse solve with the platform at `pose` under `wrench`, from `state` (which
@@ -199,7 +216,7 @@ impl ThroughInverse {
                 Ok(iterations) => {
                     spent += iterations;
                     let next_error = residual(&next, knowns);
-                    if next_error.norm() < error.norm() {
+                    if self.merit(&next_error) < self.merit(error) {
                         return Ok((next, next_error, spent));
                     }
                 }
@@ -208,6 +225,20 @@ impl ThroughInverse {
             scale /= 2.0;
         }
         Err(failure(FailureKind::MaxIterations, spent))
+    }
+
+    /// The size of an error, legs and forces each in the robot's own scale (its length,
+    /// `EI/L^2`), so that neither unit decides which step is better.
+    fn merit(&self, error: &DVector<f64>) -> f64 {
+        let robot = self.inverse.robot();
+        let legs = robot.leg_count();
+        let length = robot.characteristic(Quantity::Position);
+        let force = robot.characteristic(Quantity::Force);
+        error
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (e / if i < legs { length } else { force }).powi(2))
+            .sum()
     }
 
     /// The formulation's own solve from `state`, with the knowns set: its iterations.

@@ -78,9 +78,9 @@ pub const SEARCH_BUDGET_FRACTION: f64 = 0.75;
 /// tick's deadline, before failing (the soak), and the step is tried again next tick.
 pub const STEP_MIN_CONTINUATION: f64 = 1.0 / 8.0;
 
-/// The solver options of the steps: the benchmark's tolerances (1 um, 1e-6 N), a coarse
-/// continuation.
-fn step_options() -> pcr_model::SolverOptions {
+/// The solver options of the steps (and of the sensing thread's warm solves): the
+/// benchmark's tolerances (1 um, 1e-6 N), a coarse continuation.
+pub(crate) fn step_options() -> pcr_model::SolverOptions {
     pcr_model::SolverOptions {
         min_continuation_step: STEP_MIN_CONTINUATION,
         ..benchmark_options()

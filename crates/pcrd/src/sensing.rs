@@ -6,7 +6,8 @@
 //! readings (pcr-teleop's [`LoadCellReadings`]) go to the sensing thread through a
 //! one-slot mailbox whose newest sample replaces an unsolved one, so a slow solve never
 //! queues work and never delays the tick. The thread solves `F_qtau` warm from its last
-//! solution (the same formulation every time: no warm start across formulations), takes
+//! solution (through the inverse from there, `pcr_model::ThroughInverse`, when the legs
+//! moved too far for the direct solve; never cold), takes
 //! the bound at that pose, and leaves the newest [`ForceEstimate`] where the tick reads
 //! it without waiting. **Deadline**: an estimate whose telemetry is older than
 //! `[teleop.sensing] estimate_max_age_ms` is not given to the core; the core then has no
@@ -30,7 +31,7 @@ use nalgebra::{Isometry3, Vector3, Vector6};
 use pcr_analysis::sensing::{wrench_bound, InputRanges, Sensing};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::benchmark_options;
-use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver};
+use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver, ThroughInverse};
 use pcr_teleop::ik::LEGS;
 use pcr_teleop::sensing::{
     zero_offsets, DaqSample, LoadCellReadings, LoadCellSource, SensedWrench, SensingSample,
@@ -38,7 +39,7 @@ use pcr_teleop::sensing::{
 };
 use pcr_teleop::{OperatorCommand, Telemetry, TeleopState};
 
-use crate::ik::{solve_warm_or_cold, IkSetupError};
+use crate::ik::{step_options, IkSetupError};
 use crate::sources::read_lines;
 
 /// One estimate of the tip wrench, with what it came from.
@@ -338,6 +339,9 @@ impl Drop for ForceSensing {
 pub struct ForceEstimator {
     sensing: Solver,
     forward: Solver,
+    /// Where a warm solve fails (the legs moved millimetres since the last solution, a
+    /// load came on): the same problem solved through inverse solves, still warm.
+    through: ThroughInverse,
     matrices: MatrixWorkspace,
     /// The last solution (of the zero's `F_qw` or an estimate's `F_qtau`): the warm
     /// start of the next estimate.
@@ -350,17 +354,23 @@ pub struct ForceEstimator {
 
 impl ForceEstimator {
     /// Solvers for the robot `params`, the bound's inputs from `settings`, warm-started
-    /// at straight legs (the first zero solves from there).
+    /// at home (every leg at q = 0, no load; the first zero solves from there).
     pub fn new(params: RobotParams, settings: &SensingSettings) -> Result<Self, IkSetupError> {
         let robot = Robot::new(params)?;
         if robot.leg_count() != LEGS {
             return Err(IkSetupError::LegCount(robot.leg_count()));
         }
         let z = robot.params().nominal_length_m;
-        let state = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &[0.0; LEGS]);
+        let mut state = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &[0.0; LEGS]);
+        // The warm solves continue coarsely, as a teleoperation step does: where that
+        // fails, the solve through the inverse is faster than a fine continuation
+        // (on the gripper, legs 1 mm off: 4-6 ms against 25-200 ms).
+        let mut forward = Solver::new(robot.clone(), Formulation::ForwardQW, step_options());
+        forward.solve(&mut state)?;
         Ok(Self {
-            sensing: Solver::new(robot.clone(), Formulation::SensingQTau, benchmark_options()),
-            forward: Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options()),
+            sensing: Solver::new(robot.clone(), Formulation::SensingQTau, step_options()),
+            forward,
+            through: ThroughInverse::new(robot.clone(), benchmark_options()),
             matrices: MatrixWorkspace::new(robot),
             trial: state.clone(),
             state,
@@ -408,15 +418,15 @@ impl ForceEstimator {
     }
 
     /// Takes a zero at `sample` and returns its offsets: the forward solve of its legs
-    /// with no load, warm from the last solution, cold when that fails; `None` (the
-    /// zero in force kept) when neither converges.
+    /// with no load, warm from the last solution, through the inverse from there when
+    /// that fails (never cold); `None` (the zero in force kept) when neither converges.
     pub fn zero(&mut self, sample: &SensingSample) -> Option<[f64; LEGS]> {
         let mut trial = self.state.clone();
         for (leg, q) in trial.legs.iter_mut().zip(&sample.legs_m) {
             leg.q_m = *q;
         }
         trial.wrench = Vector6::zeros();
-        let solved = solve_warm_or_cold(&mut self.forward, &self.state, trial);
+        let solved = self.forward_at(trial, &sample.legs_m);
         let Some(solved) = solved else {
             tracing::warn!("zeroing the load cells failed: no equilibrium at the measured legs");
             return None;
@@ -429,7 +439,24 @@ impl ForceEstimator {
         Some(offsets)
     }
 
-    /// `F_qtau` at `sample` warm from the last solution, with its bound there; `None`
+    /// `trial` (legs at `legs_m`, no load) solved forward warm from the last solution, and
+    /// through the inverse from there when that does not converge.
+    fn forward_at(&mut self, mut trial: RobotState, legs_m: &[f64; LEGS]) -> Option<RobotState> {
+        self.forward.set_anchor(&self.state);
+        if let Ok(stats) = self.forward.solve(&mut trial) {
+            if stats.residual_norm <= 1.0 {
+                return Some(trial);
+            }
+        }
+        let mut state = self.state.clone();
+        state.wrench = Vector6::zeros();
+        let stats = self.through.solve_forward(&mut state, legs_m).ok()?;
+        tracing::debug!(?stats, "zero solved through the inverse");
+        Some(state)
+    }
+
+    /// `F_qtau` at `sample` warm from the last solution (through the inverse from there
+    /// when the direct solve fails), with its bound there; `None`
     /// before the first zero or when the solve does not converge (the warm start is
     /// then kept).
     pub fn estimate(&mut self, sample: &SensingSample) -> Option<ForceEstimate> {
@@ -443,11 +470,18 @@ impl ForceEstimator {
             leg.tau_n = *tau;
         }
         self.sensing.set_anchor(&self.state);
-        let stats = self
-            .sensing
-            .solve(trial)
-            .ok()
-            .filter(|stats| stats.residual_norm <= 1.0)?;
+        let iterations = match self.sensing.solve(trial) {
+            Ok(stats) if stats.residual_norm <= 1.0 => stats.iterations,
+            _ => {
+                trial.clone_from(&self.state);
+                let stats = self
+                    .through
+                    .solve_sensing(trial, &sample.legs_m, &tau_n)
+                    .ok()?;
+                tracing::debug!(?stats, "force estimate solved through the inverse");
+                stats.inverse_iterations + stats.polish_iterations
+            }
+        };
         let matrices = self.matrices.compute(trial)?;
         let bound = wrench_bound(Sensing::ActuationQTau, &matrices, &self.inputs);
         // An unbounded estimate (a singular W) is no estimate: the IK would take its
@@ -470,7 +504,7 @@ impl ForceEstimator {
             },
             readings_n: sample.readings_n,
             tau_n,
-            iterations: u32::try_from(stats.iterations).unwrap_or(u32::MAX),
+            iterations: u32::try_from(iterations).unwrap_or(u32::MAX),
             solve_time: started.elapsed(),
         })
     }
