@@ -640,12 +640,20 @@ impl SensedWrench {
     /// The wrench `[F; M]` the solver assumes: the force and the moment each grown
     /// along its own direction by the length of its bound (a load within the bound that
     /// loads the rods more than the estimate), so the strain the gate checks is the
-    /// larger of what the tubes may carry. A zero force or moment stays zero (it has no
-    /// direction to grow in); a non-finite estimate gives no load at all.
+    /// larger of what the tubes may carry. A force or moment shorter than its bound has
+    /// no direction to trust (its sign is noise): it is doubled instead, which meets the
+    /// grown one at the bound's length and goes to zero with it. The assumed wrench is
+    /// then continuous in the estimate; grown by the bound, a moment of noise around zero
+    /// would flip the assumed one by twice its bound from tick to tick (on the gripper's
+    /// soft twist, 9 rad/(N m), some 0.4 rad), and the IK's warm solves with it. A
+    /// non-finite estimate gives no load at all.
     pub fn worst_case(&self) -> [f64; 6] {
-        let grown = |v: Vector3<f64>, bound: Vector3<f64>| match v.try_normalize(1e-12) {
-            Some(direction) => v + direction * bound.norm(),
-            None => Vector3::zeros(),
+        let grown = |v: Vector3<f64>, bound: Vector3<f64>| {
+            let (length, reach) = (v.norm(), bound.norm());
+            match length >= reach && length > 0.0 {
+                true => v * (1.0 + reach / length),
+                false => v * 2.0,
+            }
         };
         let force = grown(self.force_n, self.force_bound_n);
         let moment = grown(self.moment_nm, self.moment_bound_nm);
@@ -914,6 +922,32 @@ mod tests {
             ..sensed
         };
         assert_eq!(bad.worst_case(), [0.0; 6]);
+    }
+
+    #[test]
+    fn a_moment_within_its_bound_is_doubled_so_noise_around_zero_moves_the_worst_case_little() {
+        let with_moment = |mz: f64| SensedWrench {
+            measured_at: Duration::ZERO,
+            force_n: Vector3::new(0.0, 0.0, 2.94),
+            moment_nm: Vector3::new(0.0, 0.0, mz),
+            force_bound_n: Vector3::new(0.3, 0.3, 0.4),
+            moment_bound_nm: Vector3::new(0.01, 0.01, 0.02),
+            tau_n: [0.0; LEGS],
+        };
+        // 0.1 mN m of noise either side of zero, against a 24 mN m bound.
+        let (plus, minus) = (
+            with_moment(1e-4).worst_case(),
+            with_moment(-1e-4).worst_case(),
+        );
+        assert!((plus[5] - 2e-4).abs() < 1e-15 && (minus[5] + 2e-4).abs() < 1e-15);
+        // At the bound's length the two rules meet: continuous across it.
+        let reach: f64 = Vector3::new(0.01, 0.01, 0.02).norm();
+        let below = with_moment(reach * (1.0 - 1e-9)).worst_case()[5];
+        let above = with_moment(reach * (1.0 + 1e-9)).worst_case()[5];
+        assert!((below - 2.0 * reach).abs() < 1e-9 && (above - 2.0 * reach).abs() < 1e-9);
+        // A moment beyond its bound is grown by the bound, as a force is.
+        let w = with_moment(0.1).worst_case();
+        assert!((w[5] - (0.1 + reach)).abs() < 1e-12, "{w:?}");
     }
 
     #[test]
