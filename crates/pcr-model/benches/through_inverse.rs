@@ -7,8 +7,7 @@
 mod support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::Vector6;
-use pcr_model::{retract_pose, Formulation, Robot, Solver, SolverOptions, ThroughInverse};
+use pcr_model::{Robot, SolverOptions, ThroughInverse};
 use std::hint::black_box;
 
 fn forward_from_inverse(c: &mut Criterion) {
@@ -26,17 +25,7 @@ fn forward_from_inverse(c: &mut Criterion) {
 fn sensing_from_inverse(c: &mut Criterion) {
     let robot = Robot::new(support::gripper_pcr()).unwrap();
     let (home, start) = support::home_and_inverse_at(&robot, 1.0);
-    let mut loaded = home.clone();
-    loaded.pose = retract_pose(&home.pose, &Vector6::new(0.0, 0.5e-3, 0.0, 0.0, 0.0, 0.0));
-    loaded.wrench = Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 2e-3);
-    let mut inverse = Solver::new(
-        robot.clone(),
-        Formulation::InverseGW,
-        SolverOptions::default(),
-    );
-    inverse.solve(&mut loaded).unwrap();
-    let q: Vec<f64> = loaded.legs.iter().map(|l| l.q_m).collect();
-    let tau: Vec<f64> = loaded.legs.iter().map(|l| l.tau_n).collect();
+    let (_, q, tau) = support::loaded_near(&robot, &home);
     let mut through = ThroughInverse::new(robot, SolverOptions::default());
     c.bench_function("gripper_sensing_from_inverse_state_1mm", |b| {
         b.iter(|| {

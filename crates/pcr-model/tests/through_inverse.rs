@@ -3,8 +3,7 @@
 #![allow(clippy::unwrap_used)]
 mod support;
 
-use nalgebra::Vector6;
-use pcr_model::{retract_pose, Formulation, Robot, Solver, SolverOptions, ThroughInverse};
+use pcr_model::{Formulation, Robot, Solver, SolverOptions, ThroughInverse};
 use support::*;
 
 #[test]
@@ -41,17 +40,7 @@ fn the_sensing_solve_through_the_inverse_finds_the_applied_wrench() {
     // pose 0.5 mm off home, sensed (`F_qtau`) from the unloaded inverse state 1 mm away.
     let robot = Robot::new(gripper_pcr()).unwrap();
     let (home, mut start) = home_and_inverse_at(&robot, 1.0);
-    let mut loaded = home.clone();
-    loaded.pose = retract_pose(&home.pose, &Vector6::new(0.0, 0.5e-3, 0.0, 0.0, 0.0, 0.0));
-    loaded.wrench = Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 2e-3);
-    let mut inverse = Solver::new(
-        robot.clone(),
-        Formulation::InverseGW,
-        SolverOptions::default(),
-    );
-    inverse.solve(&mut loaded).unwrap();
-    let q: Vec<f64> = loaded.legs.iter().map(|l| l.q_m).collect();
-    let tau: Vec<f64> = loaded.legs.iter().map(|l| l.tau_n).collect();
+    let (loaded, q, tau) = loaded_near(&robot, &home);
     let mut direct = start.clone();
     for ((leg, q), tau) in direct.legs.iter_mut().zip(&q).zip(&tau) {
         (leg.q_m, leg.tau_n) = (*q, *tau);

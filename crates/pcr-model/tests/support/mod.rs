@@ -90,3 +90,22 @@ pub fn home_and_inverse_at(robot: &Robot, mm: f64) -> (RobotState, RobotState) {
     }
     (home, moved)
 }
+
+/// The gripper carrying 1 N along -z and 2 mN m about z at a pose 0.5 mm off `home` along
+/// y (an inverse solve): the state, and its legs' actuations and forces, what load cells
+/// would read for `F_qtau`.
+pub fn loaded_near(robot: &Robot, home: &RobotState) -> (RobotState, Vec<f64>, Vec<f64>) {
+    let mut loaded = home.clone();
+    let offset = nalgebra::Vector6::new(0.0, 0.5e-3, 0.0, 0.0, 0.0, 0.0);
+    loaded.pose = pcr_model::retract_pose(&home.pose, &offset);
+    loaded.wrench = nalgebra::Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 2e-3);
+    let mut inverse = Solver::new(
+        robot.clone(),
+        Formulation::InverseGW,
+        SolverOptions::default(),
+    );
+    inverse.solve(&mut loaded).unwrap();
+    let q = loaded.legs.iter().map(|l| l.q_m).collect();
+    let tau = loaded.legs.iter().map(|l| l.tau_n).collect();
+    (loaded, q, tau)
+}
