@@ -406,11 +406,6 @@ impl CosseratOffsets {
         })
     }
 
-    /// Each pose's actuation without offsets (from the inverse solves), m.
-    pub fn actuations_m(&self) -> &[Vec<f64>] {
-        &self.actuations
-    }
-
     /// Pose `k`'s end effector with the legs at its actuation plus `offsets_m`, solved from
     /// `state` (which holds the solution after).
     fn solve(

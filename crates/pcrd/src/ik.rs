@@ -274,13 +274,18 @@ pub fn solve_warm_or_cold(
     }
 }
 
-/// The end-effector pose with every leg at home (q = 0) and no external load.
-pub fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, SolveError> {
+/// The solved state with every leg at home (q = 0) and no external load.
+pub fn home_state(robot: &Robot) -> Result<RobotState, SolveError> {
     let mut forward = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
     let z = robot.params().nominal_length_m;
     let mut home = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &[0.0; LEGS]);
     forward.solve(&mut home)?;
-    Ok(home.pose)
+    Ok(home)
+}
+
+/// The end-effector pose with every leg at home (q = 0) and no external load.
+pub fn forward_home(robot: &Robot) -> Result<Isometry3<f64>, SolveError> {
+    home_state(robot).map(|home| home.pose)
 }
 
 impl InverseKinetostatics for ModelIk {

@@ -27,7 +27,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use pcr_analysis::sensing::{wrench_bound, InputRanges, Sensing};
 use pcr_model::params::RobotParams;
 use pcr_model::scenario::benchmark_options;
@@ -39,7 +39,7 @@ use pcr_teleop::sensing::{
 };
 use pcr_teleop::{OperatorCommand, Telemetry, TeleopState};
 
-use crate::ik::{step_options, IkSetupError};
+use crate::ik::{home_state, step_options, IkSetupError};
 use crate::sources::read_lines;
 
 /// One estimate of the tip wrench, with what it came from.
@@ -360,16 +360,13 @@ impl ForceEstimator {
         if robot.leg_count() != LEGS {
             return Err(IkSetupError::LegCount(robot.leg_count()));
         }
-        let z = robot.params().nominal_length_m;
-        let mut state = robot.straight_guess(Isometry3::translation(0.0, 0.0, z), &[0.0; LEGS]);
+        let state = home_state(&robot)?;
         // The warm solves continue coarsely, as a teleoperation step does: where that
         // fails, the solve through the inverse is faster than a fine continuation
         // (on the gripper, legs 1 mm off: 4-6 ms against 25-200 ms).
-        let mut forward = Solver::new(robot.clone(), Formulation::ForwardQW, step_options());
-        forward.solve(&mut state)?;
         Ok(Self {
             sensing: Solver::new(robot.clone(), Formulation::SensingQTau, step_options()),
-            forward,
+            forward: Solver::new(robot.clone(), Formulation::ForwardQW, step_options()),
             through: ThroughInverse::new(robot.clone(), benchmark_options()),
             matrices: MatrixWorkspace::new(robot),
             trial: state.clone(),

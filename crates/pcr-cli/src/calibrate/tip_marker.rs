@@ -163,11 +163,16 @@ pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
         characteristic_length_m: start.characteristic_length_m,
         samples,
     };
-    let in_file =
-        |e: &dyn std::fmt::Display| CliError::Usage(format!("{}: {e}", args.poses.display()));
-    let calibration = set.calibrate(&start.initial).map_err(|e| in_file(&e))?;
+    let calibration = set
+        .calibrate(&start.initial)
+        .map_err(|e| in_poses(&args.poses, e))?;
     let leg_offsets = match (args.fit_leg_offsets, &args.config) {
-        (true, Some(config)) => Some(fit_leg_offsets(config, &mut set, &calibration, &in_file)?),
+        (true, Some(config)) => Some(fit_leg_offsets(
+            config,
+            &args.poses,
+            &mut set,
+            &calibration,
+        )?),
         _ => None,
     };
     let calibrated = leg_offsets
@@ -208,17 +213,17 @@ pub fn run(args: &TipMarkerArgs) -> Result<Outcome, CliError> {
 /// the fitted offsets, so the report's errors after calibration are the joint fit's.
 fn fit_leg_offsets(
     config: &Path,
+    poses: &Path,
     set: &mut TipMarkerSet,
     plain: &TipMarkerCalibration,
-    in_file: &dyn Fn(&dyn std::fmt::Display) -> CliError,
 ) -> Result<LegOffsetsReport, CliError> {
     let params = pcr_config::load(config)?.robot.params;
     let config_offsets_m = params.legs.iter().map(|l| l.length_offset_m).collect();
     let robot = pcr_model::Robot::new(params)
         .map_err(|e| CliError::Usage(format!("{}: {e}", config.display())))?;
     let predicted: Vec<Isometry3<f64>> = set.samples.iter().map(|s| s.predicted).collect();
-    let mut model = CosseratOffsets::new(robot, &predicted).map_err(|e| in_file(&e))?;
-    let fit = calibrate_with_leg_offsets(set, plain, &mut model).map_err(|e| in_file(&e))?;
+    let mut model = CosseratOffsets::new(robot, &predicted).map_err(|e| in_poses(poses, e))?;
+    let fit = calibrate_with_leg_offsets(set, plain, &mut model).map_err(|e| in_poses(poses, e))?;
     for (sample, pose) in set.samples.iter_mut().zip(&fit.predicted) {
         sample.predicted = *pose;
     }
@@ -227,6 +232,11 @@ fn fit_leg_offsets(
         without_offsets: plain.calibrated,
         config_offsets_m,
     })
+}
+
+/// An error in the poses file at `path`: bad usage naming it.
+fn in_poses(path: &Path, e: impl std::fmt::Display) -> CliError {
+    CliError::Usage(format!("{}: {e}", path.display()))
 }
 
 fn print_words(out: &mut impl Write, r: &TipMarkerReport) -> std::io::Result<()> {
