@@ -41,5 +41,6 @@ pub use robot::{
 pub use rod::{RodModel, RodState, RodTangent};
 pub use solver::{
     FailureKind, Formulation, ResidualSummary, SolveError, SolveStats, Solver, SolverOptions,
+    StepTest,
 };
 pub use through_inverse::{ThroughInverse, ThroughInverseStats};

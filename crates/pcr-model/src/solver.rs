@@ -9,14 +9,15 @@
 //! variables and "converged" means every row is within its own tolerance (m, rad, N, N*m).
 //! The Jacobian has the per-rod block structure (each rod integrated once with its tangents,
 //! see [`crate::residual::jacobian`]); its (pseudo-)inverse is kept between solves and
-//! refined by Broyden updates (square systems), and rebuilt when a step fails to reduce the
-//! residual fast enough. A warm start is first moved by a predictor along the path of the
+//! refined by Broyden updates (square systems), and rebuilt when a step fails to bring the
+//! iterate closer to the solution fast enough. A warm start is first moved by a predictor along the path of the
 //! known inputs (Lagrange polynomial, up to cubic, through the last solutions; each solution
 //! is refined by one more unverified step for this history, so the predictor extrapolates
 //! solutions, not their convergence noise). Newton directions of square systems use rod
 //! tangents on a coarser grid, the model's when those do not halve the residual; the residual
 //! always uses the model's grid, so the solution does not depend on it. Steps are damped by
-//! backtracking, then Levenberg-Marquardt; failed square solves continue from the last
+//! backtracking (on the residual norm, or for square systems on Deuflhard's natural
+//! monotonicity test, see [`StepTest`]), then Levenberg-Marquardt; failed square solves continue from the last
 //! solution (homotopy on the known inputs).
 //! Square systems take Newton steps, over-determined ones (e.g. `F_qtau` with `n > 6`)
 //! Gauss-Newton least-squares steps, under-determined ones (e.g. `F_gw` with `n > 6`)
@@ -208,7 +209,7 @@ pub enum FailureKind {
     MaxIterations,
     /// NaN or infinity in the residual (e.g. a leg with no free length).
     Diverged,
-    /// No step reduced the residual even with a fresh Jacobian and backtracking.
+    /// No step came closer to the solution even with a fresh Jacobian and backtracking.
     Stalled,
     /// No step could be computed: the Jacobian of the unknowns is not finite, or a
     /// non-square system is rank-deficient. (Rank-deficient square systems such as `F_tauw`
@@ -275,6 +276,8 @@ pub struct Solver {
     pseudo_inverse: PseudoInverse,
     /// The step in scaled unknowns.
     step: DVector<f64>,
+    /// The simplified Newton correction `H b(trial)` of the line search's natural test.
+    simplified_step: DVector<f64>,
     /// Broyden scratch: `H y`, `y` and `s^T H`.
     h_times_y: DVector<f64>,
     residual_change: DVector<f64>,
@@ -298,6 +301,28 @@ pub struct Solver {
     path_trial: RobotState,
     /// Whether warm starts are moved by the predictor first (see [`Solver::set_predictor`]).
     predictor: bool,
+    /// How the line search accepts a step (see [`Solver::set_step_test`]).
+    step_test: StepTest,
+}
+
+/// How a square system's line search decides that a trial point is closer to the solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StepTest {
+    /// The weighted residual norm must fall (the default). Conservative: a solve stays
+    /// near the equilibrium of its warm start, because no accepted step lets the residual
+    /// grow, but on an ill-conditioned system it rejects Newton steps that head to the
+    /// solution while the residual first grows (the gripper's soft platform twist: a
+    /// 0.1 mm leg step from home then converges only linearly).
+    #[default]
+    Residual,
+    /// Deuflhard's natural (affine-invariant) restricted monotonicity test: the simplified
+    /// Newton correction at the trial, `|H b(trial)|` with the same inverse `H`, must be
+    /// below `(1 - scale / 4)` times the step's `|H b|`. It does not depend on how rows and
+    /// unknowns are scaled, so ill conditioning does not fool it; but since the residual
+    /// may grow on the way, a large step can end at another equilibrium than the warm
+    /// start's. For callers that check every solve for a jump themselves (the workspace
+    /// sweep).
+    Natural,
 }
 
 /// The solutions a solver has converged to, newest first: the anchor (the newest as
@@ -439,6 +464,7 @@ impl Solver {
             jacobian_grid: Grid::Model,
             pseudo_inverse: PseudoInverse::new(rows, cols),
             step: DVector::zeros(cols),
+            simplified_step: DVector::zeros(cols),
             h_times_y: DVector::zeros(cols),
             residual_change: DVector::zeros(rows),
             s_times_h: DVector::zeros(rows),
@@ -455,6 +481,7 @@ impl Solver {
             path: blank.clone(),
             path_trial: blank,
             predictor: true,
+            step_test: StepTest::default(),
             vars,
             robot,
         }
@@ -481,6 +508,11 @@ impl Solver {
     /// way.
     pub fn set_predictor(&mut self, on: bool) {
         self.predictor = on;
+    }
+
+    /// Choose how the line search accepts a step ([`StepTest::Residual`] by default).
+    pub fn set_step_test(&mut self, test: StepTest) {
+        self.step_test = test;
     }
 
     /// Forget the stored Jacobian (the next solve builds a fresh one).
@@ -1026,7 +1058,7 @@ impl Solver {
                 accepted = self.line_search(state, norm, if fresh { 3 } else { 1 }, square);
             }
             let coarse = self.jacobian_grid == Grid::Coarse;
-            if fresh && coarse && !accepted.is_some_and(|(_, t)| t <= 0.5 * norm) {
+            if fresh && coarse && !accepted.is_some_and(|a| a.contraction <= 0.5) {
                 // The coarse derivative is not good enough here (e.g. an ill-conditioned
                 // system): the model's grid from now on in this solve, retry this step.
                 self.grid_policy = GridPolicy::ModelOnly;
@@ -1041,20 +1073,20 @@ impl Solver {
                 damped = true;
             }
             match accepted {
-                Some((scale, trial_norm)) => {
+                Some(trial) => {
                     if square && !fresh {
-                        self.broyden_update(scale);
+                        self.broyden_update(trial.scale);
                     }
                     // A truncated (rank-deficient) inverse is not Broyden-updated: the
                     // update would mix the free directions back in.
                     let truncated = self.inverse_state == InverseState::Truncated;
-                    if damped || truncated || (!fresh && trial_norm > 0.5 * norm) {
+                    if damped || truncated || (!fresh && trial.contraction > 0.5) {
                         self.inverse_state = InverseState::Stale;
                     }
                     std::mem::swap(&mut self.tips, &mut self.trial_tips);
                     std::mem::swap(&mut self.residual, &mut self.trial_residual);
                     state.clone_from(&self.trial);
-                    norm = trial_norm;
+                    norm = trial.residual_norm;
                 }
                 // Over-determined and no Gauss-Newton step of measurable size helps: the
                 // least-squares point (rounding limits how small the step gets).
@@ -1066,21 +1098,39 @@ impl Solver {
         }
     }
 
-    /// Try the stored step at scales 1, 1/2, ... (`tries` of them); the accepted scale and
-    /// the trial's weighted residual norm.
+    /// Try the stored step at scales 1, 1/2, ... (`tries` of them); the first accepted by
+    /// the solver's [`StepTest`] (an over-determined system's always by the residual norm,
+    /// whose least-squares point it seeks).
     fn line_search(
         &mut self,
         state: &RobotState,
         norm: f64,
         tries: usize,
         square: bool,
-    ) -> Option<(f64, f64)> {
+    ) -> Option<Accepted> {
+        let natural = square && self.step_test == StepTest::Natural;
+        let newton_norm = self.step.norm();
         let mut scale = 1.0;
         for _ in 0..tries {
             self.apply_step(state, scale);
             let trial = self.evaluate_trial();
-            if trial < norm * (1.0 - 1e-4 * scale) || (trial < norm && !square) {
-                return Some((scale, trial));
+            let (contraction, limit) = match (natural, square) {
+                (true, _) if trial.is_finite() => {
+                    self.inverse
+                        .mul_to(&self.trial_residual, &mut self.simplified_step);
+                    let restricted = 1.0 - 0.25 * scale;
+                    (self.simplified_step.norm() / newton_norm, restricted)
+                }
+                (true, _) => (f64::INFINITY, 0.0),
+                (false, true) => (trial / norm, 1.0 - 1e-4 * scale),
+                (false, false) => (trial / norm, 1.0),
+            };
+            if contraction < limit {
+                return Some(Accepted {
+                    scale,
+                    residual_norm: trial,
+                    contraction,
+                });
             }
             scale *= 0.5;
         }
@@ -1091,7 +1141,7 @@ impl Solver {
     /// growing `mu`, until one reduces the residual: the fallback when the Newton step is
     /// rejected (strong nonlinearity) or the Jacobian is singular (e.g. straight unloaded
     /// rods, where axial forces decouple from the shape).
-    fn levenberg_marquardt(&mut self, state: &RobotState, norm: f64) -> Option<(f64, f64)> {
+    fn levenberg_marquardt(&mut self, state: &RobotState, norm: f64) -> Option<Accepted> {
         normal_product(&self.jacobian, &mut self.normal_matrix);
         self.jacobian.tr_mul_to(&self.residual, &mut self.gradient);
         let largest = self.normal_matrix.diagonal().amax();
@@ -1115,7 +1165,11 @@ impl Solver {
                 self.apply_step(state, 1.0);
                 let trial = self.evaluate_trial();
                 if trial < norm {
-                    return Some((1.0, trial));
+                    return Some(Accepted {
+                        scale: 1.0,
+                        residual_norm: trial,
+                        contraction: trial / norm,
+                    });
                 }
             }
             mu *= 10.0;
@@ -1153,6 +1207,18 @@ fn along_line(v: &[f64], d: &[f64]) -> Option<f64> {
     let c = vd / dd;
     let off_line = vv - 2.0 * c * vd + c * c * dd;
     (dd > 0.0 && c.abs() <= 4.0 && off_line <= 1e-6 * vv.max(dd)).then_some(c)
+}
+
+/// A trial point the line search (or Levenberg-Marquardt) accepted.
+#[derive(Debug, Clone, Copy)]
+struct Accepted {
+    /// The fraction of the step taken.
+    scale: f64,
+    /// The trial's weighted residual norm.
+    residual_norm: f64,
+    /// How much closer to the solution the trial is, below 1 when it is: the ratio of the
+    /// simplified Newton correction to the step (square systems) or of the residual norms.
+    contraction: f64,
 }
 
 /// Lagrange weights of the polynomial through distinct `nodes`, evaluated at `t`.

@@ -3,7 +3,9 @@
 mod support;
 
 use nalgebra::{DMatrix, Matrix6};
-use pcr_model::{Formulation, MatrixWorkspace, Robot, RobotState, Solver, SolverOptions};
+use pcr_model::{
+    FailureKind, Formulation, MatrixWorkspace, Robot, RobotState, Solver, SolverOptions,
+};
 use support::*;
 
 #[test]
@@ -426,4 +428,38 @@ fn a_rod_offset_that_is_not_finite_leaves_no_rod_or_has_no_plate_is_refused() {
         params.validate().unwrap_err().field,
         pcr_model::Field::LengthOffset
     );
+}
+
+/// The gripper's forward problem is ill-conditioned near home (its platform is soft in
+/// twist): the residual-norm line search rejects Newton steps that head to the solution,
+/// so a 0.1 mm leg step from home converges only linearly and runs out of iterations,
+/// while the natural monotonicity test takes them and converges in a few. Both reach the
+/// same equilibrium (the one a continuation from home finds).
+#[test]
+fn the_natural_step_test_solves_the_gripper_where_the_residual_one_crawls() {
+    use pcr_model::{scenario::benchmark_options, StepTest};
+    let robot = Robot::new(gripper_pcr()).unwrap();
+    let home = solve_home(&robot);
+    let mut moved = home.clone();
+    moved.legs[0].q_m += 0.1e-3;
+    let solve_with = |test: StepTest| {
+        let mut solver = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
+        solver.set_step_test(test);
+        let mut state = moved.clone();
+        solver.solve(&mut state).map(|stats| (stats, state))
+    };
+    let crawled = solve_with(StepTest::Residual).unwrap_err();
+    assert_eq!(crawled.kind, FailureKind::MaxIterations, "{crawled:?}");
+    let (stats, natural) = solve_with(StepTest::Natural).unwrap();
+    assert!(stats.iterations <= 8, "{stats:?}");
+
+    let mut continued = Solver::new(robot.clone(), Formulation::ForwardQW, benchmark_options());
+    continued.set_anchor(&home);
+    let mut reference = moved.clone();
+    continued.solve(&mut reference).unwrap();
+    let twist = body_twist(&reference.pose, &natural.pose);
+    assert!(twist.fixed_rows::<3>(0).amax() < 2e-6, "{twist}");
+    assert!(twist.fixed_rows::<3>(3).amax() < 1e-4, "{twist}");
+    // And the step moved the platform: this is not a zero step solved twice.
+    assert!(body_twist(&home.pose, &natural.pose).amax() > 1e-3);
 }

@@ -17,7 +17,7 @@
 use nalgebra::{Vector3, Vector6};
 use pcr_model::scenario::benchmark_options;
 use pcr_model::{
-    FailureKind, Formulation, MatrixWorkspace, Robot, RobotState, Solver, SolverOptions,
+    FailureKind, Formulation, MatrixWorkspace, Robot, RobotState, Solver, SolverOptions, StepTest,
 };
 use rayon::prelude::*;
 
@@ -201,10 +201,12 @@ struct Worker {
     slots: Vec<RobotState>,
     /// The branch check.
     bounds: JumpBounds,
-    /// Scratch: the start of a step, the end of its last piece, and the piece before.
+    /// Scratch: the start of a step, the end of its last piece, the piece before, and an
+    /// unstable equilibrium held while a stable one is looked for.
     start: RobotState,
     piece: RobotState,
     before: RobotState,
+    unstable: RobotState,
     /// The slot whose state the solver's continuation anchor and predictor history end
     /// at, if any.
     anchored: Option<Slot>,
@@ -348,14 +350,19 @@ impl SweepSpec {
     fn worker(&self, home: &Home) -> Worker {
         let legs = self.robot.leg_count();
         let slots = vec![home.state.clone(); legs + 2];
+        // Every step is checked for a jump (`JumpBounds`), so the walk's solves may take
+        // the natural step test, which the soft twist of the gripper does not fool.
+        let mut solver = Solver::new(self.robot.clone(), Formulation::ForwardQW, self.options);
+        solver.set_step_test(StepTest::Natural);
         Worker {
-            solver: Solver::new(self.robot.clone(), Formulation::ForwardQW, self.options),
+            solver,
             matrices: MatrixWorkspace::new(self.robot.clone()),
             slots,
             bounds: home.bounds,
             start: home.state.clone(),
             piece: home.state.clone(),
             before: home.state.clone(),
+            unstable: home.state.clone(),
             anchored: None,
         }
     }
@@ -374,9 +381,9 @@ impl SweepSpec {
         let mut digits = vec![0; self.robot.leg_count()];
         let mut unreported = 0;
         worker.anchored = None;
-        let mut statuses = vec![PoseStatus::Converged; self.robot.leg_count() + 2];
+        let mut statuses = vec![(PoseStatus::Converged, true); self.robot.leg_count() + 2];
         for step in walk.block_moves(block) {
-            let (sample, slot, status) = match step {
+            let (sample, slot, (status, stable)) = match step {
                 Move::Solve {
                     sample,
                     from,
@@ -384,17 +391,15 @@ impl SweepSpec {
                     record,
                 } => {
                     self.grid().digits(sample, &mut digits);
-                    let status = self.step(worker, &digits, from, to);
-                    statuses[to] = status;
+                    statuses[to] = self.step(worker, &digits, from, to);
                     if !record {
                         continue;
                     }
-                    (sample, to, status)
+                    (sample, to, statuses[to])
                 }
                 Move::Record { sample, slot } => (sample, slot, statuses[slot]),
             };
             let state = &worker.slots[slot];
-            let stable = status.reached() && is_stable(&mut worker.matrices, state);
             self.count(&mut summary, state, status, stable);
             if keep_records {
                 records.push(self.record(sample, state, status, stable));
@@ -412,8 +417,16 @@ impl SweepSpec {
     /// Solves the sample of `digits` from the state in slot `from` into slot `to`, in one
     /// step or in smaller pieces, else along the straight line from home; when nothing
     /// reaches it on the branch, slot `to` keeps (a copy of) the start, so what lies
-    /// beyond starts from the last state reached.
-    fn step(&self, worker: &mut Worker, digits: &[usize], from: Slot, to: Slot) -> PoseStatus {
+    /// beyond starts from the last state reached. An equilibrium that is not stable with
+    /// the actuators held (one the robot would leave) is kept only if the line from home
+    /// does not reach a stable one. Returns the status and whether the pose is stable.
+    fn step(
+        &self,
+        worker: &mut Worker,
+        digits: &[usize],
+        from: Slot,
+        to: Slot,
+    ) -> (PoseStatus, bool) {
         worker.start.clone_from(&worker.slots[from]);
         let mut outcome = PoseStatus::Failed(FailureKind::Stalled);
         let mut jumped = false;
@@ -430,21 +443,45 @@ impl SweepSpec {
                 break;
             }
         }
-        if !outcome.reached() {
-            outcome = self.along_line_from_home(worker, digits);
+        let mut stable = outcome.reached() && is_stable(&mut worker.matrices, &worker.piece);
+        if !stable {
+            (outcome, stable) = self.retry_from_home_unless_stable(worker, digits, outcome);
             jumped |= outcome == PoseStatus::BranchJump;
         }
         if outcome.reached() {
             worker.slots[to].clone_from(&worker.piece);
             worker.anchored = Some(to);
-            return outcome;
+            return (outcome, stable);
         }
         worker.start.clone_from(&worker.slots[from]);
         worker.slots[to].clone_from(&worker.start);
         match jumped {
-            true => PoseStatus::BranchJump,
-            false => outcome,
+            true => (PoseStatus::BranchJump, false),
+            false => (outcome, false),
         }
+    }
+
+    /// What a step that did not reach its sample (`outcome`), or reached it at an unstable
+    /// equilibrium (in `worker.piece`), ends with: the line from home's result when that
+    /// reaches the sample and is stable, or when the step had not reached it at all; else
+    /// the step's, back in `worker.piece` (and the solver's anchor). With its stability.
+    fn retry_from_home_unless_stable(
+        &self,
+        worker: &mut Worker,
+        digits: &[usize],
+        outcome: PoseStatus,
+    ) -> (PoseStatus, bool) {
+        if outcome.reached() {
+            worker.unstable.clone_from(&worker.piece);
+        }
+        let retried = self.along_line_from_home(worker, digits);
+        let stable = retried.reached() && is_stable(&mut worker.matrices, &worker.piece);
+        if stable || !outcome.reached() {
+            return (retried, stable);
+        }
+        worker.piece.clone_from(&worker.unstable);
+        worker.solver.set_anchor(&worker.piece);
+        (outcome, false)
     }
 
     /// The fallback of a step that did not reach its sample: the straight line from home
