@@ -1,14 +1,15 @@
 //! Invariants of small workspace sweeps (3^6 and 4^6 samples): the 3-fold symmetry of
 //! the design shows in the cloud, strain-limited volumes are inside reachable ones, a +x
 //! tip load moves the cloud to +x, shards merge to the whole run, and the gripper PCR's
-//! walk stays on its natural branch.
+//! walk stays on its natural branch and, in a block of its 8^6 sweep, on stable
+//! equilibria.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::HashMap;
 
 use nalgebra::{Rotation3, Vector3, Vector6};
 use pcr_model::{Robot, StrokeLimits};
-use pcr_workspace::{Part, Shard, SweepSpec};
+use pcr_workspace::{Part, PoseStatus, Shard, SweepSpec};
 
 /// `config` (a file of `config/`) with every leg's stroke cut to `+-stroke_mm` around
 /// home, swept at `per_leg` positions per leg.
@@ -86,6 +87,38 @@ fn the_gripper_stays_on_its_natural_branch() {
         .map(|k| f64::from(k[2]) * s.fine_edge_m * 1e3);
     let lowest_mm = lowest_mm.fold(f64::INFINITY, f64::min);
     assert!(lowest_mm > 30.0, "{lowest_mm} mm");
+}
+
+/// Block 0 of the gripper's 8^6 sweep crosses a fold of its branch: solved from its
+/// neighbour, sample 2560 (q = (-5, -5, -5, 2.14, -5, -5) mm) lands on an equilibrium
+/// that is not stable with the actuators held (twisted 16.8 deg), the line from home on a
+/// stable one (20.2 deg). The walk keeps the stable one, so every pose of the block is
+/// stable.
+#[test]
+fn a_step_that_lands_on_an_unstable_equilibrium_keeps_the_stable_one_from_home() {
+    let path = format!(
+        "{}/../../config/gripper-pcr.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let params = pcr_config::load(&path).unwrap().robot.params;
+    let spec = SweepSpec::new("gripper-pcr", Robot::new(params).unwrap(), 8);
+    let block_0 = Shard {
+        index: 0,
+        count: 64,
+    };
+    let output = spec.run(block_0, true, &|_| {}).unwrap();
+    assert_eq!(output.records.len(), 4096);
+    let across_the_fold = output.records.iter().find(|r| r.sample == 2560).unwrap();
+    assert!(
+        matches!(across_the_fold.status, PoseStatus::FromHome { .. }),
+        "{:?}",
+        across_the_fold.status
+    );
+    assert!(across_the_fold.stable);
+    let twist_deg = across_the_fold.rotation_vector_rad.norm().to_degrees();
+    assert!((twist_deg - 20.3).abs() < 0.5, "{twist_deg}");
+    assert_eq!(output.summary.unstable, 0);
+    assert_eq!(output.summary.converged, 4096);
 }
 
 #[test]
