@@ -350,7 +350,7 @@ fn finish(
 /// The Cosserat model of a robot as an [`OffsetModel`]: each pose's legs from an inverse
 /// solve of its predicted pose (no load, as the daemon commanded it), then forward solves
 /// (`F_qw`) at those legs plus the offsets, warm from the pose's last solution, with central
-/// differences of [`MODEL_STEP_M`] for the derivatives.
+/// differences of `MODEL_STEP_M` (10 um) for the derivatives.
 #[derive(Debug)]
 pub struct CosseratOffsets {
     forward: Solver,

@@ -117,7 +117,7 @@ pub const WRENCH_RAMP_S: f64 = 0.2;
 
 /// Load cells whose tip wrench changes at given times: a weight hung and taken off
 /// mid-session (`pcr emulate --tip-wrench-at`), each change a linear ramp of
-/// [`WRENCH_RAMP_S`] from the wrench before it. Time is counted in readings, one every
+/// `WRENCH_RAMP_S` from the wrench before it. Time is counted in readings, one every
 /// `period_s`, as the emulated board takes them.
 #[derive(Debug)]
 pub struct ScheduledWrench {
@@ -209,7 +209,7 @@ pub struct SensorErrors {
     pub noise_n: f64,
     /// Each cell's zero drifts at a rate drawn once in `-drift..=drift`, N per minute.
     pub drift_n_per_min: f64,
-    /// Repeatability: a fresh offset each time the rod has moved [`REVISIT_M`] from where
+    /// Repeatability: a fresh offset each time the rod has moved `REVISIT_M` from where
     /// the last one was drawn, of this mean absolute value, N.
     pub repeatability_n: f64,
 }

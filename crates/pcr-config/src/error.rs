@@ -104,7 +104,7 @@ pub fn locate(file: &std::path::Path, text: &str, error: KeyError) -> ConfigErro
 /// Turns a TOML/serde error into a located [`ConfigError`]: the key comes from the span
 /// (the deepest key there), plus the field name for "missing field" errors, whose span is
 /// the table that lacks it; a duplicate key (a file that does not parse) is named by
-/// [`duplicate_key_path`].
+/// `duplicate_key_path`.
 pub fn from_toml(file: &std::path::Path, text: &str, error: &toml::de::Error) -> ConfigError {
     let map = SourceMap::new(text);
     let span = error.span().unwrap_or(0..0);

@@ -17,7 +17,7 @@
 //! branch simply ends (a fold: the structure snaps through, the seed's configurations 4
 //! and 5) the stiffness falls to zero at the last load that solves, which the stepper
 //! closes in on by bisection; the fold is recognised by how the stiffness falls
-//! ([`ends_at_a_fold`]) and is where stability is lost. That
+//! (`ends_at_a_fold`) and is where stability is lost. That
 //! eigenvalue is the smallest of `K = C'^-1`, `C'` the symmetric part of the base-frame
 //! compliance with rotations scaled by the robot's nominal length (so that all of `K` is in
 //! N/m and a pure rotation mode counts like a translation of the platform's size); its sign

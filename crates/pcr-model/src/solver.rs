@@ -10,15 +10,16 @@
 //! The Jacobian has the per-rod block structure (each rod integrated once with its tangents,
 //! see [`crate::residual::jacobian`]); its (pseudo-)inverse is kept between solves and
 //! refined by Broyden updates (square systems), and rebuilt when a step fails to bring the
-//! iterate closer to the solution fast enough. A warm start is first moved by a predictor along the path of the
-//! known inputs (Lagrange polynomial, up to cubic, through the last solutions; each solution
-//! is refined by one more unverified step for this history, so the predictor extrapolates
-//! solutions, not their convergence noise). Newton directions of square systems use rod
-//! tangents on a coarser grid, the model's when those do not halve the residual; the residual
-//! always uses the model's grid, so the solution does not depend on it. Steps are damped by
-//! backtracking (on the residual norm, or for square systems on Deuflhard's natural
-//! monotonicity test, see [`StepTest`]), then Levenberg-Marquardt; failed square solves continue from the last
-//! solution (homotopy on the known inputs).
+//! iterate closer to the solution fast enough. A warm start is first moved by a predictor
+//! along the path of the known inputs (Lagrange polynomial, up to cubic, through the last
+//! solutions; each solution is refined by one more unverified step for this history, so the
+//! predictor extrapolates solutions, not their convergence noise). Newton directions of
+//! square systems use rod tangents on a coarser grid, the model's when those do not halve
+//! the distance to the solution; the residual always uses the model's grid, so the solution
+//! does not depend on it. Steps are damped by backtracking (on the residual norm, or for
+//! square systems on Deuflhard's natural monotonicity test, see [`StepTest`]), then
+//! Levenberg-Marquardt; failed square solves continue from the last solution (homotopy on
+//! the known inputs).
 //! Square systems take Newton steps, over-determined ones (e.g. `F_qtau` with `n > 6`)
 //! Gauss-Newton least-squares steps, under-determined ones (e.g. `F_gw` with `n > 6`)
 //! minimum-norm steps in the scaled variables, so the unknowns move as little as possible

@@ -308,7 +308,7 @@ pub struct AcceptedStep {
 }
 
 /// Solves and gates `job` with `solver`, bisecting when the full step fails, then
-/// judges the chosen step again where the robot goes ([`follow_step`]).
+/// judges the chosen step again where the robot goes (`follow_step`).
 pub fn search_step<S: InverseKinetostatics + ?Sized>(solver: &mut S, job: &IkJob) -> StepResult {
     solver.set_tip_wrench(&job.tip_wrench);
     let full = try_fraction(solver, job, 1.0);

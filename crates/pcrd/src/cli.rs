@@ -1,4 +1,7 @@
 //! The command line of `pcrd` and its exit codes.
+// The flags' doc comments are their `--help` texts, which name config sections as they
+// are written in the file (`[link]`, `[teleop]`): not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use std::path::PathBuf;
 
