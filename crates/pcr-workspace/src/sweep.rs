@@ -12,7 +12,13 @@
 //! continuation has already halved it down to its smallest step). A sample still not
 //! reached is tried along the straight line from home in pieces of half a grid step; one
 //! not reached even so is reported (`branch_jump`, or the solver's reason) and its
-//! subtree starts from the last state that was reached.
+//! subtree starts from the last state that was reached. A sample reached at an
+//! equilibrium that is not stable with the actuators held is tried along the line from
+//! home too, and a stable result found there is kept instead.
+//!
+//! Because every step is checked, the walk's solver takes the natural step test
+//! ([`StepTest::Natural`]), which the gripper's ill-conditioned twist does not fool but
+//! which may let a large step end on another branch.
 
 use nalgebra::{Vector3, Vector6};
 use pcr_model::scenario::benchmark_options;
@@ -381,6 +387,8 @@ impl SweepSpec {
         let mut digits = vec![0; self.robot.leg_count()];
         let mut unreported = 0;
         worker.anchored = None;
+        // Each slot's last status and stability; a slot is recorded only after a step
+        // has solved into it, so the initial value is never read.
         let mut statuses = vec![(PoseStatus::Converged, true); self.robot.leg_count() + 2];
         for step in walk.block_moves(block) {
             let (sample, slot, (status, stable)) = match step {
@@ -484,8 +492,9 @@ impl SweepSpec {
         (outcome, false)
     }
 
-    /// The fallback of a step that did not reach its sample: the straight line from home
-    /// to it, in pieces of half a grid step of the leg that moves farthest, each checked.
+    /// The fallback of a step that did not reach its sample, or reached it unstable: the
+    /// straight line from home to it, in pieces of half a grid step of the leg that moves
+    /// farthest, each checked.
     fn along_line_from_home(&self, worker: &mut Worker, digits: &[usize]) -> PoseStatus {
         worker.start.clone_from(&worker.slots[self.grid().legs + 1]);
         worker.solver.set_anchor(&worker.start);

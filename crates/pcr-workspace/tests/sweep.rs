@@ -14,8 +14,7 @@ use pcr_workspace::{Part, PoseStatus, Shard, SweepSpec};
 /// `config` (a file of `config/`) with every leg's stroke cut to `+-stroke_mm` around
 /// home, swept at `per_leg` positions per leg.
 fn robot(config: &str, stroke_mm: f64, per_leg: usize) -> SweepSpec {
-    let path = format!("{}/../../config/{config}.toml", env!("CARGO_MANIFEST_DIR"));
-    let mut params = pcr_config::load(&path).unwrap().robot.params;
+    let mut params = config_params(config);
     for leg in &mut params.legs {
         leg.stroke = StrokeLimits {
             min_m: -stroke_mm * 1e-3,
@@ -23,6 +22,12 @@ fn robot(config: &str, stroke_mm: f64, per_leg: usize) -> SweepSpec {
         };
     }
     SweepSpec::new(config, Robot::new(params).unwrap(), per_leg)
+}
+
+/// The robot of `config` (a file of `config/`) as shipped.
+fn config_params(config: &str) -> pcr_model::RobotParams {
+    let path = format!("{}/../../config/{config}.toml", env!("CARGO_MANIFEST_DIR"));
+    pcr_config::load(&path).unwrap().robot.params
 }
 
 /// Prototype-406 at +-15 mm of its 400 mm stroke, where it has one equilibrium per
@@ -96,11 +101,7 @@ fn the_gripper_stays_on_its_natural_branch() {
 /// stable.
 #[test]
 fn a_step_that_lands_on_an_unstable_equilibrium_keeps_the_stable_one_from_home() {
-    let path = format!(
-        "{}/../../config/gripper-pcr.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let params = pcr_config::load(&path).unwrap().robot.params;
+    let params = config_params("gripper-pcr");
     let spec = SweepSpec::new("gripper-pcr", Robot::new(params).unwrap(), 8);
     let block_0 = Shard {
         index: 0,
