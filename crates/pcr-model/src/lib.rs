@@ -20,6 +20,7 @@
 //! centroid; `tau_i = -n_iz(0)`.
 
 pub mod approximate;
+pub mod arrowhead;
 pub mod buckling;
 pub mod cantilever;
 pub mod linalg;

@@ -68,6 +68,15 @@ pub fn lu_solve(lu: &DMatrix<f64>, pivots: &[usize], b: &mut [f64]) {
     }
 }
 
+/// Smallest over largest pivot magnitude of the LU factors `lu` (from [`lu_factor`]): a
+/// ratio at rounding level marks a numerically singular matrix.
+pub(crate) fn pivot_ratio(lu: &DMatrix<f64>) -> f64 {
+    let (small, large) = (0..lu.nrows())
+        .map(|k| lu[(k, k)].abs())
+        .fold((f64::INFINITY, 0.0_f64), |(s, l), x| (s.min(x), l.max(x)));
+    small / large
+}
+
 /// `out = A^T A`, column by column (matrix-vector products allocate no packing buffers,
 /// unlike nalgebra's matrix-matrix products).
 pub fn normal_product(a: &DMatrix<f64>, out: &mut DMatrix<f64>) {
@@ -253,7 +262,7 @@ impl Householder {
 /// inverted by LU; below it the matrix is treated as rank-deficient and inverted by the
 /// complete orthogonal decomposition. Exactly rank-deficient Jacobians (e.g. `F_tauw` with a force-free lift)
 /// give ratios at rounding level, well-posed ones far above it.
-const RANK_DEFICIENT_PIVOT_RATIO: f64 = 1e-15;
+pub(crate) const RANK_DEFICIENT_PIVOT_RATIO: f64 = 1e-15;
 
 /// Directions whose pivoted-QR diagonal is at or below this fraction of the largest are
 /// dropped from the minimum-norm inverse of a rank-deficient square matrix (column-pivoted
@@ -332,7 +341,7 @@ impl PseudoInverse {
         }
         self.square.copy_from(a);
         if lu_factor(&mut self.square, &mut self.pivots)
-            && self.pivot_ratio() > RANK_DEFICIENT_PIVOT_RATIO
+            && pivot_ratio(&self.square) > RANK_DEFICIENT_PIVOT_RATIO
         {
             return self.lu_inverse(h).then_some(Inversion::Exact);
         }
@@ -377,14 +386,6 @@ impl PseudoInverse {
             }
         }
         Some(rank)
-    }
-
-    /// Smallest over largest pivot magnitude of the LU factors in `square`.
-    fn pivot_ratio(&self) -> f64 {
-        let (small, large) = (0..self.square.nrows())
-            .map(|k| self.square[(k, k)].abs())
-            .fold((f64::INFINITY, 0.0_f64), |(s, l), x| (s.min(x), l.max(x)));
-        small / large
     }
 
     /// Columns of the inverse from the LU factors in `square`.

@@ -4,6 +4,7 @@
 
 use nalgebra::{DMatrix, Vector6};
 
+use crate::arrowhead::Arrowhead;
 use crate::robot::{retract_pose, LegState, Quantity, Robot, RobotState};
 use crate::rod::{RodState, RodTangent};
 
@@ -48,6 +49,25 @@ impl Var {
 /// Number of residual rows of a robot: `rows_per_rod * n + 6`.
 pub fn residual_len(robot: &Robot) -> usize {
     robot.rows_per_rod() * robot.leg_count() + 6
+}
+
+/// The residual Jacobian's bordered block-diagonal form for the unknowns `vars`, if it has
+/// one: every rod's own unknowns, rod by rod and as many as its distal rows, then as many
+/// shared unknowns (pose, wrench) as there are equilibrium rows. Rod `i`'s distal rows then
+/// depend on its own block and the shared columns only (see [`crate::arrowhead`]).
+pub fn jacobian_layout(robot: &Robot, vars: &[Var]) -> Option<Arrowhead> {
+    let layout = Arrowhead {
+        block: robot.rows_per_rod(),
+        blocks: robot.leg_count(),
+        border: 6,
+    };
+    let body = layout.block * layout.blocks;
+    let grouped = vars.len() == layout.size()
+        && (vars.iter().enumerate()).all(|(k, var)| match k < body {
+            true => var.leg() == Some(k / layout.block),
+            false => var.leg().is_none(),
+        });
+    grouped.then_some(layout)
 }
 
 /// Physical kind of residual row `r`.

@@ -10,7 +10,10 @@
 //! The Jacobian has the per-rod block structure (each rod integrated once with its tangents,
 //! see [`crate::residual::jacobian`]); its (pseudo-)inverse is kept between solves and
 //! refined by Broyden updates (square systems), and rebuilt when a step fails to bring the
-//! iterate closer to the solution fast enough. A warm start is first moved by a predictor
+//! iterate closer to the solution fast enough. Where every rod has as many unknowns as
+//! distal rows (`F_qw`, `F_tauw`, `F_gq`, `F_gtau`) the Jacobian is an arrowhead and is
+//! inverted through the Schur complement of its shared unknowns (see [`crate::arrowhead`]),
+//! a dense LU otherwise or when a block is singular. A warm start is first moved by a predictor
 //! along the path of the known inputs (Lagrange polynomial, up to cubic, through the last
 //! solutions; each solution is refined by one more unverified step for this history, so the
 //! predictor extrapolates solutions, not their convergence noise). Newton directions of
@@ -30,9 +33,11 @@
 
 use nalgebra::{DMatrix, DVector, Vector6};
 
+use crate::arrowhead::ArrowheadInverse;
 use crate::linalg::{lu_factor, lu_solve, normal_product, Inversion, PseudoInverse};
 use crate::residual::{
-    add_to_var, assemble, integrate_all, jacobian_on_grid, residual_len, row_quantity, Var,
+    add_to_var, assemble, integrate_all, jacobian_layout, jacobian_on_grid, residual_len,
+    row_quantity, Var,
 };
 use crate::robot::{body_twist, retract_pose, Quantity, Robot, RobotState};
 use crate::rod::RodState;
@@ -275,6 +280,9 @@ pub struct Solver {
     jacobian_grid: Grid,
     /// Factorisation workspace of the minimum-norm inverse.
     pseudo_inverse: PseudoInverse,
+    /// The inverse through the border's Schur complement, when the Jacobian is an
+    /// arrowhead (see [`jacobian_layout`]); tried before `pseudo_inverse`.
+    arrowhead: Option<ArrowheadInverse>,
     /// The step in scaled unknowns.
     step: DVector<f64>,
     /// The simplified Newton correction `H b(trial)` of the line search's natural test.
@@ -464,6 +472,7 @@ impl Solver {
             grid_policy: GridPolicy::CoarseFirst,
             jacobian_grid: Grid::Model,
             pseudo_inverse: PseudoInverse::new(rows, cols),
+            arrowhead: jacobian_layout(&robot, &vars).map(ArrowheadInverse::new),
             step: DVector::zeros(cols),
             simplified_step: DVector::zeros(cols),
             h_times_y: DVector::zeros(cols),
@@ -974,9 +983,12 @@ impl Solver {
                 *x *= w * s;
             }
         }
-        let inversion = self
-            .pseudo_inverse
-            .compute_minimum_norm(&self.jacobian, &mut self.inverse);
+        let structured =
+            (self.arrowhead.as_mut()).is_some_and(|a| a.compute(&self.jacobian, &mut self.inverse));
+        let inversion = match structured {
+            true => Some(Inversion::Exact),
+            false => (self.pseudo_inverse).compute_minimum_norm(&self.jacobian, &mut self.inverse),
+        };
         self.inverse_state = match inversion {
             None => InverseState::Stale,
             Some(Inversion::Truncated { .. }) => InverseState::Truncated,
