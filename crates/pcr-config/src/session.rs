@@ -30,7 +30,6 @@ use crate::igtl::{
     check_distinct, PosePublisherConfig, PosePublisherSection, TrackerConfig, TrackerSection,
 };
 use crate::robot::ActuationSection;
-use crate::source::{KeyPath, SourceMap};
 
 /// `[input]`: which source drives the robot and how each device maps.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -350,41 +349,12 @@ pub struct Session {
     pub experiment: ExperimentHold,
 }
 
-/// Where the keys of a pcr-teleop section's `validate()` errors may live: the
-/// section itself or one of its subsections (their `validate()` names keys relative
-/// to themselves).
-const TELEOP_SUBSECTIONS: [&str; 8] = [
-    "",
-    "workspace.",
-    "clutch.",
-    "gate.",
-    "actuators.",
-    "sensing.",
-    "stiffness.",
-    "gripper.",
-];
-
 /// Turns a pcr-teleop [`SettingsError`] from the section at `section` into a
-/// [`KeyError`] at the first place in `text` where its key is written (or the
-/// section itself when the key was left at its default).
-pub fn settings_key_error(
-    text: &str,
-    section: &str,
-    subsections: &[&str],
-    error: &SettingsError,
-) -> KeyError {
-    let map = SourceMap::new(text);
-    let written = subsections
-        .iter()
-        .map(|sub| join(section, &format!("{sub}{}", error.key)))
-        .find(|dotted| {
-            let path = KeyPath::parse(dotted);
-            let exact = map.span_of(&path);
-            let parent = map.span_of(&KeyPath(path.0[..path.0.len() - 1].to_vec()));
-            exact.is_some() && exact != parent
-        });
-    let key = written.unwrap_or_else(|| join(section, error.key));
-    KeyError::new(&key, error.problem.clone())
+/// [`KeyError`] at its key's path there ([`SettingsError::path`]), which locates it at
+/// the key where it is written, else at the nearest table written (a key left at its
+/// default).
+pub fn settings_key_error(section: &str, error: &SettingsError) -> KeyError {
+    KeyError::new(&join(section, &error.path()), error.problem.clone())
 }
 
 /// The daemon's sections as written; `teleop` and `board` are required together.
@@ -444,7 +414,7 @@ impl SessionSections {
         };
         teleop
             .validate()
-            .map_err(|e| located(settings_key_error(text, "teleop", &TELEOP_SUBSECTIONS, &e)))?;
+            .map_err(|e| located(settings_key_error("teleop", &e)))?;
         let board = self.board.ok_or_else(|| {
             located(KeyError::new(
                 "board",
@@ -452,18 +422,14 @@ impl SessionSections {
             ))
         })?;
         let input = self.input.unwrap_or_default();
-        input.spacemouse.validate().map_err(|e| {
-            located(settings_key_error(
-                text,
-                "input.spacemouse",
-                &["", "scale."],
-                &e,
-            ))
-        })?;
+        input
+            .spacemouse
+            .validate()
+            .map_err(|e| located(settings_key_error("input.spacemouse", &e)))?;
         input
             .pose_stream
             .validate()
-            .map_err(|e| located(settings_key_error(text, "input.pose_stream", &[""], &e)))?;
+            .map_err(|e| located(settings_key_error("input.pose_stream", &e)))?;
         let link = self.link.unwrap_or_default();
         link.validate().map_err(located)?;
         board.validate().map_err(located)?;
@@ -544,13 +510,9 @@ pub fn load_gamepad_mapping(path: impl AsRef<Path>) -> Result<GamepadMapping, Co
     let text = read(path)?;
     let mapping: GamepadMapping =
         toml::from_str(&text).map_err(|e| error::from_toml(path, &text, &e))?;
-    mapping.validate().map_err(|e| {
-        error::locate(
-            path,
-            &text,
-            settings_key_error(&text, "", &["", "scale."], &e),
-        )
-    })?;
+    mapping
+        .validate()
+        .map_err(|e| error::locate(path, &text, settings_key_error("", &e)))?;
     Ok(mapping)
 }
 
@@ -563,7 +525,7 @@ pub fn load_timeline(path: impl AsRef<Path>) -> Result<Timeline, ConfigError> {
     timeline.validate().map_err(|e| {
         let located = match (e.key.strip_prefix("step"), failing_step(&timeline)) {
             (Some(rest), Some(index)) => KeyError::new(&format!("step[{index}]{rest}"), e.problem),
-            _ => settings_key_error(&text, "", &[""], &e),
+            _ => settings_key_error("", &e),
         };
         error::locate(path, &text, located)
     })?;
@@ -581,7 +543,7 @@ pub fn load_playlist(path: impl AsRef<Path>) -> Result<Playlist, ConfigError> {
             (Some(rest), Some(index)) if !rest.is_empty() => {
                 KeyError::new(&format!("pose[{index}]{rest}"), e.problem)
             }
-            _ => settings_key_error(&text, "", &[""], &e),
+            _ => settings_key_error("", &e),
         };
         error::locate(path, &text, located)
     })?;

@@ -203,6 +203,26 @@ fn stiffness_settings_are_checked_and_located() {
     let text = with("").replace("compliance_scale = 3.0", "");
     let message = assert_located(&text, "[teleop.stiffness]", "teleop.stiffness");
     assert!(message.contains("compliance_scale"), "{message}");
+    // Legs slower than the default offset rate (0.5 mm/s): the rate left at its default is
+    // named in its own subsection, at the subsection's header.
+    let slow = "leg_speed_mm_s = 0.4";
+    let text = with("jog_speed_mm_s = 0.3").replace("leg_speed_mm_s = 5.0", slow);
+    assert_ne!(
+        text,
+        with("jog_speed_mm_s = 0.3"),
+        "the edit must slow the legs"
+    );
+    let text = text.replace("\njog_speed_mm_s = 0.3", "").replacen(
+        "[teleop]\n",
+        "[teleop]\njog_speed_mm_s = 0.3\n",
+        1,
+    );
+    let message = assert_located(
+        &text,
+        "[teleop.stiffness]",
+        "teleop.stiffness.max_offset_rate_mm_s",
+    );
+    assert!(message.contains("the legs' speed limit"), "{message}");
 }
 
 #[test]

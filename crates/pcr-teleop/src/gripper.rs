@@ -71,10 +71,10 @@ impl GripperSettings {
         }
         for (k, leg) in self.cable_legs.iter().enumerate() {
             if *leg >= LEGS || self.cable_legs[..k].contains(leg) {
-                return Err(SettingsError {
-                    key: "cable_legs",
-                    problem: format!("{:?} must be four different legs in 0..6", self.cable_legs),
-                });
+                return Err(SettingsError::new(
+                    "cable_legs",
+                    format!("{:?} must be four different legs in 0..6", self.cable_legs),
+                ));
             }
         }
         for (range, home) in self.jaw_range_deg.iter().zip(self.jaw_home_deg) {

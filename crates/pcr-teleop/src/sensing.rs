@@ -145,24 +145,24 @@ impl SensingSettings {
         match (self.source, self.daq_listen) {
             (LoadCellSource::Daq, None) => {
                 // Named at the key that is written (a missing one has no line).
-                return Err(SettingsError {
-                    key: "source",
-                    problem: "\"daq\" needs `daq_listen`, the loopback address to listen \
+                return Err(SettingsError::new(
+                    "source",
+                    "\"daq\" needs `daq_listen`, the loopback address to listen \
                               on, e.g. \"127.0.0.1:7010\""
                         .into(),
-                });
+                ));
             }
             (LoadCellSource::Daq, Some(addr)) if !addr.ip().is_loopback() => {
-                return Err(SettingsError {
-                    key: "daq_listen",
-                    problem: format!("{addr} is not a loopback address"),
-                })
+                return Err(SettingsError::new(
+                    "daq_listen",
+                    format!("{addr} is not a loopback address"),
+                ))
             }
             (LoadCellSource::None | LoadCellSource::Board, Some(addr)) => {
-                return Err(SettingsError {
-                    key: "daq_listen",
-                    problem: format!("{addr} is given but `source` is not \"daq\""),
-                })
+                return Err(SettingsError::new(
+                    "daq_listen",
+                    format!("{addr} is given but `source` is not \"daq\""),
+                ))
             }
             _ => {}
         }
@@ -215,9 +215,9 @@ impl SensingSettings {
         let delay_s = LowPass::dc_delay_s(self.filter_order, self.filter_cutoff_hz);
         let latest_s = delay_s + self.estimate_max_age_ms as f64 * 1e-3;
         if latest_s > crate::settings::FAULT_LATCH_MAX_S {
-            return Err(SettingsError {
-                key: "filter_cutoff_hz",
-                problem: format!(
+            return Err(SettingsError::new(
+                "filter_cutoff_hz",
+                format!(
                     "{} Hz: a filter of order {} delays the force by {:.0} ms, which with \
                      estimate_max_age_ms ({}) is more than the 500 ms a fault may take to \
                      latch: raise the cut-off or lower the order",
@@ -226,7 +226,7 @@ impl SensingSettings {
                     delay_s * 1e3,
                     self.estimate_max_age_ms
                 ),
-            });
+            ));
         }
         check_range(
             "zero_average_s",

@@ -252,17 +252,19 @@ impl TeleopSettings {
             TICK_HZ_MAX,
             &format!("a rate in [{TICK_HZ_MIN}, {TICK_HZ_MAX}] Hz"),
         )?;
-        self.actuators.validate()?;
+        self.actuators
+            .validate()
+            .map_err(|e| e.within("actuators"))?;
         self.validate_fault_timing()?;
         self.validate_tracking_limits()?;
         self.validate_jog()?;
         self.validate_way_back()?;
         self.validate_workspace()?;
-        self.clutch.validate()?;
-        self.gate.validate()?;
-        self.sensing.validate(self.tick_hz)?;
+        self.clutch.validate().map_err(|e| e.within("clutch"))?;
+        self.gate.validate().map_err(|e| e.within("gate"))?;
+        (self.sensing.validate(self.tick_hz)).map_err(|e| e.within("sensing"))?;
         self.validate_stiffness()?;
-        self.gripper.validate()
+        self.gripper.validate().map_err(|e| e.within("gripper"))
     }
 
     /// The stiffness mode's own values, and the force sensing it reads: without a
@@ -272,14 +274,14 @@ impl TeleopSettings {
             return Ok(());
         };
         if !self.sensing.enabled() {
-            return Err(SettingsError {
-                key: "stiffness",
-                problem: "the stiffness mode reads the sensed leg forces: it needs \
+            return Err(SettingsError::new(
+                "stiffness",
+                "the stiffness mode reads the sensed leg forces: it needs \
                           [teleop.sensing] with a `source` (\"board\" or \"daq\")"
                     .into(),
-            });
+            ));
         }
-        stiffness.validate(self.actuators.leg_speed_mm_s)
+        (stiffness.validate(self.actuators.leg_speed_mm_s)).map_err(|e| e.within("stiffness"))
     }
 
     /// Whole ticks within [`FAULT_LATCH_MAX_S`] at the tick rate (at least one).

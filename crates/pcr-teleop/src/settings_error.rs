@@ -4,12 +4,49 @@ use thiserror::Error;
 
 /// A settings value that deserialized but makes no sense.
 #[derive(Debug, Clone, PartialEq, Error)]
-#[error("`{key}`: {problem}")]
+#[error("`{}`: {problem}", self.path())]
 pub struct SettingsError {
-    /// The offending key, as written in the TOML section.
+    /// The subsection `key` belongs to, relative to the section that was validated (`""`
+    /// for that section's own keys), set by [`SettingsError::within`] where a section
+    /// checks one of its subsections: a key left at its default, which no line of the
+    /// file names, is still named in its own subsection.
+    pub subsection: &'static str,
+    /// The offending key, as written in its (sub)section; `""` for the subsection itself.
     pub key: &'static str,
     /// What is wrong, with the value found.
     pub problem: String,
+}
+
+impl SettingsError {
+    /// The error at `key` of the section being validated.
+    pub fn new(key: &'static str, problem: String) -> Self {
+        SettingsError {
+            subsection: "",
+            key,
+            problem,
+        }
+    }
+
+    /// The error of subsection `subsection` (one level: a subsection's own subsections
+    /// are not checked through it).
+    pub fn within(self, subsection: &'static str) -> Self {
+        debug_assert!(
+            self.subsection.is_empty(),
+            "{subsection}.{}",
+            self.subsection
+        );
+        SettingsError { subsection, ..self }
+    }
+
+    /// The key's dotted path in the section validated: `subsection.key`, `key`, or
+    /// `subsection` for an error about the subsection as a whole.
+    pub fn path(&self) -> String {
+        match (self.subsection, self.key) {
+            ("", key) => key.to_owned(),
+            (subsection, "") => subsection.to_owned(),
+            (subsection, key) => format!("{subsection}.{key}"),
+        }
+    }
 }
 
 /// Checks `lo <= value <= hi` (and finiteness) for the key `key`.
@@ -23,10 +60,10 @@ pub(crate) fn check_range(
     if value.is_finite() && (lo..=hi).contains(&value) {
         Ok(())
     } else {
-        Err(SettingsError {
+        Err(SettingsError::new(
             key,
-            problem: format!("{value} is not {expected}"),
-        })
+            format!("{value} is not {expected}"),
+        ))
     }
 }
 
@@ -41,9 +78,9 @@ pub(crate) fn check_count(
     if (lo..=hi).contains(&value) {
         Ok(())
     } else {
-        Err(SettingsError {
+        Err(SettingsError::new(
             key,
-            problem: format!("{value} is not {expected}"),
-        })
+            format!("{value} is not {expected}"),
+        ))
     }
 }

@@ -118,20 +118,20 @@ impl StiffnessSettings {
     pub fn validate(&self, leg_speed_mm_s: f64) -> Result<(), SettingsError> {
         match (self.compliance_scale, &self.compliance_matrix_si) {
             (None, None) => {
-                // Named at the section (a key left out has no line).
-                return Err(SettingsError {
-                    key: "stiffness",
-                    problem: "the stiffness mode needs a desired compliance: \
+                // Named at the section itself (a key left out has no line).
+                return Err(SettingsError::new(
+                    "",
+                    "the stiffness mode needs a desired compliance: \
                               `compliance_scale` (a multiple of the robot's own) or \
                               `compliance_matrix_si`"
                         .into(),
-                });
+                ));
             }
             (Some(_), Some(_)) => {
-                return Err(SettingsError {
-                    key: "compliance_matrix_si",
-                    problem: "give `compliance_scale` or `compliance_matrix_si`, not both".into(),
-                })
+                return Err(SettingsError::new(
+                    "compliance_matrix_si",
+                    "give `compliance_scale` or `compliance_matrix_si`, not both".into(),
+                ))
             }
             (Some(scale), None) => check_range(
                 "compliance_scale",
@@ -145,19 +145,19 @@ impl StiffnessSettings {
             )?,
             (None, Some(matrix)) => {
                 if !matrix.iter().flatten().all(|v| v.is_finite()) {
-                    return Err(SettingsError {
-                        key: "compliance_matrix_si",
-                        problem: "every entry must be a finite number".into(),
-                    });
+                    return Err(SettingsError::new(
+                        "compliance_matrix_si",
+                        "every entry must be a finite number".into(),
+                    ));
                 }
             }
         }
         if let Damping::Alpha(alpha) = self.damping {
             if !(alpha.is_finite() && alpha > 0.0 && alpha <= 1.0) {
-                return Err(SettingsError {
-                    key: "damping",
-                    problem: format!("{alpha} is not an alpha in (0, 1] or \"auto\""),
-                });
+                return Err(SettingsError::new(
+                    "damping",
+                    format!("{alpha} is not an alpha in (0, 1] or \"auto\""),
+                ));
             }
         }
         check_range(
@@ -501,7 +501,7 @@ mod tests {
                 compliance_scale: None,
                 ..ok
             }),
-            "stiffness"
+            ""
         );
         assert_eq!(
             key(StiffnessSettings {

@@ -196,7 +196,7 @@ impl GamepadMapping {
         )?;
         crate::settings::check_stale_timeout("stale_after_ms", self.stale_after_ms)?;
         check_fine_factor(self.fine_factor)?;
-        self.scale.validate()
+        self.scale.validate().map_err(|e| e.within("scale"))
     }
 }
 

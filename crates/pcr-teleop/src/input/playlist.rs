@@ -153,18 +153,18 @@ impl Playlist {
             "0.5 to 600 s",
         )?;
         if self.poses.is_empty() {
-            return Err(SettingsError {
-                key: "pose",
-                problem: "a playlist needs at least one [[pose]]".into(),
-            });
+            return Err(SettingsError::new(
+                "pose",
+                "a playlist needs at least one [[pose]]".into(),
+            ));
         }
         self.poses.iter().try_for_each(|p| self.validate_pose(p))?;
         let visits: u64 = self.poses.iter().map(|p| u64::from(p.repeats)).sum();
         if visits > MAX_VISITS as u64 {
-            return Err(SettingsError {
-                key: "pose.repeats",
-                problem: format!("{visits} visits in all; at most {MAX_VISITS}"),
-            });
+            return Err(SettingsError::new(
+                "pose.repeats",
+                format!("{visits} visits in all; at most {MAX_VISITS}"),
+            ));
         }
         Ok(())
     }
@@ -184,13 +184,10 @@ impl Playlist {
                 .chars()
                 .any(|c| c.is_control() || c == ',' || c == '"');
         if !label_ok {
-            return Err(SettingsError {
-                key: "pose.label",
-                problem: format!(
+            return Err(SettingsError::new("pose.label", format!(
                     "{:?}: a label is 1 to {MAX_LABEL_CHARS} characters without commas, quotes or control characters",
                     pose.label
-                ),
-            });
+                )));
         }
         for v in pose.offset_mm {
             check_range("pose.offset_mm", v, -100.0, 100.0, "within +-100 mm")?;
@@ -200,12 +197,10 @@ impl Playlist {
                 check_range("pose.legs_mm", v, -100.0, 100.0, "within +-100 mm")?;
             }
             if pose.offset_mm != [0.0; 3] || pose.rotation_deg != [0.0; 3] {
-                return Err(SettingsError {
-                    key: "pose.legs_mm",
-                    problem:
-                        "a pose is given by legs_mm or by offset_mm and rotation_deg, not both"
-                            .into(),
-                });
+                return Err(SettingsError::new(
+                    "pose.legs_mm",
+                    "a pose is given by legs_mm or by offset_mm and rotation_deg, not both".into(),
+                ));
             }
         }
         let angle_deg = Vector3::from(pose.rotation_deg).norm();
@@ -219,13 +214,13 @@ impl Playlist {
         let dwell_s = pose.dwell_s.unwrap_or(self.dwell_s);
         check_range("pose.dwell_s", dwell_s, 0.0, 600.0, "0 to 600 s")?;
         if pose.measure && dwell_s < self.measure_s {
-            return Err(SettingsError {
-                key: "pose.dwell_s",
-                problem: format!(
+            return Err(SettingsError::new(
+                "pose.dwell_s",
+                format!(
                     "{dwell_s} s is shorter than the measurement at its end (measure_s = {} s)",
                     self.measure_s
                 ),
-            });
+            ));
         }
         check_range(
             "pose.repeats",

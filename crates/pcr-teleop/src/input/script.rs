@@ -150,13 +150,13 @@ impl Timeline {
         let mut previous = f64::NEG_INFINITY;
         for step in &self.steps {
             if !(step.at_s.is_finite() && step.at_s >= 0.0 && step.at_s > previous) {
-                return Err(SettingsError {
-                    key: "step.at_s",
-                    problem: format!(
+                return Err(SettingsError::new(
+                    "step.at_s",
+                    format!(
                         "{} must be >= 0 and after the previous step ({previous})",
                         step.at_s
                     ),
-                });
+                ));
             }
             previous = step.at_s;
             let jaw = step.jaw_deg.unwrap_or_default();

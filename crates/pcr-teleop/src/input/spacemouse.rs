@@ -221,15 +221,15 @@ impl SpaceMouseSettings {
         check_fine_factor(self.fine_factor)?;
         let all = default_axis_map();
         if !all.iter().all(|d| self.axis_map.contains(d)) {
-            return Err(SettingsError {
-                key: "axis_map",
-                problem: format!(
+            return Err(SettingsError::new(
+                "axis_map",
+                format!(
                     "{:?} must name each of x, y, z, rx, ry, rz once",
                     self.axis_map
                 ),
-            });
+            ));
         }
-        self.scale.validate()
+        self.scale.validate().map_err(|e| e.within("scale"))
     }
 }
 
