@@ -101,11 +101,6 @@ impl ArrowheadInverse {
         }
     }
 
-    /// The layout these buffers are for.
-    pub fn layout(&self) -> Arrowhead {
-        self.layout
-    }
-
     /// Write the inverse of `a` into `h`. False, with `h` unspecified, when `a` does not
     /// have the layout's zeros ([`Arrowhead::fits`]), a diagonal block or the Schur
     /// complement is (numerically) singular, or the inverse is not finite: the caller then
