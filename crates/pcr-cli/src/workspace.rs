@@ -336,8 +336,8 @@ fn sweep_spec(args: &SweepArgs, name: String, robot: Robot) -> Result<SweepSpec,
         spec.wrench = Vector6::from_column_slice(w);
     }
     if let Some(mm) = args.voxel_mm {
-        if !(mm.is_finite() && mm > 0.0) {
-            return usage(format!("--voxel-mm: {mm} is not a positive length"));
+        if let Err(e) = pcr_workspace::check_voxel_edge(mm * 1e-3) {
+            return usage(format!("--voxel-mm: {e}"));
         }
         spec.voxel_edge_m = mm * 1e-3;
     }
@@ -447,7 +447,8 @@ fn map_dexterity(poses: &[Pose]) -> Vec<Hub> {
 
 fn dexterity_report(hubs: &[Hub]) -> DexterityReport {
     let n = hubs.len().max(1) as f64;
-    let deg = |f: &dyn Fn(&Hub) -> f64| hubs.iter().map(f).sum::<f64>() / n;
+    // Folded from +0: an empty `sum` of floats is -0, which JSON would print as -0.0.
+    let deg = |f: &dyn Fn(&Hub) -> f64| hubs.iter().map(f).fold(0.0, |sum, x| sum + x) / n;
     DexterityReport {
         hubs: hubs.len(),
         max_diameter_deg: hubs

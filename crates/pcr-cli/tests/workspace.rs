@@ -36,6 +36,8 @@ fn other_malformed_sweeps_exit_2_naming_the_flag() {
     refused(&["--per-leg", "1"], "--per-leg");
     refused(&["--strain-limit", "2.5"], "--strain-limit");
     refused(&["--voxel-mm", "0"], "--voxel-mm");
+    // Finer than the solver's tolerance, whose voxel coordinates would also overflow.
+    refused(&["--voxel-mm", "1e-9"], "at least 0.001 mm");
 }
 
 #[test]
@@ -166,6 +168,29 @@ fn the_dexterity_of_a_poses_file_is_read_from_its_rows() {
     assert!((diameter - 0.4f64.to_degrees()).abs() < 1.5, "{report}");
     assert!((report["mean_twist_range_deg"].as_f64().unwrap() - 0.4f64.to_degrees()).abs() < 1e-6);
     assert!(out_dir.join("dexterity.png").is_file() && out_dir.join("dexterity.csv").is_file());
+}
+
+/// Too few poses for a hub: a map of none, its means zero (not the -0 of an empty sum).
+#[test]
+fn a_poses_file_without_a_hub_maps_to_none() {
+    let dir = scratch("workspace-dexterity-none");
+    std::fs::create_dir_all(&dir).unwrap();
+    let poses = dir.join("poses.csv");
+    let csv = "sample,status,x_mm,y_mm,z_mm,rx_deg,ry_deg,rz_deg,max_strain\n\
+               0,converged,0,0,40,0,0,0,0.01\n";
+    std::fs::write(&poses, csv).unwrap();
+    let out = pcr(&["workspace", "dexterity", poses.to_str().unwrap(), "--json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(!stdout.contains("-0.0"), "{stdout}");
+    let report = last_json(&out);
+    assert_eq!(report["hubs"], 0, "{report}");
+    for key in [
+        "max_diameter_deg",
+        "mean_diameter_deg",
+        "mean_twist_range_deg",
+    ] {
+        assert_eq!(report[key].as_f64(), Some(0.0), "{key}: {report}");
+    }
 }
 
 #[test]

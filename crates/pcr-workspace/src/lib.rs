@@ -27,4 +27,6 @@ pub mod sweep;
 pub use order::{Grid, Move, Shard, ShardError, Walk};
 pub use part::{MergeError, Part, SweepId};
 pub use summary::{Summary, Volumes};
-pub use sweep::{PoseRecord, PoseStatus, SweepError, SweepOutput, SweepSpec};
+pub use sweep::{
+    check_voxel_edge, PoseRecord, PoseStatus, SweepError, SweepOutput, SweepSpec, MIN_VOXEL_EDGE_M,
+};

@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::summary::Summary;
-use crate::sweep::{SweepOutput, SweepSpec};
+use crate::sweep::{check_voxel_edge, SweepOutput, SweepSpec};
 
 /// The format tag of part files.
 pub const PART_FORMAT: &str = "pcr-workspace-part/2";
@@ -103,6 +103,14 @@ pub enum MergeError {
         /// Which field differs.
         what: &'static str,
     },
+    /// A part's own figures do not add up (an edited or damaged part file).
+    #[error("part {index} does not add up: {problem}")]
+    Inconsistent {
+        /// Position of the part in the list.
+        index: usize,
+        /// What does not add up.
+        problem: String,
+    },
     /// The parts do not cover every block exactly once.
     #[error("the parts do not tile blocks 0..{blocks}: {problem}")]
     Coverage {
@@ -138,6 +146,9 @@ impl Part {
             if let Some(what) = difference(&first.sweep, &part.sweep) {
                 return Err(MergeError::OtherSweep { index, what });
             }
+            if let Some(problem) = part.inconsistency() {
+                return Err(MergeError::Inconsistent { index, problem });
+            }
         }
         check_tiling(parts, first.sweep.blocks)?;
         let mut summary = Summary::new(first.summary.fine_edge_m, first.sweep.legs);
@@ -152,6 +163,40 @@ impl Part {
             seconds: parts.iter().map(|p| p.seconds).sum(),
             summary,
         })
+    }
+
+    /// What in this part does not add up, if anything: its voxel edge is not one a sweep
+    /// takes or not twice its summary's, its blocks lie outside the sweep, or its counts
+    /// are not one per sample of its blocks. A part written by a sweep always adds up.
+    fn inconsistency(&self) -> Option<String> {
+        let (sweep, summary) = (&self.sweep, &self.summary);
+        if let Err(e) = check_voxel_edge(sweep.voxel_edge_m) {
+            return Some(e.to_string());
+        }
+        if summary.fine_edge_m * 2.0 != sweep.voxel_edge_m || summary.legs != sweep.legs as u64 {
+            return Some("its summary is not of its sweep's voxel edge and legs".to_owned());
+        }
+        let (first, end) = (self.first_block, self.end_block);
+        if first > end || end > sweep.blocks {
+            return Some(format!(
+                "blocks {first}..{end} are not within 0..{}",
+                sweep.blocks
+            ));
+        }
+        let samples = (end - first).checked_mul(sweep.block_len);
+        let failed = (summary.failures.values()).try_fold(0_u64, |sum, n| sum.checked_add(*n));
+        let counted = failed.and_then(|f| f.checked_add(summary.converged));
+        if samples != Some(summary.poses) || counted != Some(summary.poses) {
+            return Some(format!(
+                "{} poses ({} converged, the rest failed) for blocks {first}..{end} of {} \
+                 samples each",
+                summary.poses, summary.converged, sweep.block_len
+            ));
+        }
+        if summary.subdivided.max(summary.unstable) > summary.converged {
+            return Some("more poses subdivided or unstable than converged".to_owned());
+        }
+        None
     }
 }
 

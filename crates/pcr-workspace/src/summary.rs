@@ -161,10 +161,13 @@ impl Summary {
         }
         self.max_strain = self.max_strain.max(other.max_strain);
         self.max_actuator_force_n = self.max_actuator_force_n.max(other.max_actuator_force_n);
-        self.force_sum_nn += other.force_sum_nn;
-        self.pose_max_force_sum_nn += other.pose_max_force_sum_nn;
+        // Saturating: a sweep's sums are far from the limits; only a damaged part file
+        // reaches them, and must not overflow.
+        self.force_sum_nn = self.force_sum_nn.saturating_add(other.force_sum_nn);
+        self.pose_max_force_sum_nn =
+            (self.pose_max_force_sum_nn).saturating_add(other.pose_max_force_sum_nn);
         for (sum, x) in self.position_sum_nm.iter_mut().zip(other.position_sum_nm) {
-            *sum += x;
+            *sum = sum.saturating_add(x);
         }
         for (key, strain) in &other.voxels {
             let least = self.voxels.entry(*key).or_insert(*strain);

@@ -37,6 +37,12 @@ pub const JUMP_GAIN_FACTOR: f64 = 2.0;
 /// The piece counts a step is tried in, in order.
 const PIECES: [u32; 4] = [1, 2, 4, 8];
 
+/// The finest voxel edge a sweep states its volumes at, m: the solver's position
+/// tolerance (1 um). A finer voxel would count the solver's error, not the workspace; and
+/// at this edge a pose within a kilometre of the base has voxel coordinates well inside
+/// the `i32` the summary keeps them in.
+pub const MIN_VOXEL_EDGE_M: f64 = 1e-6;
+
 /// What to sweep and how.
 #[derive(Debug, Clone)]
 pub struct SweepSpec {
@@ -161,6 +167,27 @@ pub enum SweepError {
     /// The kinetostatic matrices at home are not defined (a singular home).
     #[error("the kinetostatic Jacobian at home is not defined (a singular home)")]
     HomeJacobian,
+    /// The voxel edge is not a length of at least [`MIN_VOXEL_EDGE_M`].
+    #[error(
+        "a voxel edge of {} mm is not a length of at least {} mm (the solver's position \
+         tolerance)",
+        .edge_m * 1e3,
+        MIN_VOXEL_EDGE_M * 1e3
+    )]
+    VoxelEdge {
+        /// The edge asked for, m.
+        edge_m: f64,
+    },
+}
+
+/// `Ok` if `edge_m` is a voxel edge a sweep can state its volumes at (finite, at least
+/// [`MIN_VOXEL_EDGE_M`]).
+pub fn check_voxel_edge(edge_m: f64) -> Result<(), SweepError> {
+    if edge_m.is_finite() && edge_m >= MIN_VOXEL_EDGE_M {
+        Ok(())
+    } else {
+        Err(SweepError::VoxelEdge { edge_m })
+    }
 }
 
 /// What the branch check allows: end-effector motion per unit actuation, from the
@@ -294,6 +321,7 @@ impl SweepSpec {
                 legs: grid.legs,
             });
         }
+        check_voxel_edge(self.voxel_edge_m)?;
         let home = self.home()?;
         let walk = self.walk();
         let blocks = shard.blocks(grid.blocks());

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Rotation3, Vector3, Vector6};
 use pcr_model::{Robot, StrokeLimits};
-use pcr_workspace::{Part, PoseStatus, Shard, SweepSpec};
+use pcr_workspace::{MergeError, Part, PoseStatus, Shard, SweepError, SweepSpec, MIN_VOXEL_EDGE_M};
 
 /// `config` (a file of `config/`) with every leg's stroke cut to `+-stroke_mm` around
 /// home, swept at `per_leg` positions per leg.
@@ -196,4 +196,64 @@ fn three_shards_merge_into_exactly_the_whole_sweep() {
         parts[0].clone(),
     ];
     assert!(Part::merge(&doubled).is_err());
+}
+
+/// Part files are input: one edited so that its figures no longer add up is refused by
+/// name, and sums at their limits saturate instead of overflowing.
+#[test]
+fn a_part_that_does_not_add_up_is_refused() {
+    let spec = prototype(2);
+    let limits = [0.025];
+    let parts: Vec<Part> = (0..2)
+        .map(|index| {
+            let output = spec.run(Shard { index, count: 2 }, false, &|_| {}).unwrap();
+            Part::of(&spec, &limits, &output, 0.0)
+        })
+        .collect();
+    let whole = Part::merge(&parts).unwrap();
+    let edited = |edit: &dyn Fn(&mut Part)| {
+        let mut parts = parts.clone();
+        edit(&mut parts[1]);
+        Part::merge(&parts)
+    };
+    let inconsistent = |edit: &dyn Fn(&mut Part), what: &str| match edited(edit) {
+        Err(MergeError::Inconsistent { index: 1, problem }) => {
+            assert!(problem.contains(what), "{problem}")
+        }
+        other => panic!("{what}: {other:?}"),
+    };
+    inconsistent(&|p| p.summary.poses += 1, "poses");
+    inconsistent(&|p| p.summary.converged -= 1, "poses");
+    inconsistent(&|p| p.summary.fine_edge_m *= 2.0, "voxel edge");
+    inconsistent(&|p| p.end_block += 100, "not within");
+    inconsistent(&|p| p.summary.unstable = u64::MAX, "unstable");
+    // The same edge on every part is one sweep's, but not one a sweep takes.
+    let mut fine = parts.clone();
+    for part in &mut fine {
+        part.sweep.voxel_edge_m = 1e-12;
+        part.summary.fine_edge_m = 0.5e-12;
+    }
+    let refused = Part::merge(&fine).unwrap_err();
+    assert!(
+        refused.to_string().contains("at least 0.001 mm"),
+        "{refused}"
+    );
+    let saturated = edited(&|p| p.summary.force_sum_nn = u128::MAX).unwrap();
+    assert_eq!(saturated.summary.force_sum_nn, u128::MAX);
+    assert_eq!(saturated.summary.poses, whole.summary.poses);
+}
+
+#[test]
+fn a_voxel_finer_than_the_solver_tolerance_is_refused() {
+    let mut spec = prototype(2);
+    for edge_m in [1e-9, 0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        spec.voxel_edge_m = edge_m;
+        let refused = spec.run(Shard::WHOLE, false, &|_| {});
+        assert!(
+            matches!(refused, Err(SweepError::VoxelEdge { .. })),
+            "{edge_m}: {refused:?}"
+        );
+    }
+    spec.voxel_edge_m = MIN_VOXEL_EDGE_M;
+    assert!(spec.run(Shard::WHOLE, false, &|_| {}).is_ok());
 }
