@@ -163,6 +163,8 @@ impl Request {
 /// `x,y,z` mm and a rotation vector in deg to a pose.
 fn pose_from_mm_deg(values: &[f64]) -> Result<Isometry3<f64>, RequestError> {
     let v = fixed::<6>("pose", values)?;
+    pcr_model::check_rotation_vector_deg([v[3], v[4], v[5]])
+        .map_err(|e| RequestError::new("pose", e.to_string()))?;
     Ok(pcr_model::pose_from_mm_deg(
         [v[0], v[1], v[2]],
         [v[3], v[4], v[5]],

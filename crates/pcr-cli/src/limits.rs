@@ -17,6 +17,16 @@ use crate::args::{Request, RequestError};
 
 const MM: f64 = 1e-3;
 
+/// `x` as given when it is of a size a person types, else in scientific notation (so that
+/// `1e300` is not printed with 300 digits).
+fn readable(x: f64) -> String {
+    if x.abs() < 1e6 {
+        format!("{x}")
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
 /// The ranges of one robot's inputs, SI.
 #[derive(Debug, Clone)]
 pub struct Domain {
@@ -110,7 +120,7 @@ impl Domain {
                         "leg {}: {} mm is outside what this robot can take, {:.3} < q < {:.3} \
                          mm ({})",
                         leg + 1,
-                        q / MM,
+                        readable(q / MM),
                         lo / MM,
                         hi / MM,
                         self.q_reason
@@ -129,7 +139,7 @@ impl Domain {
                     "leg {}: {} N is not below E*A = {:.3e} N, the tension that would double \
                      a rod's length",
                     leg + 1,
-                    tau[leg],
+                    readable(tau[leg]),
                     self.axial_n
                 ),
             )),

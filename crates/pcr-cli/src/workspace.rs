@@ -293,7 +293,9 @@ fn read_poses_csv(path: &Path) -> Result<Vec<Pose>, CliError> {
                 .ok_or_else(|| bad(format!("{name}: {field:?} is not a finite number")))?;
         }
         let position = Vector3::new(values[0], values[1], values[2]) * 1e-3;
-        let rotation = Vector3::new(values[3], values[4], values[5]).map(f64::to_radians);
+        let rotation_deg = [values[3], values[4], values[5]];
+        pcr_model::check_rotation_vector_deg(rotation_deg).map_err(|e| bad(e.to_string()))?;
+        let rotation = Vector3::from(rotation_deg).map(f64::to_radians);
         poses.push((position, UnitQuaternion::from_scaled_axis(rotation)));
     }
     Ok(poses)

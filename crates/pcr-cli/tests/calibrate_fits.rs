@@ -295,6 +295,46 @@ fn bad_pose_files_and_transforms_exit_2() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // A row whose numbers are not a pose: named by row and column, for the calibration
+    // and the accuracy report alike.
+    let good = std::fs::read_to_string(poses_file("tip-marker-bad")).unwrap();
+    let mut lines: Vec<String> = good.lines().map(str::to_owned).collect();
+    let mut cells: Vec<String> = lines[3].split(',').map(str::to_owned).collect();
+    for (column, value, named) in [
+        (9, "NaN", "base_z_mm: NaN is not a finite number"),
+        (14, "1e300", "tip: the position is 1.000e300 mm"),
+        (17, "1e300", "tip: a rotation vector of 1.000e300 deg"),
+    ] {
+        let kept = std::mem::replace(&mut cells[column], value.to_owned());
+        lines[3] = cells.join(",");
+        let bad = write("tip-marker-bad", "bad-row.csv", &(lines.join("\n") + "\n"));
+        cells[column] = kept;
+        for command in [
+            &[
+                "calibrate",
+                "tip-marker",
+                "--base-marker-in-robot",
+                "0,-30,0,0,0,90",
+                "--initial",
+                "-22,0,8,0,90,90",
+            ][..],
+            &[
+                "experiment",
+                "report",
+                "accuracy",
+                "--config",
+                "config/gripper-pcr.toml",
+            ][..],
+        ] {
+            let out = common::pcr(&[command, &["--poses", &bad, "--json"]].concat());
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{command:?} {value}: {stderr}");
+            assert!(
+                stderr.contains("row 3") && stderr.contains(named),
+                "{stderr}"
+            );
+        }
+    }
     for transform in ["1,2,3", "0,0,0,0,0,NaN", "a,b,c,d,e,f"] {
         let out = common::pcr(&[
             "calibrate",

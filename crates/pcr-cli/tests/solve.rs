@@ -481,7 +481,7 @@ fn numbers_the_robot_cannot_take_are_bad_input_naming_the_argument() {
         (
             "--q-mm",
             "1e9,0,0,0,0,0",
-            "--q-mm: leg 1: 1000000000 mm is outside",
+            "--q-mm: leg 1: 1.000e9 mm is outside",
         ),
         (
             "--q-mm",
@@ -494,6 +494,23 @@ fn numbers_the_robot_cannot_take_are_bad_input_naming_the_argument() {
             "--q-mm: every value must be a finite number",
         ),
         ("--pose", "0,0,1e9,0,0,0", "--pose: the position is"),
+        // Huge numbers are shown in scientific notation, not with 300 digits.
+        (
+            "--q-mm",
+            "1e300,0,0,0,0,0",
+            "--q-mm: leg 1: 1.000e300 mm is outside",
+        ),
+        // A rotation vector longer than a full turn (a huge one overflows to NaN).
+        (
+            "--pose",
+            "0,0,42,0,0,1e300",
+            "--pose: a rotation vector of 1.000e300 deg is not one of at most 360 deg",
+        ),
+        (
+            "--pose",
+            "0,0,42,300,0,300",
+            "--pose: a rotation vector of 4.243e2 deg",
+        ),
         (
             "--pose",
             "0,0,42,0,inf,0",
@@ -502,7 +519,7 @@ fn numbers_the_robot_cannot_take_are_bad_input_naming_the_argument() {
         (
             "--tau-n",
             "0,0,0,1e9,0,0",
-            "--tau-n: leg 4: 1000000000 N is not below",
+            "--tau-n: leg 4: 1.000e9 N is not below",
         ),
     ] {
         let out = pcr(&["solve", "--config", "config/gripper-pcr.toml", flag, value]);

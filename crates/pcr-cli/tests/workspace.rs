@@ -197,19 +197,26 @@ fn a_poses_file_without_a_hub_maps_to_none() {
 fn a_poses_file_that_is_not_one_exits_2_naming_the_file_and_line() {
     let dir = scratch("workspace-dexterity-bad");
     std::fs::create_dir_all(&dir).unwrap();
-    let garbage = dir.join("poses.csv");
-    std::fs::write(
-        &garbage,
-        "x_mm,y_mm,z_mm,rx_deg,ry_deg,rz_deg\n1,2,3,4,5,6\n1,2,NaN,4,5,6\n",
-    )
-    .unwrap();
-    let out = pcr(&["workspace", "dexterity", garbage.to_str().unwrap()]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("poses.csv:3") && stderr.contains("z_mm"),
-        "{stderr}"
-    );
+    // A row that is not a pose: a NaN, a rotation vector beyond a full turn.
+    for (name, bad_row, named) in [
+        ("poses.csv", "1,2,NaN,4,5,6", "z_mm"),
+        (
+            "turned.csv",
+            "1,2,3,4,5,1e300",
+            "rotation vector of 1.000e300 deg",
+        ),
+    ] {
+        let file = dir.join(name);
+        let text = format!("x_mm,y_mm,z_mm,rx_deg,ry_deg,rz_deg\n1,2,3,4,5,6\n{bad_row}\n");
+        std::fs::write(&file, text).unwrap();
+        let out = pcr(&["workspace", "dexterity", file.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains(&format!("{name}:3")) && stderr.contains(named),
+            "{stderr}"
+        );
+    }
     for not_poses in ["config/gripper-pcr.toml", "no/such/file.csv"] {
         let out = pcr(&["workspace", "dexterity", not_poses]);
         let stderr = String::from_utf8_lossy(&out.stderr);

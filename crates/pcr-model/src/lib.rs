@@ -36,8 +36,9 @@ pub mod through_inverse;
 pub use matrices::{stability_margin, KinetostaticMatrices, MatrixWorkspace};
 pub use params::*;
 pub use robot::{
-    body_twist, pose_from_mm_deg, pose_from_xyz_euler, pose_to_mm_deg, retract_pose, LegState,
-    Quantity, Robot, RobotState,
+    body_twist, check_rotation_vector_deg, pose_from_mm_deg, pose_from_xyz_euler, pose_to_mm_deg,
+    retract_pose, LegState, Quantity, Robot, RobotState, RotationVectorTooLong,
+    MAX_ROTATION_VECTOR_DEG,
 };
 pub use rod::{RodModel, RodState, RodTangent};
 pub use solver::{

@@ -123,6 +123,34 @@ pub fn pose_from_xyz_euler(position_m: Vector3<f64>, euler_xyz_rad: [f64; 3]) ->
     )
 }
 
+/// The longest rotation vector a pose given at the edge may have, deg: every rotation has
+/// one of at most 180 deg (what [`pose_to_mm_deg`] gives), one of a full turn or more is a
+/// mistake, and a huge one overflows [`pose_from_mm_deg`] to a rotation of NaNs. Readers of
+/// poses refuse longer ones.
+pub const MAX_ROTATION_VECTOR_DEG: f64 = 360.0;
+
+/// A rotation vector longer than [`MAX_ROTATION_VECTOR_DEG`].
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "a rotation vector of {length_deg:.3e} deg is not one of at most {MAX_ROTATION_VECTOR_DEG} \
+     deg"
+)]
+pub struct RotationVectorTooLong {
+    /// Its length, deg.
+    pub length_deg: f64,
+}
+
+/// `Ok` if the rotation vector `rotation_deg` is at most [`MAX_ROTATION_VECTOR_DEG`] long
+/// (its length taken without overflow: `1e300` is `1e300` long, not infinite).
+pub fn check_rotation_vector_deg(rotation_deg: [f64; 3]) -> Result<(), RotationVectorTooLong> {
+    let [x, y, z] = rotation_deg;
+    let length_deg = x.hypot(y).hypot(z);
+    match length_deg <= MAX_ROTATION_VECTOR_DEG {
+        true => Ok(()),
+        false => Err(RotationVectorTooLong { length_deg }),
+    }
+}
+
 /// The pose at `xyz_mm` turned by the rotation vector `rotation_deg`: how the command line,
 /// playlists and the poses file write a pose at the edge (mm, deg).
 pub fn pose_from_mm_deg(xyz_mm: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
@@ -482,5 +510,24 @@ impl Robot {
             BaseConfig::BasePlate { .. } => d.norm() - l,
             BaseConfig::NoBasePlate => d.z - (l * l - d.xy().norm_squared()).max(0.0).sqrt(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rotation_vector_longer_than_a_turn_is_refused_with_its_length() {
+        assert_eq!(check_rotation_vector_deg([0.0, 359.0, 0.0]), Ok(()));
+        assert_eq!(check_rotation_vector_deg([-200.0, 0.0, 0.0]), Ok(()));
+        let long = check_rotation_vector_deg([300.0, 0.0, 300.0]).unwrap_err();
+        assert!((long.length_deg - 300.0 * 2f64.sqrt()).abs() < 1e-9);
+        // Its length does not overflow, while the pose it would give is NaN.
+        let huge = check_rotation_vector_deg([0.0, 0.0, 1e300]).unwrap_err();
+        assert_eq!(huge.length_deg, 1e300);
+        let pose = pose_from_mm_deg([0.0; 3], [0.0, 0.0, 1e300]);
+        assert!(pose.rotation.coords.iter().any(|c| c.is_nan()));
+        assert!(check_rotation_vector_deg([f64::NAN, 0.0, 0.0]).is_err());
     }
 }

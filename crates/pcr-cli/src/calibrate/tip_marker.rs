@@ -404,6 +404,10 @@ fn parse_euler(text: &str) -> Result<EulerPose, String> {
 /// Each pose's label (its row number when it has none) and its sample.
 pub(crate) fn read_poses(path: &Path) -> Result<(Vec<String>, Vec<MarkerSample>), CliError> {
     let rows: Vec<PoseRow> = read_rows(path)?;
+    for (k, row) in rows.iter().enumerate() {
+        row.check()
+            .map_err(|e| CliError::Usage(format!("{}: row {}: {e}", path.display(), k + 1)))?;
+    }
     let labels = rows
         .iter()
         .enumerate()
