@@ -103,6 +103,10 @@ fn bend(home: &Isometry3<f64>, a: usize, theta: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(position), turn * home.rotation)
 }
 
+/// The most steps a ray takes: a finer step than `max / MAX_STEPS_PER_RAY` is taken as
+/// that (so a ray always ends; at this many steps one already takes about a minute).
+pub const MAX_STEPS_PER_RAY: u32 = 10_000;
+
 /// How the rays are followed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LimitSettings {
@@ -214,6 +218,7 @@ impl MotionLimits {
             true => (self.settings.step_rad, self.settings.max_rad),
             false => (self.settings.step_m, self.settings.max_m),
         };
+        let step = step.max(max / f64::from(MAX_STEPS_PER_RAY));
         self.solver.reset();
         let mut good = self.home.clone();
         let mut s = 0.0;

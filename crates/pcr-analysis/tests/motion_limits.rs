@@ -3,7 +3,9 @@
 //! symmetry shows in the +y and -y limits, and a lower strain limit never reaches farther.
 #![allow(clippy::unwrap_used)]
 
-use pcr_analysis::motion_limits::{LimitSettings, Motion, MotionLimits, RayLimit, Stop};
+use pcr_analysis::motion_limits::{
+    LimitSettings, Motion, MotionLimits, RayLimit, Stop, MAX_STEPS_PER_RAY,
+};
 use pcr_model::scenario::cold_forward;
 use pcr_model::Robot;
 
@@ -58,4 +60,21 @@ fn a_lower_strain_limit_never_reaches_farther() {
         assert!(t.extent <= l.extent + 1e-9, "{t:?} beyond {l:?}");
     }
     assert!(tight.iter().zip(&loose).any(|(t, l)| t.extent < l.extent));
+}
+
+/// A step of zero (a library caller's mistake) still ends: it is taken as the finest step,
+/// a `MAX_STEPS_PER_RAY`-th of the ray.
+#[test]
+fn a_zero_step_still_ends_the_ray() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/prototype-406.toml"
+    );
+    let robot = Robot::new(pcr_config::load(path).unwrap().robot.params).unwrap();
+    let (home, _) = cold_forward(&robot, &[0.0; 6]).unwrap();
+    let mut settings = LimitSettings::for_robot(&robot, 0.005);
+    settings.step_rad = 0.0;
+    let limit = MotionLimits::new(robot, home, settings).ray(Motion::Rotate(2), 1.0);
+    assert!(limit.extent > 0.0, "{limit:?}");
+    assert!(limit.solves <= MAX_STEPS_PER_RAY as usize + 64, "{limit:?}");
 }

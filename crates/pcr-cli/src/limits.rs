@@ -18,9 +18,9 @@ use crate::args::{Request, RequestError};
 const MM: f64 = 1e-3;
 
 /// `x` as given when it is of a size a person types, else in scientific notation (so that
-/// `1e300` is not printed with 300 digits).
-fn readable(x: f64) -> String {
-    if x.abs() < 1e6 {
+/// `1e300` and `1e-12` are not printed with hundreds or a dozen digits).
+pub(crate) fn readable(x: f64) -> String {
+    if x == 0.0 || (1e-4..1e6).contains(&x.abs()) || !x.is_finite() {
         format!("{x}")
     } else {
         format!("{x:.3e}")

@@ -4,13 +4,17 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use pcr_analysis::motion_limits::{LimitSettings, MotionLimits, RayLimit, Stop};
+use pcr_analysis::motion_limits::{LimitSettings, MotionLimits, RayLimit, Stop, MAX_STEPS_PER_RAY};
 use pcr_model::scenario::cold_forward;
 use pcr_model::Robot;
 use pcr_teleop::settings::GateSettings;
 use serde::Serialize;
 
+use crate::limits::readable;
 use crate::{CliError, Outcome};
+
+/// Millimetres, in metres.
+const MM: f64 = 1e-3;
 
 /// Arguments of `pcr motion-limits`.
 #[derive(Debug, clap::Args)]
@@ -86,18 +90,24 @@ fn settings(
         )));
     }
     let mut settings = LimitSettings::for_robot(robot, strain_limit);
+    let steps = f64::from(MAX_STEPS_PER_RAY);
     if let Some(mm) = args.step_mm {
-        if !(mm.is_finite() && mm > 0.0 && mm * 1e-3 <= settings.max_m / 10.0) {
+        let (finest, coarsest) = (settings.max_m / steps / MM, settings.max_m / 10.0 / MM);
+        if !(mm >= finest && mm <= coarsest) {
             return Err(CliError::Usage(format!(
-                "--step-mm: {mm} is not a positive step of at most a tenth of the nominal length"
+                "--step-mm: {} is not a step in [{finest:.4}, {coarsest:.1}] mm (a tenth of the \
+                 nominal length, down to {MAX_STEPS_PER_RAY} steps to it)",
+                readable(mm)
             )));
         }
-        settings.step_m = mm * 1e-3;
+        settings.step_m = mm * MM;
     }
-    if !(args.step_deg.is_finite() && args.step_deg > 0.0 && args.step_deg <= 10.0) {
+    let finest_deg = settings.max_rad.to_degrees() / steps;
+    if !(args.step_deg >= finest_deg && args.step_deg <= 10.0) {
         return Err(CliError::Usage(format!(
-            "--step-deg: {} is not a step in (0, 10] deg",
-            args.step_deg
+            "--step-deg: {} is not a step in [{finest_deg:.3}, 10] deg ({MAX_STEPS_PER_RAY} \
+             steps to 180 deg at the finest)",
+            readable(args.step_deg)
         )));
     }
     settings.step_rad = args.step_deg.to_radians();

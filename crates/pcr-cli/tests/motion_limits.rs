@@ -45,6 +45,16 @@ fn malformed_flags_exit_2_naming_the_flag() {
         (["--step-mm", "0"], "--step-mm"),
         (["--step-deg", "20"], "--step-deg"),
         (["--step-deg", "nan"], "--step-deg"),
+        // Steps so fine the rays would not end: refused, the number shown readably.
+        (
+            ["--step-mm", "1e-12"],
+            "--step-mm: 1.000e-12 is not a step in [0.0406, 40.6] mm",
+        ),
+        (
+            ["--step-deg", "1e-300"],
+            "--step-deg: 1.000e-300 is not a step in [0.018, 10] deg",
+        ),
+        (["--step-deg", "1e300"], "--step-deg: 1.000e300 is not"),
     ] {
         let mut all = vec!["motion-limits", "--config", "config/prototype-406.toml"];
         all.extend_from_slice(&args);
