@@ -429,7 +429,7 @@ fn tracker_of(
     }
     let params = &config.robot.params;
     let truth = load_truth(args.tracker_truth.as_deref(), params.legs.len())?;
-    let tip_wrench = tip_wrench_of(args)?.unwrap_or_else(Vector6::zeros);
+    let tip_wrench = tip_wrench_of(args, params)?.unwrap_or_else(Vector6::zeros);
     let robot = TrueRobot::new(params, &truth, &leg_home_m(config), tip_wrench).map_err(usage)?;
     let tracker = EmulatedTracker::new(robot, &truth);
     let streams = TrackerStreams {
@@ -548,8 +548,18 @@ fn faults_of(args: &EmulateArgs) -> FaultOptions {
     }
 }
 
-/// `--tip-wrench` as a wrench, when given.
-fn tip_wrench_of(args: &EmulateArgs) -> Result<Option<Vector6<f64>>, CliError> {
+/// `--tip-wrench` as a wrench, when given; it and every `--tip-wrench-at` wrench checked
+/// against what the robot `params` describes can take at all (as `pcr solve --wrench`).
+fn tip_wrench_of(
+    args: &EmulateArgs,
+    params: &pcr_model::RobotParams,
+) -> Result<Option<Vector6<f64>>, CliError> {
+    let domain = crate::limits::Domain::of(params);
+    for change in &args.tip_wrench_at {
+        domain.check_wrench(&change.wrench).map_err(|e| {
+            CliError::Usage(format!("--tip-wrench-at {}: {}", change.at_s, e.message))
+        })?;
+    }
     let Some(wrench) = &args.tip_wrench else {
         return Ok(None);
     };
@@ -559,14 +569,23 @@ fn tip_wrench_of(args: &EmulateArgs) -> Result<Option<Vector6<f64>>, CliError> {
             wrench.len()
         ))
     })?;
-    Ok(Some(Vector6::from(wrench)))
+    if wrench.iter().any(|v| !v.is_finite()) {
+        return Err(CliError::Usage(format!(
+            "--tip-wrench: every value must be a finite number, got {wrench:?}"
+        )));
+    }
+    let wrench = Vector6::from(wrench);
+    domain
+        .check_wrench(&wrench)
+        .map_err(|e| CliError::Usage(format!("--tip-wrench: {}", e.message)))?;
+    Ok(Some(wrench))
 }
 
 fn load_cells_of(
     args: &EmulateArgs,
     config: &pcr_config::Config,
 ) -> Result<Option<Box<dyn LoadCells>>, CliError> {
-    let wrench = match tip_wrench_of(args)? {
+    let wrench = match tip_wrench_of(args, &config.robot.params)? {
         Some(wrench) => wrench,
         None if !args.tip_wrench_at.is_empty() => Vector6::zeros(),
         None => return Ok(None),

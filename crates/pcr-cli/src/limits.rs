@@ -147,7 +147,9 @@ impl Domain {
         }
     }
 
-    fn check_wrench(&self, wrench: &Vector6<f64>) -> Result<(), RequestError> {
+    /// `Ok` if `wrench` is a tip load the robot can take at all (below `n E A` and `n E A`
+    /// times the reach).
+    pub fn check_wrench(&self, wrench: &Vector6<f64>) -> Result<(), RequestError> {
         let force = wrench.fixed_rows::<3>(0).norm();
         let moment = wrench.fixed_rows::<3>(3).norm();
         let max_force = self.legs as f64 * self.axial_n;

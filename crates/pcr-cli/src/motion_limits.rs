@@ -86,7 +86,8 @@ fn settings(
     let strain_limit = args.strain_limit.unwrap_or(configured);
     if !(strain_limit > 0.0 && strain_limit < 1.0) {
         return Err(CliError::Usage(format!(
-            "--strain-limit: {strain_limit} is not a strain between 0 and 1 (0.025 = 2.5 %)"
+            "--strain-limit: {} is not a strain between 0 and 1 (0.025 = 2.5 %)",
+            readable(strain_limit)
         )));
     }
     let mut settings = LimitSettings::for_robot(robot, strain_limit);

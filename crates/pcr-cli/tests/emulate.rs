@@ -136,21 +136,34 @@ fn load_cell_errors_that_are_not_numbers_exit_2_naming_the_flag() {
     }
 }
 
+/// A wrench of the wrong length, not finite, or beyond what the tubes can take at all
+/// (`n E A`, as `pcr solve --wrench`) exits 2 naming the flag, before the board starts.
 #[test]
 fn a_malformed_wrench_exits_2() {
-    let out = Command::new(env!("CARGO_BIN_EXE_pcr"))
-        .args([
-            "emulate",
-            "--config",
-            "config/gripper-pcr.toml",
+    for (flag, wrench, named) in [
+        ("--tip-wrench", "0,0,-3", "expected 6 numbers"),
+        (
             "--tip-wrench",
-            "0,0,-3",
-        ])
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("expected 6 numbers"));
+            "NaN,0,0,0,0,0",
+            "every value must be a finite number",
+        ),
+        ("--tip-wrench", "0,0,-1e6,0,0,0", "must be below n*E*A"),
+        (
+            "--tip-wrench-at",
+            "3:0,0,1e9,0,0,0",
+            "--tip-wrench-at 3: |F| = 1.000e9 N",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_pcr"))
+            .args(["emulate", "--config", "config/gripper-pcr.toml"])
+            .arg(format!("{flag}={wrench}"))
+            .current_dir(repo())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {wrench}: {stderr}");
+        assert!(stderr.contains(named), "{stderr}");
+    }
 }
 
 #[test]
