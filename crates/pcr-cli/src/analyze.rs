@@ -313,10 +313,7 @@ fn request_label(args: &AnalyzeArgs) -> String {
 /// loads it the normal way so that every check runs on the values used. A key that does
 /// not exist, or a value that is not TOML, is bad input naming the key.
 pub fn load_config(path: &Path, sets: &[String]) -> Result<pcr_config::Config, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
-        path: path.display().to_string(),
-        source,
-    })?;
+    let text = pcr_config::read_text(path)?;
     if sets.is_empty() {
         return Ok(pcr_config::parse(path, &text)?);
     }

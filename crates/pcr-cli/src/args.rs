@@ -1,6 +1,6 @@
 //! `pcr solve`: arguments, batch lines, and the problem they describe (knowns in SI).
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Vector6};
@@ -8,6 +8,7 @@ use serde::Deserialize;
 
 use pcr_teleop::settings::GateSettings;
 
+use crate::input_file::read_bounded_line;
 use crate::report::{print_human, Report};
 use crate::session::Session;
 use crate::{CliError, Outcome};
@@ -244,20 +245,21 @@ pub(crate) fn for_each_batch_line(
     path: &std::path::Path,
     mut each: impl FnMut(usize, Request) -> Result<(), CliError>,
 ) -> Result<(), CliError> {
-    let name = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|source| CliError::Read {
-        path: name.clone(),
+        path: path.display().to_string(),
         source,
     })?;
-    for (index, line) in std::io::BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(|source| CliError::Read {
-            path: name.clone(),
-            source,
-        })?;
+    let mut reader = std::io::BufReader::new(file);
+    let mut line = String::new();
+    for number in 1.. {
+        match read_bounded_line(&mut reader, &mut line) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => return Err(batch_line_error(path, number, e.to_string())),
+        }
         if line.trim().is_empty() {
             continue;
         }
-        let number = index + 1;
         let parsed: BatchLine = serde_json::from_str(&line)
             .map_err(|e| batch_line_error(path, number, e.to_string()))?;
         let request = Request::from_edge_units(

@@ -14,10 +14,7 @@ pub fn rewrite(
     edit: impl FnOnce(&mut toml_edit::DocumentMut, &str) -> Result<(), CliError>,
 ) -> Result<(), CliError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
-        path: name.clone(),
-        source,
-    })?;
+    let text = pcr_config::read_text(path)?;
     let mut document: toml_edit::DocumentMut = text
         .parse()
         .map_err(|e| CliError::Usage(format!("{name}: {e}")))?;

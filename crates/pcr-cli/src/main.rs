@@ -33,6 +33,7 @@ mod config_edit;
 mod design_study;
 mod emulate;
 mod experiment;
+mod input_file;
 mod limits;
 mod motion_limits;
 mod record;

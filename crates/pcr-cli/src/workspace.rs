@@ -253,8 +253,7 @@ const POSE_COLUMNS: [&str; 6] = ["x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz
 /// position (the others were not reached).
 fn read_poses_csv(path: &Path) -> Result<Vec<Pose>, CliError> {
     let shown = path.display().to_string();
-    let mut reader =
-        csv::Reader::from_path(path).map_err(|e| CliError::Usage(format!("{shown}: {e}")))?;
+    let mut reader = csv::Reader::from_reader(crate::input_file::open_regular(path, None)?);
     let headers = reader
         .headers()
         .map_err(|e| CliError::Usage(format!("{shown}: {e}")))?
@@ -566,11 +565,8 @@ fn print_report(report: &Report, json: bool) -> Result<(), CliError> {
 }
 
 fn read_part(path: &Path) -> Result<Part, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
-        path: path.display().to_string(),
-        source,
-    })?;
-    serde_json::from_str(&text)
+    let file = crate::input_file::open_regular(path, None)?;
+    serde_json::from_reader(std::io::BufReader::new(file))
         .map_err(|e| CliError::Usage(format!("{}: not a part file: {e}", path.display())))
 }
 

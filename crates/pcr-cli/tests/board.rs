@@ -159,9 +159,19 @@ fn ports_that_can_never_be_a_board_and_bad_windows_exit_2() {
         assert!(!out.stderr.is_empty(), "{out:?}");
     }
     // A huge number is echoed readably, not with 300 digits.
-    let out = pcr(&["board", "probe", "--port", "/dev/null", "--seconds", "1e300"]);
+    let out = pcr(&[
+        "board",
+        "probe",
+        "--port",
+        "/dev/null",
+        "--seconds",
+        "1e300",
+    ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("--seconds 1.000e300 is outside"), "{stderr}");
+    assert!(
+        stderr.contains("--seconds 1.000e300 is outside"),
+        "{stderr}"
+    );
 }
 
 /// The shipped bench session copied to a scratch directory with `[[board.actuators]]`

@@ -26,6 +26,7 @@ pub mod session;
 pub mod source;
 pub mod tracker;
 
+use std::io::Read;
 use std::path::Path;
 
 use pcr_model::params::RobotParams;
@@ -75,13 +76,38 @@ struct ConfigFile {
     experiment: Option<experiment::ExperimentSection>,
 }
 
+/// The largest text file (configuration, mapping, script, playlist, tracker truth) read,
+/// bytes: the shipped ones are a few kilobytes; beyond this a file is not one, and a
+/// device or pipe that never ends (`/dev/urandom`) is refused instead of read for ever.
+pub const MAX_TEXT_FILE_BYTES: u64 = 16 << 20;
+
+/// The text of the file at `path`, if it is UTF-8 and at most [`MAX_TEXT_FILE_BYTES`] long.
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    let failed = |source| ConfigError::Read {
+        file: path.to_owned(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(failed)?;
+    let mut text = String::new();
+    file.take(MAX_TEXT_FILE_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(failed)?;
+    if text.len() as u64 > MAX_TEXT_FILE_BYTES {
+        return Err(failed(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "longer than {} MiB: not a text file of this project",
+                MAX_TEXT_FILE_BYTES >> 20
+            ),
+        )));
+    }
+    Ok(text)
+}
+
 /// Reads and validates the configuration file at `path`.
 pub fn load(path: impl AsRef<Path>) -> Result<Config, ConfigError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        file: path.to_owned(),
-        source,
-    })?;
+    let text = read_text(path)?;
     parse(path, &text)
 }
 
@@ -106,10 +132,7 @@ pub fn load_session_with(
     overrides: &Overrides,
 ) -> Result<(Config, Session), ConfigError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        file: path.to_owned(),
-        source,
-    })?;
+    let text = read_text(path)?;
     let mut config = parse_with(path, &text, overrides)?;
     match config.session.take() {
         Some(session) => Ok((config, session)),

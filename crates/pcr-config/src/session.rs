@@ -497,17 +497,10 @@ pub fn relative_to(config: &Path, file: &Path) -> PathBuf {
     }
 }
 
-fn read(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        file: path.to_owned(),
-        source,
-    })
-}
-
 /// Reads and validates a gamepad mapping file.
 pub fn load_gamepad_mapping(path: impl AsRef<Path>) -> Result<GamepadMapping, ConfigError> {
     let path = path.as_ref();
-    let text = read(path)?;
+    let text = crate::read_text(path)?;
     let mapping: GamepadMapping =
         toml::from_str(&text).map_err(|e| error::from_toml(path, &text, &e))?;
     mapping
@@ -519,7 +512,7 @@ pub fn load_gamepad_mapping(path: impl AsRef<Path>) -> Result<GamepadMapping, Co
 /// Reads and validates a scripted session (timeline) file.
 pub fn load_timeline(path: impl AsRef<Path>) -> Result<Timeline, ConfigError> {
     let path = path.as_ref();
-    let text = read(path)?;
+    let text = crate::read_text(path)?;
     let timeline: Timeline =
         toml::from_str(&text).map_err(|e| error::from_toml(path, &text, &e))?;
     timeline.validate().map_err(|e| {
@@ -535,7 +528,7 @@ pub fn load_timeline(path: impl AsRef<Path>) -> Result<Timeline, ConfigError> {
 /// Reads and validates an experiment's playlist file.
 pub fn load_playlist(path: impl AsRef<Path>) -> Result<Playlist, ConfigError> {
     let path = path.as_ref();
-    let text = read(path)?;
+    let text = crate::read_text(path)?;
     let playlist: Playlist =
         toml::from_str(&text).map_err(|e| error::from_toml(path, &text, &e))?;
     playlist.validate().map_err(|e| {

@@ -230,10 +230,7 @@ pub const SHIPPED_TRACKER_TRUTH_NAME: &str = "config/tracker-truth.toml (shipped
 
 /// Reads and validates the truth file at `path` for a robot of `legs` legs.
 pub fn load_tracker_truth(path: &Path, legs: usize) -> Result<TrackerTruth, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        file: path.to_owned(),
-        source,
-    })?;
+    let text = crate::read_text(path)?;
     parse_tracker_truth(path, &text, legs)
 }
 

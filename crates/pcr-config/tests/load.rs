@@ -91,6 +91,24 @@ fn an_unreadable_file_is_a_read_error_naming_it() {
     assert!(err.to_string().contains("/nonexistent/robot.toml"));
 }
 
+/// A device that never ends is refused, not read for ever: `/dev/zero` past the size
+/// limit, `/dev/urandom` at its first bytes that are not UTF-8.
+#[test]
+fn an_endless_file_is_a_read_error_naming_it() {
+    for (file, says) in [
+        ("/dev/zero", "longer than 16 MiB"),
+        ("/dev/urandom", "valid UTF-8"),
+    ] {
+        let err = load(file).unwrap_err();
+        assert!(matches!(err, ConfigError::Read { .. }), "{err}");
+        let message = err.to_string();
+        assert!(
+            message.contains(file) && message.contains(says),
+            "{message}"
+        );
+    }
+}
+
 #[test]
 fn an_unknown_key_names_its_line_and_path() {
     let text = shipped("gripper-pcr.toml").replacen(

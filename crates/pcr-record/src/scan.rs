@@ -1,6 +1,7 @@
 //! Reading a recording record by record up to the first damage, for summary and
 //! recovery of complete and truncated files alike.
 
+use std::io::Read;
 use std::path::Path;
 
 use mcap::records::Record;
@@ -13,9 +14,19 @@ pub(crate) struct RecordingBytes {
 }
 
 impl RecordingBytes {
-    /// Reads `path`, checking that it starts with the MCAP magic.
+    /// Reads `path`, checking that it is a regular file (a device or pipe that never ends,
+    /// `/dev/zero`, is refused instead of read for ever) that starts with the MCAP magic.
     pub(crate) fn read(path: &Path) -> Result<Self, RecordError> {
-        let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+        let failed = |e| RecordError::io(path, e);
+        let mut file = std::fs::File::open(path).map_err(failed)?;
+        if !file.metadata().map_err(failed)?.is_file() {
+            return Err(failed(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "not a regular file (a recording is one)",
+            )));
+        }
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes).map_err(failed)?;
         if !bytes.starts_with(mcap::MAGIC) {
             return Err(RecordError::NotMcap {
                 path: path.to_path_buf(),

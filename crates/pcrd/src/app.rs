@@ -236,7 +236,7 @@ fn place_legs(
             }
         })
         .map_err(|(index, why)| {
-            let text = std::fs::read_to_string(file).unwrap_or_default();
+            let text = pcr_config::read_text(file).unwrap_or_default();
             let key = pcr_config::KeyError::new(&format!("pose[{index}].legs_mm"), why);
             AppError::from(pcr_config::error::locate(file, &text, key))
         })

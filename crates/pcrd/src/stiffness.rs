@@ -194,7 +194,7 @@ pub fn check_at_home(
             };
             let key = format!("teleop.stiffness.{key}");
             let message = format!("at the home pose, {why}");
-            let located = match std::fs::read_to_string(config) {
+            let located = match pcr_config::read_text(config) {
                 Ok(text) => pcr_config::error::locate(
                     config,
                     &text,

@@ -552,6 +552,35 @@ fn a_recorded_pose_stream_session_replays_into_the_same_setpoints() {
     assert_same_setpoints_from_the_start(&record, &replayed);
 }
 
+/// Files that never end, as the configuration, the script or the replay, exit 2 naming
+/// the file instead of being read for ever.
+#[test]
+fn an_endless_file_given_as_any_input_exits_2() {
+    let gripper = config_dir().join("gripper-pcr.toml");
+    for args in [
+        vec!["--config", "/dev/zero", "--check-config"],
+        vec![
+            "--config",
+            path(&gripper),
+            "--input",
+            "script:/dev/zero",
+            "--check-config",
+        ],
+        vec![
+            "--config",
+            path(&gripper),
+            "--input",
+            "replay:/dev/zero",
+            "--check-config",
+        ],
+    ] {
+        let out = pcrd(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains("/dev/zero"), "{stderr}");
+    }
+}
+
 #[test]
 fn replaying_what_is_not_a_pcrd_recording_exits_2() {
     let gripper = config_dir().join("gripper-pcr.toml");

@@ -88,10 +88,11 @@ pub fn run(args: &CalibrateJawsArgs) -> Result<Outcome, CliError> {
 /// The samples of jaw 1 and jaw 2, in SI units.
 fn read_samples(path: &Path) -> Result<[Vec<JawSample>; 2], CliError> {
     let name = path.display().to_string();
+    let file =
+        crate::input_file::open_regular(path, Some(crate::input_file::MAX_MEASUREMENT_FILE_BYTES))?;
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| CliError::Usage(format!("{name}: {e}")))?;
+        .from_reader(file);
     let mut jaws: [Vec<JawSample>; 2] = [Vec::new(), Vec::new()];
     for (index, row) in reader.deserialize::<SampleRow>().enumerate() {
         // Line 1 is the header.

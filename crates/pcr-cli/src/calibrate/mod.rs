@@ -54,11 +54,12 @@ fn round_to(value: f64, decimals: usize) -> f64 {
 /// The rows of a CSV file of `T`, each error naming the file and the line.
 fn read_rows<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<Vec<T>, CliError> {
     let name = path.display().to_string();
+    let file =
+        crate::input_file::open_regular(path, Some(crate::input_file::MAX_MEASUREMENT_FILE_BYTES))?;
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
-        .from_path(path)
-        .map_err(|e| CliError::Usage(format!("{name}: {e}")))?;
+        .from_reader(file);
     reader
         .deserialize()
         .enumerate()
