@@ -12,20 +12,11 @@
 
 use nalgebra::Vector6;
 use pcr_model::{BaseConfig, RobotParams, RobotState};
+use pcr_teleop::settings_error::Shown;
 
 use crate::args::{Request, RequestError};
 
 const MM: f64 = 1e-3;
-
-/// `x` as given when it is of a size a person types, else in scientific notation (so that
-/// `1e300` and `1e-12` are not printed with hundreds or a dozen digits).
-pub(crate) fn readable(x: f64) -> String {
-    if x == 0.0 || (1e-4..1e6).contains(&x.abs()) || !x.is_finite() {
-        format!("{x}")
-    } else {
-        format!("{x:.3e}")
-    }
-}
 
 /// The ranges of one robot's inputs, SI.
 #[derive(Debug, Clone)]
@@ -120,7 +111,7 @@ impl Domain {
                         "leg {}: {} mm is outside what this robot can take, {:.3} < q < {:.3} \
                          mm ({})",
                         leg + 1,
-                        readable(q / MM),
+                        Shown(q / MM),
                         lo / MM,
                         hi / MM,
                         self.q_reason
@@ -139,7 +130,7 @@ impl Domain {
                     "leg {}: {} N is not below E*A = {:.3e} N, the tension that would double \
                      a rod's length",
                     leg + 1,
-                    readable(tau[leg]),
+                    Shown(tau[leg]),
                     self.axial_n
                 ),
             )),

@@ -10,8 +10,8 @@ use pcr_model::Robot;
 use pcr_teleop::settings::GateSettings;
 use serde::Serialize;
 
-use crate::limits::readable;
 use crate::{CliError, Outcome};
+use pcr_teleop::settings_error::Shown;
 
 /// Millimetres, in metres.
 const MM: f64 = 1e-3;
@@ -87,7 +87,7 @@ fn settings(
     if !(strain_limit > 0.0 && strain_limit < 1.0) {
         return Err(CliError::Usage(format!(
             "--strain-limit: {} is not a strain between 0 and 1 (0.025 = 2.5 %)",
-            readable(strain_limit)
+            Shown(strain_limit)
         )));
     }
     let mut settings = LimitSettings::for_robot(robot, strain_limit);
@@ -98,7 +98,7 @@ fn settings(
             return Err(CliError::Usage(format!(
                 "--step-mm: {} is not a step in [{finest:.4}, {coarsest:.1}] mm (a tenth of the \
                  nominal length, down to {MAX_STEPS_PER_RAY} steps to it)",
-                readable(mm)
+                Shown(mm)
             )));
         }
         settings.step_m = mm * MM;
@@ -108,7 +108,7 @@ fn settings(
         return Err(CliError::Usage(format!(
             "--step-deg: {} is not a step in [{finest_deg:.3}, 10] deg ({MAX_STEPS_PER_RAY} \
              steps to 180 deg at the finest)",
-            readable(args.step_deg)
+            Shown(args.step_deg)
         )));
     }
     settings.step_rad = args.step_deg.to_radians();

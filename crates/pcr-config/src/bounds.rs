@@ -160,7 +160,10 @@ pub fn real_in(key: &str, value: f64, (lo, hi): (f64, f64), why: &str) -> Result
     } else {
         Err(KeyError::new(
             key,
-            format!("{value} is not in [{lo}, {hi}]: {why}"),
+            format!(
+                "{} is not in [{lo}, {hi}]: {why}",
+                pcr_teleop::settings_error::Shown(value)
+            ),
         ))
     }
 }

@@ -49,6 +49,23 @@ impl SettingsError {
     }
 }
 
+/// A number as a person reads it in a message: as given when it is of a size one types,
+/// else in scientific notation, so that a bad `1e300` or `1e-12` is echoed as `1.000e300`
+/// and not with hundreds or a dozen digits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shown(pub f64);
+
+impl std::fmt::Display for Shown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let x = self.0;
+        if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) {
+            write!(f, "{x}")
+        } else {
+            write!(f, "{x:.3e}")
+        }
+    }
+}
+
 /// Checks `lo <= value <= hi` (and finiteness) for the key `key`.
 pub(crate) fn check_range(
     key: &'static str,
@@ -62,7 +79,7 @@ pub(crate) fn check_range(
     } else {
         Err(SettingsError::new(
             key,
-            format!("{value} is not {expected}"),
+            format!("{} is not {expected}", Shown(value)),
         ))
     }
 }
@@ -82,5 +99,32 @@ pub(crate) fn check_count(
             key,
             format!("{value} is not {expected}"),
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_shown_as_typed_unless_tiny_or_huge() {
+        for (x, shown) in [
+            (20.0, "20"),
+            (-42.5, "-42.5"),
+            (0.0, "0"),
+            (0.0001, "0.0001"),
+            (1e300, "1.000e300"),
+            (-1e9, "-1.000e9"),
+            (1e-12, "1.000e-12"),
+            (f64::NAN, "NaN"),
+            (f64::INFINITY, "inf"),
+        ] {
+            assert_eq!(Shown(x).to_string(), shown);
+        }
+        let error = check_range("offset_mm", 1e300, -100.0, 100.0, "within +-100 mm");
+        assert_eq!(
+            error.map_err(|e| e.problem),
+            Err("1.000e300 is not within +-100 mm".to_owned())
+        );
     }
 }

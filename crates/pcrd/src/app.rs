@@ -96,7 +96,10 @@ pub fn prepare(args: &Args) -> Result<Prepared, AppError> {
     let (config, mut session) =
         pcr_config::load_session_with(&args.config, &overrides).map_err(|e| {
             match args.tick_hz {
-                Some(hz) => AppError::Config(format!("with --tick-hz {hz}: {e}")),
+                Some(hz) => AppError::Config(format!(
+                    "with --tick-hz {}: {e}",
+                    pcr_teleop::settings_error::Shown(hz)
+                )),
                 None => e.into(),
             }
         })?;

@@ -251,6 +251,20 @@ fn a_bad_command_line_exits_2() {
         "--check-config",
     ]);
     assert_eq!(out.status.code(), Some(2));
+    // A huge rate is echoed readably, where the file's key is named.
+    let out = pcrd(&[
+        "--config",
+        path(&gripper),
+        "--tick-hz",
+        "1e300",
+        "--check-config",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("with --tick-hz 1.000e300:") && stderr.contains("1.000e300 is not a rate"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -127,7 +127,7 @@ pub(super) fn run(args: &JogArgs) -> Result<Outcome, CliError> {
     if !(args.speed_mm_s > 0.0 && args.speed_mm_s <= fastest) {
         return Err(CliError::Usage(format!(
             "--speed-mm-s {} is outside (0, {fastest}] (at most {MAX_SPEED_MM_S} mm/s and the session's actuator speeds)",
-            crate::limits::readable(args.speed_mm_s)
+            pcr_teleop::settings_error::Shown(args.speed_mm_s)
         )));
     }
     let robot = Robot::new(config.robot.params).map_err(|e| CliError::Usage(e.to_string()))?;

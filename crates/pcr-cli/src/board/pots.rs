@@ -117,7 +117,7 @@ pub fn run(args: &CalibratePotsArgs) -> Result<Outcome, CliError> {
     if !DUTY_PERCENT.contains(&args.duty_percent) {
         return Err(CliError::Usage(format!(
             "--duty-percent {} is outside {}-{}",
-            crate::limits::readable(args.duty_percent),
+            pcr_teleop::settings_error::Shown(args.duty_percent),
             DUTY_PERCENT.start(),
             DUTY_PERCENT.end()
         )));

@@ -99,7 +99,7 @@ pub(super) fn run(args: &ProbeArgs) -> Result<Outcome, CliError> {
     if !WINDOW_S.contains(&args.seconds) {
         return Err(CliError::Usage(format!(
             "--seconds {} is outside {}-{} s",
-            crate::limits::readable(args.seconds),
+            pcr_teleop::settings_error::Shown(args.seconds),
             WINDOW_S.start(),
             WINDOW_S.end()
         )));

@@ -114,7 +114,7 @@ pub(super) fn run(args: &CheckWiringArgs) -> Result<Outcome, CliError> {
     if !STEP_MM.contains(&args.step_mm) {
         return Err(CliError::Usage(format!(
             "--step-mm {} is outside {}-{} mm",
-            crate::limits::readable(args.step_mm),
+            pcr_teleop::settings_error::Shown(args.step_mm),
             STEP_MM.start(),
             STEP_MM.end()
         )));
