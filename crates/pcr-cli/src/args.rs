@@ -9,11 +9,10 @@ use serde::Deserialize;
 use pcr_teleop::settings::GateSettings;
 
 use crate::input_file::read_bounded_line;
+use crate::limits::MM;
 use crate::report::{print_human, Report};
 use crate::session::Session;
 use crate::{CliError, Outcome};
-
-const MM: f64 = 1e-3;
 
 /// Arguments of `pcr solve`. Which knowns are given picks the formulation (Table 3.3):
 /// `--q-mm` forward F_qw; `--pose` inverse F_gw; `--q-mm --tau-n` actuation-based wrench

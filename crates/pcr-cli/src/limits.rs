@@ -16,7 +16,8 @@ use pcr_teleop::settings_error::Shown;
 
 use crate::args::{Request, RequestError};
 
-const MM: f64 = 1e-3;
+/// One millimetre, m: the unit of length at the command line.
+pub(crate) const MM: f64 = 1e-3;
 
 /// The ranges of one robot's inputs, SI.
 #[derive(Debug, Clone)]

@@ -8,13 +8,11 @@ use pcr_analysis::motion_limits::{LimitSettings, MotionLimits, RayLimit, Stop, M
 use pcr_model::scenario::cold_forward;
 use pcr_model::Robot;
 use pcr_teleop::settings::GateSettings;
+use pcr_teleop::settings_error::Shown;
 use serde::Serialize;
 
+use crate::limits::MM;
 use crate::{CliError, Outcome};
-use pcr_teleop::settings_error::Shown;
-
-/// Millimetres, in metres.
-const MM: f64 = 1e-3;
 
 /// Arguments of `pcr motion-limits`.
 #[derive(Debug, clap::Args)]
